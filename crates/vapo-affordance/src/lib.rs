@@ -1,0 +1,3 @@
+//! `vapo-affordance`: self-supervised labels, the affordance model and Hough voting.
+
+pub mod sample;

@@ -1,0 +1,16 @@
+//! `vapo-sim`: a headless Franka Panda tabletop simulator for visual-affordance robot learning.
+//!
+//! World frame: metres, Z up, origin at the robot base on the table surface (z = 0 is the table
+//! top), the robot facing +X. Everything that is ground truth (object poses, grasp regions,
+//! segmentation) is marked as such; learners must not read it.
+//!
+//! Modules, bottom up: [`math`] (pose types), [`shape`] (convex primitives shared by physics and
+//! rendering), [`robot`] (Panda kinematics and its rigid bodies), [`objects`] (the object
+//! library), [`render`] (cameras and the rasterizer), [`world`] (the rapier world), [`scene`],
+//! [`task`], [`env`] (the Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
+
+pub mod math;
+pub mod objects;
+pub mod render;
+pub mod robot;
+pub mod shape;

@@ -1,0 +1,1 @@
+//! Franka Panda forward and inverse kinematics.

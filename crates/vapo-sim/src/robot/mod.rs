@@ -1,0 +1,2 @@
+//! The Franka Panda: kinematics.
+pub mod kinematics;

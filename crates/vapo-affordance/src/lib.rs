@@ -1,3 +1,5 @@
 //! `vapo-affordance`: self-supervised labels, the affordance model and Hough voting.
 
+pub mod field;
+pub mod hough;
 pub mod sample;

@@ -1,1 +1,3 @@
-//! vapo-play
+//! `vapo-play`: the scripted teleoperator, the recorder and the play-data format.
+
+pub mod episode;

@@ -534,8 +534,8 @@ mod tests {
         ];
         let mut frame = Iso::identity();
         let links = std::array::from_fn(|i| {
-            frame = frame * iso_from_xyz_rpy(origins[i].0, origins[i].1);
-            frame = frame * iso_from_xyz_rpy([0.0; 3], [0.0, 0.0, q[i]]);
+            frame *= iso_from_xyz_rpy(origins[i].0, origins[i].1);
+            frame *= iso_from_xyz_rpy([0.0; 3], [0.0, 0.0, q[i]]);
             frame
         });
         let link8 = frame * iso_from_xyz_rpy([0.0, 0.0, 0.107], [0.0; 3]);

@@ -1,2 +1,3 @@
-//! The Franka Panda: kinematics.
+//! The Franka Panda: kinematics and link geometry.
+pub mod geometry;
 pub mod kinematics;

@@ -17,7 +17,7 @@ pub(crate) const DARK_STEEL: Rgb = [92, 94, 100];
 pub(crate) const BLACK: Rgb = [32, 32, 34];
 
 /// Fraction of the smaller side cut off the corners of handle cross-sections.
-const HANDLE_CHAMFER: f64 = 0.3;
+const HANDLE_CHAMFER: f64 = 0.15;
 
 /// One piece of a straight tool (handle, ferrule, shaft, blade), lofted along +x.
 struct Piece {

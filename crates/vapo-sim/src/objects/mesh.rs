@@ -27,8 +27,9 @@ const SCAN_STEP: f64 = 5e-4;
 const SCAN_REACH: f64 = 0.5;
 
 /// Imports an OBJ mesh (Z up, in metres after multiplying by `scale`) as an object called after
-/// the file's stem. The mesh is decomposed into at most 16 convex hulls (VHACD), rotated onto
-/// its stable face closest to facing down and recentred to the object-frame convention.
+/// the file's stem. The mesh is decomposed into at most 16 convex hulls (VHACD, concavity 0.05),
+/// rotated onto its stable face closest to facing down and recentred to the object-frame
+/// convention.
 ///
 /// `mass` defaults to the volume times 500 kg/m³, clamped to [0.02, 0.5] kg. `grasp_hint` is a
 /// grasp region in the resulting object frame; without one the region lies over the centre of
@@ -160,8 +161,11 @@ fn decompose(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> Result<Vec<Par
             parry3d::math::Vector::new(q.x as f32, q.y as f32, q.z as f32)
         })
         .collect();
+    // A concavity tolerance of 5 % of the mesh's volume per part splits tool-like shapes into a
+    // few hulls (a T-shaped hammer into 4) instead of the default 1 %'s dozen.
     let params = VHACDParameters {
         max_convex_hulls: 16,
+        concavity: 0.05,
         ..VHACDParameters::default()
     };
     let decomposition = VHACD::decompose(&params, &points, triangles, true);

@@ -1,1 +1,53 @@
-fn main() {}
+//! `vapo`: the command-line front end of the VAPO pipeline.
+//!
+//! Every command that reports figures accepts `--json` and then prints one JSON object as
+//! the last line of stdout. Errors go to stderr with a non-zero exit code.
+
+mod bench;
+mod config;
+mod demo;
+mod output;
+mod sim;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "vapo",
+    version,
+    about = "Visual Affordance-guided Policy Optimization, in Rust"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulator tools: forward kinematics, scripted oracles.
+    Sim(sim::SimArgs),
+    /// Speed measurements (never asserted in tests).
+    Bench(bench::BenchArgs),
+    /// The end-to-end demo on small built-in defaults.
+    Demo(demo::DemoArgs),
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Sim(args) => sim::run(args),
+        Command::Bench(args) => bench::run(args),
+        Command::Demo(args) => demo::run(args),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}

@@ -9,8 +9,15 @@
 //! library), [`render`] (cameras and the rasterizer), [`world`] (the rapier world), [`scene`],
 //! [`task`], [`env`] (the Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
 
+pub mod control;
+pub mod drawer;
+pub mod env;
+pub mod io;
 pub mod math;
 pub mod objects;
+pub mod oracle;
 pub mod render;
 pub mod robot;
+pub mod scene;
 pub mod shape;
+pub mod world;

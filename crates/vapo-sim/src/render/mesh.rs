@@ -1,10 +1,8 @@
 //! Triangle meshes tessellated from the shared convex primitives.
 
 use super::RenderError;
-use crate::math::{Iso, Point3, UnitQuaternion, Vector3};
+use crate::math::{Iso, Point3, Vector3};
 use crate::shape::{Part, Primitive};
-use parry3d::math::Vector;
-use parry3d::shape::SharedShape;
 
 /// Segments around a cylinder, capsule or ball: 16 keeps the inscribed polygon within 2% of the
 /// radius (0.5 mm on a 2.5 cm can) at 60 triangles per cylinder.
@@ -53,7 +51,9 @@ impl Mesh {
     }
 
     fn tessellate(primitive: &Primitive, frame_T_primitive: &Iso) -> Result<Mesh, RenderError> {
-        let (shape, primitive_T_parry) = parry_shape(primitive)?;
+        let (shape, primitive_T_parry) = primitive
+            .collision_shape()
+            .map_err(|e| RenderError::InvalidPrimitive(e.to_string()))?;
         let (points, indices) = if let Some(s) = shape.as_cuboid() {
             s.to_trimesh()
         } else if let Some(s) = shape.as_cylinder() {
@@ -65,7 +65,7 @@ impl Mesh {
         } else if let Some(s) = shape.as_convex_polyhedron() {
             s.to_trimesh()
         } else {
-            unreachable!("parry_shape only builds the five primitive kinds")
+            unreachable!("collision_shape only builds the five primitive kinds")
         };
         let frame_T_parry = frame_T_primitive * primitive_T_parry;
         let vertices: Vec<Point3<f64>> = points
@@ -120,81 +120,4 @@ impl Mesh {
             bounding_radius: (bounding_radius * (1.0 + 1e-5) + 1e-6) as f32,
         }
     }
-}
-
-/// The parry shape of a primitive and the pose of parry's shape frame in the primitive frame
-/// (parry's cylinders run along Y; ours along Z).
-pub(crate) fn parry_shape(primitive: &Primitive) -> Result<(SharedShape, Iso), RenderError> {
-    fn positive(name: &str, value: f64) -> Result<f32, RenderError> {
-        if value.is_finite() && value > 0.0 {
-            Ok(value as f32)
-        } else {
-            Err(RenderError::InvalidPrimitive(format!(
-                "{name} must be finite and > 0, got {value}"
-            )))
-        }
-    }
-    let identity = Iso::identity();
-    Ok(match primitive {
-        Primitive::Cuboid { half_extents } => {
-            let [x, y, z] = *half_extents;
-            let shape = SharedShape::cuboid(
-                positive("cuboid half_extents[0]", x)?,
-                positive("cuboid half_extents[1]", y)?,
-                positive("cuboid half_extents[2]", z)?,
-            );
-            (shape, identity)
-        }
-        Primitive::Cylinder {
-            half_height,
-            radius,
-        } => {
-            let shape = SharedShape::cylinder(
-                positive("cylinder half_height", *half_height)?,
-                positive("cylinder radius", *radius)?,
-            );
-            let y_to_z =
-                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
-            (shape, Iso::from_parts(Default::default(), y_to_z))
-        }
-        Primitive::Capsule {
-            half_height,
-            radius,
-        } => {
-            let shape = SharedShape::capsule_z(
-                positive("capsule half_height", *half_height)?,
-                positive("capsule radius", *radius)?,
-            );
-            (shape, identity)
-        }
-        Primitive::Ball { radius } => (
-            SharedShape::ball(positive("ball radius", *radius)?),
-            identity,
-        ),
-        Primitive::ConvexHull { points } => {
-            if let Some(bad) = points.iter().flatten().find(|v| !v.is_finite()) {
-                return Err(RenderError::InvalidPrimitive(format!(
-                    "convex hull point coordinate {bad} is not finite"
-                )));
-            }
-            let points: Vec<Vector> = points
-                .iter()
-                .map(|p| Vector::new(p[0] as f32, p[1] as f32, p[2] as f32))
-                .collect();
-            let shape = SharedShape::convex_hull(&points).ok_or_else(|| {
-                RenderError::InvalidPrimitive(format!(
-                    "the convex hull of {} points is degenerate (needs 4 points not in one plane)",
-                    points.len()
-                ))
-            })?;
-            let volume = shape.mass_properties(1.0).mass();
-            if volume.is_nan() || volume <= 1e-12 {
-                return Err(RenderError::InvalidPrimitive(format!(
-                    "the convex hull of {} points is degenerate (volume {volume:.1e} m^3)",
-                    points.len()
-                )));
-            }
-            (shape, identity)
-        }
-    })
 }

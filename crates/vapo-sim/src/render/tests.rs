@@ -1,7 +1,6 @@
 //! Renderer tests on a small tabletop scene built from primitives, checked against parry ray
 //! casts (an independent implementation of the same geometry).
 
-use super::mesh::parry_shape;
 use super::*;
 use crate::math::{iso_from_xyz_rpy, to_pose, Iso, Point3, Translation3, UnitQuaternion, Vector3};
 use crate::shape::{Part, Primitive};
@@ -198,7 +197,7 @@ where
 }
 
 fn cast_primitive(o: &SceneObject, ray: &Ray) -> Option<f32> {
-    let (shape, primitive_T_parry) = parry_shape(&o.part.shape).unwrap();
+    let (shape, primitive_T_parry) = o.part.shape.collision_shape().unwrap();
     shape.cast_ray(
         &to_pose(&(o.part.pose * primitive_T_parry)),
         ray,

@@ -1,0 +1,89 @@
+//! `vapo bench`: speed measurements. Timings here are the only place speed is measured.
+
+use crate::output::report;
+use anyhow::Result;
+use clap::{Args, ValueEnum};
+use rand::Rng;
+use rand_chacha::rand_core::SeedableRng;
+use serde_json::{json, Map, Value};
+use std::time::Instant;
+use vapo_sim::control::Action;
+use vapo_sim::env::{Env, EnvConfig, TaskKind};
+use vapo_sim::{objects, scene};
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// What to measure.
+    #[arg(value_enum, default_value = "sim")]
+    target: BenchTarget,
+    /// Scale the number of repetitions (1 = default).
+    #[arg(long, default_value_t = 1.0)]
+    scale: f64,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BenchTarget {
+    Sim,
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    let mut out = Map::new();
+    match args.target {
+        BenchTarget::Sim => bench_sim(args.scale, &mut out)?,
+    }
+    report(args.json, &Value::Object(out));
+    Ok(())
+}
+
+/// Rate of `f` in calls per second over `n` calls.
+fn rate(n: usize, mut f: impl FnMut()) -> f64 {
+    let start = Instant::now();
+    for _ in 0..n {
+        f();
+    }
+    n as f64 / start.elapsed().as_secs_f64()
+}
+
+fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
+    let n = |base: f64| ((base * scale).ceil() as usize).max(1);
+    let cfg = EnvConfig {
+        task: TaskKind::Play,
+        max_steps: usize::MAX,
+        ..Default::default()
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let pool = objects::select(&cfg.scene.objects)?;
+    let drawn = scene::draw_objects(&cfg.scene, &pool, &mut rng);
+    let mut world = scene::build(&cfg.scene, &cfg.physics, &drawn, &mut rng)?;
+    let mut env = Env::new(cfg)?;
+    env.reset(0)?;
+    out.insert(
+        "physics_steps_per_s".into(),
+        json!(rate(n(20000.0), || world.step_physics())),
+    );
+    out.insert(
+        "physics_steps_per_s_all_awake".into(),
+        json!(rate(n(5000.0), || {
+            world.wake_all();
+            world.step_physics()
+        })),
+    );
+    let rate_env = rate(n(1500.0), || {
+        let a: [f64; 5] = std::array::from_fn(|i| {
+            if i == 4 {
+                1.0
+            } else {
+                rng.random_range(-1.0..1.0)
+            }
+        });
+        env.step(&Action::Pickup(a)).expect("bench step");
+    });
+    out.insert("env_steps_per_s".into(), json!(rate_env));
+    out.insert(
+        "substeps_per_env_step".into(),
+        json!(env.world().expect("reset").substeps()),
+    );
+    Ok(())
+}

@@ -1,0 +1,151 @@
+//! `vapo sim`: forward kinematics and the scripted ground-truth oracles.
+
+use crate::config;
+use crate::output::{progress, report};
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use rand::seq::SliceRandom;
+use rand_chacha::rand_core::SeedableRng;
+use serde_json::json;
+use std::path::PathBuf;
+use vapo_sim::env::{Env, EnvConfig, TaskKind};
+use vapo_sim::math::quat_xyzw;
+use vapo_sim::objects;
+use vapo_sim::oracle;
+use vapo_sim::robot::kinematics;
+use vapo_sim::scene::SceneKind;
+
+#[derive(Args)]
+pub struct SimArgs {
+    #[command(subcommand)]
+    command: SimCommand,
+}
+
+#[derive(Subcommand)]
+enum SimCommand {
+    /// Forward kinematics of the Panda (robot base frame).
+    Fk {
+        /// Seven joint angles in radians, comma separated.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        joints: Vec<f64>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// A ground-truth oracle: lift every selected object once, or open the drawer.
+    Oracle(OracleArgs),
+}
+
+#[derive(Args)]
+pub struct OracleArgs {
+    /// lift (one attempt per object) or drawer.
+    #[arg(long, default_value = "lift")]
+    task: TaskKind,
+    /// Object selection: seen, unseen, all, names, or OBJ paths.
+    #[arg(long, default_value = "all")]
+    objects: String,
+    /// Drawer episodes.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Env config (TOML); `--set key=value` overrides single keys.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long = "set")]
+    overrides: Vec<String>,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: SimArgs) -> Result<()> {
+    match args.command {
+        SimCommand::Fk { joints, json } => fk(&joints, json),
+        SimCommand::Oracle(args) => run_oracle(args),
+    }
+}
+
+fn fk(joints: &[f64], json: bool) -> Result<()> {
+    let q: [f64; 7] = joints
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("--joints needs 7 values, got {}", joints.len()))?;
+    if q.iter().any(|v| !v.is_finite()) {
+        bail!("--joints must be finite numbers");
+    }
+    let kin = kinematics::forward(&q);
+    let t = |iso: &vapo_sim::math::Iso| {
+        let v = iso.translation.vector;
+        [v.x, v.y, v.z]
+    };
+    report(
+        json,
+        &json!({
+            "flange_pos": t(&kin.flange),
+            "flange_quat_xyzw": quat_xyzw(&kin.flange.rotation),
+            "tcp_pos": t(&kin.tcp),
+            "tcp_quat_xyzw": quat_xyzw(&kin.tcp.rotation),
+            "within_limits": kinematics::within_limits(&q),
+        }),
+    );
+    Ok(())
+}
+
+fn run_oracle(args: OracleArgs) -> Result<()> {
+    let mut cfg: EnvConfig = config::load(args.config.as_deref(), &args.overrides)?;
+    cfg.task = args.task;
+    match args.task {
+        TaskKind::Lift => lift_every_object(cfg, &args),
+        TaskKind::Drawer => open_drawer(cfg, &args),
+        TaskKind::Play => bail!("the oracle runs the lift or drawer task"),
+    }
+}
+
+fn lift_every_object(mut cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
+    cfg.scene.kind = SceneKind::Tabletop;
+    cfg.scene.objects = args.objects.clone();
+    let pool = objects::select(&args.objects)?;
+    let mut env = Env::new(cfg.clone())?;
+    let bar = progress(pool.len() as u64, "oracle lift");
+    let mut per_object = serde_json::Map::new();
+    let mut successes = 0;
+    for (i, target) in pool.iter().enumerate() {
+        let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(i as u64);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut others: Vec<_> = pool
+            .iter()
+            .filter(|o| o.name != target.name)
+            .cloned()
+            .collect();
+        others.shuffle(&mut rng);
+        others.truncate(cfg.scene.n_objects.saturating_sub(1));
+        let outcome = oracle::lift(&mut env, seed, target, &others)
+            .with_context(|| format!("oracle lift of '{}'", target.name))?;
+        successes += outcome.success as usize;
+        per_object.insert(target.name.clone(), json!(outcome.success));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    report(
+        args.json,
+        &json!({ "objects": pool.len(), "successes": successes, "per_object": per_object }),
+    );
+    Ok(())
+}
+
+fn open_drawer(mut cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
+    cfg.scene.kind = SceneKind::Drawer;
+    cfg.scene.objects = args.objects.clone();
+    let mut env = Env::new(cfg)?;
+    let bar = progress(args.episodes as u64, "oracle drawer");
+    let mut successes = 0;
+    for e in 0..args.episodes {
+        let outcome = oracle::open_drawer(&mut env, args.seed.wrapping_add(e as u64))?;
+        successes += outcome.success as usize;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    report(
+        args.json,
+        &json!({ "episodes": args.episodes, "successes": successes }),
+    );
+    Ok(())
+}

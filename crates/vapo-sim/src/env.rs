@@ -1,0 +1,402 @@
+//! The Gymnasium-style environment: `reset(seed) -> Obs`, `step(action) -> Step`.
+//!
+//! Tasks report sparse success only (reward 1 on success, else 0); shaping belongs to the
+//! agent. The lift task is the paper's success test: when the gripper closes, the env closes
+//! it fully, lifts, and waits 2 s in the air; success if an object is still held.
+
+use crate::control::{self, Action, ActionError, ControlConfig, MotionReport};
+use crate::math::{quat_xyzw, Iso, Translation3};
+use crate::objects::{self, ObjectSpec};
+use crate::render::{CameraConfig, CameraRig, Frame, RenderError, Renderer, RendererConfig};
+use crate::scene::{self, SceneConfig, SceneError, SceneKind};
+use crate::world::{PhysicsConfig, World};
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TaskKind {
+    /// Free play: no success, no termination (play-data collection).
+    Play,
+    /// Close the gripper on an object; success if it is still held after the scripted lift.
+    Lift,
+    /// Open the drawer at least `drawer_success_opening`.
+    Drawer,
+}
+
+impl std::str::FromStr for TaskKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "play" => Ok(Self::Play),
+            "lift" => Ok(Self::Lift),
+            "drawer" => Ok(Self::Drawer),
+            other => Err(format!(
+                "unknown task '{other}' (expected play, lift or drawer)"
+            )),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LiftConfig {
+    /// Control steps the gripper is given to close before lifting.
+    pub close_steps: usize,
+    /// How high the scripted lift raises the TCP, metres.
+    pub lift_height: f64,
+    /// Time held in the air, seconds.
+    pub hold_seconds: f64,
+    /// An object counts as lifted when its lowest point is this far above the table.
+    pub min_clearance: f64,
+}
+
+impl Default for LiftConfig {
+    fn default() -> Self {
+        Self {
+            close_steps: 12,
+            lift_height: 0.2,
+            hold_seconds: 2.0,
+            min_clearance: 0.05,
+        }
+    }
+}
+
+/// Which cameras are rendered into each observation (RL renders only the gripper camera;
+/// play-data collection both).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderConfig {
+    pub static_camera: bool,
+    pub gripper_camera: bool,
+    pub renderer: RendererConfig,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        Self {
+            static_camera: false,
+            gripper_camera: false,
+            renderer: RendererConfig::default(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    pub scene: SceneConfig,
+    pub physics: PhysicsConfig,
+    pub control: ControlConfig,
+    pub task: TaskKind,
+    pub lift: LiftConfig,
+    pub cameras: CameraConfig,
+    pub render: RenderConfig,
+    pub drawer_success_opening: f64,
+    /// Steps before truncation.
+    pub max_steps: usize,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            scene: SceneConfig::default(),
+            physics: PhysicsConfig::default(),
+            control: ControlConfig::default(),
+            task: TaskKind::Lift,
+            lift: LiftConfig::default(),
+            cameras: CameraConfig::default(),
+            render: RenderConfig::default(),
+            drawer_success_opening: 0.15,
+            max_steps: 100,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error("bad action: {0}")]
+    Action(#[from] ActionError),
+    #[error("step() called before reset()")]
+    NotReset,
+    #[error("step() called after the episode ended: call reset()")]
+    EpisodeOver,
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Objects(#[from] objects::ObjectError),
+    #[error("invalid env config: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+}
+
+/// Proprioception: what a real robot reports about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotState {
+    pub tcp_pos: [f64; 3],
+    pub tcp_quat_xyzw: [f64; 4],
+    /// Extrinsic xyz Euler angles of the TCP.
+    pub tcp_euler: [f64; 3],
+    pub gripper_width: f64,
+    pub joints: [f64; 7],
+    pub gripper_closed: bool,
+}
+
+impl RobotState {
+    pub fn of(world: &World) -> Self {
+        let tcp = world.tcp_pose();
+        let (r, p, y) = tcp.rotation.euler_angles();
+        let t = tcp.translation.vector;
+        Self {
+            tcp_pos: [t.x, t.y, t.z],
+            tcp_quat_xyzw: quat_xyzw(&tcp.rotation),
+            tcp_euler: [r, p, y],
+            gripper_width: world.gripper_width(),
+            joints: world.joints(),
+            gripper_closed: world.gripper_closed(),
+        }
+    }
+
+    pub fn tcp_pose(&self) -> Iso {
+        let q = nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+            self.tcp_quat_xyzw[3],
+            self.tcp_quat_xyzw[0],
+            self.tcp_quat_xyzw[1],
+            self.tcp_quat_xyzw[2],
+        ));
+        Iso::from_parts(
+            Translation3::new(self.tcp_pos[0], self.tcp_pos[1], self.tcp_pos[2]),
+            q,
+        )
+    }
+}
+
+/// Camera images of one observation; a camera not selected in [`RenderConfig`] is None.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Images {
+    pub static_cam: Option<Frame>,
+    pub gripper_cam: Option<Frame>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Obs {
+    pub robot: RobotState,
+    pub images: Images,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepInfo {
+    pub success: bool,
+    pub motion: MotionReport,
+    /// Ground truth, for evaluation: the object the lift raised, if any.
+    pub lifted_object: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    pub obs: Obs,
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: StepInfo,
+}
+
+/// The environment. Simulator state, including ground truth, is reachable through
+/// [`Env::world`] for oracles, the scripted teleoperator and evaluation only.
+pub struct Env {
+    cfg: EnvConfig,
+    rig: CameraRig,
+    renderer: Renderer,
+    pool: Vec<ObjectSpec>,
+    world: Option<World>,
+    steps: usize,
+    done: bool,
+    /// Name of the object the lift task must raise (None: any object).
+    lift_target: Option<String>,
+}
+
+impl Env {
+    pub fn new(cfg: EnvConfig) -> Result<Self, EnvError> {
+        cfg.physics
+            .substeps()
+            .map_err(|e| EnvError::Config(e.to_string()))?;
+        let pool = objects::select(&cfg.scene.objects)?;
+        let rig = cfg.cameras.rig()?;
+        let renderer = Renderer::new(cfg.render.renderer.clone())?;
+        Ok(Self {
+            cfg,
+            rig,
+            renderer,
+            pool,
+            world: None,
+            steps: 0,
+            done: false,
+            lift_target: None,
+        })
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The objects this env draws its scenes from.
+    pub fn object_pool(&self) -> &[ObjectSpec] {
+        &self.pool
+    }
+
+    /// A fresh, independent episode: the scene is rebuilt from `seed` alone.
+    pub fn reset(&mut self, seed: u64) -> Result<Obs, EnvError> {
+        self.reset_with_objects(seed, None)
+    }
+
+    /// Like [`Env::reset`], but with the given objects (all of them, in this order) instead of
+    /// a draw from the pool. Oracles use it to visit every object.
+    pub fn reset_with_objects(
+        &mut self,
+        seed: u64,
+        objects: Option<&[ObjectSpec]>,
+    ) -> Result<Obs, EnvError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let drawn;
+        let objects = match objects {
+            Some(list) => list,
+            None => {
+                drawn = scene::draw_objects(&self.cfg.scene, &self.pool, &mut rng);
+                &drawn
+            }
+        };
+        self.world = Some(scene::build(
+            &self.cfg.scene,
+            &self.cfg.physics,
+            objects,
+            &mut rng,
+        )?);
+        self.steps = 0;
+        self.done = false;
+        self.lift_target = None;
+        Ok(self.observe())
+    }
+
+    /// Restricts lift success to one object (evaluation of a targeted pick).
+    pub fn set_lift_target(&mut self, name: Option<String>) {
+        self.lift_target = name;
+    }
+
+    pub fn world(&self) -> Option<&World> {
+        self.world.as_ref()
+    }
+
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The calibrated cameras (intrinsics, world_T_cam, tcp_T_cam).
+    pub fn camera_rig(&self) -> &CameraRig {
+        &self.rig
+    }
+
+    fn observe(&self) -> Obs {
+        let world = self.world.as_ref().expect("reset");
+        let robot = RobotState::of(world);
+        let render = &self.cfg.render;
+        let items = if render.static_camera || render.gripper_camera {
+            world.render_items()
+        } else {
+            Vec::new()
+        };
+        let images = Images {
+            static_cam: render
+                .static_camera
+                .then(|| self.renderer.render(&self.rig.static_camera, &items)),
+            gripper_cam: render.gripper_camera.then(|| {
+                self.renderer
+                    .render(&self.rig.gripper_camera(&world.tcp_pose()), &items)
+            }),
+        };
+        Obs { robot, images }
+    }
+
+    pub fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
+        action.validate()?;
+        if self.done {
+            return Err(EnvError::EpisodeOver);
+        }
+        let world = self.world.as_mut().ok_or(EnvError::NotReset)?;
+        let was_closed = world.gripper_closed();
+        let motion = control::apply(world, action, &self.cfg.control);
+        self.steps += 1;
+        let mut info = StepInfo {
+            motion,
+            ..Default::default()
+        };
+        let mut terminated = false;
+        match self.cfg.task {
+            TaskKind::Play => {}
+            TaskKind::Lift => {
+                if action.close_gripper() && !was_closed {
+                    info.lifted_object = scripted_lift(world, &self.cfg);
+                    info.success = match (&info.lifted_object, &self.lift_target) {
+                        (Some(lifted), Some(target)) => lifted == target,
+                        (lifted, None) => lifted.is_some(),
+                        (None, Some(_)) => false,
+                    };
+                    terminated = true;
+                }
+            }
+            TaskKind::Drawer => {
+                info.success = world.drawer_opening() >= self.cfg.drawer_success_opening;
+                terminated = info.success;
+            }
+        }
+        let truncated = !terminated && self.steps >= self.cfg.max_steps;
+        self.done = terminated || truncated;
+        Ok(Step {
+            obs: self.observe(),
+            reward: if info.success { 1.0 } else { 0.0 },
+            terminated,
+            truncated,
+            info,
+        })
+    }
+
+    pub fn scene_kind(&self) -> SceneKind {
+        self.cfg.scene.kind
+    }
+}
+
+/// Closes the gripper, lifts straight up and holds; returns the object still held.
+fn scripted_lift(world: &mut World, cfg: &EnvConfig) -> Option<String> {
+    let hold = |world: &mut World| {
+        let action = Action::Absolute {
+            tcp: world.tcp_pose(),
+            close_gripper: true,
+        };
+        control::apply(world, &action, &cfg.control);
+    };
+    for _ in 0..cfg.lift.close_steps {
+        hold(world);
+    }
+    let start = world.tcp_pose();
+    let mut goal = start;
+    goal.translation.vector.z += cfg.lift.lift_height;
+    let lift_steps = (cfg.lift.lift_height / cfg.control.max_abs_pos).ceil() as usize + 2;
+    for _ in 0..lift_steps {
+        control::apply(
+            world,
+            &Action::Absolute {
+                tcp: goal,
+                close_gripper: true,
+            },
+            &cfg.control,
+        );
+    }
+    let hold_steps = (cfg.lift.hold_seconds * cfg.physics.control_hz).round() as usize;
+    for _ in 0..hold_steps {
+        hold(world);
+    }
+    (0..world.objects().len())
+        .find(|&i| world.object_in_grip(i) && world.object_min_z(i) > cfg.lift.min_clearance)
+        .map(|i| world.objects()[i].spec.name.clone())
+}

@@ -1,0 +1,144 @@
+//! Scripted oracles that read ground truth (object poses, grasp regions, the drawer handle).
+//! They check the physics and serve as upper baselines; no learner uses them.
+
+use crate::control::{tcp_yaw, top_down, Action};
+use crate::env::{Env, EnvError, Step};
+use crate::math::{Iso, Translation3, Vector3};
+use crate::objects::ObjectSpec;
+use std::f64::consts::PI;
+
+/// Height above the grasp point from which the oracle descends.
+const APPROACH_HEIGHT: f64 = 0.12;
+/// Position tolerance for reaching a waypoint.
+const WAYPOINT_TOLERANCE: f64 = 0.004;
+/// Control steps allowed per waypoint.
+const WAYPOINT_STEPS: usize = 60;
+
+/// Outcome of one oracle episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OracleOutcome {
+    pub success: bool,
+    pub steps: usize,
+    /// Ground truth: what the lift raised, if anything.
+    pub lifted_object: Option<String>,
+}
+
+/// The top-down yaw equivalent to `yaw` (the gripper is symmetric under a half turn) that
+/// is closest to `reference`, which keeps joint 7 away from its limits.
+pub fn closest_symmetric_yaw(yaw: f64, reference: f64) -> f64 {
+    let mut best = yaw;
+    for k in -3..=3 {
+        let candidate = yaw + k as f64 * PI;
+        if (candidate - reference).abs() < (best - reference).abs() {
+            best = candidate;
+        }
+    }
+    best
+}
+
+/// Moves the TCP to `target` with absolute commands; returns the last step.
+fn go_to(env: &mut Env, target: &Iso, close: bool) -> Result<Option<Step>, EnvError> {
+    let mut last = None;
+    for _ in 0..WAYPOINT_STEPS {
+        let step = env.step(&Action::Absolute {
+            tcp: *target,
+            close_gripper: close,
+        })?;
+        let done = step.terminated || step.truncated;
+        let tcp = step.obs.robot.tcp_pose();
+        let reached = (tcp.translation.vector - target.translation.vector).norm()
+            < WAYPOINT_TOLERANCE
+            && tcp.rotation.angle_to(&target.rotation) < 0.01;
+        let blocked = step.info.motion.blocked || step.info.motion.unreachable;
+        last = Some(step);
+        if done || reached || blocked {
+            break;
+        }
+    }
+    Ok(last)
+}
+
+fn pose(p: Vector3<f64>, yaw: f64) -> Iso {
+    Iso::from_parts(Translation3::from(p), top_down(yaw))
+}
+
+/// Tries to lift `target` (placed with `others` in a fresh scene from `seed`) by its first
+/// grasp region with a top-down grasp. The env's task must be `lift`.
+pub fn lift(
+    env: &mut Env,
+    seed: u64,
+    target: &ObjectSpec,
+    others: &[ObjectSpec],
+) -> Result<OracleOutcome, EnvError> {
+    let mut objects = vec![target.clone()];
+    objects.extend_from_slice(others);
+    let obs = env.reset_with_objects(seed, Some(&objects))?;
+    env.set_lift_target(Some(target.name.clone()));
+    let world = env.world().expect("reset");
+    let (grasp_point, yaw) = target.grasp_pose_topdown(0, &world.object_pose(0));
+    let yaw = closest_symmetric_yaw(yaw, tcp_yaw(&obs.robot.tcp_pose().rotation));
+    let grasp = Vector3::new(
+        grasp_point.x,
+        grasp_point.y,
+        (grasp_point.z - 0.01).max(0.006),
+    );
+    let above = grasp + Vector3::new(0.0, 0.0, APPROACH_HEIGHT);
+    go_to(env, &pose(above, yaw), false)?;
+    go_to(env, &pose(grasp, yaw), false)?;
+    let tcp = env.world().expect("reset").tcp_pose();
+    let step = env.step(&Action::Absolute {
+        tcp,
+        close_gripper: true,
+    })?;
+    Ok(OracleOutcome {
+        success: step.info.success,
+        steps: env.steps(),
+        lifted_object: step.info.lifted_object,
+    })
+}
+
+/// Opens the drawer by its handle: top-down pinch across the vertical bar, then pull.
+/// The env's scene must be `drawer` and its task `drawer`.
+pub fn open_drawer(env: &mut Env, seed: u64) -> Result<OracleOutcome, EnvError> {
+    let obs = env.reset(seed)?;
+    let world = env.world().expect("reset");
+    let drawer = world
+        .drawer()
+        .ok_or_else(|| EnvError::Config("scene has no drawer".into()))?;
+    let drawer_pose = world.drawer_pose().expect("drawer");
+    let handle = drawer_pose * drawer.handle_centre;
+    let pull_dir = drawer_pose.rotation * -Vector3::x();
+    // Fingers close along the handle's cross-section: TCP y perpendicular to the pull axis.
+    let yaw = closest_symmetric_yaw(
+        pull_dir.y.atan2(pull_dir.x),
+        tcp_yaw(&obs.robot.tcp_pose().rotation),
+    );
+    let grasp = handle.coords - Vector3::new(0.0, 0.0, 0.01);
+    go_to(
+        env,
+        &pose(grasp + Vector3::new(0.0, 0.0, APPROACH_HEIGHT), yaw),
+        false,
+    )?;
+    go_to(env, &pose(grasp, yaw), false)?;
+    let mut last = go_to(env, &pose(grasp, yaw), true)?;
+    for _ in 0..8 {
+        let tcp = env.world().expect("reset").tcp_pose();
+        last = Some(env.step(&Action::Absolute {
+            tcp,
+            close_gripper: true,
+        })?);
+    }
+    while let Some(step) = &last {
+        if step.terminated || step.truncated {
+            break;
+        }
+        let a = [pull_dir.x, pull_dir.y, 0.0, 0.0, 0.0, 0.0, -1.0];
+        last = Some(env.step(&Action::Relative(a))?);
+    }
+    let step = last.expect("at least one step");
+    Ok(OracleOutcome {
+        success: step.info.success,
+        steps: env.steps(),
+        lifted_object: None,
+    })
+}

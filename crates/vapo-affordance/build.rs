@@ -1,0 +1,26 @@
+//! Keeps libtorch_cuda in this crate's test, bench and example binaries.
+//!
+//! torch-sys asks for `-ltorch_cuda`, but the linker's default `--as-needed` drops it because no
+//! symbol of it is referenced directly, and then tch reports no CUDA even on a GPU machine.
+//! Linking it with `--no-as-needed` keeps its CUDA hooks registered. The flag is only emitted
+//! when the libtorch in use ships libtorch_cuda, so CPU-only libtorch builds are unaffected.
+//! Cargo applies `rustc-link-arg` to this package's own binaries only: a binary crate that
+//! depends on this one needs the same line in its own build script.
+//!
+//! Untested on a real GPU: no GPU machine was available when this was written.
+
+use std::env;
+use std::path::PathBuf;
+
+fn main() {
+    println!("cargo:rerun-if-env-changed=LIBTORCH");
+    println!("cargo:rerun-if-env-changed=LIBTORCH_LIB");
+    let lib_dir = match (env::var_os("LIBTORCH_LIB"), env::var_os("LIBTORCH")) {
+        (Some(lib), _) => PathBuf::from(lib).join("lib"),
+        (None, Some(libtorch)) => PathBuf::from(libtorch).join("lib"),
+        (None, None) => return,
+    };
+    if lib_dir.join("libtorch_cuda.so").exists() {
+        println!("cargo:rustc-link-arg=-Wl,--no-as-needed,-ltorch_cuda,--as-needed");
+    }
+}

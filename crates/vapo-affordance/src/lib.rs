@@ -1,3 +1,7 @@
 //! `vapo-affordance`: self-supervised labels, the affordance model and Hough voting.
 
+pub mod loss;
+pub mod model;
 pub mod sample;
+pub mod train;
+pub mod unet;

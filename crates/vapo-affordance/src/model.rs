@@ -1,0 +1,763 @@
+//! The affordance model as the rest of vapo sees it: configuration, device choice, input
+//! conversion, inference and checkpoints.
+//!
+//! A checkpoint is two files side by side: `NAME.safetensors` (the var store, written by tch)
+//! and `NAME.json` (the [`ModelConfig`] that rebuilds the network). Both are written to a
+//! temporary name and then renamed, weights first.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::{nn, Device, Kind, Tensor};
+
+use crate::unet::{UNet, UNetOutput};
+
+/// Everything that can go wrong building, feeding, saving or loading the model.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("invalid model config: {field} {reason}")]
+    InvalidConfig { field: &'static str, reason: String },
+    #[error("image {index}: expected {expected} bytes ({height}x{width} grayscale), got {actual}")]
+    ImageSize {
+        index: usize,
+        height: usize,
+        width: usize,
+        expected: usize,
+        actual: usize,
+    },
+    #[error("model input has shape {actual:?}, expected [batch, 1, {height}, {width}]")]
+    InputShape {
+        actual: Vec<i64>,
+        height: i64,
+        width: i64,
+    },
+    #[error(
+        "target {index}: {field} has {actual} entries, expected {expected} ({height}x{width})"
+    )]
+    TargetSize {
+        index: usize,
+        field: &'static str,
+        height: usize,
+        width: usize,
+        expected: usize,
+        actual: usize,
+    },
+    #[error("target {index}: direction at pixel {pixel} is not finite: {value:?}")]
+    NonFiniteDirection {
+        index: usize,
+        pixel: usize,
+        value: [f32; 2],
+    },
+    #[error("empty batch: at least one image is needed")]
+    EmptyBatch,
+    #[error("unknown device `{0}`: expected cpu, cuda or auto")]
+    UnknownDevice(String),
+    #[error("unknown camera `{0}`: expected static or gripper")]
+    UnknownCamera(String),
+    #[error("--device cuda was requested but libtorch reports no usable CUDA device")]
+    CudaUnavailable,
+    #[error("checkpoint weights must end in .safetensors: {0}")]
+    CheckpointExtension(PathBuf),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a valid model config: {source}")]
+    ConfigParse {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    #[error("{path}: {source}")]
+    ConfigInvalid {
+        path: PathBuf,
+        source: Box<ModelError>,
+    },
+    #[error("{path}: checkpoint is for the {found} camera, expected {expected}")]
+    CameraMismatch {
+        path: PathBuf,
+        expected: Camera,
+        found: Camera,
+    },
+    #[error("{path}: {source}")]
+    Torch {
+        path: PathBuf,
+        source: tch::TchError,
+    },
+    #[error("{path}: tensor `{name}` is missing")]
+    MissingTensor { path: PathBuf, name: String },
+    #[error("{path}: tensor `{name}` is not part of the model described by its config")]
+    UnexpectedTensor { path: PathBuf, name: String },
+    #[error("{path}: tensor `{name}` has shape {found:?} but the config needs {expected:?}")]
+    TensorShape {
+        path: PathBuf,
+        name: String,
+        expected: Vec<i64>,
+        found: Vec<i64>,
+    },
+    #[error("{path}: tensor `{name}` has kind {found:?}, expected Float")]
+    TensorKind {
+        path: PathBuf,
+        name: String,
+        found: Kind,
+    },
+    #[error("{path}: tensor `{name}` holds NaN or infinite values")]
+    NonFiniteTensor { path: PathBuf, name: String },
+}
+
+/// Which camera a model serves; each camera has its own model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Camera {
+    Static,
+    Gripper,
+}
+
+impl fmt::Display for Camera {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Camera::Static => "static",
+            Camera::Gripper => "gripper",
+        })
+    }
+}
+
+impl FromStr for Camera {
+    type Err = ModelError;
+
+    fn from_str(name: &str) -> Result<Self, Self::Err> {
+        match name {
+            "static" => Ok(Camera::Static),
+            "gripper" => Ok(Camera::Gripper),
+            other => Err(ModelError::UnknownCamera(other.to_owned())),
+        }
+    }
+}
+
+/// Everything needed to rebuild the network; stored next to the weights.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    pub camera: Camera,
+    /// Input height in pixels; divisible by 8.
+    pub height: usize,
+    /// Input width in pixels; divisible by 8.
+    pub width: usize,
+    /// (stem, stride 2, stride 4, stride 8) encoder channels.
+    pub encoder_channels: [i64; 4],
+    /// (stride 4, stride 2, stride 1) decoder block channels.
+    pub decoder_channels: [i64; 3],
+}
+
+impl ModelConfig {
+    /// The default model of a camera: the authors' input sizes (static 200x200, gripper
+    /// 64x64) and decoder (128, 64, 32), with the from-scratch encoder 16-32-64-128
+    /// (see [`crate::unet`]).
+    pub fn for_camera(camera: Camera) -> Self {
+        let side = match camera {
+            Camera::Static => 200,
+            Camera::Gripper => 64,
+        };
+        Self {
+            camera,
+            height: side,
+            width: side,
+            encoder_channels: [16, 32, 64, 128],
+            decoder_channels: [128, 64, 32],
+        }
+    }
+
+    /// Checks that the network can be built and accepts the input size.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        for (field, side) in [("height", self.height), ("width", self.width)] {
+            if side == 0 || side % 8 != 0 {
+                return Err(ModelError::InvalidConfig {
+                    field,
+                    reason: format!(
+                        "must be a positive multiple of 8 (three x2 downsamplings), got {side}"
+                    ),
+                });
+            }
+        }
+        let channels_positive = |field, channels: &[i64]| {
+            if channels.iter().all(|&c| c > 0) {
+                Ok(())
+            } else {
+                Err(ModelError::InvalidConfig {
+                    field,
+                    reason: format!("must all be positive, got {channels:?}"),
+                })
+            }
+        };
+        channels_positive("encoder_channels", &self.encoder_channels)?;
+        channels_positive("decoder_channels", &self.decoder_channels)
+    }
+}
+
+/// The `--device cpu|cuda|auto` choice.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceChoice {
+    Cpu,
+    Cuda,
+    /// CUDA device 0 when libtorch sees one, else the CPU.
+    #[default]
+    Auto,
+}
+
+impl DeviceChoice {
+    /// The tch device; asking for CUDA without one is an error rather than a silent fallback.
+    pub fn resolve(self) -> Result<Device, ModelError> {
+        match self {
+            DeviceChoice::Cpu => Ok(Device::Cpu),
+            DeviceChoice::Cuda if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
+            DeviceChoice::Cuda => Err(ModelError::CudaUnavailable),
+            DeviceChoice::Auto => Ok(Device::cuda_if_available()),
+        }
+    }
+}
+
+impl FromStr for DeviceChoice {
+    type Err = ModelError;
+
+    fn from_str(name: &str) -> Result<Self, Self::Err> {
+        match name {
+            "cpu" => Ok(DeviceChoice::Cpu),
+            "cuda" => Ok(DeviceChoice::Cuda),
+            "auto" => Ok(DeviceChoice::Auto),
+            other => Err(ModelError::UnknownDevice(other.to_owned())),
+        }
+    }
+}
+
+impl fmt::Display for DeviceChoice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            DeviceChoice::Cpu => "cpu",
+            DeviceChoice::Cuda => "cuda",
+            DeviceChoice::Auto => "auto",
+        })
+    }
+}
+
+/// Stacks row-major grayscale images into a `[B, 1, H, W]` float tensor normalised to
+/// [-1, 1] (x / 255 then mean 0.5, std 0.5, as the authors' transforms).
+pub fn images_to_tensor(
+    height: usize,
+    width: usize,
+    images: &[&[u8]],
+    device: Device,
+) -> Result<Tensor, ModelError> {
+    if images.is_empty() {
+        return Err(ModelError::EmptyBatch);
+    }
+    let pixels = height * width;
+    let mut values = Vec::with_capacity(images.len() * pixels);
+    for (index, image) in images.iter().enumerate() {
+        if image.len() != pixels {
+            return Err(ModelError::ImageSize {
+                index,
+                height,
+                width,
+                expected: pixels,
+                actual: image.len(),
+            });
+        }
+        values.extend(image.iter().map(|&v| f32::from(v) / 127.5 - 1.0));
+    }
+    Ok(Tensor::from_slice(&values)
+        .view([images.len() as i64, 1, height as i64, width as i64])
+        .to_device(device))
+}
+
+/// Per-pixel model output for one image, ready for Hough voting.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AffordancePrediction {
+    pub height: usize,
+    pub width: usize,
+    /// Argmax of the class logits is the affordance class, row-major.
+    pub foreground: Vec<bool>,
+    /// Softmax probability of the affordance class, row-major.
+    pub foreground_probability: Vec<f32>,
+    /// Unit (row, col) direction towards the predicted centre (zero where the network output
+    /// is exactly zero), row-major.
+    pub directions: Vec<[f32; 2]>,
+}
+
+/// A U-Net with its variables and the config that built it.
+#[derive(Debug)]
+pub struct AffordanceModel {
+    config: ModelConfig,
+    var_store: nn::VarStore,
+    net: UNet,
+}
+
+impl AffordanceModel {
+    /// A freshly initialised model. Convolution weights are drawn Kaiming-uniform (fan-in,
+    /// ReLU gain, PyTorch's `kaiming_uniform_(nonlinearity="relu")`) from a ChaCha8 stream of
+    /// `seed`, so initialisation is reproducible and independent of libtorch's global
+    /// generator and of other threads; biases start at 0 and batch-norm scales at 1.
+    pub fn new(config: ModelConfig, device: Device, seed: u64) -> Result<Self, ModelError> {
+        let model = Self::build(config, device)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        tch::no_grad(|| {
+            for (_, mut weight) in model.sorted_variables() {
+                let shape = weight.size();
+                if shape.len() != 4 {
+                    continue;
+                }
+                let fan_in = (shape[1] * shape[2] * shape[3]) as f32;
+                let bound = (6.0 / fan_in).sqrt();
+                let values: Vec<f32> = (0..weight.numel())
+                    .map(|_| rng.random_range(-bound..bound))
+                    .collect();
+                weight.copy_(&Tensor::from_slice(&values).view(shape.as_slice()));
+            }
+        });
+        Ok(model)
+    }
+
+    fn build(config: ModelConfig, device: Device) -> Result<Self, ModelError> {
+        config.validate()?;
+        let var_store = nn::VarStore::new(device);
+        let net = UNet::new(
+            &var_store.root(),
+            config.encoder_channels,
+            config.decoder_channels,
+        );
+        Ok(Self {
+            config,
+            var_store,
+            net,
+        })
+    }
+
+    fn sorted_variables(&self) -> BTreeMap<String, Tensor> {
+        self.var_store.variables().into_iter().collect()
+    }
+
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    pub fn device(&self) -> Device {
+        self.var_store.device()
+    }
+
+    /// The variables, for building an optimiser.
+    pub fn var_store(&self) -> &nn::VarStore {
+        &self.var_store
+    }
+
+    /// Runs the network on `[B, 1, H, W]` images of the configured size. `train` selects
+    /// batch statistics (and updates the running ones) instead of the running statistics.
+    pub fn forward_t(&self, images: &Tensor, train: bool) -> Result<UNetOutput, ModelError> {
+        let size = images.size();
+        let (height, width) = (self.config.height as i64, self.config.width as i64);
+        if size.len() != 4 || size[1] != 1 || size[2] != height || size[3] != width {
+            return Err(ModelError::InputShape {
+                actual: size,
+                height,
+                width,
+            });
+        }
+        Ok(self.net.forward_t(images, train))
+    }
+
+    /// Inference on grayscale images of the configured size (eval mode, no gradients).
+    pub fn predict(&self, images: &[&[u8]]) -> Result<Vec<AffordancePrediction>, ModelError> {
+        let (height, width) = (self.config.height, self.config.width);
+        let input = images_to_tensor(height, width, images, self.device())?;
+        let output = tch::no_grad(|| self.forward_t(&input, false))?;
+        let to_cpu_vec = |tensor: Tensor| -> Vec<f32> {
+            let flat = tensor.to_device(Device::Cpu).contiguous().view(-1);
+            Vec::<f32>::try_from(&flat).expect("model outputs are float tensors")
+        };
+        let probability = to_cpu_vec(output.mask_logits.softmax(1, Kind::Float).select(1, 1));
+        let foreground: Vec<bool> =
+            to_cpu_vec(output.mask_logits.argmax(1, false).to_kind(Kind::Float))
+                .into_iter()
+                .map(|class| class == 1.0)
+                .collect();
+        let norm = output
+            .directions
+            .norm_scalaropt_dim(2, [1], true)
+            .clamp_min(1e-12);
+        let directions = to_cpu_vec((&output.directions / norm).permute([0, 2, 3, 1]));
+        let pixels = height * width;
+        Ok((0..images.len())
+            .map(|index| {
+                let range = index * pixels..(index + 1) * pixels;
+                AffordancePrediction {
+                    height,
+                    width,
+                    foreground: foreground[range.clone()].to_vec(),
+                    foreground_probability: probability[range.clone()].to_vec(),
+                    directions: directions[2 * range.start..2 * range.end]
+                        .chunks_exact(2)
+                        .map(|d| [d[0], d[1]])
+                        .collect(),
+                }
+            })
+            .collect())
+    }
+
+    /// Writes `weights_path` (must end in `.safetensors`) and the config next to it
+    /// (`.json`), each to a temporary name first.
+    pub fn save(&self, weights_path: &Path) -> Result<(), ModelError> {
+        let config_path = config_path_of(weights_path)?;
+        let weights_tmp = temporary_path(weights_path);
+        let config_tmp = temporary_path(&config_path);
+        let config_json =
+            serde_json::to_string_pretty(&self.config).expect("a model config always serialises");
+        fs::write(&config_tmp, config_json + "\n").map_err(|source| ModelError::Io {
+            path: config_tmp.clone(),
+            source,
+        })?;
+        self.var_store
+            .save(&weights_tmp)
+            .map_err(|source| ModelError::Torch {
+                path: weights_tmp.clone(),
+                source,
+            })?;
+        for (from, to) in [(&weights_tmp, weights_path), (&config_tmp, &config_path)] {
+            fs::rename(from, to).map_err(|source| ModelError::Io {
+                path: to.to_path_buf(),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Loads a checkpoint written by [`save`](Self::save), checking that it was trained for
+    /// `camera` and that every tensor matches the shape its config implies.
+    pub fn load(weights_path: &Path, camera: Camera, device: Device) -> Result<Self, ModelError> {
+        let config_path = config_path_of(weights_path)?;
+        let text = fs::read_to_string(&config_path).map_err(|source| ModelError::Io {
+            path: config_path.clone(),
+            source,
+        })?;
+        let config: ModelConfig =
+            serde_json::from_str(&text).map_err(|source| ModelError::ConfigParse {
+                path: config_path.clone(),
+                source,
+            })?;
+        if config.camera != camera {
+            return Err(ModelError::CameraMismatch {
+                path: config_path,
+                expected: camera,
+                found: config.camera,
+            });
+        }
+        let model = Self::build(config, device).map_err(|source| ModelError::ConfigInvalid {
+            path: config_path.clone(),
+            source: Box::new(source),
+        })?;
+        let path = weights_path.to_path_buf();
+        let mut stored: BTreeMap<String, Tensor> = Tensor::read_safetensors(weights_path)
+            .map_err(|source| ModelError::Torch {
+                path: path.clone(),
+                source,
+            })?
+            .into_iter()
+            .collect();
+        let variables = model.sorted_variables();
+        if let Some(name) = stored.keys().find(|name| !variables.contains_key(*name)) {
+            return Err(ModelError::UnexpectedTensor {
+                path,
+                name: name.clone(),
+            });
+        }
+        for (name, mut variable) in variables {
+            let value = stored
+                .remove(&name)
+                .ok_or_else(|| ModelError::MissingTensor {
+                    path: path.clone(),
+                    name: name.clone(),
+                })?;
+            if value.size() != variable.size() {
+                return Err(ModelError::TensorShape {
+                    path,
+                    name,
+                    expected: variable.size(),
+                    found: value.size(),
+                });
+            }
+            if value.kind() != Kind::Float {
+                return Err(ModelError::TensorKind {
+                    path,
+                    name,
+                    found: value.kind(),
+                });
+            }
+            if !bool::try_from(value.isfinite().all()).expect("all() yields a boolean scalar") {
+                return Err(ModelError::NonFiniteTensor { path, name });
+            }
+            tch::no_grad(|| variable.copy_(&value));
+        }
+        Ok(model)
+    }
+}
+
+fn config_path_of(weights_path: &Path) -> Result<PathBuf, ModelError> {
+    match weights_path.extension() {
+        Some(extension) if extension == "safetensors" => Ok(weights_path.with_extension("json")),
+        _ => Err(ModelError::CheckpointExtension(weights_path.to_path_buf())),
+    }
+}
+
+/// `dir/.NAME.partial-PID.EXT`: same directory (so the rename is atomic), same extension
+/// (tch picks the format from it), hidden and unique to this process.
+fn temporary_path(path: &Path) -> PathBuf {
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+    let extension = path.extension().unwrap_or_default().to_string_lossy();
+    path.with_file_name(format!(
+        ".{stem}.partial-{}.{extension}",
+        std::process::id()
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny_config(camera: Camera) -> ModelConfig {
+        ModelConfig {
+            camera,
+            height: 16,
+            width: 24,
+            encoder_channels: [4, 8, 8, 16],
+            decoder_channels: [16, 8, 8],
+        }
+    }
+
+    fn test_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("vapo-model-{name}-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn gradient_image(height: usize, width: usize) -> Vec<u8> {
+        (0..height * width).map(|i| (i * 7 % 256) as u8).collect()
+    }
+
+    fn outputs(model: &AffordanceModel, image: &[u8]) -> (Tensor, Tensor) {
+        let config = model.config();
+        let input = images_to_tensor(config.height, config.width, &[image], Device::Cpu).unwrap();
+        let output = tch::no_grad(|| model.forward_t(&input, false)).unwrap();
+        (output.mask_logits, output.directions)
+    }
+
+    #[test]
+    fn config_rejects_sides_not_divisible_by_eight_and_empty_channels() {
+        let mut config = tiny_config(Camera::Static);
+        config.height = 20;
+        let error = AffordanceModel::new(config, Device::Cpu, 0).unwrap_err();
+        assert!(
+            matches!(
+                error,
+                ModelError::InvalidConfig {
+                    field: "height",
+                    ..
+                }
+            ),
+            "{error}"
+        );
+        let mut config = tiny_config(Camera::Static);
+        config.decoder_channels[1] = 0;
+        assert!(matches!(
+            config.validate(),
+            Err(ModelError::InvalidConfig {
+                field: "decoder_channels",
+                ..
+            })
+        ));
+        ModelConfig::for_camera(Camera::Static).validate().unwrap();
+        ModelConfig::for_camera(Camera::Gripper).validate().unwrap();
+    }
+
+    #[test]
+    fn images_are_normalised_and_checked() {
+        let tensor = images_to_tensor(1, 3, &[&[0, 255, 51]], Device::Cpu).unwrap();
+        assert_eq!(tensor.size(), [1, 1, 1, 3]);
+        let values = Vec::<f32>::try_from(&tensor.view(-1)).unwrap();
+        for (value, expected) in values.iter().zip([-1.0, 1.0, -0.6]) {
+            assert!((value - expected).abs() < 1e-6, "{values:?}");
+        }
+        let error = images_to_tensor(2, 2, &[&[0; 4], &[0; 3]], Device::Cpu).unwrap_err();
+        assert!(matches!(
+            error,
+            ModelError::ImageSize {
+                index: 1,
+                expected: 4,
+                actual: 3,
+                ..
+            }
+        ));
+        assert!(matches!(
+            images_to_tensor(2, 2, &[], Device::Cpu),
+            Err(ModelError::EmptyBatch)
+        ));
+    }
+
+    #[test]
+    fn forward_rejects_inputs_of_another_size() {
+        let model = AffordanceModel::new(tiny_config(Camera::Static), Device::Cpu, 0).unwrap();
+        let transposed = Tensor::zeros([1, 1, 24, 16], (Kind::Float, Device::Cpu));
+        let error = model.forward_t(&transposed, false).unwrap_err();
+        assert!(matches!(error, ModelError::InputShape { .. }), "{error}");
+    }
+
+    #[test]
+    fn initialisation_is_reproducible_from_the_seed() {
+        let image = gradient_image(16, 24);
+        let weights = |seed| {
+            outputs(
+                &AffordanceModel::new(tiny_config(Camera::Static), Device::Cpu, seed).unwrap(),
+                &image,
+            )
+        };
+        let (first, _) = weights(3);
+        let (again, _) = weights(3);
+        let (other, _) = weights(4);
+        assert!(first.equal(&again));
+        assert!(!first.equal(&other));
+    }
+
+    #[test]
+    fn predictions_are_consistent_per_pixel() {
+        let model = AffordanceModel::new(tiny_config(Camera::Gripper), Device::Cpu, 1).unwrap();
+        let image = gradient_image(16, 24);
+        let predictions = model.predict(&[&image, &image]).unwrap();
+        assert_eq!(predictions.len(), 2);
+        assert_eq!(predictions[0], predictions[1]);
+        let prediction = &predictions[0];
+        assert_eq!(prediction.foreground.len(), 16 * 24);
+        for ((&foreground, &probability), direction) in prediction
+            .foreground
+            .iter()
+            .zip(&prediction.foreground_probability)
+            .zip(&prediction.directions)
+        {
+            assert_eq!(foreground, probability > 0.5);
+            assert!(
+                (direction[0].hypot(direction[1]) - 1.0).abs() < 1e-4,
+                "{direction:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn checkpoint_round_trip_reproduces_outputs() {
+        let dir = test_dir("round-trip");
+        let path = dir.join("gripper.safetensors");
+        let model = AffordanceModel::new(tiny_config(Camera::Gripper), Device::Cpu, 5).unwrap();
+        // Non-trivial running statistics, so that the buffers' round trip matters too.
+        let batch = Tensor::randn([4, 1, 16, 24], (Kind::Float, Device::Cpu)) * 3.0 + 1.0;
+        model.forward_t(&batch, true).unwrap();
+        model.save(&path).unwrap();
+        let names: Vec<_> = fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names.len(), 2, "only the two final files remain: {names:?}");
+
+        let loaded = AffordanceModel::load(&path, Camera::Gripper, Device::Cpu).unwrap();
+        assert_eq!(loaded.config(), model.config());
+        let image = gradient_image(16, 24);
+        let (logits, directions) = outputs(&model, &image);
+        let (loaded_logits, loaded_directions) = outputs(&loaded, &image);
+        assert!(logits.equal(&loaded_logits));
+        assert!(directions.equal(&loaded_directions));
+        fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn loading_reports_the_file_and_the_mismatch() {
+        let dir = test_dir("mismatch");
+        let path = dir.join("model.safetensors");
+        AffordanceModel::new(tiny_config(Camera::Static), Device::Cpu, 0)
+            .unwrap()
+            .save(&path)
+            .unwrap();
+
+        let error = AffordanceModel::load(&path, Camera::Gripper, Device::Cpu).unwrap_err();
+        assert!(matches!(
+            error,
+            ModelError::CameraMismatch {
+                expected: Camera::Gripper,
+                found: Camera::Static,
+                ..
+            }
+        ));
+        assert!(error.to_string().contains("model.json"), "{error}");
+
+        // Weights of a wider network under this config.
+        let wider_path = dir.join("wider.safetensors");
+        let mut wider = tiny_config(Camera::Static);
+        wider.encoder_channels[0] = 6;
+        AffordanceModel::new(wider, Device::Cpu, 0)
+            .unwrap()
+            .save(&wider_path)
+            .unwrap();
+        fs::copy(&wider_path, &path).unwrap();
+        let error = AffordanceModel::load(&path, Camera::Static, Device::Cpu).unwrap_err();
+        match &error {
+            ModelError::TensorShape {
+                path: reported,
+                name,
+                expected,
+                found,
+            } => {
+                assert_eq!(reported, &path);
+                assert!(
+                    name.starts_with("stem.") || name.starts_with("down1.first."),
+                    "{name}"
+                );
+                assert_ne!(expected, found);
+            }
+            other => panic!("expected a shape error, got {other}"),
+        }
+        assert!(error.to_string().contains("model.safetensors"), "{error}");
+
+        fs::write(
+            dir.join("model.json"),
+            r#"{"camera": "static", "colour": true}"#,
+        )
+        .unwrap();
+        let error = AffordanceModel::load(&path, Camera::Static, Device::Cpu).unwrap_err();
+        assert!(matches!(error, ModelError::ConfigParse { .. }), "{error}");
+        assert!(error.to_string().contains("colour"), "{error}");
+
+        let error =
+            AffordanceModel::load(&dir.join("model.pt"), Camera::Static, Device::Cpu).unwrap_err();
+        assert!(
+            matches!(error, ModelError::CheckpointExtension(_)),
+            "{error}"
+        );
+        fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn device_choice_parses_and_resolves() {
+        assert_eq!(
+            "cpu".parse::<DeviceChoice>().unwrap().resolve().unwrap(),
+            Device::Cpu
+        );
+        assert!(
+            matches!("gpu".parse::<DeviceChoice>(), Err(ModelError::UnknownDevice(name)) if name == "gpu")
+        );
+        let cuda = tch::Cuda::is_available();
+        assert_eq!(DeviceChoice::Cuda.resolve().is_ok(), cuda);
+        assert_eq!(DeviceChoice::Auto.resolve().unwrap().is_cuda(), cuda);
+        for choice in [DeviceChoice::Cpu, DeviceChoice::Cuda, DeviceChoice::Auto] {
+            assert_eq!(choice.to_string().parse::<DeviceChoice>().unwrap(), choice);
+        }
+    }
+}

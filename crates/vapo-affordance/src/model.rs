@@ -201,6 +201,13 @@ impl ModelConfig {
 }
 
 /// The `--device cpu|cuda|auto` choice.
+///
+/// ```
+/// use vapo_affordance::model::DeviceChoice;
+///
+/// let choice: DeviceChoice = "cpu".parse().unwrap();
+/// assert_eq!(choice.resolve().unwrap(), tch::Device::Cpu);
+/// ```
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DeviceChoice {
@@ -380,11 +387,16 @@ impl AffordanceModel {
             Vec::<f32>::try_from(&flat).expect("model outputs are float tensors")
         };
         let probability = to_cpu_vec(output.mask_logits.softmax(1, Kind::Float).select(1, 1));
-        let foreground: Vec<bool> =
-            to_cpu_vec(output.mask_logits.argmax(1, false).to_kind(Kind::Float))
-                .into_iter()
-                .map(|class| class == 1.0)
-                .collect();
+        let classes = output
+            .mask_logits
+            .argmax(1, false)
+            .to_device(Device::Cpu)
+            .view(-1);
+        let foreground: Vec<bool> = Vec::<i64>::try_from(&classes)
+            .expect("argmax yields int64")
+            .into_iter()
+            .map(|class| class == 1)
+            .collect();
         let norm = output
             .directions
             .norm_scalaropt_dim(2, [1], true)
@@ -416,23 +428,35 @@ impl AffordanceModel {
         let config_tmp = temporary_path(&config_path);
         let config_json =
             serde_json::to_string_pretty(&self.config).expect("a model config always serialises");
-        fs::write(&config_tmp, config_json + "\n").map_err(|source| ModelError::Io {
-            path: config_tmp.clone(),
-            source,
-        })?;
-        self.var_store
-            .save(&weights_tmp)
-            .map_err(|source| ModelError::Torch {
-                path: weights_tmp.clone(),
+        let written = fs::write(&config_tmp, config_json + "\n")
+            .map_err(|source| ModelError::Io {
+                path: config_tmp.clone(),
                 source,
-            })?;
-        for (from, to) in [(&weights_tmp, weights_path), (&config_tmp, &config_path)] {
-            fs::rename(from, to).map_err(|source| ModelError::Io {
-                path: to.to_path_buf(),
-                source,
-            })?;
+            })
+            .and_then(|()| {
+                self.var_store
+                    .save(&weights_tmp)
+                    .map_err(|source| ModelError::Torch {
+                        path: weights_tmp.clone(),
+                        source,
+                    })
+            })
+            .and_then(|()| {
+                [(&weights_tmp, weights_path), (&config_tmp, &config_path)]
+                    .into_iter()
+                    .try_for_each(|(from, to)| {
+                        fs::rename(from, to).map_err(|source| ModelError::Io {
+                            path: to.to_path_buf(),
+                            source,
+                        })
+                    })
+            });
+        if written.is_err() {
+            // Best effort: a failed save leaves no temporary files behind.
+            let _ = fs::remove_file(&weights_tmp);
+            let _ = fs::remove_file(&config_tmp);
         }
-        Ok(())
+        written
     }
 
     /// Loads a checkpoint written by [`save`](Self::save), checking that it was trained for

@@ -171,7 +171,8 @@ fn bench_model(height: usize, width: usize) -> AffordanceModel {
 
 /// Milliseconds per training step (forward, loss, backward, Adam step) of the default
 /// network on random `batch x 1 x height x width` CPU inputs, averaged over `reps` steps
-/// after one warm-up step. libtorch's default thread count applies.
+/// after one warm-up step. libtorch's current thread count applies (`tch::set_num_threads`).
+/// Panics if a side is not a multiple of 8.
 pub fn bench_unet_step(batch: usize, height: usize, width: usize, reps: usize) -> f64 {
     tch::manual_seed(0);
     let model = bench_model(height, width);
@@ -191,6 +192,7 @@ pub fn bench_unet_step(batch: usize, height: usize, width: usize, reps: usize) -
 
 /// Milliseconds per forward pass (eval mode, no gradients) of the default network on one
 /// random `1 x height x width` CPU image, averaged over `reps` passes after one warm-up.
+/// Panics if a side is not a multiple of 8.
 pub fn bench_unet_inference(height: usize, width: usize, reps: usize) -> f64 {
     tch::manual_seed(0);
     let model = bench_model(height, width);

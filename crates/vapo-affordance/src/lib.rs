@@ -1,8 +1,10 @@
 //! `vapo-affordance`: self-supervised labels, the affordance model and Hough voting.
 
+pub mod augment;
 pub mod field;
 pub mod hough;
 pub mod loss;
+pub mod metrics;
 pub mod model;
 pub mod sample;
 pub mod train;

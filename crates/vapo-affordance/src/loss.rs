@@ -184,9 +184,10 @@ pub fn direction_loss(
     labels: &Tensor,
     background_weight: f64,
 ) -> Tensor {
-    let per_pixel = (1.0 - Tensor::cosine_similarity(predicted, target, 1, COSINE_EPSILON)) * 0.5;
+    let per_pixel: Tensor =
+        (1.0 - Tensor::cosine_similarity(predicted, target, 1, COSINE_EPSILON)) * 0.5;
     let foreground = labels.eq(1).to_kind(Kind::Float);
-    let background = 1.0 - &foreground;
+    let background: Tensor = 1.0 - &foreground;
     let masked_mean = |weights: &Tensor| {
         (&per_pixel * weights).sum(Kind::Float) / weights.sum(Kind::Float).clamp_min(1.0)
     };

@@ -297,6 +297,51 @@ pub struct AffordancePrediction {
     pub directions: Vec<[f32; 2]>,
 }
 
+impl AffordancePrediction {
+    /// One prediction per image of a network output (on any device): softmax and argmax of
+    /// the class logits, directions normalised per pixel.
+    pub fn from_output(output: &UNetOutput) -> Vec<Self> {
+        let size = output.mask_logits.size();
+        let (images, height, width) = (size[0] as usize, size[2] as usize, size[3] as usize);
+        let to_cpu_vec = |tensor: Tensor| -> Vec<f32> {
+            let flat = tensor.to_device(Device::Cpu).contiguous().view(-1);
+            Vec::<f32>::try_from(&flat).expect("model outputs are float tensors")
+        };
+        let probability = to_cpu_vec(output.mask_logits.softmax(1, Kind::Float).select(1, 1));
+        let classes = output
+            .mask_logits
+            .argmax(1, false)
+            .to_device(Device::Cpu)
+            .view(-1);
+        let foreground: Vec<bool> = Vec::<i64>::try_from(&classes)
+            .expect("argmax yields int64")
+            .into_iter()
+            .map(|class| class == 1)
+            .collect();
+        let norm = output
+            .directions
+            .norm_scalaropt_dim(2, [1], true)
+            .clamp_min(1e-12);
+        let directions = to_cpu_vec((&output.directions / norm).permute([0, 2, 3, 1]));
+        let pixels = height * width;
+        (0..images)
+            .map(|index| {
+                let range = index * pixels..(index + 1) * pixels;
+                AffordancePrediction {
+                    height,
+                    width,
+                    foreground: foreground[range.clone()].to_vec(),
+                    foreground_probability: probability[range.clone()].to_vec(),
+                    directions: directions[2 * range.start..2 * range.end]
+                        .chunks_exact(2)
+                        .map(|d| [d[0], d[1]])
+                        .collect(),
+                }
+            })
+            .collect()
+    }
+}
+
 /// A U-Net with its variables and the config that built it.
 #[derive(Debug)]
 pub struct AffordanceModel {
@@ -382,42 +427,7 @@ impl AffordanceModel {
         let (height, width) = (self.config.height, self.config.width);
         let input = images_to_tensor(height, width, images, self.device())?;
         let output = tch::no_grad(|| self.forward_t(&input, false))?;
-        let to_cpu_vec = |tensor: Tensor| -> Vec<f32> {
-            let flat = tensor.to_device(Device::Cpu).contiguous().view(-1);
-            Vec::<f32>::try_from(&flat).expect("model outputs are float tensors")
-        };
-        let probability = to_cpu_vec(output.mask_logits.softmax(1, Kind::Float).select(1, 1));
-        let classes = output
-            .mask_logits
-            .argmax(1, false)
-            .to_device(Device::Cpu)
-            .view(-1);
-        let foreground: Vec<bool> = Vec::<i64>::try_from(&classes)
-            .expect("argmax yields int64")
-            .into_iter()
-            .map(|class| class == 1)
-            .collect();
-        let norm = output
-            .directions
-            .norm_scalaropt_dim(2, [1], true)
-            .clamp_min(1e-12);
-        let directions = to_cpu_vec((&output.directions / norm).permute([0, 2, 3, 1]));
-        let pixels = height * width;
-        Ok((0..images.len())
-            .map(|index| {
-                let range = index * pixels..(index + 1) * pixels;
-                AffordancePrediction {
-                    height,
-                    width,
-                    foreground: foreground[range.clone()].to_vec(),
-                    foreground_probability: probability[range.clone()].to_vec(),
-                    directions: directions[2 * range.start..2 * range.end]
-                        .chunks_exact(2)
-                        .map(|d| [d[0], d[1]])
-                        .collect(),
-                }
-            })
-            .collect())
+        Ok(AffordancePrediction::from_output(&output))
     }
 
     /// Writes `weights_path` (must end in `.safetensors`) and the config next to it

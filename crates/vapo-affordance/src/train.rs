@@ -1,19 +1,82 @@
-//! One optimisation step, evaluation metrics and the speed benchmarks of the affordance model.
+//! Training steps (Adam with saveable state), evaluation of a model on labelled frames, and
+//! the speed benchmarks of the affordance model.
 
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use tch::{nn, nn::OptimizerConfig, Device, Kind, Tensor};
+use tch::{Device, Kind, Tensor};
 
+use crate::augment::{Augmentation, AugmentationError};
+use crate::field::{directions_from_centres, FieldError};
+use crate::hough::{HoughError, HoughInput, HoughVoter};
 use crate::loss::{affordance_loss, AffordanceTargets, LossTerms, LossWeights};
-use crate::model::{images_to_tensor, AffordanceModel, Camera, ModelConfig, ModelError};
+use crate::metrics::{CentreCounts, DetectionMetrics, MaskCounts};
+use crate::model::{
+    images_to_tensor, AffordanceModel, AffordancePrediction, ModelConfig, ModelError,
+};
+use crate::sample::LabelledFrame;
+
+/// Everything that can go wrong while training or evaluating.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("label field: {0}")]
+    Field(#[from] FieldError),
+    #[error("Hough voting: {0}")]
+    Hough(#[from] HoughError),
+    #[error(transparent)]
+    Augmentation(#[from] AugmentationError),
+    #[error("invalid training setting {field}: {reason}")]
+    InvalidSetting { field: &'static str, reason: String },
+    #[error(
+        "frame {index} (episode {episode}) is {height}x{width} with {pixels} pixels, \
+         but the model takes {expected_height}x{expected_width} images"
+    )]
+    FrameSize {
+        index: usize,
+        episode: usize,
+        height: usize,
+        width: usize,
+        pixels: usize,
+        expected_height: usize,
+        expected_width: usize,
+    },
+    #[error("no frames to {0}")]
+    NoFrames(&'static str),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Json {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    #[error("{path}: {source}")]
+    Torch {
+        path: PathBuf,
+        source: tch::TchError,
+    },
+    #[error("{path}: optimiser state does not fit the model: {reason}")]
+    OptimizerState { path: PathBuf, reason: String },
+    #[error("{path}: {reason}")]
+    Run { path: PathBuf, reason: String },
+    #[error("writing the metrics plot {path}: {reason}")]
+    Plot { path: PathBuf, reason: String },
+}
 
 /// Optimiser and loss settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
-    /// Adam learning rate. The authors' 1e-5 only tuned a decoder on a frozen pretrained
-    /// encoder; training every layer from scratch needs a larger step.
+    /// Adam learning rate. The paper states SGD at 1e-5 and the authors' code Adam at 1e-5,
+    /// but both only tuned a decoder on a frozen pretrained encoder; every layer here trains
+    /// from scratch, which at 1e-5 barely moves in the budget (see docs/affordance.md).
     pub learning_rate: f64,
     /// Adam's L2 weight decay (coupled, as torch.optim.Adam), the authors' 1e-3.
     pub weight_decay: f64,
@@ -27,6 +90,24 @@ impl Default for TrainConfig {
             weight_decay: 1e-3,
             loss: LossWeights::default(),
         }
+    }
+}
+
+impl TrainConfig {
+    pub fn validate(&self) -> Result<(), TrainError> {
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(TrainError::InvalidSetting {
+                field: "learning_rate",
+                reason: format!("must be finite and positive, got {}", self.learning_rate),
+            });
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return Err(TrainError::InvalidSetting {
+                field: "weight_decay",
+                reason: format!("must be finite and >= 0, got {}", self.weight_decay),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -51,10 +132,92 @@ impl Batch {
             targets: AffordanceTargets::from_fields(config.height, config.width, fields, device)?,
         })
     }
+
+    /// Labelled frames as they are, with targets rebuilt from their centres at `radius_px`.
+    pub fn from_frames(
+        config: &ModelConfig,
+        frames: &[&LabelledFrame],
+        radius_px: f32,
+        device: Device,
+    ) -> Result<Self, TrainError> {
+        let fields = label_fields(config, frames, radius_px)?;
+        let images: Vec<&[u8]> = frames.iter().map(|f| f.gray.as_slice()).collect();
+        Ok(Self::new(config, &images, &fields, device)?)
+    }
+
+    /// Like [`from_frames`](Self::from_frames), with each image perturbed by `augmentation`
+    /// in frame order from `rng`.
+    pub fn augmented(
+        config: &ModelConfig,
+        frames: &[&LabelledFrame],
+        radius_px: f32,
+        augmentation: &Augmentation,
+        rng: &mut ChaCha8Rng,
+        device: Device,
+    ) -> Result<Self, TrainError> {
+        let fields = label_fields(config, frames, radius_px)?;
+        let values: Vec<f32> = frames
+            .iter()
+            .flat_map(|frame| augmentation.apply(&frame.gray, rng))
+            .collect();
+        let (height, width) = (config.height as i64, config.width as i64);
+        Ok(Self {
+            images: Tensor::from_slice(&values)
+                .view([frames.len() as i64, 1, height, width])
+                .to_device(device),
+            targets: AffordanceTargets::from_fields(config.height, config.width, &fields, device)?,
+        })
+    }
+}
+
+/// The (mask, direction) fields of frames checked against the model's input size.
+fn label_fields(
+    config: &ModelConfig,
+    frames: &[&LabelledFrame],
+    radius_px: f32,
+) -> Result<Vec<(Vec<bool>, Vec<[f32; 2]>)>, TrainError> {
+    if frames.is_empty() {
+        return Err(ModelError::EmptyBatch.into());
+    }
+    frames
+        .iter()
+        .enumerate()
+        .map(|(index, frame)| {
+            check_frame_size(config, index, frame)?;
+            Ok(directions_from_centres(
+                frame.height,
+                frame.width,
+                &frame.centres,
+                radius_px,
+            )?)
+        })
+        .collect()
+}
+
+fn check_frame_size(
+    config: &ModelConfig,
+    index: usize,
+    frame: &LabelledFrame,
+) -> Result<(), TrainError> {
+    let fits = frame.height == config.height
+        && frame.width == config.width
+        && frame.gray.len() == config.height * config.width;
+    if fits {
+        return Ok(());
+    }
+    Err(TrainError::FrameSize {
+        index,
+        episode: frame.episode,
+        height: frame.height,
+        width: frame.width,
+        pixels: frame.gray.len(),
+        expected_height: config.height,
+        expected_width: config.width,
+    })
 }
 
 /// The loss terms of a batch as numbers (weighted total, unweighted terms).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LossValues {
     pub total: f64,
     pub cross_entropy: f64,
@@ -74,22 +237,89 @@ impl From<&LossTerms> for LossValues {
     }
 }
 
-/// Adam over all of a model's trainable variables.
+/// A running mean of batch losses, each weighted by its number of images.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LossMean {
+    sum: LossValues,
+    images: usize,
+}
+
+impl LossMean {
+    pub fn add(&mut self, loss: &LossValues, images: usize) {
+        let weight = images as f64;
+        self.sum.total += loss.total * weight;
+        self.sum.cross_entropy += loss.cross_entropy * weight;
+        self.sum.dice += loss.dice * weight;
+        self.sum.direction += loss.direction * weight;
+        self.images += images;
+    }
+
+    /// The mean so far (zeros before the first batch).
+    pub fn mean(&self) -> LossValues {
+        let n = self.images.max(1) as f64;
+        LossValues {
+            total: self.sum.total / n,
+            cross_entropy: self.sum.cross_entropy / n,
+            dice: self.sum.dice / n,
+            direction: self.sum.direction / n,
+        }
+    }
+}
+
+/// torch.optim.Adam's defaults.
+const ADAM_BETA1: f64 = 0.9;
+const ADAM_BETA2: f64 = 0.999;
+const ADAM_EPSILON: f64 = 1e-8;
+
+/// One trainable variable with its Adam moments.
+#[derive(Debug)]
+struct Parameter {
+    name: String,
+    value: Tensor,
+    first_moment: Tensor,
+    second_moment: Tensor,
+}
+
+/// Adam over all trainable variables of a model, written out here (rather than tch's
+/// optimiser, whose state cannot be read) so that its moments can be checkpointed and a
+/// resumed run continues exactly. The update is torch.optim.Adam's with coupled L2 weight
+/// decay, step for step.
+#[derive(Debug)]
 pub struct Trainer {
-    optimizer: nn::Optimizer,
     config: TrainConfig,
+    parameters: Vec<Parameter>,
+    steps: u64,
 }
 
 impl Trainer {
-    pub fn new(model: &AffordanceModel, config: TrainConfig) -> Result<Self, tch::TchError> {
-        let adam = nn::Adam {
-            wd: config.weight_decay,
-            ..Default::default()
-        };
+    pub fn new(model: &AffordanceModel, config: TrainConfig) -> Result<Self, TrainError> {
+        config.validate()?;
+        let variables: BTreeMap<String, Tensor> =
+            model.var_store().variables().into_iter().collect();
+        let parameters = variables
+            .into_iter()
+            .filter(|(_, value)| value.requires_grad())
+            .map(|(name, value)| Parameter {
+                name,
+                first_moment: value.zeros_like(),
+                second_moment: value.zeros_like(),
+                value,
+            })
+            .collect();
         Ok(Self {
-            optimizer: adam.build(model.var_store(), config.learning_rate)?,
             config,
+            parameters,
+            steps: 0,
         })
+    }
+
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Optimisation steps taken so far (restored by [`load_state`](Self::load_state)).
+    pub fn steps(&self) -> u64 {
+        self.steps
     }
 
     /// Forward in training mode, backward, one Adam step; returns the loss before the step.
@@ -100,47 +330,209 @@ impl Trainer {
     ) -> Result<LossValues, ModelError> {
         let output = model.forward_t(&batch.images, true)?;
         let terms = affordance_loss(&output, &batch.targets, &self.config.loss);
-        self.optimizer.backward_step(&terms.total);
+        for parameter in &mut self.parameters {
+            parameter.value.zero_grad();
+        }
+        terms.total.backward();
+        self.steps += 1;
+        let bias_correction1 = 1.0 - ADAM_BETA1.powf(self.steps as f64);
+        let bias_correction2_sqrt = (1.0 - ADAM_BETA2.powf(self.steps as f64)).sqrt();
+        let step_size = self.config.learning_rate / bias_correction1;
+        let weight_decay = self.config.weight_decay;
+        tch::no_grad(|| {
+            for parameter in &mut self.parameters {
+                let gradient = parameter.value.grad();
+                if !gradient.defined() {
+                    continue;
+                }
+                let gradient = if weight_decay > 0.0 {
+                    gradient + &parameter.value * weight_decay
+                } else {
+                    gradient
+                };
+                let _ = parameter.first_moment.lerp_(&gradient, 1.0 - ADAM_BETA1);
+                let _ = parameter.second_moment.g_mul_scalar_(ADAM_BETA2);
+                let _ = parameter
+                    .second_moment
+                    .g_add_(&(&gradient * &gradient * (1.0 - ADAM_BETA2)));
+                let denominator =
+                    parameter.second_moment.sqrt() / bias_correction2_sqrt + ADAM_EPSILON;
+                let _ = parameter
+                    .value
+                    .g_sub_(&(&parameter.first_moment / denominator * step_size));
+            }
+        });
         Ok(LossValues::from(&terms))
+    }
+
+    /// Writes the step count and both moments of every parameter as safetensors
+    /// (`step`, `first_moment.NAME`, `second_moment.NAME`), through a temporary file.
+    pub fn save_state(&self, path: &Path) -> Result<(), TrainError> {
+        let mut named: Vec<(String, Tensor)> =
+            vec![("step".to_owned(), Tensor::from_slice(&[self.steps as i64]))];
+        for parameter in &self.parameters {
+            for (prefix, moment) in [
+                ("first_moment", &parameter.first_moment),
+                ("second_moment", &parameter.second_moment),
+            ] {
+                named.push((
+                    format!("{prefix}.{}", parameter.name),
+                    moment.to_device(Device::Cpu),
+                ));
+            }
+        }
+        let tmp = vapo_sim::io::temp_path(path);
+        let written = Tensor::write_safetensors(&named, &tmp)
+            .map_err(|source| TrainError::Torch {
+                path: tmp.clone(),
+                source,
+            })
+            .and_then(|()| {
+                std::fs::rename(&tmp, path).map_err(|source| TrainError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                })
+            });
+        if written.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written
+    }
+
+    /// Restores a state written by [`save_state`](Self::save_state) for the same network.
+    pub fn load_state(&mut self, path: &Path) -> Result<(), TrainError> {
+        let mismatch = |reason: String| TrainError::OptimizerState {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let mut stored: BTreeMap<String, Tensor> = Tensor::read_safetensors(path)
+            .map_err(|source| TrainError::Torch {
+                path: path.to_path_buf(),
+                source,
+            })?
+            .into_iter()
+            .collect();
+        let step = stored
+            .remove("step")
+            .ok_or_else(|| mismatch("tensor `step` is missing".into()))?;
+        if step.kind() != Kind::Int64 || step.numel() != 1 || step.int64_value(&[0]) < 0 {
+            return Err(mismatch("`step` must hold one non-negative int64".into()));
+        }
+        let mut restored = Vec::with_capacity(2 * self.parameters.len());
+        for parameter in &self.parameters {
+            for prefix in ["first_moment", "second_moment"] {
+                let name = format!("{prefix}.{}", parameter.name);
+                let value = stored
+                    .remove(&name)
+                    .ok_or_else(|| mismatch(format!("tensor `{name}` is missing")))?;
+                if value.size() != parameter.value.size() || value.kind() != Kind::Float {
+                    return Err(mismatch(format!(
+                        "tensor `{name}` is {:?} {:?}, the model needs Float {:?}",
+                        value.kind(),
+                        value.size(),
+                        parameter.value.size()
+                    )));
+                }
+                restored.push(value);
+            }
+        }
+        if let Some(name) = stored.keys().next() {
+            return Err(mismatch(format!("tensor `{name}` belongs to no parameter")));
+        }
+        let device = self
+            .parameters
+            .first()
+            .map_or(Device::Cpu, |p| p.value.device());
+        tch::no_grad(|| {
+            for (parameter, moments) in self.parameters.iter_mut().zip(restored.chunks(2)) {
+                parameter.first_moment = moments[0].to_device(device);
+                parameter.second_moment = moments[1].to_device(device);
+            }
+        });
+        self.steps = step.int64_value(&[0]) as u64;
+        Ok(())
     }
 }
 
-/// Loss and foreground IoU of a batch in eval mode.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Evaluation {
-    pub loss: LossValues,
-    /// |predicted ∩ labelled| / |predicted ∪ labelled| over the affordance pixels of the
-    /// whole batch (the authors' "mIoU"); 1 when both sets are empty.
-    pub foreground_iou: f64,
+/// What evaluation needs besides the model.
+#[derive(Clone, Debug)]
+pub struct EvaluationSettings<'a> {
+    /// Label disc radius the targets are rebuilt with.
+    pub radius_px: f32,
+    /// A predicted centre this close to a label centre (inclusive) counts as a detection.
+    pub centre_tolerance_px: f32,
+    pub voter: &'a HoughVoter,
+    pub loss: LossWeights,
+    /// Frames per forward pass.
+    pub batch_size: usize,
 }
 
+/// Losses and detection metrics of a model on some labelled frames.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Mean over batches, weighted by batch size, in eval mode.
+    pub loss: LossValues,
+    pub metrics: DetectionMetrics,
+}
+
+/// Runs the model (eval mode) and Hough voting over `frames` and scores them against their
+/// labels (see [`crate::metrics`] for the definitions).
 pub fn evaluate(
     model: &AffordanceModel,
-    batch: &Batch,
-    weights: &LossWeights,
-) -> Result<Evaluation, ModelError> {
-    tch::no_grad(|| {
-        let output = model.forward_t(&batch.images, false)?;
-        let terms = affordance_loss(&output, &batch.targets, weights);
-        let predicted = output.mask_logits.argmax(1, false).eq(1);
-        let labelled = batch.targets.labels.eq(1);
-        let intersection = predicted
-            .logical_and(&labelled)
-            .sum(Kind::Float)
-            .double_value(&[]);
-        let union = predicted
-            .logical_or(&labelled)
-            .sum(Kind::Float)
-            .double_value(&[]);
-        Ok(Evaluation {
-            loss: LossValues::from(&terms),
-            foreground_iou: if union == 0.0 {
-                1.0
-            } else {
-                intersection / union
-            },
-        })
+    frames: &[&LabelledFrame],
+    settings: &EvaluationSettings,
+) -> Result<Evaluation, TrainError> {
+    if frames.is_empty() {
+        return Err(TrainError::NoFrames("evaluate"));
+    }
+    let mut loss = LossMean::default();
+    let mut mask = MaskCounts::default();
+    let mut centres = CentreCounts::default();
+    for chunk in frames.chunks(settings.batch_size.max(1)) {
+        let batch = Batch::from_frames(model.config(), chunk, settings.radius_px, model.device())?;
+        let output = tch::no_grad(|| model.forward_t(&batch.images, false))?;
+        loss.add(
+            &LossValues::from(&affordance_loss(&output, &batch.targets, &settings.loss)),
+            chunk.len(),
+        );
+        let labels = Vec::<i64>::try_from(batch.targets.labels.to_device(Device::Cpu).view(-1))
+            .expect("labels are int64");
+        let predictions = AffordancePrediction::from_output(&output);
+        let pixels = model.config().height * model.config().width;
+        for ((frame, prediction), labelled) in chunk
+            .iter()
+            .zip(&predictions)
+            .zip(labels.chunks_exact(pixels))
+        {
+            let labelled: Vec<bool> = labelled.iter().map(|&l| l == 1).collect();
+            mask.add(&MaskCounts::of(&prediction.foreground, &labelled));
+            let predicted = predicted_centres(settings.voter, prediction)?;
+            centres.add(&CentreCounts::of(
+                &predicted,
+                &frame.centres,
+                settings.centre_tolerance_px,
+            ));
+        }
+    }
+    Ok(Evaluation {
+        loss: loss.mean(),
+        metrics: DetectionMetrics::from_counts(frames.len() as u64, mask, centres),
     })
+}
+
+/// The (row, col) Hough centres of a prediction.
+pub fn predicted_centres(
+    voter: &HoughVoter,
+    prediction: &AffordancePrediction,
+) -> Result<Vec<[f32; 2]>, HoughError> {
+    let result = voter.vote(&HoughInput {
+        height: prediction.height,
+        width: prediction.width,
+        mask: &prediction.foreground,
+        directions: &prediction.directions,
+        foreground_probability: Some(&prediction.foreground_probability),
+    })?;
+    Ok(result.centres.iter().map(|c| [c.row, c.col]).collect())
 }
 
 /// Random inputs and targets for timing: normal images, ~10 % foreground, unit directions.
@@ -159,77 +551,59 @@ fn random_batch(batch: i64, height: i64, width: i64) -> Batch {
     }
 }
 
-/// The default static-camera model with its input size replaced (sides divisible by 8).
-fn bench_model(height: usize, width: usize) -> AffordanceModel {
-    let config = ModelConfig {
-        height,
-        width,
-        ..ModelConfig::for_camera(Camera::Static)
-    };
-    AffordanceModel::new(config, Device::Cpu, 0).expect("benchmark sizes are multiples of 8")
-}
-
-/// Milliseconds per training step (forward, loss, backward, Adam step) of the default
-/// network on random `batch x 1 x height x width` CPU inputs, averaged over `reps` steps
-/// after one warm-up step. libtorch's current thread count applies (`tch::set_num_threads`).
-/// Panics if a side is not a multiple of 8.
-pub fn bench_unet_step(batch: usize, height: usize, width: usize, reps: usize) -> f64 {
+/// Milliseconds per training step (forward, loss, backward, Adam step) of the network of
+/// `config` on random `batch x 1 x H x W` CPU inputs, averaged over `reps` steps after one
+/// warm-up step. libtorch's current thread count applies (`tch::set_num_threads`).
+pub fn bench_unet_step(config: &ModelConfig, batch: usize, reps: usize) -> Result<f64, TrainError> {
     tch::manual_seed(0);
-    let model = bench_model(height, width);
-    let mut trainer = Trainer::new(&model, TrainConfig::default()).expect("Adam builds on CPU");
-    let inputs = random_batch(batch as i64, height as i64, width as i64);
-    trainer
-        .step(&model, &inputs)
-        .expect("benchmark batch matches the model");
+    let model = AffordanceModel::new(config.clone(), Device::Cpu, 0)?;
+    let mut trainer = Trainer::new(&model, TrainConfig::default())?;
+    let inputs = random_batch(batch as i64, config.height as i64, config.width as i64);
+    trainer.step(&model, &inputs)?;
     let start = Instant::now();
-    for _ in 0..reps {
-        trainer
-            .step(&model, &inputs)
-            .expect("benchmark batch matches the model");
+    for _ in 0..reps.max(1) {
+        trainer.step(&model, &inputs)?;
     }
-    start.elapsed().as_secs_f64() * 1e3 / reps as f64
+    Ok(start.elapsed().as_secs_f64() * 1e3 / reps.max(1) as f64)
 }
 
-/// Milliseconds per forward pass (eval mode, no gradients) of the default network on one
-/// random `1 x height x width` CPU image, averaged over `reps` passes after one warm-up.
-/// Panics if a side is not a multiple of 8.
-pub fn bench_unet_inference(height: usize, width: usize, reps: usize) -> f64 {
+/// Milliseconds per forward pass (eval mode, no gradients) of the network of `config` on one
+/// random CPU image, averaged over `reps` passes after one warm-up.
+pub fn bench_unet_inference(config: &ModelConfig, reps: usize) -> Result<f64, ModelError> {
     tch::manual_seed(0);
-    let model = bench_model(height, width);
+    let model = AffordanceModel::new(config.clone(), Device::Cpu, 0)?;
     let image = Tensor::randn(
-        [1, 1, height as i64, width as i64],
+        [1, 1, config.height as i64, config.width as i64],
         (Kind::Float, Device::Cpu),
     );
     tch::no_grad(|| {
-        let run = || {
-            let output = model
-                .forward_t(&image, false)
-                .expect("benchmark image matches the model");
+        let run = || -> Result<f64, ModelError> {
+            let output = model.forward_t(&image, false)?;
             // Touch both outputs so nothing is left lazily unevaluated.
-            output.mask_logits.sum(Kind::Float).double_value(&[])
-                + output.directions.sum(Kind::Float).double_value(&[])
+            Ok(output.mask_logits.sum(Kind::Float).double_value(&[])
+                + output.directions.sum(Kind::Float).double_value(&[]))
         };
-        run();
+        run()?;
         let start = Instant::now();
-        for _ in 0..reps {
-            run();
+        for _ in 0..reps.max(1) {
+            run()?;
         }
-        start.elapsed().as_secs_f64() * 1e3 / reps as f64
+        Ok(start.elapsed().as_secs_f64() * 1e3 / reps.max(1) as f64)
     })
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     use super::*;
-    use crate::loss::tests::disc_field;
+    use crate::hough::HoughConfig;
+    use crate::model::Camera;
 
-    const SIDE: usize = 32;
-    const RADIUS: f32 = 5.0;
+    const SIDE: usize = 24;
+    const RADIUS: f32 = 7.0;
 
-    fn small_config() -> ModelConfig {
+    pub(crate) fn small_config() -> ModelConfig {
         ModelConfig {
             camera: Camera::Gripper,
             height: SIDE,
@@ -239,38 +613,57 @@ mod tests {
         }
     }
 
-    /// Four noisy dark images with bright discs, and their disc labels.
-    fn disc_batch() -> Batch {
+    /// A noisy dark `side x side` image with bright discs of `radius` around `centres`.
+    pub(crate) fn disc_frame(
+        side: usize,
+        centres: &[[f32; 2]],
+        radius: f32,
+        episode: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> LabelledFrame {
+        let (mask, _) = directions_from_centres(side, side, centres, radius).unwrap();
+        LabelledFrame {
+            height: side,
+            width: side,
+            gray: mask
+                .iter()
+                .map(|&disc| if disc { 200 } else { 60 } + rng.random_range(0..40u8))
+                .collect(),
+            centres: centres.to_vec(),
+            episode,
+        }
+    }
+
+    fn disc_frames() -> Vec<LabelledFrame> {
         let centres: [&[[f32; 2]]; 4] = [
-            &[[8.0, 9.5]],
-            &[[20.0, 22.0], [7.5, 24.0]],
-            &[[24.5, 8.0]],
-            &[[15.0, 15.0]],
+            &[[6.0, 7.5]],
+            &[[6.0, 6.0], [17.0, 18.0]],
+            &[[18.5, 6.0]],
+            &[[12.0, 12.0]],
         ];
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let fields: Vec<_> = centres
+        centres
             .iter()
-            .map(|c| disc_field(SIDE, SIDE, c, RADIUS))
-            .collect();
-        let images: Vec<Vec<u8>> = fields
-            .iter()
-            .map(|(mask, _)| {
-                mask.iter()
-                    .map(|&disc| if disc { 200 } else { 60 } + rng.random_range(0..40u8))
-                    .collect()
-            })
-            .collect();
-        let images: Vec<&[u8]> = images.iter().map(Vec::as_slice).collect();
-        Batch::new(&small_config(), &images, &fields, Device::Cpu).unwrap()
+            .map(|c| disc_frame(SIDE, c, RADIUS, 0, &mut rng))
+            .collect()
+    }
+
+    fn disc_batch() -> Batch {
+        let frames = disc_frames();
+        let refs: Vec<&LabelledFrame> = frames.iter().collect();
+        Batch::from_frames(&small_config(), &refs, RADIUS, Device::Cpu).unwrap()
+    }
+
+    fn fast_config() -> TrainConfig {
+        TrainConfig {
+            learning_rate: 1e-2,
+            ..Default::default()
+        }
     }
 
     fn train(seed: u64, steps: usize) -> (AffordanceModel, Vec<LossValues>) {
         let model = AffordanceModel::new(small_config(), Device::Cpu, seed).unwrap();
-        let config = TrainConfig {
-            learning_rate: 1e-2,
-            ..Default::default()
-        };
-        let mut trainer = Trainer::new(&model, config).unwrap();
+        let mut trainer = Trainer::new(&model, fast_config()).unwrap();
         let batch = disc_batch();
         let losses = (0..steps)
             .map(|_| trainer.step(&model, &batch).unwrap())
@@ -278,17 +671,72 @@ mod tests {
         (model, losses)
     }
 
+    fn weights(model: &AffordanceModel) -> BTreeMap<String, Tensor> {
+        model.var_store().variables().into_iter().collect()
+    }
+
     #[test]
     fn overfits_four_disc_images() {
         let (model, losses) = train(0, 100);
-        let evaluation = evaluate(&model, &disc_batch(), &LossWeights::default()).unwrap();
+        let frames = disc_frames();
+        let refs: Vec<&LabelledFrame> = frames.iter().collect();
+        // Discs this small reach fewer angle bins than the authors' 10-14 px ones.
+        let voter = HoughVoter::new(HoughConfig {
+            percentage_threshold: 0.15,
+            ..HoughConfig::gripper_camera()
+        })
+        .unwrap();
+        let settings = EvaluationSettings {
+            radius_px: RADIUS,
+            centre_tolerance_px: 3.0,
+            voter: &voter,
+            loss: LossWeights::default(),
+            batch_size: 3,
+        };
+        let evaluation = evaluate(&model, &refs, &settings).unwrap();
         let first = losses[0].total;
         assert!(
             evaluation.loss.total < first / 10.0,
             "loss {first} -> {:?}",
             evaluation.loss
         );
-        assert!(evaluation.foreground_iou > 0.8, "{evaluation:?}");
+        let metrics = evaluation.metrics;
+        assert_eq!(metrics.frames, 4);
+        assert!(metrics.iou.unwrap() > 0.8, "{metrics:?}");
+        assert!(metrics.dice.unwrap() > 0.85, "{metrics:?}");
+        assert_eq!(metrics.centres.labelled, 5);
+        assert_eq!(metrics.centre_recall, Some(1.0), "{metrics:?}");
+        assert_eq!(metrics.centre_precision, Some(1.0), "{metrics:?}");
+    }
+
+    #[test]
+    fn first_adam_step_moves_every_parameter_by_the_learning_rate() {
+        // Adam's first update is lr * g / (|g| + eps): a step of lr per element whatever the
+        // gradient's scale, without weight decay.
+        let model = AffordanceModel::new(small_config(), Device::Cpu, 2).unwrap();
+        let before: BTreeMap<String, Tensor> = weights(&model)
+            .into_iter()
+            .map(|(name, value)| (name, value.copy()))
+            .collect();
+        let config = TrainConfig {
+            learning_rate: 1e-3,
+            weight_decay: 0.0,
+            ..Default::default()
+        };
+        let mut trainer = Trainer::new(&model, config).unwrap();
+        trainer.step(&model, &disc_batch()).unwrap();
+        assert_eq!(trainer.steps(), 1);
+        for (name, after) in weights(&model) {
+            if !after.requires_grad() {
+                continue;
+            }
+            let step = (&after - &before[&name]).abs();
+            let largest = step.max().double_value(&[]);
+            assert!(
+                (largest - 1e-3).abs() < 1e-5,
+                "{name}: largest step {largest}"
+            );
+        }
     }
 
     #[test]
@@ -301,8 +749,101 @@ mod tests {
     }
 
     #[test]
+    fn saved_optimizer_state_continues_exactly() {
+        let dir = std::env::temp_dir().join(format!("vapo-adam-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (weights_path, state_path) = (dir.join("m.safetensors"), dir.join("adam.safetensors"));
+        let batch = disc_batch();
+
+        let model = AffordanceModel::new(small_config(), Device::Cpu, 3).unwrap();
+        let mut trainer = Trainer::new(&model, fast_config()).unwrap();
+        for _ in 0..3 {
+            trainer.step(&model, &batch).unwrap();
+        }
+        model.save(&weights_path).unwrap();
+        trainer.save_state(&state_path).unwrap();
+        let straight: Vec<_> = (0..2)
+            .map(|_| trainer.step(&model, &batch).unwrap())
+            .collect();
+
+        let resumed = AffordanceModel::load(&weights_path, Camera::Gripper, Device::Cpu).unwrap();
+        let mut resumed_trainer = Trainer::new(&resumed, fast_config()).unwrap();
+        resumed_trainer.load_state(&state_path).unwrap();
+        assert_eq!(resumed_trainer.steps(), 3);
+        let continued: Vec<_> = (0..2)
+            .map(|_| resumed_trainer.step(&resumed, &batch).unwrap())
+            .collect();
+        assert_eq!(straight, continued);
+        let (a, b) = (weights(&model), weights(&resumed));
+        assert!(a.iter().all(|(name, value)| value.equal(&b[name])));
+
+        // Without the moments the same weights take a different first step, which shows in
+        // the loss of the step after it.
+        let reloaded = AffordanceModel::load(&weights_path, Camera::Gripper, Device::Cpu).unwrap();
+        let mut fresh = Trainer::new(&reloaded, fast_config()).unwrap();
+        let restarted: Vec<_> = (0..2)
+            .map(|_| fresh.step(&reloaded, &batch).unwrap())
+            .collect();
+        assert_eq!(restarted[0], straight[0]);
+        assert_ne!(restarted[1], straight[1]);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn optimizer_state_of_another_network_is_rejected() {
+        let dir = std::env::temp_dir().join(format!("vapo-adam-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("adam.safetensors");
+        let wider = ModelConfig {
+            decoder_channels: [32, 16, 12],
+            ..small_config()
+        };
+        let model = AffordanceModel::new(wider, Device::Cpu, 0).unwrap();
+        Trainer::new(&model, fast_config())
+            .unwrap()
+            .save_state(&path)
+            .unwrap();
+        let model = AffordanceModel::new(small_config(), Device::Cpu, 0).unwrap();
+        let error = Trainer::new(&model, fast_config())
+            .unwrap()
+            .load_state(&path)
+            .unwrap_err();
+        assert!(
+            matches!(error, TrainError::OptimizerState { .. }),
+            "{error}"
+        );
+        assert!(error.to_string().contains("adam.safetensors"), "{error}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn frames_of_another_size_are_rejected() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let frame = disc_frame(16, &[[5.0, 5.0]], RADIUS, 4, &mut rng);
+        let error =
+            Batch::from_frames(&small_config(), &[&frame], RADIUS, Device::Cpu).unwrap_err();
+        assert!(
+            matches!(
+                error,
+                TrainError::FrameSize {
+                    episode: 4,
+                    height: 16,
+                    expected_height: SIDE,
+                    ..
+                }
+            ),
+            "{error}"
+        );
+    }
+
+    #[test]
     fn benchmarks_return_positive_times() {
-        assert!(bench_unet_step(1, 16, 16, 1) > 0.0);
-        assert!(bench_unet_inference(16, 16, 1) > 0.0);
+        let config = ModelConfig {
+            height: 16,
+            width: 16,
+            ..small_config()
+        };
+        assert!(bench_unet_step(&config, 1, 1).unwrap() > 0.0);
+        assert!(bench_unet_inference(&config, 1).unwrap() > 0.0);
     }
 }

@@ -1,0 +1,183 @@
+//! Photometric augmentation of grayscale training images: brightness, contrast and noise.
+//!
+//! The authors jitter brightness and contrast by up to 5 % twice and add Gaussian noise of
+//! sigma 0.01 to the normalised image; they use no geometric augmentation (labels would have
+//! to move with the image). The same three operations are applied here, once each, in a fixed
+//! order, every random number drawn from the caller's seeded generator, so a training epoch is
+//! reproducible from its seed.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+/// Why an augmentation setting was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("augmentation `{field}` is {value}, expected {expected}")]
+pub struct AugmentationError {
+    pub field: &'static str,
+    pub value: f32,
+    pub expected: &'static str,
+}
+
+/// Strengths of the three photometric perturbations; zero turns one off.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Augmentation {
+    /// Intensities are multiplied by a factor drawn uniformly from [1 - b, 1 + b].
+    pub brightness: f32,
+    /// Deviations from the image mean are scaled by a factor drawn uniformly from
+    /// [1 - c, 1 + c] (torchvision's contrast jitter for one channel).
+    pub contrast: f32,
+    /// Standard deviation of per-pixel Gaussian noise added to the normalised [-1, 1] image.
+    pub noise_std: f32,
+}
+
+impl Default for Augmentation {
+    /// About the authors' strength: their 5 % jitter applied twice, and their noise.
+    fn default() -> Self {
+        Self {
+            brightness: 0.1,
+            contrast: 0.1,
+            noise_std: 0.01,
+        }
+    }
+}
+
+impl Augmentation {
+    /// No perturbation at all.
+    pub const NONE: Augmentation = Augmentation {
+        brightness: 0.0,
+        contrast: 0.0,
+        noise_std: 0.0,
+    };
+
+    /// Factors must lie in [0, 1) (a factor range reaching 0 would blank the image) and the
+    /// noise must be finite and non-negative.
+    pub fn validate(&self) -> Result<(), AugmentationError> {
+        for (field, value) in [("brightness", self.brightness), ("contrast", self.contrast)] {
+            if !(0.0..1.0).contains(&value) {
+                return Err(AugmentationError {
+                    field,
+                    value,
+                    expected: "a fraction in [0, 1)",
+                });
+            }
+        }
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(AugmentationError {
+                field: "noise_std",
+                value: self.noise_std,
+                expected: "a finite value >= 0",
+            });
+        }
+        Ok(())
+    }
+
+    /// The perturbed image, normalised like [`crate::model::images_to_tensor`] (x / 127.5 - 1):
+    /// brightness, then contrast, each clamped to the valid intensity range, then noise.
+    /// Draws two uniforms per image and one normal per pixel from `rng` whatever the
+    /// settings, so changing a strength never shifts the random stream of later images.
+    pub fn apply(&self, gray: &[u8], rng: &mut ChaCha8Rng) -> Vec<f32> {
+        let brightness = 1.0 + self.brightness * rng.random_range(-1.0f32..=1.0);
+        let contrast = 1.0 + self.contrast * rng.random_range(-1.0f32..=1.0);
+        let mut values: Vec<f32> = gray
+            .iter()
+            .map(|&v| (f32::from(v) / 255.0 * brightness).min(1.0))
+            .collect();
+        let mean = values.iter().sum::<f32>() / values.len().max(1) as f32;
+        let noise = Normal::new(0.0f32, 1.0).expect("unit normal is valid");
+        for value in &mut values {
+            let contrasted = ((*value - mean) * contrast + mean).clamp(0.0, 1.0);
+            *value = contrasted * 2.0 - 1.0 + self.noise_std * noise.sample(rng);
+        }
+        values
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn ramp() -> Vec<u8> {
+        (0..=255).collect()
+    }
+
+    #[test]
+    fn no_augmentation_is_plain_normalisation() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let values = Augmentation::NONE.apply(&ramp(), &mut rng);
+        for (v, expected) in values.iter().zip(ramp()) {
+            assert!((v - (f32::from(expected) / 127.5 - 1.0)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn same_seed_same_image_other_seed_other_image() {
+        let augmentation = Augmentation::default();
+        let run = |seed| augmentation.apply(&ramp(), &mut ChaCha8Rng::seed_from_u64(seed));
+        assert_eq!(run(3), run(3));
+        assert_ne!(run(3), run(4));
+        // Consecutive images of one stream differ too.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let first = augmentation.apply(&ramp(), &mut rng);
+        assert_ne!(first, augmentation.apply(&ramp(), &mut rng));
+    }
+
+    #[test]
+    fn perturbations_stay_within_their_strength() {
+        let augmentation = Augmentation {
+            brightness: 0.2,
+            contrast: 0.0,
+            noise_std: 0.0,
+        };
+        let gray = vec![100u8; 16];
+        for seed in 0..20 {
+            let values = augmentation.apply(&gray, &mut ChaCha8Rng::seed_from_u64(seed));
+            let intensity = (values[0] + 1.0) / 2.0 * 255.0;
+            assert!(
+                (80.0 - 1e-3..=120.0 + 1e-3).contains(&intensity),
+                "{intensity}"
+            );
+            assert!(values.iter().all(|&v| v == values[0]));
+        }
+        let noisy = Augmentation {
+            noise_std: 0.05,
+            ..Augmentation::NONE
+        };
+        let values = noisy.apply(&vec![128u8; 4000], &mut ChaCha8Rng::seed_from_u64(1));
+        let base = 128.0 / 127.5 - 1.0;
+        let std = (values.iter().map(|v| (v - base).powi(2)).sum::<f32>() / 4000.0).sqrt();
+        assert!((std - 0.05).abs() < 0.005, "noise std {std}");
+    }
+
+    #[test]
+    fn contrast_keeps_the_mean_of_an_unclipped_image() {
+        let gray: Vec<u8> = (0..64).map(|i| 96 + i).collect();
+        let augmentation = Augmentation {
+            contrast: 0.5,
+            ..Augmentation::NONE
+        };
+        let plain = Augmentation::NONE.apply(&gray, &mut ChaCha8Rng::seed_from_u64(0));
+        let values = augmentation.apply(&gray, &mut ChaCha8Rng::seed_from_u64(0));
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        assert!((mean(&plain) - mean(&values)).abs() < 1e-5);
+        assert_ne!(plain, values);
+    }
+
+    #[test]
+    fn bad_settings_are_rejected() {
+        let bad = Augmentation {
+            contrast: 1.0,
+            ..Augmentation::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().field, "contrast");
+        let bad = Augmentation {
+            noise_std: f32::NAN,
+            ..Augmentation::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().field, "noise_std");
+        Augmentation::default().validate().unwrap();
+    }
+}

@@ -6,6 +6,8 @@ pub mod hough;
 pub mod loss;
 pub mod metrics;
 pub mod model;
+pub mod plot;
+pub mod run;
 pub mod sample;
 pub mod train;
 pub mod unet;

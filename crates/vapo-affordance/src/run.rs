@@ -1,0 +1,855 @@
+//! A training run on disk: the epoch loop, per-epoch validation, metrics, checkpoints and
+//! exact resumption.
+//!
+//! Layout of a run directory `RUN/`:
+//! - `run.json`: the [`RunConfig`] and the dataset it trains on, written once;
+//! - `epoch_NNNN.safetensors` + `epoch_NNNN.json`: the model after epoch NNNN (weights,
+//!   [`crate::model::ModelConfig`]);
+//! - `epoch_NNNN.adam.safetensors`: the optimiser's moments and step count then;
+//! - `checkpoint.json`: which epoch files are current and the metrics of every epoch so far.
+//!   It is written (atomically, like every file here) after the epoch files and is the commit
+//!   point: a crash leaves the previous checkpoint intact, and the files of older epochs are
+//!   removed only after it;
+//! - `metrics.csv`, `metrics.png`: the history as a table and as curves, rewritten each epoch.
+//!
+//! Every random draw of epoch `e` (the shuffle, then the augmentation of each batch in order)
+//! comes from ChaCha8 stream `e + 1` of the run seed (stream 0 initialises the weights), and
+//! the optimiser state is checkpointed, so resuming after epoch `e` gives the same numbers as
+//! never stopping (on the same device and thread count).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::Device;
+
+use crate::augment::Augmentation;
+use crate::hough::{HoughConfig, HoughVoter};
+use crate::model::{AffordanceModel, Camera, ModelConfig};
+use crate::plot::{write_training_curves, Curve};
+use crate::sample::LabelledFrame;
+use crate::train::{
+    evaluate, Batch, Evaluation, EvaluationSettings, LossMean, LossValues, TrainConfig, TrainError,
+    Trainer,
+};
+
+pub const RUN_FILE: &str = "run.json";
+pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+pub const METRICS_CSV: &str = "metrics.csv";
+pub const METRICS_PLOT: &str = "metrics.png";
+
+/// Everything that defines a training run except its length.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub model: ModelConfig,
+    pub optimizer: TrainConfig,
+    pub batch_size: usize,
+    pub seed: u64,
+    /// Radius of the label discs the targets are rebuilt with from the stored centres.
+    pub label_radius_px: f32,
+    pub augmentation: Augmentation,
+    /// Voting parameters for the centre metrics (and for inference with this model).
+    pub hough: HoughConfig,
+    /// A predicted centre this close to a label centre (inclusive) counts as a detection.
+    pub centre_tolerance_px: f32,
+    /// Per-epoch validation uses at most this many frames, evenly spaced over the split
+    /// (0: all). `vapo eval-affordance` always uses every frame.
+    pub max_validation_frames: usize,
+}
+
+impl RunConfig {
+    /// The defaults of a camera: its model ([`ModelConfig::for_camera`]) and Hough
+    /// parameters, the authors' training radii (static 14 px, gripper 10 px, which their
+    /// Hough parameters are tuned for: smaller discs reach too few angle bins), the issue's
+    /// centre tolerances (static 8 px, gripper 5 px).
+    pub fn for_camera(camera: Camera) -> Self {
+        let (label_radius_px, hough, centre_tolerance_px) = match camera {
+            Camera::Static => (14.0, HoughConfig::static_camera(), 8.0),
+            Camera::Gripper => (10.0, HoughConfig::gripper_camera(), 5.0),
+        };
+        Self {
+            model: ModelConfig::for_camera(camera),
+            optimizer: TrainConfig::default(),
+            batch_size: 16,
+            seed: 0,
+            label_radius_px,
+            augmentation: Augmentation::default(),
+            hough,
+            centre_tolerance_px,
+            max_validation_frames: 600,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), TrainError> {
+        self.model.validate()?;
+        self.optimizer.validate()?;
+        self.augmentation.validate()?;
+        HoughVoter::new(self.hough.clone())?;
+        let invalid = |field, reason: String| Err(TrainError::InvalidSetting { field, reason });
+        if self.batch_size == 0 {
+            return invalid("batch_size", "must be at least 1".into());
+        }
+        if !(self.label_radius_px.is_finite() && self.label_radius_px > 0.0) {
+            return invalid(
+                "label_radius_px",
+                format!("must be finite and positive, got {}", self.label_radius_px),
+            );
+        }
+        if !(self.centre_tolerance_px.is_finite() && self.centre_tolerance_px >= 0.0) {
+            return invalid(
+                "centre_tolerance_px",
+                format!("must be finite and >= 0, got {}", self.centre_tolerance_px),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// The data a run trains on, recorded so that a resume on other data is refused.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataInfo {
+    /// Where the labels were read from (for the record; not re-read by the library).
+    pub source: String,
+    pub training_frames: usize,
+    pub validation_frames: usize,
+}
+
+/// `run.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunFile {
+    config: RunConfig,
+    data: DataInfo,
+}
+
+/// The figures of one epoch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpochRecord {
+    /// 1-based.
+    pub epoch: usize,
+    /// Optimiser steps taken by the end of the epoch.
+    pub steps: u64,
+    /// Mean training loss over the epoch's batches (train mode, augmented, before each step).
+    pub train: LossValues,
+    pub validation: Evaluation,
+    pub train_seconds: f64,
+    pub validation_seconds: f64,
+}
+
+/// `checkpoint.json`: the commit point of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckpointFile {
+    epochs_done: usize,
+    /// File names inside the run directory.
+    model: String,
+    optimizer: String,
+    history: Vec<EpochRecord>,
+}
+
+/// Progress inside an epoch, for a progress bar.
+#[derive(Clone, Copy, Debug)]
+pub struct StepReport {
+    /// 1-based epoch being trained.
+    pub epoch: usize,
+    pub batch: usize,
+    pub batches: usize,
+    pub loss: LossValues,
+}
+
+/// What an epoch produced.
+#[derive(Clone, Debug)]
+pub struct EpochOutcome {
+    pub record: EpochRecord,
+    /// Why `metrics.png` could not be drawn (the CSV is written regardless).
+    pub plot_problem: Option<String>,
+}
+
+/// A run being trained: its directory, model, optimiser and history.
+pub struct TrainingRun {
+    dir: PathBuf,
+    config: RunConfig,
+    data: DataInfo,
+    model: AffordanceModel,
+    trainer: Trainer,
+    voter: HoughVoter,
+    history: Vec<EpochRecord>,
+}
+
+impl TrainingRun {
+    /// Starts a new run in `dir` (created if needed); refuses a directory that already
+    /// holds a run.
+    pub fn create(
+        dir: &Path,
+        config: RunConfig,
+        data: DataInfo,
+        device: Device,
+    ) -> Result<Self, TrainError> {
+        config.validate()?;
+        let run_path = dir.join(RUN_FILE);
+        if run_path.exists() {
+            return Err(TrainError::Run {
+                path: run_path,
+                reason: "already holds a run: resume it or choose another directory".into(),
+            });
+        }
+        std::fs::create_dir_all(dir).map_err(|source| TrainError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let run_file = RunFile {
+            config: config.clone(),
+            data: data.clone(),
+        };
+        write_json(&run_path, &run_file)?;
+        let model = AffordanceModel::new(config.model.clone(), device, config.seed)?;
+        let trainer = Trainer::new(&model, config.optimizer)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            voter: HoughVoter::new(config.hough.clone())?,
+            config,
+            data,
+            model,
+            trainer,
+            history: Vec::new(),
+        })
+    }
+
+    /// Reopens the run in `dir` at its last checkpoint (or at the start, if no epoch has
+    /// finished), checking that it trains `camera` and that `data` matches the recorded
+    /// dataset.
+    pub fn resume(
+        dir: &Path,
+        camera: Camera,
+        data: &DataInfo,
+        device: Device,
+    ) -> Result<Self, TrainError> {
+        let run_path = dir.join(RUN_FILE);
+        let run_file: RunFile = read_json(&run_path)?;
+        let config = run_file.config;
+        config.validate().map_err(|e| TrainError::Run {
+            path: run_path.clone(),
+            reason: e.to_string(),
+        })?;
+        if config.model.camera != camera {
+            return Err(TrainError::Run {
+                path: run_path,
+                reason: format!(
+                    "this run trains the {} camera, not the {camera} camera",
+                    config.model.camera
+                ),
+            });
+        }
+        let frame_counts = |d: &DataInfo| (d.training_frames, d.validation_frames);
+        if frame_counts(&run_file.data) != frame_counts(data) {
+            return Err(TrainError::Run {
+                path: run_path,
+                reason: format!(
+                    "the run was trained on {} training and {} validation frames from {}, \
+                     the data given has {} and {}",
+                    run_file.data.training_frames,
+                    run_file.data.validation_frames,
+                    run_file.data.source,
+                    data.training_frames,
+                    data.validation_frames
+                ),
+            });
+        }
+        let checkpoint_path = dir.join(CHECKPOINT_FILE);
+        let (model, trainer, history) = if checkpoint_path.exists() {
+            let checkpoint: CheckpointFile = read_json(&checkpoint_path)?;
+            let model = AffordanceModel::load(&dir.join(&checkpoint.model), camera, device)?;
+            if model.config() != &config.model {
+                return Err(TrainError::Run {
+                    path: dir.join(&checkpoint.model),
+                    reason: format!(
+                        "model config {:?} differs from the run's {:?}",
+                        model.config(),
+                        config.model
+                    ),
+                });
+            }
+            let mut trainer = Trainer::new(&model, config.optimizer)?;
+            trainer.load_state(&dir.join(&checkpoint.optimizer))?;
+            if checkpoint.history.len() != checkpoint.epochs_done {
+                return Err(TrainError::Run {
+                    path: checkpoint_path,
+                    reason: format!(
+                        "epochs_done is {} but the history has {} epochs",
+                        checkpoint.epochs_done,
+                        checkpoint.history.len()
+                    ),
+                });
+            }
+            (model, trainer, checkpoint.history)
+        } else {
+            let model = AffordanceModel::new(config.model.clone(), device, config.seed)?;
+            let trainer = Trainer::new(&model, config.optimizer)?;
+            (model, trainer, Vec::new())
+        };
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            voter: HoughVoter::new(config.hough.clone())?,
+            config,
+            data: run_file.data,
+            model,
+            trainer,
+            history,
+        })
+    }
+
+    pub fn config(&self) -> &RunConfig {
+        &self.config
+    }
+
+    pub fn data(&self) -> &DataInfo {
+        &self.data
+    }
+
+    pub fn model(&self) -> &AffordanceModel {
+        &self.model
+    }
+
+    pub fn history(&self) -> &[EpochRecord] {
+        &self.history
+    }
+
+    pub fn epochs_done(&self) -> usize {
+        self.history.len()
+    }
+
+    /// Trains one epoch over `training` (shuffled, augmented), validates on `validation`,
+    /// checkpoints, and rewrites the metrics table and plot. `on_step` sees every batch.
+    pub fn train_epoch(
+        &mut self,
+        training: &[LabelledFrame],
+        validation: &[LabelledFrame],
+        mut on_step: impl FnMut(StepReport),
+    ) -> Result<EpochOutcome, TrainError> {
+        if training.is_empty() {
+            return Err(TrainError::NoFrames("train on"));
+        }
+        let epoch = self.history.len() + 1;
+        let started = Instant::now();
+        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
+        rng.set_stream(epoch as u64);
+        let mut order: Vec<usize> = (0..training.len()).collect();
+        order.shuffle(&mut rng);
+        let batches = order.len().div_ceil(self.config.batch_size);
+        let mut train_loss = LossMean::default();
+        for (batch_index, chunk) in order.chunks(self.config.batch_size).enumerate() {
+            let frames: Vec<&LabelledFrame> = chunk.iter().map(|&i| &training[i]).collect();
+            let batch = Batch::augmented(
+                &self.config.model,
+                &frames,
+                self.config.label_radius_px,
+                &self.config.augmentation,
+                &mut rng,
+                self.model.device(),
+            )?;
+            let loss = self.trainer.step(&self.model, &batch)?;
+            if !loss.total.is_finite() {
+                return Err(TrainError::InvalidSetting {
+                    field: "optimizer.learning_rate",
+                    reason: format!(
+                        "the loss became {} at epoch {epoch}, batch {}: training diverged",
+                        loss.total,
+                        batch_index + 1
+                    ),
+                });
+            }
+            train_loss.add(&loss, chunk.len());
+            on_step(StepReport {
+                epoch,
+                batch: batch_index + 1,
+                batches,
+                loss,
+            });
+        }
+        let train_seconds = started.elapsed().as_secs_f64();
+
+        let validation_started = Instant::now();
+        let subset = evenly_spaced(validation, self.config.max_validation_frames);
+        let evaluation = evaluate(&self.model, &subset, &self.evaluation_settings())?;
+        let record = EpochRecord {
+            epoch,
+            steps: self.trainer.steps(),
+            train: train_loss.mean(),
+            validation: evaluation,
+            train_seconds,
+            validation_seconds: validation_started.elapsed().as_secs_f64(),
+        };
+        self.checkpoint(record.clone())?;
+        let plot_problem = self.write_metrics()?;
+        Ok(EpochOutcome {
+            record,
+            plot_problem,
+        })
+    }
+
+    /// Settings for evaluating this run's model on any labelled frames.
+    pub fn evaluation_settings(&self) -> EvaluationSettings<'_> {
+        evaluation_settings(&self.config, &self.voter)
+    }
+
+    fn checkpoint(&mut self, record: EpochRecord) -> Result<(), TrainError> {
+        let epoch = record.epoch;
+        let model_name = format!("epoch_{epoch:04}.safetensors");
+        let optimizer_name = format!("epoch_{epoch:04}.adam.safetensors");
+        self.model.save(&self.dir.join(&model_name))?;
+        self.trainer.save_state(&self.dir.join(&optimizer_name))?;
+        let previous = read_checkpoint(&self.dir)?;
+        self.history.push(record);
+        let checkpoint = CheckpointFile {
+            epochs_done: self.history.len(),
+            model: model_name,
+            optimizer: optimizer_name,
+            history: self.history.clone(),
+        };
+        write_json(&self.dir.join(CHECKPOINT_FILE), &checkpoint)?;
+        if let Some(previous) = previous {
+            for name in [
+                previous.model.clone(),
+                previous.model.replace(".safetensors", ".json"),
+                previous.optimizer,
+            ] {
+                // Best effort: a leftover file of an older epoch harms nothing.
+                let _ = std::fs::remove_file(self.dir.join(name));
+            }
+        }
+        Ok(())
+    }
+
+    /// Rewrites metrics.csv (an error stops training) and metrics.png (a problem is
+    /// returned, not raised: the curves are a convenience).
+    fn write_metrics(&self) -> Result<Option<String>, TrainError> {
+        let csv_path = self.dir.join(METRICS_CSV);
+        vapo_sim::io::write_atomic(&csv_path, metrics_csv(&self.history).as_bytes()).map_err(
+            |source| TrainError::Io {
+                path: csv_path.clone(),
+                source,
+            },
+        )?;
+        let column = |value: fn(&EpochRecord) -> Option<f64>| -> Vec<Option<f64>> {
+            self.history.iter().map(value).collect()
+        };
+        let losses = [
+            Curve {
+                name: "train loss",
+                values: column(|r| Some(r.train.total)),
+            },
+            Curve {
+                name: "validation loss",
+                values: column(|r| Some(r.validation.loss.total)),
+            },
+        ];
+        let metrics = [
+            Curve {
+                name: "val_iou",
+                values: column(|r| r.validation.metrics.iou),
+            },
+            Curve {
+                name: "val_dice",
+                values: column(|r| r.validation.metrics.dice),
+            },
+            Curve {
+                name: "centre_precision",
+                values: column(|r| r.validation.metrics.centre_precision),
+            },
+            Curve {
+                name: "centre_recall",
+                values: column(|r| r.validation.metrics.centre_recall),
+            },
+        ];
+        Ok(write_training_curves(&self.dir.join(METRICS_PLOT), &losses, &metrics).err())
+    }
+}
+
+/// Evaluation settings of a run config with its voter.
+pub fn evaluation_settings<'a>(
+    config: &RunConfig,
+    voter: &'a HoughVoter,
+) -> EvaluationSettings<'a> {
+    EvaluationSettings {
+        radius_px: config.label_radius_px,
+        centre_tolerance_px: config.centre_tolerance_px,
+        voter,
+        loss: config.optimizer.loss,
+        batch_size: config.batch_size,
+    }
+}
+
+/// A finished (or partly trained) run's config and latest model, for evaluation and
+/// inference. Fails if no epoch has been checkpointed yet.
+pub fn load_trained(
+    dir: &Path,
+    device: Device,
+) -> Result<(RunConfig, AffordanceModel), TrainError> {
+    let run_file: RunFile = read_json(&dir.join(RUN_FILE))?;
+    let checkpoint = read_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
+        path: dir.join(CHECKPOINT_FILE),
+        reason: "missing: no epoch of this run has finished yet".into(),
+    })?;
+    let model = AffordanceModel::load(
+        &dir.join(&checkpoint.model),
+        run_file.config.model.camera,
+        device,
+    )?;
+    Ok((run_file.config, model))
+}
+
+fn read_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    read_json(&path).map(Some)
+}
+
+/// At most `limit` frames (0: all), evenly spaced so every part of the split is seen.
+fn evenly_spaced(frames: &[LabelledFrame], limit: usize) -> Vec<&LabelledFrame> {
+    if limit == 0 || frames.len() <= limit {
+        return frames.iter().collect();
+    }
+    (0..limit)
+        .map(|i| &frames[i * frames.len() / limit])
+        .collect()
+}
+
+/// The CSV header and one row per epoch; a missing ratio is an empty cell.
+pub fn metrics_csv(history: &[EpochRecord]) -> String {
+    let mut csv = String::from(
+        "epoch,steps,train_loss,train_cross_entropy,train_dice_loss,train_direction_loss,\
+         val_loss,val_cross_entropy,val_dice_loss,val_direction_loss,val_iou,val_dice,\
+         centre_precision,centre_recall,val_frames,train_seconds,val_seconds\n",
+    );
+    let optional = |value: Option<f64>| value.map_or(String::new(), |v| v.to_string());
+    for record in history {
+        let (train, validation) = (&record.train, &record.validation);
+        let metrics = &validation.metrics;
+        let row = [
+            record.epoch.to_string(),
+            record.steps.to_string(),
+            train.total.to_string(),
+            train.cross_entropy.to_string(),
+            train.dice.to_string(),
+            train.direction.to_string(),
+            validation.loss.total.to_string(),
+            validation.loss.cross_entropy.to_string(),
+            validation.loss.dice.to_string(),
+            validation.loss.direction.to_string(),
+            optional(metrics.iou),
+            optional(metrics.dice),
+            optional(metrics.centre_precision),
+            optional(metrics.centre_recall),
+            metrics.frames.to_string(),
+            format!("{:.3}", record.train_seconds),
+            format!("{:.3}", record.validation_seconds),
+        ];
+        csv.push_str(&row.join(","));
+        csv.push('\n');
+    }
+    csv
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TrainError> {
+    let text = serde_json::to_string_pretty(value).expect("run records always serialise") + "\n";
+    vapo_sim::io::write_atomic(path, text.as_bytes()).map_err(|source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError> {
+    let text = std::fs::read_to_string(path).map_err(|source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| TrainError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::Rng;
+
+    use super::*;
+    use crate::train::tests::small_config;
+
+    const SIDE: usize = 24;
+
+    fn test_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("vapo-run-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    /// Frames with a bright labelled square and a mid-grey unlabelled disc (a distractor the
+    /// model must learn to leave out) at random places on a noisy dark background.
+    fn synthetic_frames(n: usize, episode: usize, seed: u64) -> Vec<LabelledFrame> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let square = [rng.random_range(6..18), rng.random_range(6..18)];
+                let distractor = loop {
+                    let d = [rng.random_range(4..20), rng.random_range(4..20)];
+                    if (d[0] as i32 - square[0] as i32).abs()
+                        + (d[1] as i32 - square[1] as i32).abs()
+                        > 12
+                    {
+                        break d;
+                    }
+                };
+                let gray = (0..SIDE * SIDE)
+                    .map(|i| {
+                        let (row, col) = (i / SIDE, i % SIDE);
+                        let in_square =
+                            row.abs_diff(square[0]) <= 3 && col.abs_diff(square[1]) <= 3;
+                        let d = [
+                            row as f32 - distractor[0] as f32,
+                            col as f32 - distractor[1] as f32,
+                        ];
+                        let base = if in_square {
+                            210
+                        } else if d[0].hypot(d[1]) <= 3.5 {
+                            130
+                        } else {
+                            40
+                        };
+                        base + rng.random_range(0..30u8)
+                    })
+                    .collect();
+                LabelledFrame {
+                    height: SIDE,
+                    width: SIDE,
+                    gray,
+                    centres: vec![[square[0] as f32 + 0.5, square[1] as f32 + 0.5]],
+                    episode,
+                }
+            })
+            .collect()
+    }
+
+    fn test_config() -> RunConfig {
+        RunConfig {
+            model: small_config(),
+            optimizer: TrainConfig {
+                learning_rate: 5e-3,
+                ..Default::default()
+            },
+            batch_size: 8,
+            seed: 5,
+            label_radius_px: 6.0,
+            augmentation: Augmentation::default(),
+            hough: HoughConfig {
+                percentage_threshold: 0.15,
+                ..HoughConfig::gripper_camera()
+            },
+            centre_tolerance_px: 3.0,
+            max_validation_frames: 0,
+        }
+    }
+
+    fn data_info(training: &[LabelledFrame], validation: &[LabelledFrame]) -> DataInfo {
+        DataInfo {
+            source: "synthetic".into(),
+            training_frames: training.len(),
+            validation_frames: validation.len(),
+        }
+    }
+
+    fn without_timings(history: &[EpochRecord]) -> Vec<EpochRecord> {
+        history
+            .iter()
+            .map(|r| EpochRecord {
+                train_seconds: 0.0,
+                validation_seconds: 0.0,
+                ..r.clone()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn learns_to_find_the_labelled_squares_of_unseen_frames() {
+        tch::set_num_threads(1);
+        let training = synthetic_frames(48, 0, 1);
+        let validation = synthetic_frames(16, 1, 2);
+        let dir = test_dir("learn");
+        let mut run = TrainingRun::create(
+            &dir,
+            test_config(),
+            data_info(&training, &validation),
+            Device::Cpu,
+        )
+        .unwrap();
+        let validation_refs: Vec<&LabelledFrame> = validation.iter().collect();
+        let untrained =
+            evaluate(run.model(), &validation_refs, &run.evaluation_settings()).unwrap();
+        for _ in 0..15 {
+            run.train_epoch(&training, &validation, |_| {}).unwrap();
+        }
+        let history = run.history();
+        let (first, last) = (&history[0], history.last().unwrap());
+        assert_eq!(last.steps, 15 * 6);
+        assert!(
+            last.train.total < first.train.total / 5.0,
+            "train loss {} -> {}",
+            first.train.total,
+            last.train.total
+        );
+        assert!(last.validation.loss.total < untrained.loss.total / 5.0);
+        assert!(
+            untrained.metrics.iou.unwrap() < 0.3,
+            "{:?}",
+            untrained.metrics
+        );
+        let metrics = last.validation.metrics;
+        assert!(metrics.iou.unwrap() > 0.8, "{metrics:?}");
+        assert!(metrics.centre_recall.unwrap() > 0.9, "{metrics:?}");
+        assert!(metrics.centre_precision.unwrap() > 0.8, "{metrics:?}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn resuming_gives_the_numbers_of_an_uninterrupted_run() {
+        let training = synthetic_frames(12, 0, 3);
+        let validation = synthetic_frames(4, 1, 4);
+        let info = data_info(&training, &validation);
+        let straight_dir = test_dir("straight");
+        let mut straight =
+            TrainingRun::create(&straight_dir, test_config(), info.clone(), Device::Cpu).unwrap();
+        for _ in 0..2 {
+            straight
+                .train_epoch(&training, &validation, |_| {})
+                .unwrap();
+        }
+
+        let resumed_dir = test_dir("resumed");
+        let mut first_half =
+            TrainingRun::create(&resumed_dir, test_config(), info.clone(), Device::Cpu).unwrap();
+        let mut reports = Vec::new();
+        first_half
+            .train_epoch(&training, &validation, |r| {
+                reports.push((r.epoch, r.batch, r.batches))
+            })
+            .unwrap();
+        assert_eq!(reports, [(1, 1, 2), (1, 2, 2)]);
+        drop(first_half);
+        let mut resumed =
+            TrainingRun::resume(&resumed_dir, Camera::Gripper, &info, Device::Cpu).unwrap();
+        assert_eq!(resumed.epochs_done(), 1);
+        resumed.train_epoch(&training, &validation, |_| {}).unwrap();
+
+        assert_eq!(
+            without_timings(resumed.history()),
+            without_timings(straight.history())
+        );
+        let weights = |run: &TrainingRun| -> Vec<(String, tch::Tensor)> {
+            let mut v: Vec<_> = run.model().var_store().variables().into_iter().collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v
+        };
+        for ((name, a), (_, b)) in weights(&straight).iter().zip(weights(&resumed).iter()) {
+            assert!(a.equal(b), "{name} differs after resuming");
+        }
+        // Only the latest epoch's files remain, with the table and the plot.
+        let mut names: Vec<String> = std::fs::read_dir(&resumed_dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "checkpoint.json",
+                "epoch_0002.adam.safetensors",
+                "epoch_0002.json",
+                "epoch_0002.safetensors",
+                "metrics.csv",
+                "metrics.png",
+                "run.json"
+            ]
+        );
+        let csv = std::fs::read_to_string(resumed_dir.join(METRICS_CSV)).unwrap();
+        let rows: Vec<&str> = csv.lines().collect();
+        assert_eq!(rows.len(), 3);
+        assert!(rows[0].starts_with("epoch,steps,train_loss,"));
+        assert!(rows[2].starts_with("2,4,"), "{}", rows[2]);
+        let (config, model) = load_trained(&resumed_dir, Device::Cpu).unwrap();
+        assert_eq!(config, test_config());
+        assert_eq!(model.config(), &small_config());
+        std::fs::remove_dir_all(straight_dir).unwrap();
+        std::fs::remove_dir_all(resumed_dir).unwrap();
+    }
+
+    #[test]
+    fn resume_refuses_another_camera_other_data_and_overwriting() {
+        let training = synthetic_frames(4, 0, 5);
+        let validation = synthetic_frames(2, 1, 6);
+        let info = data_info(&training, &validation);
+        let dir = test_dir("refuse");
+        let mut run = TrainingRun::create(&dir, test_config(), info.clone(), Device::Cpu).unwrap();
+        run.train_epoch(&training, &validation, |_| {}).unwrap();
+
+        let error = TrainingRun::create(&dir, test_config(), info.clone(), Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(error.to_string().contains("already holds a run"), "{error}");
+        let error = TrainingRun::resume(&dir, Camera::Static, &info, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(error.to_string().contains("gripper camera"), "{error}");
+        let other = DataInfo {
+            training_frames: 5,
+            ..info.clone()
+        };
+        let error = TrainingRun::resume(&dir, Camera::Gripper, &other, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(error.to_string().contains("4 training"), "{error}");
+
+        // A checkpoint whose weights do not fit the run's network.
+        let checkpoint: CheckpointFile = read_json(&dir.join(CHECKPOINT_FILE)).unwrap();
+        let wider = ModelConfig {
+            decoder_channels: [32, 16, 12],
+            ..small_config()
+        };
+        AffordanceModel::new(wider, Device::Cpu, 0)
+            .unwrap()
+            .save(&dir.join("other.safetensors"))
+            .unwrap();
+        std::fs::copy(dir.join("other.safetensors"), dir.join(&checkpoint.model)).unwrap();
+        let error = TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(
+            matches!(
+                error,
+                TrainError::Model(crate::model::ModelError::TensorShape { .. })
+            ),
+            "{error}"
+        );
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn validation_subsets_are_evenly_spaced() {
+        let frames = synthetic_frames(10, 0, 7);
+        let subset = evenly_spaced(&frames, 4);
+        let picked: Vec<usize> = subset
+            .iter()
+            .map(|f| frames.iter().position(|g| std::ptr::eq(g, *f)).unwrap())
+            .collect();
+        assert_eq!(picked, [0, 2, 5, 7]);
+        assert_eq!(evenly_spaced(&frames, 0).len(), 10);
+        assert_eq!(evenly_spaced(&frames, 20).len(), 10);
+    }
+}

@@ -3,6 +3,7 @@
 pub mod augment;
 pub mod field;
 pub mod hough;
+pub mod inference;
 pub mod loss;
 pub mod metrics;
 pub mod model;

@@ -81,6 +81,30 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
         env.step(&Action::Pickup(a)).expect("bench step");
     });
     out.insert("env_steps_per_s".into(), json!(rate_env));
+    // Rendering of the settled tabletop scene with the robot in view.
+    let rig = env.camera_rig().clone();
+    let renderer = env.renderer().clone();
+    let items = world.render_items();
+    let gripper_cam = rig.gripper_camera(&world.tcp_pose());
+    let mut frame = vapo_sim::render::Frame::default();
+    let static_hz = rate(n(300.0), || {
+        renderer.render_into(&rig.static_camera, &items, &mut frame)
+    });
+    out.insert("render_static_ms".into(), json!(1000.0 / static_hz));
+    let gripper_hz = rate(n(1000.0), || {
+        renderer.render_into(&gripper_cam, &items, &mut frame)
+    });
+    out.insert("render_gripper_ms".into(), json!(1000.0 / gripper_hz));
+    let robot_pixels = renderer
+        .render(&rig.static_camera, &items)
+        .seg
+        .iter()
+        .filter(|&&s| s == vapo_sim::world::seg::ROBOT)
+        .count();
+    out.insert("render_static_robot_pixels".into(), json!(robot_pixels));
+    let ik = vapo_sim::robot::kinematics::benchmark_inverse(n(200.0), 4);
+    out.insert("ik_warm_step_us".into(), json!(ik.warm_step_micros));
+    out.insert("ik_cold_us".into(), json!(ik.cold_micros));
     out.insert(
         "substeps_per_env_step".into(),
         json!(env.world().expect("reset").substeps()),

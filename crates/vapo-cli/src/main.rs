@@ -7,6 +7,7 @@ mod bench;
 mod config;
 mod demo;
 mod output;
+mod render;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -30,6 +31,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// The end-to-end demo on small built-in defaults.
     Demo(demo::DemoArgs),
+    /// Camera snapshots and calibration, or an oracle episode as a video.
+    Render(render::RenderArgs),
 }
 
 fn main() {
@@ -45,6 +48,7 @@ fn main() {
         Command::Sim(args) => sim::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Render(args) => render::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

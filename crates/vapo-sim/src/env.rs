@@ -205,7 +205,11 @@ pub struct Step {
 
 /// The environment. Simulator state, including ground truth, is reachable through
 /// [`Env::world`] for oracles, the scripted teleoperator and evaluation only.
+/// Called with the world after every control step, scripted ones (the lift) included.
+pub type StepObserver = Box<dyn FnMut(&World)>;
+
 pub struct Env {
+    observer: Option<StepObserver>,
     cfg: EnvConfig,
     rig: CameraRig,
     renderer: Renderer,
@@ -226,6 +230,7 @@ impl Env {
         let rig = cfg.cameras.rig()?;
         let renderer = Renderer::new(cfg.render.renderer.clone())?;
         Ok(Self {
+            observer: None,
             cfg,
             rig,
             renderer,
@@ -279,6 +284,16 @@ impl Env {
         Ok(self.observe())
     }
 
+    /// Installs (or removes) a callback run after every control step, for videos and tools.
+    pub fn set_observer(&mut self, observer: Option<StepObserver>) {
+        self.observer = observer;
+    }
+
+    /// The renderer the env uses for its observations.
+    pub fn renderer(&self) -> &Renderer {
+        &self.renderer
+    }
+
     /// Restricts lift success to one object (evaluation of a targeted pick).
     pub fn set_lift_target(&mut self, name: Option<String>) {
         self.lift_target = name;
@@ -325,7 +340,7 @@ impl Env {
         }
         let world = self.world.as_mut().ok_or(EnvError::NotReset)?;
         let was_closed = world.gripper_closed();
-        let motion = control::apply(world, action, &self.cfg.control);
+        let motion = control_step(world, action, &self.cfg, &mut self.observer);
         self.steps += 1;
         let mut info = StepInfo {
             motion,
@@ -336,7 +351,7 @@ impl Env {
             TaskKind::Play => {}
             TaskKind::Lift => {
                 if action.close_gripper() && !was_closed {
-                    info.lifted_object = scripted_lift(world, &self.cfg);
+                    info.lifted_object = scripted_lift(world, &self.cfg, &mut self.observer);
                     info.success = match (&info.lifted_object, &self.lift_target) {
                         (Some(lifted), Some(target)) => lifted == target,
                         (lifted, None) => lifted.is_some(),
@@ -366,35 +381,53 @@ impl Env {
     }
 }
 
+/// One control step, then the observer.
+fn control_step(
+    world: &mut World,
+    action: &Action,
+    cfg: &EnvConfig,
+    observer: &mut Option<StepObserver>,
+) -> MotionReport {
+    let report = control::apply(world, action, &cfg.control);
+    if let Some(observe) = observer {
+        observe(world);
+    }
+    report
+}
+
 /// Closes the gripper, lifts straight up and holds; returns the object still held.
-fn scripted_lift(world: &mut World, cfg: &EnvConfig) -> Option<String> {
-    let hold = |world: &mut World| {
+fn scripted_lift(
+    world: &mut World,
+    cfg: &EnvConfig,
+    observer: &mut Option<StepObserver>,
+) -> Option<String> {
+    let hold = |world: &mut World, observer: &mut Option<StepObserver>| {
         let action = Action::Absolute {
             tcp: world.tcp_pose(),
             close_gripper: true,
         };
-        control::apply(world, &action, &cfg.control);
+        control_step(world, &action, cfg, observer);
     };
     for _ in 0..cfg.lift.close_steps {
-        hold(world);
+        hold(world, observer);
     }
-    let start = world.tcp_pose();
-    let mut goal = start;
+    let mut goal = world.tcp_pose();
     goal.translation.vector.z += cfg.lift.lift_height;
     let lift_steps = (cfg.lift.lift_height / cfg.control.max_abs_pos).ceil() as usize + 2;
     for _ in 0..lift_steps {
-        control::apply(
+        control_step(
             world,
             &Action::Absolute {
                 tcp: goal,
                 close_gripper: true,
             },
-            &cfg.control,
+            cfg,
+            observer,
         );
     }
     let hold_steps = (cfg.lift.hold_seconds * cfg.physics.control_hz).round() as usize;
     for _ in 0..hold_steps {
-        hold(world);
+        hold(world, observer);
     }
     (0..world.objects().len())
         .find(|&i| world.object_in_grip(i) && world.object_min_z(i) > cfg.lift.min_clearance)

@@ -9,6 +9,7 @@
 //! library), [`render`] (cameras and the rasterizer), [`world`] (the rapier world), [`scene`],
 //! [`task`], [`env`] (the Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
 
+pub mod check;
 pub mod control;
 pub mod drawer;
 pub mod env;

@@ -731,12 +731,18 @@ impl World {
         from_pose(self.physics.bodies[body].position())
     }
 
-    /// Ground truth used by evaluation: the lowest point of an object's collider in world z.
+    /// Ground truth used by evaluation: the lowest point of an object in world z (exact
+    /// per convex part; the compound's own bounding box is loose once rotated).
     pub fn object_min_z(&self, index: usize) -> f64 {
-        self.physics.colliders[self.objects[index].collider]
-            .compute_aabb()
-            .mins
-            .z as f64
+        let object = &self.objects[index];
+        let body = self.physics.bodies[object.body].position();
+        object
+            .spec
+            .parts
+            .iter()
+            .filter_map(|part| part_shape(part).ok())
+            .map(|(pose, shape)| shape.compute_aabb(&(*body * pose)).mins.z as f64)
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Wakes up every body (after a teleport, for example).

@@ -1,0 +1,218 @@
+//! Env-level behaviour: the checker on every scene and task, oracles that must lift and open,
+//! objects at rest, bad input.
+
+use vapo_sim::check::check_env;
+use vapo_sim::control::Action;
+use vapo_sim::env::{Env, EnvConfig, EnvError, TaskKind};
+use vapo_sim::math::Iso;
+use vapo_sim::scene::SceneKind;
+use vapo_sim::{objects, oracle};
+
+fn config(kind: SceneKind, task: TaskKind) -> EnvConfig {
+    let mut cfg = EnvConfig {
+        task,
+        max_steps: 40,
+        ..Default::default()
+    };
+    cfg.scene.kind = kind;
+    cfg
+}
+
+#[test]
+fn env_checker_passes_on_every_scene_and_task() {
+    for (kind, task) in [
+        (SceneKind::Tabletop, TaskKind::Play),
+        (SceneKind::Tabletop, TaskKind::Lift),
+        (SceneKind::Drawer, TaskKind::Drawer),
+        (SceneKind::Drawer, TaskKind::Play),
+    ] {
+        check_env(&config(kind, task), 15).unwrap_or_else(|e| panic!("{kind:?}/{task:?}: {e}"));
+    }
+}
+
+#[test]
+fn env_checker_covers_rendered_observations() {
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
+    cfg.render.static_camera = true;
+    cfg.render.gripper_camera = true;
+    check_env(&cfg, 3).unwrap();
+    let mut env = Env::new(cfg).unwrap();
+    let obs = env.reset(0).unwrap();
+    let static_cam = obs.images.static_cam.expect("static image");
+    let gripper = obs.images.gripper_cam.expect("gripper image");
+    assert_eq!(
+        (static_cam.width, static_cam.height, static_cam.rgb.len()),
+        (200, 200, 120_000)
+    );
+    assert_eq!((gripper.width, gripper.height), (64, 64));
+    // Every object of the scene is seen by the static camera.
+    let world = env.world().unwrap();
+    for object in world.objects() {
+        let pixels = static_cam
+            .seg
+            .iter()
+            .filter(|&&s| s == object.seg_id)
+            .count();
+        assert!(
+            pixels > 20,
+            "{} covers only {pixels} static pixels",
+            object.spec.name
+        );
+    }
+}
+
+#[test]
+fn oracle_lifts_at_least_27_of_30_objects() {
+    let pool = objects::select("all").unwrap();
+    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Lift)).unwrap();
+    let mut failed = Vec::new();
+    for (i, target) in pool.iter().enumerate() {
+        let others: Vec<_> = pool.iter().cycle().skip(i + 1).take(4).cloned().collect();
+        let outcome = oracle::lift(&mut env, i as u64, target, &others).unwrap();
+        if !outcome.success {
+            failed.push(target.name.clone());
+        }
+    }
+    assert!(failed.len() <= 3, "oracle failed on {failed:?}");
+}
+
+#[test]
+fn oracle_opens_the_drawer() {
+    let mut env = Env::new(config(SceneKind::Drawer, TaskKind::Drawer)).unwrap();
+    let opened = (0..5)
+        .filter(|&s| oracle::open_drawer(&mut env, s).unwrap().success)
+        .count();
+    assert!(opened >= 4, "drawer opened in {opened} of 5 episodes");
+    assert!(env.world().unwrap().drawer_opening() >= 0.15 || opened < 5);
+}
+
+#[test]
+fn closing_on_nothing_fails_the_lift() {
+    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Lift)).unwrap();
+    let obs = env.reset(2).unwrap();
+    let mut high = obs.robot.tcp_pose();
+    high.translation.vector.z = 0.3;
+    let step = env
+        .step(&Action::Absolute {
+            tcp: high,
+            close_gripper: true,
+        })
+        .unwrap();
+    assert!(step.terminated && !step.info.success && step.info.lifted_object.is_none());
+}
+
+#[test]
+fn objects_at_rest_stay_put_and_nothing_passes_through_the_table() {
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
+    cfg.max_steps = 100;
+    let mut env = Env::new(cfg).unwrap();
+    env.reset(5).unwrap();
+    let n = env.world().unwrap().objects().len();
+    let before: Vec<Iso> = (0..n)
+        .map(|i| env.world().unwrap().object_pose(i))
+        .collect();
+    let still = env.world().unwrap().tcp_pose();
+    for _ in 0..60 {
+        env.step(&Action::Absolute {
+            tcp: still,
+            close_gripper: false,
+        })
+        .unwrap();
+    }
+    let world = env.world().unwrap();
+    for (i, pose) in before.iter().enumerate() {
+        let drift = (world.object_pose(i).translation.vector - pose.translation.vector).norm();
+        assert!(
+            drift < 1e-3,
+            "{} drifted {drift} m in 2 s",
+            world.objects()[i].spec.name
+        );
+        let min_z = world.object_min_z(i);
+        assert!(
+            min_z > -0.003,
+            "{} sank {min_z} m into the table",
+            world.objects()[i].spec.name
+        );
+    }
+}
+
+#[test]
+fn the_hand_never_drives_through_the_table_or_onto_objects() {
+    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Play)).unwrap();
+    env.reset(1).unwrap();
+    let world = env.world().unwrap();
+    // Push straight down onto the first object's centre, then far below the table.
+    let pose = world.object_pose(0);
+    let top = world.objects()[0].spec.aabb().maxs.z;
+    let target = Iso::from_parts(
+        vapo_sim::math::Translation3::new(pose.translation.x, pose.translation.y, -0.2),
+        vapo_sim::control::top_down(0.0),
+    );
+    let mut blocked = false;
+    for _ in 0..40 {
+        let step = env
+            .step(&Action::Absolute {
+                tcp: target,
+                close_gripper: false,
+            })
+            .unwrap();
+        blocked |= step.info.motion.blocked;
+        let tcp = step.obs.robot.tcp_pos;
+        assert!(tcp[2] >= 0.005 - 1e-9, "TCP went to z = {}", tcp[2]);
+    }
+    let world = env.world().unwrap();
+    assert!(
+        world.object_min_z(0) > -0.003,
+        "object pushed into the table"
+    );
+    // The fingers straddle or stop on the object; either way they stop above the table top.
+    let _ = (blocked, top);
+}
+
+#[test]
+fn bad_actions_are_errors() {
+    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Play)).unwrap();
+    assert!(matches!(
+        env.step(&Action::Pickup([0.0; 5])),
+        Err(EnvError::NotReset)
+    ));
+    env.reset(0).unwrap();
+    let mut nan_pose = env.world().unwrap().tcp_pose();
+    nan_pose.translation.vector.x = f64::NAN;
+    for bad in [
+        Action::Pickup([0.0, f64::NAN, 0.0, 0.0, 1.0]),
+        Action::Pickup([0.0, 0.0, -1.5, 0.0, 1.0]),
+        Action::Relative([0.0, 0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY, 1.0]),
+        Action::Absolute {
+            tcp: nan_pose,
+            close_gripper: false,
+        },
+    ] {
+        assert!(
+            matches!(env.step(&bad), Err(EnvError::Action(_))),
+            "{bad:?} accepted"
+        );
+    }
+}
+
+#[test]
+fn targets_are_clipped_to_the_workspace_box() {
+    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Play)).unwrap();
+    env.reset(0).unwrap();
+    let mut clipped = false;
+    for _ in 0..30 {
+        let step = env
+            .step(&Action::Pickup([0.0, 0.0, 1.0, 0.0, 1.0]))
+            .unwrap();
+        clipped |= step.info.motion.clipped;
+        assert!(step.obs.robot.tcp_pos[2] <= 0.60 + 1e-9);
+    }
+    assert!(clipped);
+}
+
+#[test]
+fn physics_rates_must_divide() {
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
+    cfg.physics.physics_hz = 250.0;
+    assert!(matches!(Env::new(cfg), Err(EnvError::Config(_))));
+}

@@ -1,0 +1,120 @@
+//! The `vapo` binary: JSON output, config errors, files it writes.
+
+use std::process::Command;
+
+fn vapo(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_vapo"))
+        .args(args)
+        .output()
+        .expect("runs vapo")
+}
+
+fn last_json(out: &std::process::Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().last().expect("some output");
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
+}
+
+#[test]
+fn fk_prints_flange_and_tcp_in_the_base_frame() {
+    let out = vapo(&[
+        "sim",
+        "fk",
+        "--joints",
+        "0,0,0,-1.5708,0,1.5708,0.7854",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = last_json(&out);
+    let tcp: Vec<f64> = serde_json::from_value(v["tcp_pos"].clone()).unwrap();
+    let flange: Vec<f64> = serde_json::from_value(v["flange_pos"].clone()).unwrap();
+    // With the elbow at -90 deg the forearm points forward and the flange points down:
+    // the TCP sits 0.1034 m straight below the flange.
+    assert!(
+        (flange[2] - tcp[2] - 0.1034).abs() < 1e-3,
+        "flange {flange:?} tcp {tcp:?}"
+    );
+    assert!((flange[0] - tcp[0]).abs() < 1e-3 && tcp[1].abs() < 1e-9);
+    assert_eq!(v["tcp_quat_xyzw"].as_array().unwrap().len(), 4);
+}
+
+#[test]
+fn bad_joints_and_unknown_config_keys_are_errors() {
+    let out = vapo(&["sim", "fk", "--joints", "0,0,0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("7 values"));
+    let out = vapo(&[
+        "sim",
+        "oracle",
+        "--set",
+        "physics.solver_iterationz=3",
+        "--json",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("solver_iterationz"), "{err}");
+    let out = vapo(&["sim", "oracle", "--config", "/nonexistent/env.toml"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/env.toml"));
+}
+
+#[test]
+fn oracle_honours_config_overrides() {
+    let out = vapo(&[
+        "sim",
+        "oracle",
+        "--objects",
+        "marker,bowl",
+        "--set",
+        "scene.n_objects=2",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = last_json(&out);
+    assert_eq!(v["objects"], 2);
+    assert!(v["per_object"]["marker"].is_boolean());
+}
+
+#[test]
+fn render_writes_images_and_calibration() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = vapo(&[
+        "render",
+        "--seed",
+        "3",
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for name in [
+        "static_rgb",
+        "static_depth",
+        "static_seg",
+        "gripper_rgb",
+        "gripper_depth",
+        "gripper_seg",
+    ] {
+        let img = image::open(dir.path().join(format!("{name}.png"))).unwrap();
+        assert!(
+            img.width() == 200 || img.width() == 64,
+            "{name}: {}",
+            img.width()
+        );
+    }
+    let cams: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("cameras.json")).unwrap()).unwrap();
+    assert_eq!(cams["static"]["width"], 200);
+    assert_eq!(cams["gripper"]["width"], 64);
+}

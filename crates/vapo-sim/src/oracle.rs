@@ -9,6 +9,9 @@ use std::f64::consts::PI;
 
 /// Height above the grasp point from which the oracle descends.
 const APPROACH_HEIGHT: f64 = 0.12;
+/// How far below a grasp region's centre the TCP (the fingertips) goes, so the pads close
+/// over most of the region's height; clipped to 6 mm above the table.
+const GRASP_DEPTH: f64 = 0.02;
 /// Position tolerance for reaching a waypoint.
 const WAYPOINT_TOLERANCE: f64 = 0.004;
 /// Control steps allowed per waypoint.
@@ -49,9 +52,11 @@ fn go_to(env: &mut Env, target: &Iso, close: bool) -> Result<Option<Step>, EnvEr
         let reached = (tcp.translation.vector - target.translation.vector).norm()
             < WAYPOINT_TOLERANCE
             && tcp.rotation.angle_to(&target.rotation) < 0.01;
-        let blocked = step.info.motion.blocked || step.info.motion.unreachable;
+        // A blocked step is retried: the pads stop at first contact, and once touching they
+        // may slide on; an unreachable target will not become reachable.
+        let unreachable = step.info.motion.unreachable;
         last = Some(step);
-        if done || reached || blocked {
+        if done || reached || unreachable {
             break;
         }
     }
@@ -80,7 +85,7 @@ pub fn lift(
     let grasp = Vector3::new(
         grasp_point.x,
         grasp_point.y,
-        (grasp_point.z - 0.01).max(0.006),
+        (grasp_point.z - GRASP_DEPTH).max(0.006),
     );
     let above = grasp + Vector3::new(0.0, 0.0, APPROACH_HEIGHT);
     go_to(env, &pose(above, yaw), false)?;

@@ -404,17 +404,18 @@ pub struct GripperCameraConfig {
 }
 
 impl Default for GripperCameraConfig {
-    /// 11 cm behind the fingertips and 6 cm to the side of the finger plane (towards the robot
-    /// in a yaw-0 top-down grasp), aimed 2 cm below the fingertips. Image up points back along
-    /// the fingers (away from the table), so the fingers stand in the upper part of the image
-    /// and the finger opening runs left-right.
+    /// 6 cm behind the fingertips (level with the hand's underside) and 7 cm to the side of
+    /// the finger plane (towards the robot in a yaw-0 top-down grasp), aimed 3 cm below the
+    /// fingertips. Image up points back along the fingers (away from the table), so both
+    /// fingers stand at the top corners and the space between and below them fills the image;
+    /// mounted higher (11 cm back) the hand body covered the upper 45% of the view.
     fn default() -> Self {
         GripperCameraConfig {
             width: 64,
             height: 64,
             fov_y_deg: 75.0,
-            position_in_tcp: [-0.06, 0.0, -0.11],
-            look_at_in_tcp: [0.0, 0.0, 0.02],
+            position_in_tcp: [-0.07, 0.0, -0.06],
+            look_at_in_tcp: [0.0, 0.0, 0.03],
             up_in_tcp: [0.0, 0.0, -1.0],
             near: Camera::DEFAULT_NEAR,
             far: Camera::DEFAULT_FAR,

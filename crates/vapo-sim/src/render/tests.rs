@@ -636,11 +636,12 @@ fn default_gripper_camera_sees_the_tcp_and_both_fingertips() {
     let Projection::InImage { u, v, depth } = tcp_camera.project(&Point3::origin()) else {
         panic!("TCP not in view")
     };
+    // The TCP sits centred left-right, in the upper half (the view reaches below the tips).
     assert!(
-        (u - 32.0).abs() < 6.0 && (v - 32.0).abs() < 6.0,
+        (u - 32.0).abs() < 6.0 && (16.0..32.0).contains(&v),
         "TCP at ({u}, {v})"
     );
-    assert!((0.1..0.15).contains(&depth));
+    assert!((0.06..0.12).contains(&depth), "TCP depth {depth}");
     for side in [-1.0, 1.0] {
         // Open fingertips, 4 cm either side of the TCP along y.
         let Projection::InImage { u: tip_u, .. } =
@@ -654,7 +655,7 @@ fn default_gripper_camera_sees_the_tcp_and_both_fingertips() {
         );
     }
     let position = mount.tcp_T_cam.translation.vector;
-    assert!((-0.12..=-0.10).contains(&position.z) && (0.04..=0.07).contains(&position.x.abs()));
+    assert!((-0.07..=-0.05).contains(&position.z) && (0.06..=0.08).contains(&position.x.abs()));
     // Composition: the camera rides along with the TCP.
     let world_T_tcp = iso_from_xyz_rpy([0.5, 0.1, 0.2], [PI, 0.0, 0.7]);
     let moved = mount.camera(&world_T_tcp);

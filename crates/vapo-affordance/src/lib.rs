@@ -2,4 +2,5 @@
 
 pub mod field;
 pub mod hough;
+pub mod labels;
 pub mod sample;

@@ -1,0 +1,129 @@
+//! Labelling parameters, with the paper's and the authors' values as defaults.
+
+use super::LabelError;
+use serde::{Deserialize, Serialize};
+
+/// All knobs of the self-supervised labeller. Frame counts are at the recording rate (30 Hz,
+/// as in the authors' play data).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LabelConfig {
+    /// The paper's delta-t check that tells grasps from free-space closes.
+    pub grasp_check: GraspCheck,
+    /// Static frames labelled with an upcoming grasp point, as `[nearest, farthest]` frames
+    /// before the close (inclusive). The authors' `back_frames` [5, 50] labels 4..=48 frames
+    /// before; the nearest frames are skipped because the arm hides the object.
+    pub static_frames_before_grasp: [usize; 2],
+    /// Static frames right after a release in which the released point is not yet labelled:
+    /// the hand is still over the object, as in the frames skipped before a grasp.
+    pub static_frames_skipped_after_release: usize,
+    /// A release point stops being labelled once an object is grasped within this distance of
+    /// it (metres; the authors' `fixed_pt_del_radius`).
+    pub release_point_removal_radius_m: f64,
+    /// Label circle radius in static-camera pixels (paper: 10 px at 200x200).
+    pub static_radius_px: f32,
+    /// Label circle radius in gripper-camera pixels (paper: 25 px at 200x200, so 8 px at the
+    /// recorded 64x64).
+    pub gripper_radius_px: f32,
+    /// Fraction of episodes held out for validation (at least one episode).
+    pub validation_fraction: f64,
+    /// Seed of the choice of validation episodes.
+    pub split_seed: u64,
+}
+
+impl Default for LabelConfig {
+    fn default() -> Self {
+        LabelConfig {
+            grasp_check: GraspCheck::default(),
+            static_frames_before_grasp: [5, 50],
+            static_frames_skipped_after_release: 5,
+            release_point_removal_radius_m: 0.09,
+            static_radius_px: 10.0,
+            gripper_radius_px: 8.0,
+            validation_fraction: 0.25,
+            split_seed: 0,
+        }
+    }
+}
+
+/// A close counts as a grasp only if, after `settle_frames` for the fingers to travel, the
+/// gripper stays commanded closed for `hold_frames` (the paper's delta-t) with its width
+/// strictly between `closed_width_m` (fingers met: nothing in between) and `open_width_m`
+/// (fingers never closed).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GraspCheck {
+    /// Off: every close is a grasp, as in the authors' code.
+    pub enabled: bool,
+    pub settle_frames: usize,
+    pub hold_frames: usize,
+    pub closed_width_m: f64,
+    pub open_width_m: f64,
+}
+
+impl Default for GraspCheck {
+    /// The simulated fingers close within 2-3 frames and meet at width 0 when empty; the
+    /// Panda opens to 0.08 m.
+    fn default() -> Self {
+        GraspCheck {
+            enabled: true,
+            settle_frames: 5,
+            hold_frames: 10,
+            closed_width_m: 0.004,
+            open_width_m: 0.076,
+        }
+    }
+}
+
+impl LabelConfig {
+    /// Rejects values that would silently produce empty or meaningless labels.
+    pub fn validate(&self) -> Result<(), LabelError> {
+        let invalid = |field: &str, reason: String| {
+            Err(LabelError::InvalidConfig {
+                field: field.to_string(),
+                reason,
+            })
+        };
+        let [nearest, farthest] = self.static_frames_before_grasp;
+        if nearest > farthest {
+            return invalid(
+                "static_frames_before_grasp",
+                format!("nearest {nearest} is after farthest {farthest}"),
+            );
+        }
+        let radius = self.release_point_removal_radius_m;
+        if !(radius.is_finite() && radius >= 0.0) {
+            return invalid(
+                "release_point_removal_radius_m",
+                format!("must be finite and >= 0, got {radius}"),
+            );
+        }
+        for (field, r) in [
+            ("static_radius_px", self.static_radius_px),
+            ("gripper_radius_px", self.gripper_radius_px),
+        ] {
+            if !(r.is_finite() && r > 0.0) {
+                return invalid(field, format!("must be finite and > 0, got {r}"));
+            }
+        }
+        let fraction = self.validation_fraction;
+        if !(fraction > 0.0 && fraction < 1.0) {
+            return invalid(
+                "validation_fraction",
+                format!("must be in (0, 1), got {fraction}"),
+            );
+        }
+        let check = &self.grasp_check;
+        if check.hold_frames == 0 {
+            return invalid("grasp_check.hold_frames", "must be >= 1".into());
+        }
+        let (closed, open) = (check.closed_width_m, check.open_width_m);
+        if !(closed.is_finite() && open.is_finite() && 0.0 <= closed && closed < open) {
+            return invalid(
+                "grasp_check.closed_width_m/open_width_m",
+                format!("need 0 <= closed < open, both finite; got {closed} and {open}"),
+            );
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,243 @@
+//! Self-supervised affordance labels from play data (paper section III-A).
+//!
+//! The gripper closing during play marks an interaction. [`events`] finds the closes in the
+//! recorded gripper command and keeps those that pass the paper's delta-t check (the width
+//! then stays between fully closed and fully open: something is held); [`schedule`] turns the
+//! grasp and release points into the interaction-point set over time; [`labeller`] projects
+//! those points into each frame of both cameras; [`store`] writes and reads the labelled
+//! dataset; [`evaluation`] measures label precision against ground truth, which nothing else
+//! here reads; [`viz`] draws Figure 2 style pictures.
+//!
+//! Where the authors' code deviates from the paper the paper is followed: the delta-t check
+//! exists, state is reset per episode, the end of an episode is not a grasp, points behind the
+//! camera are rejected, both image axes are bounds-checked and the validation split holds at
+//! least one episode.
+
+pub mod config;
+pub mod evaluation;
+pub mod events;
+pub mod labeller;
+pub mod recording;
+pub mod schedule;
+pub mod store;
+pub mod viz;
+
+#[cfg(test)]
+mod tests;
+
+pub use config::{GraspCheck, LabelConfig};
+pub use events::{detect_events, Close, Events, Interaction, Release, Verdict};
+pub use labeller::{label_episode, CameraLabels, EpisodeLabels};
+pub use recording::{CameraKind, Recording};
+pub use store::{
+    episode_path, read_episode, read_manifest, read_split, split_episodes, CameraInfo,
+    EpisodeEntry, EpisodeFile, LabelManifest, Split, MANIFEST_FILE,
+};
+
+use evaluation::{count_on_target, PrecisionCount};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use thiserror::Error;
+use vapo_play::episode::Episode;
+
+/// Everything that can go wrong while labelling or reading labels.
+#[derive(Debug, Error)]
+pub enum LabelError {
+    #[error("invalid label config {field}: {reason}")]
+    InvalidConfig { field: String, reason: String },
+    #[error("episode {episode}, {field}: {reason}")]
+    Episode {
+        episode: usize,
+        field: String,
+        reason: String,
+    },
+    #[error("reading play data: {0}")]
+    PlayData(Box<dyn std::error::Error + Send + Sync>),
+    #[error("splitting by episode needs at least 2 episodes, got {found}")]
+    TooFewEpisodes { found: usize },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Json {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    #[error("{}, {field}: {reason}", path.display())]
+    Npz {
+        path: PathBuf,
+        field: String,
+        reason: String,
+    },
+    #[error("{}, {field}: {reason}", path.display())]
+    Format {
+        path: PathBuf,
+        field: String,
+        reason: String,
+    },
+    #[error(transparent)]
+    Field(#[from] crate::field::FieldError),
+    #[error(transparent)]
+    Render(#[from] vapo_sim::render::RenderError),
+}
+
+/// Figures of one labelling run (`vapo label --json`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LabelSummary {
+    pub episodes: usize,
+    pub training_episodes: usize,
+    pub validation_episodes: usize,
+    /// Recorded frames read.
+    pub frames: usize,
+    pub static_frames: usize,
+    pub gripper_frames: usize,
+    pub static_centres: usize,
+    pub gripper_centres: usize,
+    /// Scheduled points behind the camera or outside the image.
+    pub static_points_dropped: usize,
+    pub gripper_points_dropped: usize,
+    /// Closes kept as grasps and closes rejected by the delta-t check.
+    pub events_accepted: usize,
+    pub events_rejected: usize,
+    /// Fraction of centres on an object or the drawer handle in the ground-truth segmentation
+    /// (evaluation only); None without ground truth or without centres.
+    pub label_precision_static: Option<f64>,
+    pub label_precision_gripper: Option<f64>,
+    /// Recorded frames labelled per second, reading and writing included.
+    pub frames_per_s: f64,
+}
+
+/// Where a labelling run stands, reported after each episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LabelProgress {
+    pub episodes_done: usize,
+    pub frames_done: usize,
+}
+
+/// Labels `episodes` into `out_dir` (see [`store`]) and returns the run's figures.
+///
+/// Episodes are labelled one at a time, each from its own recording only. Ground truth, when
+/// an episode has it, is read afterwards to measure label precision and nothing else. The
+/// split is chosen once all episodes are labelled; `split.json` is written last.
+pub fn label_dataset<I, E>(
+    episodes: I,
+    out_dir: &Path,
+    cfg: &LabelConfig,
+    progress: &mut dyn FnMut(LabelProgress),
+) -> Result<LabelSummary, LabelError>
+where
+    I: IntoIterator<Item = Result<Episode, E>>,
+    E: Into<Box<dyn std::error::Error + Send + Sync>>,
+{
+    cfg.validate()?;
+    let start = Instant::now();
+    store::begin_dataset(out_dir)?;
+    let mut entries = Vec::new();
+    let mut seen = BTreeSet::new();
+    let mut image_sizes: Option<[(usize, usize); 2]> = None;
+    let mut precision = [PrecisionCount::default(); 2];
+    let mut summary = LabelSummary::default();
+    for episode in episodes {
+        let episode = episode.map_err(|e| LabelError::PlayData(e.into()))?;
+        if !seen.insert(episode.index) {
+            return Err(LabelError::Episode {
+                episode: episode.index,
+                field: "index".into(),
+                reason: "appears twice in the play data".into(),
+            });
+        }
+        let labels = label_episode(&Recording::new(&episode)?, cfg);
+
+        let sizes = CameraKind::BOTH.map(|kind| {
+            let camera = labels.camera(kind);
+            (camera.height, camera.width)
+        });
+        if image_sizes.is_some_and(|first| first != sizes) {
+            return Err(LabelError::Episode {
+                episode: episode.index,
+                field: "static_cam/gripper_cam".into(),
+                reason: format!(
+                    "image sizes {sizes:?} differ from earlier episodes' {image_sizes:?}"
+                ),
+            });
+        }
+        image_sizes = Some(sizes);
+
+        for kind in CameraKind::BOTH {
+            let path = store::episode_path(out_dir, kind, episode.index);
+            store::write_camera_labels(&path, labels.camera(kind))?;
+        }
+        if let Some(truth) = &episode.ground_truth {
+            for (slot, kind, seg) in [
+                (0, CameraKind::Static, &truth.static_seg),
+                (1, CameraKind::Gripper, &truth.gripper_seg),
+            ] {
+                precision[slot].add(count_on_target(
+                    labels.camera(kind),
+                    seg,
+                    &truth.seg_names,
+                    episode.frames.len(),
+                    episode.index,
+                    &format!("ground_truth.{kind}_seg"),
+                )?);
+            }
+        }
+
+        let (s, g) = (&labels.static_labels, &labels.gripper_labels);
+        summary.episodes += 1;
+        summary.frames += episode.frames.len();
+        summary.static_frames += s.len();
+        summary.gripper_frames += g.len();
+        summary.static_centres += s.centre_count();
+        summary.gripper_centres += g.centre_count();
+        summary.static_points_dropped += s.points_dropped;
+        summary.gripper_points_dropped += g.points_dropped;
+        summary.events_accepted += labels.events.accepted();
+        summary.events_rejected += labels.events.rejected();
+        entries.push(EpisodeEntry {
+            index: episode.index,
+            static_frames: s.len(),
+            gripper_frames: g.len(),
+        });
+        progress(LabelProgress {
+            episodes_done: summary.episodes,
+            frames_done: summary.frames,
+        });
+    }
+
+    let indices: Vec<usize> = entries.iter().map(|e| e.index).collect();
+    let (training, validation) = split_episodes(&indices, cfg.validation_fraction, cfg.split_seed)?;
+    let [(static_h, static_w), (gripper_h, gripper_w)] =
+        image_sizes.expect("at least two episodes were labelled");
+    summary.training_episodes = training.len();
+    summary.validation_episodes = validation.len();
+    store::write_manifest(
+        out_dir,
+        &LabelManifest {
+            format: store::FORMAT_NAME.into(),
+            version: store::FORMAT_VERSION,
+            static_camera: CameraInfo {
+                height: static_h,
+                width: static_w,
+                radius_px: cfg.static_radius_px,
+            },
+            gripper_camera: CameraInfo {
+                height: gripper_h,
+                width: gripper_w,
+                radius_px: cfg.gripper_radius_px,
+            },
+            training,
+            validation,
+            episodes: entries,
+            config: cfg.clone(),
+        },
+    )?;
+    summary.label_precision_static = precision[0].precision();
+    summary.label_precision_gripper = precision[1].precision();
+    summary.frames_per_s = summary.frames as f64 / start.elapsed().as_secs_f64().max(1e-9);
+    Ok(summary)
+}

@@ -1,0 +1,786 @@
+//! Labeller tests on scripted episodes: a simple top-down static camera, the default gripper
+//! camera and hand-written TCP/gripper trajectories.
+
+use super::*;
+use crate::field::directions_from_centres;
+use nalgebra::Quaternion;
+use vapo_play::episode::{Calibration, CameraFrames, FrameState, GroundTruth};
+use vapo_sim::math::{Iso, Point3, UnitQuaternion, Vector3};
+use vapo_sim::render::{iso_to_rows, Camera, GripperCameraConfig};
+
+const STATIC_SIDE: usize = 120;
+const OPEN: f64 = 0.08;
+const HELD: f64 = 0.04;
+
+/// A top-down static camera 1 m above (0.5, 0, 0): image rows run along -x, columns along -y.
+fn static_camera() -> Camera {
+    Camera::look_at(
+        Point3::new(0.5, 0.0, 1.0),
+        Point3::new(0.5, 0.0, 0.0),
+        Vector3::x(),
+        60.0,
+        STATIC_SIDE,
+        STATIC_SIDE,
+    )
+    .unwrap()
+}
+
+fn calibration(camera: &Camera, extrinsic: &Iso) -> Calibration {
+    let k = &camera.intrinsics;
+    Calibration {
+        width: k.width,
+        height: k.height,
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        extrinsic: iso_to_rows(extrinsic),
+    }
+}
+
+/// The top-down TCP orientation at yaw 0: Rx(pi).
+fn top_down() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
+}
+
+/// Pinhole projection written out by hand, (row, col).
+fn project(world_t_cam: &Iso, camera: &Camera, p: &Point3<f64>) -> [f64; 2] {
+    let q = world_t_cam.inverse_transform_point(p);
+    let k = &camera.intrinsics;
+    [k.fy * q.y / q.z + k.cy, k.fx * q.x / q.z + k.cx]
+}
+
+/// Builds an episode frame by frame.
+struct Script {
+    frames: Vec<FrameState>,
+    tcp: Point3<f64>,
+    width: f64,
+}
+
+impl Script {
+    fn new(start: [f64; 3]) -> Script {
+        Script {
+            frames: Vec::new(),
+            tcp: Point3::from(start),
+            width: OPEN,
+        }
+    }
+
+    fn push(&mut self, closed: bool) {
+        let q = top_down();
+        let t = self.frames.len();
+        self.frames.push(FrameState {
+            frame_index: t,
+            time: t as f64 / 30.0,
+            tcp_pos: self.tcp.coords.into(),
+            tcp_quat_xyzw: [q.i, q.j, q.k, q.w],
+            tcp_euler: [std::f64::consts::PI, 0.0, 0.0],
+            gripper_width: self.width,
+            gripper_closed: closed,
+            joints: [0.0; 7],
+            action_abs: [0.0; 7],
+            action_rel: [0.0; 7],
+        });
+    }
+
+    /// Moves the TCP in a straight line to `to` over `n` frames (the last frame at `to`).
+    fn move_to(&mut self, to: [f64; 3], n: usize, closed: bool) -> &mut Self {
+        let from = self.tcp;
+        for i in 1..=n {
+            self.tcp = from + (Point3::from(to) - from) * (i as f64 / n as f64);
+            self.push(closed);
+        }
+        self
+    }
+
+    /// Closes the gripper; the fingers reach `final_width` after two frames.
+    fn close(&mut self, final_width: f64, frames: usize) -> &mut Self {
+        for i in 0..frames {
+            self.width = if i < 2 {
+                (OPEN + final_width) / 2.0
+            } else {
+                final_width
+            };
+            self.push(true);
+        }
+        self
+    }
+
+    fn open(&mut self, frames: usize) -> &mut Self {
+        self.width = OPEN;
+        for _ in 0..frames {
+            self.push(false);
+        }
+        self
+    }
+
+    fn episode(&self, index: usize) -> Episode {
+        let static_cam = static_camera();
+        let mount = GripperCameraConfig::default().mount().unwrap();
+        let t = self.frames.len();
+        let images = |w: usize, h: usize| CameraFrames {
+            width: w,
+            height: h,
+            // Every frame has its own colour, so frames are told apart after the grayscale.
+            rgb: (0..t)
+                .flat_map(|f| {
+                    let c = [(f * 7 % 256) as u8, (index * 50 % 256) as u8, 90];
+                    std::iter::repeat_n(c, w * h).flatten()
+                })
+                .collect(),
+            depth: vec![1.0; t * w * h],
+        };
+        let gripper_camera = mount.camera(&Iso::identity());
+        Episode {
+            index,
+            static_calibration: Some(calibration(&static_cam, &static_cam.world_T_cam)),
+            gripper_calibration: Some(calibration(&gripper_camera, &mount.tcp_T_cam)),
+            static_cam: images(STATIC_SIDE, STATIC_SIDE),
+            gripper_cam: images(mount.intrinsics.width, mount.intrinsics.height),
+            frames: self.frames.clone(),
+            ground_truth: None,
+        }
+    }
+}
+
+/// The grasp point, straight below the static camera.
+const OBJECT: [f64; 3] = [0.5, 0.0, 0.03];
+/// Where the object is put down.
+const PLACE: [f64; 3] = [0.62, -0.12, 0.03];
+
+/// Approach and grasp at frame 60, carry and release at frame 100, leave, come back and grasp
+/// the placed object again at frame 200, carry it off and release at frame 230.
+fn pick_and_place_twice() -> Script {
+    let mut s = Script::new([0.45, 0.15, 0.30]);
+    s.push(false);
+    s.move_to([0.5, 0.0, 0.12], 44, false)
+        .move_to(OBJECT, 15, false) // frame 59 at the object
+        .close(HELD, 1) // frame 60: the close
+        .close(HELD, 14)
+        .move_to([0.6, -0.1, 0.2], 15, true)
+        .move_to(PLACE, 10, true) // frame 99 at the place
+        .open(1) // frame 100: the release
+        .move_to([0.62, -0.12, 0.25], 20, false)
+        .move_to([0.40, 0.10, 0.25], 40, false)
+        .move_to([0.615, -0.118, 0.15], 20, false)
+        .move_to([0.615, -0.118, 0.03], 19, false) // frame 199
+        .close(HELD, 16) // frame 200 to 215
+        .move_to([0.45, 0.1, 0.10], 14, true)
+        .open(10); // frame 230
+    s
+}
+
+fn no_progress(_: LabelProgress) {}
+
+fn label(episodes: &[Episode], dir: &Path, cfg: &LabelConfig) -> LabelSummary {
+    label_dataset(
+        episodes
+            .iter()
+            .cloned()
+            .map(Ok::<_, std::convert::Infallible>),
+        dir,
+        cfg,
+        &mut no_progress,
+    )
+    .unwrap()
+}
+
+fn assert_near(actual: [f32; 2], expected: [f64; 2], what: &str) {
+    let d = (actual[0] as f64 - expected[0]).hypot(actual[1] as f64 - expected[1]);
+    assert!(
+        d <= 1.0,
+        "{what}: centre {actual:?}, projection {expected:?}"
+    );
+}
+
+#[test]
+fn script_has_the_intended_event_frames() {
+    let episode = pick_and_place_twice().episode(0);
+    let events = detect_events(&Recording::new(&episode).unwrap(), &GraspCheck::default());
+    assert_eq!(events.rejected(), 0);
+    let frames: Vec<(usize, Option<usize>)> = events
+        .interactions
+        .iter()
+        .map(|i| (i.grasp_frame, i.release.as_ref().map(|r| r.frame)))
+        .collect();
+    assert_eq!(frames, vec![(60, Some(100)), (200, Some(230))]);
+    assert!((events.interactions[0].grasp_point - Point3::from(OBJECT)).norm() < 1e-9);
+}
+
+#[test]
+fn grasp_labels_the_static_frames_before_it_at_the_projected_point() {
+    let episode = pick_and_place_twice().episode(0);
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    let s = &labels.static_labels;
+    assert_eq!(s.frame_index, (0..episode.frames.len()).collect::<Vec<_>>());
+    let camera = static_camera();
+    let object = project(&camera.world_T_cam, &camera, &Point3::from(OBJECT));
+    // Straight below the camera: the image centre.
+    assert!((object[0] - 60.0).abs() < 1e-9 && (object[1] - 60.0).abs() < 1e-9);
+    for t in 0..=60 {
+        let centres = &s.centres[t];
+        if (10..=55).contains(&t) {
+            assert_eq!(centres.len(), 1, "frame {t}");
+            assert_near(centres[0], object, &format!("frame {t}"));
+        } else {
+            assert!(centres.is_empty(), "frame {t}: {centres:?}");
+        }
+    }
+    // The grayscale frames are the recorded frames, in order.
+    let rgb = &episode.static_cam.rgb[37 * STATIC_SIDE * STATIC_SIDE * 3..][..3];
+    let gray = (299 * rgb[0] as u32 + 587 * rgb[1] as u32 + 114 * rgb[2] as u32 + 500) / 1000;
+    assert!(s.gray_frame(37).iter().all(|&g| g as u32 == gray));
+}
+
+#[test]
+fn release_point_persists_until_grasped_again_nearby() {
+    let episode = pick_and_place_twice().episode(0);
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    let s = &labels.static_labels;
+    let camera = static_camera();
+    let place = project(&camera.world_T_cam, &camera, &Point3::from(PLACE));
+    let regrasp = project(
+        &camera.world_T_cam,
+        &camera,
+        &Point3::new(0.615, -0.118, 0.03),
+    );
+    // Carrying: nothing labelled. After the release (skipping 5 frames) the placed object is
+    // labelled until the re-grasp's own window starts 50 frames before it (frame 150).
+    for t in 61..105 {
+        assert!(s.centres[t].is_empty(), "frame {t}");
+    }
+    for t in 105..150 {
+        assert_eq!(s.centres[t].len(), 1, "frame {t}");
+        assert_near(s.centres[t][0], place, &format!("frame {t}"));
+    }
+    for t in 150..=195 {
+        assert_eq!(s.centres[t].len(), 1, "frame {t}");
+        assert_near(s.centres[t][0], regrasp, &format!("frame {t}"));
+    }
+    // Carried away again: the first release point is gone; the second appears at 235.
+    for t in 196..235 {
+        assert!(s.centres[t].is_empty(), "frame {t}");
+    }
+    assert_eq!(s.centres[235].len(), 1);
+    assert!(s.centres[episode.frames.len() - 1].len() == 1);
+}
+
+#[test]
+fn gripper_frames_of_the_approach_label_the_grasp_point() {
+    let episode = pick_and_place_twice().episode(0);
+    let recording = Recording::new(&episode).unwrap();
+    let labels = label_episode(&recording, &LabelConfig::default());
+    let g = &labels.gripper_labels;
+    let expected: Vec<usize> = (0..=60).chain(100..=200).collect();
+    assert_eq!(g.frame_index, expected);
+    let mount = GripperCameraConfig::default().mount().unwrap();
+    let mut in_view = 0;
+    for (i, &t) in g.frame_index.iter().enumerate() {
+        let f = &episode.frames[t];
+        let [x, y, z, w] = f.tcp_quat_xyzw;
+        let world_t_tcp = Iso::from_parts(
+            f.tcp_pos.into(),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        );
+        let camera = mount.camera(&world_t_tcp);
+        let grasp = if t <= 60 {
+            Point3::from(OBJECT)
+        } else {
+            Point3::new(0.615, -0.118, 0.03)
+        };
+        let [row, col] = project(&camera.world_T_cam, &camera, &grasp);
+        let visible = (0.0..64.0).contains(&row) && (0.0..64.0).contains(&col);
+        // The first release point is re-grasped in this approach, so only the grasp point.
+        assert_eq!(g.centres[i].len(), visible as usize, "frame {t}");
+        if visible {
+            assert_near(g.centres[i][0], [row, col], &format!("gripper frame {t}"));
+            in_view += 1;
+        }
+    }
+    // Near the object the grasp point is in view.
+    assert!(in_view >= 20, "grasp point visible in {in_view} frames");
+    let close = g.frame_index.iter().position(|&t| t == 59).unwrap();
+    assert_eq!(g.centres[close].len(), 1);
+}
+
+/// Approach, a free-space close (fingers meet), open, then a close held for 4 frames only.
+fn free_space_closes() -> Script {
+    let mut s = Script::new([0.45, 0.15, 0.30]);
+    s.push(false);
+    s.move_to([0.5, 0.0, 0.10], 30, false)
+        .close(0.0, 20) // frame 31: fingers meet
+        .open(10)
+        .move_to([0.55, 0.05, 0.10], 10, false)
+        .close(0.0, 4) // frame 71: reopened after 4 frames
+        .open(20);
+    s
+}
+
+#[test]
+fn delta_t_check_rejects_free_space_closes() {
+    let episode = free_space_closes().episode(0);
+    let recording = Recording::new(&episode).unwrap();
+    let events = detect_events(&recording, &GraspCheck::default());
+    let verdicts: Vec<(usize, Verdict)> =
+        events.closes.iter().map(|c| (c.frame, c.verdict)).collect();
+    assert_eq!(
+        verdicts,
+        vec![
+            (
+                31,
+                Verdict::FullyClosed {
+                    frame: 36,
+                    width: 0.0
+                }
+            ),
+            (71, Verdict::ReopenedEarly { frame: 75 })
+        ]
+    );
+    let labels = label_episode(&recording, &LabelConfig::default());
+    assert_eq!((labels.events.accepted(), labels.events.rejected()), (0, 2));
+    assert_eq!(labels.static_labels.centre_count(), 0);
+    assert!(labels.gripper_labels.is_empty());
+
+    // Without the check every close is a grasp and gets labels.
+    let mut cfg = LabelConfig::default();
+    cfg.grasp_check.enabled = false;
+    let labels = label_episode(&recording, &cfg);
+    assert_eq!((labels.events.accepted(), labels.events.rejected()), (2, 0));
+    assert!(labels.static_labels.centre_count() > 0);
+    assert!(labels.gripper_labels.centre_count() > 0);
+    let camera = static_camera();
+    let close_point = project(&camera.world_T_cam, &camera, &Point3::new(0.5, 0.0, 0.10));
+    assert_near(labels.static_labels.centres[20][0], close_point, "frame 20");
+}
+
+#[test]
+fn delta_t_check_rejects_a_gripper_that_never_closes_and_an_unfinished_window() {
+    let mut s = Script::new([0.5, 0.0, 0.1]);
+    s.push(false);
+    s.close(OPEN, 20).open(5).close(HELD, 8);
+    let episode = s.episode(0);
+    let events = detect_events(&Recording::new(&episode).unwrap(), &GraspCheck::default());
+    let verdicts: Vec<Verdict> = events.closes.iter().map(|c| c.verdict).collect();
+    assert_eq!(
+        verdicts,
+        vec![
+            Verdict::FullyOpen {
+                frame: 6,
+                width: OPEN
+            },
+            Verdict::EpisodeEnded
+        ]
+    );
+}
+
+#[test]
+fn points_behind_the_camera_or_outside_the_image_are_dropped() {
+    let script = pick_and_place_twice();
+    let cfg = LabelConfig::default();
+    // Looking up at the sky: every point is behind the camera.
+    let up = Camera::look_at(
+        Point3::new(0.5, 0.0, 1.0),
+        Point3::new(0.5, 0.0, 2.0),
+        Vector3::x(),
+        60.0,
+        STATIC_SIDE,
+        STATIC_SIDE,
+    )
+    .unwrap();
+    // Looking past the objects: they are in front but some 55 degrees off the axis.
+    let sideways = Camera::look_at(
+        Point3::new(0.5, -0.5, 0.5),
+        Point3::new(1.5, 0.5, 0.5),
+        Vector3::z(),
+        30.0,
+        STATIC_SIDE,
+        STATIC_SIDE,
+    )
+    .unwrap();
+    for (camera, behind) in [(up, true), (sideways, false)] {
+        let pose = camera.world_T_cam;
+        let mut episode = script.episode(0);
+        episode.static_calibration = Some(calibration(&camera, &pose));
+        for p in [OBJECT, PLACE] {
+            let seen = camera.project(&Point3::from(p));
+            assert_eq!(
+                matches!(seen, vapo_sim::render::Projection::BehindCamera),
+                behind
+            );
+            assert!(!matches!(
+                seen,
+                vapo_sim::render::Projection::InImage { .. }
+            ));
+        }
+        let labels = label_episode(&Recording::new(&episode).unwrap(), &cfg);
+        assert_eq!(labels.static_labels.centre_count(), 0);
+        assert!(labels.static_labels.points_dropped > 100);
+    }
+}
+
+#[test]
+fn split_holds_a_quarter_of_the_episodes_and_at_least_one() {
+    for n in 2..=13 {
+        let episodes: Vec<usize> = (0..n).map(|i| 3 * i + 1).collect();
+        let (training, validation) = split_episodes(&episodes, 0.25, 7).unwrap();
+        let expected = ((n as f64 * 0.25).round() as usize).max(1);
+        assert_eq!(validation.len(), expected, "n = {n}");
+        let mut all: Vec<usize> = training.iter().chain(&validation).copied().collect();
+        all.sort_unstable();
+        assert_eq!(all, episodes);
+        assert_eq!(split_episodes(&episodes, 0.25, 7).unwrap().1, validation);
+    }
+    let episodes: Vec<usize> = (0..40).collect();
+    let chosen: BTreeSet<Vec<usize>> = (0..5)
+        .map(|seed| split_episodes(&episodes, 0.25, seed).unwrap().1)
+        .collect();
+    assert!(chosen.len() > 1, "the seed picks the validation episodes");
+    assert!(matches!(
+        split_episodes(&[4], 0.25, 0),
+        Err(LabelError::TooFewEpisodes { found: 1 })
+    ));
+}
+
+fn three_episodes() -> Vec<Episode> {
+    let mut episodes = vec![
+        pick_and_place_twice().episode(0),
+        free_space_closes().episode(1),
+        pick_and_place_twice().episode(2),
+    ];
+    // Episode 2 starts with the gripper closed: its first open is no release.
+    for f in &mut episodes[2].frames[..5] {
+        f.gripper_closed = true;
+    }
+    episodes
+}
+
+#[test]
+fn dataset_is_deterministic_and_reads_back() {
+    let episodes = three_episodes();
+    let cfg = LabelConfig::default();
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let mut reports = Vec::new();
+    let summary = label_dataset(
+        episodes
+            .iter()
+            .cloned()
+            .map(Ok::<_, std::convert::Infallible>),
+        a.path(),
+        &cfg,
+        &mut |p| reports.push(p.episodes_done),
+    )
+    .unwrap();
+    assert_eq!(reports, vec![1, 2, 3]);
+    label(&episodes, b.path(), &cfg);
+    let mut files = 0;
+    for entry in walk(a.path()) {
+        let relative = entry.strip_prefix(a.path()).unwrap();
+        let other = std::fs::read(b.path().join(relative)).unwrap();
+        assert_eq!(
+            std::fs::read(&entry).unwrap(),
+            other,
+            "{}",
+            relative.display()
+        );
+        files += 1;
+    }
+    assert_eq!(files, 1 + 2 * 3);
+
+    assert_eq!(summary.episodes, 3);
+    assert_eq!(
+        (summary.training_episodes, summary.validation_episodes),
+        (2, 1)
+    );
+    assert_eq!((summary.events_accepted, summary.events_rejected), (4, 2));
+    assert_eq!(summary.label_precision_static, None);
+    let frames: usize = episodes.iter().map(|e| e.frames.len()).sum();
+    assert_eq!((summary.frames, summary.static_frames), (frames, frames));
+
+    let manifest = read_manifest(a.path()).unwrap();
+    assert_eq!(manifest.static_camera.radius_px, cfg.static_radius_px);
+    assert_eq!(manifest.config, cfg);
+    for kind in CameraKind::BOTH {
+        let mut read: Vec<LabelledFrame> = Vec::new();
+        for split in [Split::Training, Split::Validation] {
+            read.extend(read_split(a.path(), kind, split).unwrap());
+        }
+        read.sort_by_key(|f| f.episode);
+        let expected: Vec<LabelledFrame> = episodes
+            .iter()
+            .flat_map(|e| {
+                let labels = label_episode(&Recording::new(e).unwrap(), &cfg);
+                let c = labels.camera(kind).clone();
+                (0..c.len())
+                    .map(|i| LabelledFrame {
+                        height: c.height,
+                        width: c.width,
+                        gray: c.gray_frame(i).to_vec(),
+                        centres: c.centres[i].clone(),
+                        episode: e.index,
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        assert_eq!(read, expected, "{kind}");
+        let centres: usize = read.iter().map(|f| f.centres.len()).sum();
+        let counted = match kind {
+            CameraKind::Static => summary.static_centres,
+            CameraKind::Gripper => summary.gripper_centres,
+        };
+        assert_eq!(centres, counted);
+    }
+}
+
+use crate::sample::LabelledFrame;
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            files.extend(walk(&path));
+        } else {
+            files.push(path);
+        }
+    }
+    files.sort();
+    files
+}
+
+/// Rewrites one field of a stored episode file.
+fn rewrite_field(
+    path: &Path,
+    field: &str,
+    write: impl Fn(&mut ndarray_npy::NpzWriter<std::fs::File>),
+) {
+    let mut reader = ndarray_npy::NpzReader::new(std::fs::File::open(path).unwrap()).unwrap();
+    let gray: ndarray::Array3<u8> = reader.by_name("gray").unwrap();
+    let frame_index: ndarray::Array1<u32> = reader.by_name("frame_index").unwrap();
+    let offsets: ndarray::Array1<u32> = reader.by_name("centre_offsets").unwrap();
+    let centres: ndarray::Array2<f32> = reader.by_name("centres").unwrap();
+    let mut npz = ndarray_npy::NpzWriter::new(std::fs::File::create(path).unwrap());
+    if field != "gray" {
+        npz.add_array("gray", &gray).unwrap();
+    }
+    if field != "frame_index" {
+        npz.add_array("frame_index", &frame_index).unwrap();
+    }
+    if field != "centre_offsets" {
+        npz.add_array("centre_offsets", &offsets).unwrap();
+    }
+    if field != "centres" {
+        npz.add_array("centres", &centres).unwrap();
+    }
+    write(&mut npz);
+    npz.finish().unwrap();
+}
+
+#[test]
+fn reader_names_the_file_and_field_of_bad_data() {
+    let episodes = three_episodes();
+    let dir = tempfile::tempdir().unwrap();
+    label(&episodes, dir.path(), &LabelConfig::default());
+    let manifest = read_manifest(dir.path()).unwrap();
+    let path = episode_path(dir.path(), CameraKind::Static, 0);
+    let original = std::fs::read(&path).unwrap();
+    let expect_error = |field: &str| {
+        let err = read_episode(dir.path(), &manifest, CameraKind::Static, 0).unwrap_err();
+        let message = err.to_string();
+        assert!(
+            message.contains("episode_000000.npz") && message.contains(field),
+            "expected {field} in: {message}"
+        );
+        std::fs::write(&path, &original).unwrap();
+    };
+
+    rewrite_field(&path, "gray", |npz| {
+        npz.add_array("gray", &ndarray::Array3::<u8>::zeros((272, 10, 10)))
+            .unwrap()
+    });
+    expect_error("gray");
+    rewrite_field(&path, "gray", |npz| {
+        npz.add_array("gray", &ndarray::Array2::<u8>::zeros((10, 10)))
+            .unwrap()
+    });
+    expect_error("gray");
+    rewrite_field(&path, "centre_offsets", |npz| {
+        npz.add_array("centre_offsets", &ndarray::Array1::<u32>::zeros(3))
+            .unwrap()
+    });
+    expect_error("centre_offsets");
+    rewrite_field(&path, "centres", |npz| {
+        npz.add_array("centres", &ndarray::Array2::<f32>::zeros((4, 3)))
+            .unwrap()
+    });
+    expect_error("centres");
+    rewrite_field(&path, "frame_index", |_| {});
+    expect_error("frame_index");
+    rewrite_field(&path, "centres", |npz| {
+        npz.add_array("centres", &ndarray::Array2::<f64>::zeros((4, 2)))
+            .unwrap()
+    });
+    expect_error("centres");
+    std::fs::write(&path, &original[..original.len() / 2]).unwrap();
+    expect_error("zip");
+
+    // Unknown manifest keys are refused.
+    let manifest_path = dir.path().join(MANIFEST_FILE);
+    let text = std::fs::read_to_string(&manifest_path).unwrap();
+    std::fs::write(&manifest_path, text.replacen('{', "{\"extra\": 1,", 1)).unwrap();
+    let message = read_manifest(dir.path()).unwrap_err().to_string();
+    assert!(
+        message.contains("split.json") && message.contains("extra"),
+        "{message}"
+    );
+}
+
+#[test]
+fn relabelling_removes_the_old_manifest_first() {
+    let episodes = three_episodes();
+    let dir = tempfile::tempdir().unwrap();
+    label(&episodes, dir.path(), &LabelConfig::default());
+    let mut broken = episodes.clone();
+    broken[1].static_cam.rgb.pop();
+    let err = label_dataset(
+        broken.into_iter().map(Ok::<_, std::convert::Infallible>),
+        dir.path(),
+        &LabelConfig::default(),
+        &mut no_progress,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("static_cam.rgb"), "{err}");
+    assert!(!dir.path().join(MANIFEST_FILE).exists());
+}
+
+#[test]
+fn precision_counts_centres_on_objects_and_the_drawer_handle() {
+    let mut episode = pick_and_place_twice().episode(0);
+    let cfg = LabelConfig::default();
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &cfg);
+    let s = &labels.static_labels;
+    let (t, pixels) = (episode.frames.len(), STATIC_SIDE * STATIC_SIDE);
+    // An object under the first grasp point in every frame, the table elsewhere.
+    let mut static_seg = vec![1u32; t * pixels];
+    let [row, col] = s.centres[30][0];
+    for f in 0..t {
+        static_seg[f * pixels + row as usize * STATIC_SIDE + col as usize] = 10;
+    }
+    let names = vec![
+        (0, "background".to_string()),
+        (1, "table".to_string()),
+        (6, "drawer_handle".to_string()),
+        (10, "mug".to_string()),
+    ];
+    let count = evaluation::count_on_target(s, &static_seg, &names, t, 0, "seg").unwrap();
+    let on_first_grasp = (10..=55).count();
+    assert_eq!(count.centres, s.centre_count());
+    assert_eq!(count.on_target, on_first_grasp);
+    assert!(evaluation::is_graspable("drawer_handle") && !evaluation::is_graspable("robot"));
+
+    let gripper_pixels = 64 * 64;
+    episode.ground_truth = Some(GroundTruth {
+        static_seg,
+        gripper_seg: vec![6; t * gripper_pixels],
+        seg_names: names,
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let summary = label(
+        &[episode.clone(), pick_and_place_twice().episode(1)],
+        dir.path(),
+        &cfg,
+    );
+    let expected = on_first_grasp as f64 / s.centre_count() as f64;
+    assert!((summary.label_precision_static.unwrap() - expected).abs() < 1e-12);
+    assert_eq!(summary.label_precision_gripper, Some(1.0));
+
+    episode.ground_truth.as_mut().unwrap().gripper_seg.pop();
+    let err = evaluation::count_on_target(
+        &labels.gripper_labels,
+        &episode.ground_truth.as_ref().unwrap().gripper_seg,
+        &[],
+        t,
+        0,
+        "ground_truth.gripper_seg",
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("ground_truth.gripper_seg"),
+        "{err}"
+    );
+}
+
+#[test]
+fn config_rejects_unknown_keys_and_bad_values() {
+    let err = serde_json::from_str::<LabelConfig>(r#"{"static_radius": 3}"#).unwrap_err();
+    assert!(err.to_string().contains("static_radius"), "{err}");
+    let cfg: LabelConfig = serde_json::from_str(r#"{"grasp_check": {"hold_frames": 3}}"#).unwrap();
+    assert_eq!(cfg.grasp_check.hold_frames, 3);
+    assert!(cfg.grasp_check.enabled);
+    for broken in [
+        LabelConfig {
+            static_frames_before_grasp: [9, 3],
+            ..Default::default()
+        },
+        LabelConfig {
+            gripper_radius_px: f32::NAN,
+            ..Default::default()
+        },
+        LabelConfig {
+            validation_fraction: 1.0,
+            ..Default::default()
+        },
+        LabelConfig {
+            grasp_check: GraspCheck {
+                closed_width_m: 0.09,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    ] {
+        assert!(matches!(
+            broken.validate(),
+            Err(LabelError::InvalidConfig { .. })
+        ));
+    }
+    assert!(LabelConfig::default().validate().is_ok());
+}
+
+#[test]
+fn figure_shows_frame_mask_directions_and_centres() {
+    let frame = LabelledFrame {
+        height: 64,
+        width: 64,
+        gray: vec![100; 64 * 64],
+        centres: vec![[20.0, 40.0]],
+        episode: 0,
+    };
+    let figure = viz::label_figure(&frame, 8.0).unwrap();
+    let panel = viz::PANEL_HEIGHT as u32;
+    assert_eq!((figure.width(), figure.height()), (4 * panel, panel));
+    let scale = panel as f32 / 64.0;
+    let (x, y) = ((40.0 * scale) as u32, (20.0 * scale) as u32);
+    // The centre is marked on the frame; the mask is white around it and black far away.
+    assert_eq!(figure.get_pixel(x, y).0, [255, 40, 40]);
+    assert_eq!(figure.get_pixel(x, y + 3 * scale as u32).0, [100; 3]);
+    assert_eq!(
+        figure
+            .get_pixel(panel + x + 3 * scale as u32, y + 3 * scale as u32)
+            .0,
+        [255; 3]
+    );
+    assert_eq!(figure.get_pixel(panel + 2, 2).0, [0; 3]);
+    // A pixel left of the centre points right (+col); its colour is the wheel's right side.
+    let (mask, directions) = directions_from_centres(64, 64, &frame.centres, 8.0).unwrap();
+    assert!(mask[20 * 64 + 35]);
+    let colour = viz::direction_colour(directions[20 * 64 + 35]);
+    let left = figure
+        .get_pixel(2 * panel + (35.5 * scale) as u32, (20.5 * scale) as u32)
+        .0;
+    assert_eq!(left, colour);
+    // Legend pixel (32, 60) lies right of the wheel's centre (32, 32).
+    let wheel = figure
+        .get_pixel(3 * panel + (60.5 * scale) as u32, (32.5 * scale) as u32)
+        .0;
+    let d = 0.5f32.hypot(28.5);
+    assert_eq!(wheel, viz::direction_colour([0.5 / d, 28.5 / d]));
+}

@@ -3,4 +3,8 @@
 pub mod field;
 pub mod hough;
 pub mod labels;
+pub mod loss;
+pub mod model;
 pub mod sample;
+pub mod train;
+pub mod unet;

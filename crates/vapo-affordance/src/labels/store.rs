@@ -178,12 +178,10 @@ pub(super) fn write_camera_labels(path: &Path, labels: &CameraLabels) -> Result<
     }
     let flat: Vec<f32> = labels.centres.iter().flatten().flatten().copied().collect();
     let centres = Array2::from_shape_vec((flat.len() / 2, 2), flat).expect("pairs");
-    // A fixed timestamp keeps the files byte-identical between runs.
-    let options = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated)
-        .last_modified_time(zip::DateTime::default());
     write_atomically(path, |w| {
-        let mut npz = NpzWriter::new_with_options(w, options);
+        // zip without its `time` feature stamps every entry 1980-01-01, so runs are
+        // byte-identical (a test checks it).
+        let mut npz = NpzWriter::new_compressed(w);
         npz.add_array("gray", &gray)
             .map_err(|e| npz_error("gray", e))?;
         npz.add_array("frame_index", &frame_index)

@@ -4,17 +4,7 @@
 
 use super::labeller::CameraLabels;
 use super::LabelError;
-
-/// Segmentation names of the scene's fixed parts (`vapo_sim::world::seg`); every other name
-/// is an object. The drawer handle is the drawer's graspable part.
-const NOT_GRASPABLE: [&str; 6] = [
-    "background",
-    "table",
-    "robot",
-    "fingers",
-    "cabinet",
-    "drawer",
-];
+use vapo_sim::world::seg;
 
 /// Centres on an object or the drawer handle, out of all centres.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -35,9 +25,10 @@ impl PrecisionCount {
     }
 }
 
-/// Whether a segmentation name is an object or the drawer handle.
-pub fn is_graspable(name: &str) -> bool {
-    !NOT_GRASPABLE.contains(&name)
+/// Whether a simulator segmentation id is an object or the drawer handle (the drawer's
+/// graspable part); the table, robot, cabinet and drawer body are not.
+pub fn is_graspable(id: u32) -> bool {
+    id == seg::DRAWER_HANDLE || id >= seg::OBJECT_SEG_BASE
 }
 
 /// Counts the centres of `labels` whose pixel in the ground-truth segmentation `seg`
@@ -45,7 +36,6 @@ pub fn is_graspable(name: &str) -> bool {
 pub fn count_on_target(
     labels: &CameraLabels,
     seg: &[u32],
-    seg_names: &[(u32, String)],
     frames: usize,
     episode: usize,
     field: &str,
@@ -70,13 +60,8 @@ pub fn count_on_target(
             // guards the f32 rounding of a coordinate just below the last edge.
             let r = (row as usize).min(labels.height - 1);
             let c = (col as usize).min(labels.width - 1);
-            let id = seg[t * pixels + r * labels.width + c];
-            let graspable = seg_names
-                .iter()
-                .find(|(known, _)| *known == id)
-                .is_some_and(|(_, name)| is_graspable(name));
             count.centres += 1;
-            count.on_target += graspable as usize;
+            count.on_target += is_graspable(seg[t * pixels + r * labels.width + c]) as usize;
         }
     }
     Ok(count)

@@ -179,7 +179,6 @@ where
                 precision[slot].add(count_on_target(
                     labels.camera(kind),
                     seg,
-                    &truth.seg_names,
                     episode.frames.len(),
                     episode.index,
                     &format!("ground_truth.{kind}_seg"),

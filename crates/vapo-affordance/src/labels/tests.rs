@@ -665,23 +665,22 @@ fn precision_counts_centres_on_objects_and_the_drawer_handle() {
     for f in 0..t {
         static_seg[f * pixels + row as usize * STATIC_SIDE + col as usize] = 10;
     }
-    let names = vec![
-        (0, "background".to_string()),
-        (1, "table".to_string()),
-        (6, "drawer_handle".to_string()),
-        (10, "mug".to_string()),
-    ];
-    let count = evaluation::count_on_target(s, &static_seg, &names, t, 0, "seg").unwrap();
+    let count = evaluation::count_on_target(s, &static_seg, t, 0, "seg").unwrap();
     let on_first_grasp = (10..=55).count();
     assert_eq!(count.centres, s.centre_count());
     assert_eq!(count.on_target, on_first_grasp);
-    assert!(evaluation::is_graspable("drawer_handle") && !evaluation::is_graspable("robot"));
+    assert!(evaluation::is_graspable(6) && evaluation::is_graspable(12));
+    assert!(!evaluation::is_graspable(5) && !evaluation::is_graspable(2));
 
     let gripper_pixels = 64 * 64;
     episode.ground_truth = Some(GroundTruth {
         static_seg,
         gripper_seg: vec![6; t * gripper_pixels],
-        seg_names: names,
+        seg_names: vec![
+            (1, "table".into()),
+            (6, "drawer_handle".into()),
+            (10, "mug".into()),
+        ],
     });
     let dir = tempfile::tempdir().unwrap();
     let summary = label(
@@ -697,7 +696,6 @@ fn precision_counts_centres_on_objects_and_the_drawer_handle() {
     let err = evaluation::count_on_target(
         &labels.gripper_labels,
         &episode.ground_truth.as_ref().unwrap().gripper_seg,
-        &[],
         t,
         0,
         "ground_truth.gripper_seg",

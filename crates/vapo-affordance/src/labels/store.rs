@@ -14,7 +14,7 @@ use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 
 /// Name of the manifest inside a label directory.
@@ -111,22 +111,12 @@ pub fn episode_path(dir: &Path, kind: CameraKind, episode: usize) -> PathBuf {
         .join(format!("episode_{episode:06}.npz"))
 }
 
-/// Writes `contents` through a temporary file renamed into place.
-fn write_atomically(
-    path: &Path,
-    contents: impl FnOnce(&mut BufWriter<File>) -> Result<(), LabelError>,
-) -> Result<(), LabelError> {
-    let io = |source| LabelError::Io {
+/// Writes `bytes` through a temporary file renamed into place.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LabelError> {
+    vapo_sim::io::write_atomic(path, bytes).map_err(|source| LabelError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    let tmp = path.with_extension("tmp");
-    let file = File::create(&tmp).map_err(io)?;
-    let mut writer = BufWriter::new(file);
-    contents(&mut writer)?;
-    let file = writer.into_inner().map_err(|e| io(e.into_error()))?;
-    file.sync_all().map_err(io)?;
-    fs::rename(&tmp, path).map_err(io)
+    })
 }
 
 /// Removes the manifest so that a half-rewritten directory never looks complete.
@@ -147,16 +137,12 @@ pub(super) fn begin_dataset(dir: &Path) -> Result<(), LabelError> {
 
 pub(super) fn write_manifest(dir: &Path, manifest: &LabelManifest) -> Result<(), LabelError> {
     let path = dir.join(MANIFEST_FILE);
-    write_atomically(&path, |w| {
-        serde_json::to_writer_pretty(&mut *w, manifest).map_err(|source| LabelError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        w.write_all(b"\n").map_err(|source| LabelError::Io {
-            path: path.clone(),
-            source,
-        })
-    })
+    let mut json = serde_json::to_vec_pretty(manifest).map_err(|source| LabelError::Json {
+        path: path.clone(),
+        source,
+    })?;
+    json.push(b'\n');
+    write_atomically(&path, &json)
 }
 
 /// Writes one camera's labels of one episode: `gray` (N, H, W) u8, `frame_index` (N) u32,
@@ -178,21 +164,25 @@ pub(super) fn write_camera_labels(path: &Path, labels: &CameraLabels) -> Result<
     }
     let flat: Vec<f32> = labels.centres.iter().flatten().flatten().copied().collect();
     let centres = Array2::from_shape_vec((flat.len() / 2, 2), flat).expect("pairs");
-    write_atomically(path, |w| {
-        // zip without its `time` feature stamps every entry 1980-01-01, so runs are
-        // byte-identical (a test checks it).
-        let mut npz = NpzWriter::new_compressed(w);
-        npz.add_array("gray", &gray)
-            .map_err(|e| npz_error("gray", e))?;
-        npz.add_array("frame_index", &frame_index)
-            .map_err(|e| npz_error("frame_index", e))?;
-        npz.add_array("centre_offsets", &Array1::from(offsets))
-            .map_err(|e| npz_error("centre_offsets", e))?;
-        npz.add_array("centres", &centres)
-            .map_err(|e| npz_error("centres", e))?;
-        npz.finish().map_err(|e| npz_error("(zip directory)", e))?;
-        Ok(())
-    })
+    // A fixed entry timestamp keeps runs byte-identical: zip stamps the current time once
+    // its `time` feature is on, which tch turns on.
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .last_modified_time(zip::DateTime::default());
+    let mut npz = NpzWriter::new_with_options(Cursor::new(Vec::new()), options);
+    npz.add_array("gray", &gray)
+        .map_err(|e| npz_error("gray", e))?;
+    npz.add_array("frame_index", &frame_index)
+        .map_err(|e| npz_error("frame_index", e))?;
+    npz.add_array("centre_offsets", &Array1::from(offsets))
+        .map_err(|e| npz_error("centre_offsets", e))?;
+    npz.add_array("centres", &centres)
+        .map_err(|e| npz_error("centres", e))?;
+    let bytes = npz
+        .finish()
+        .map_err(|e| npz_error("(zip directory)", e))?
+        .into_inner();
+    write_atomically(path, &bytes)
 }
 
 /// Reads and checks `split.json`.

@@ -476,12 +476,17 @@ fn dataset_is_deterministic_and_reads_back() {
     for entry in walk(a.path()) {
         let relative = entry.strip_prefix(a.path()).unwrap();
         let other = std::fs::read(b.path().join(relative)).unwrap();
-        assert_eq!(
-            std::fs::read(&entry).unwrap(),
-            other,
-            "{}",
+        let bytes = std::fs::read(&entry).unwrap();
+        assert!(
+            bytes == other,
+            "{} differs between runs",
             relative.display()
         );
+        if entry.extension().is_some_and(|e| e == "npz") {
+            // Two runs a second apart only differ if the zip entries carry the time of day:
+            // the first local header's DOS time and date must be the fixed 1980-01-01 00:00.
+            assert_eq!(bytes[10..14], [0, 0, 33, 0], "{}", relative.display());
+        }
         files += 1;
     }
     assert_eq!(files, 1 + 2 * 3);

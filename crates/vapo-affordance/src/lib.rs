@@ -4,6 +4,7 @@ pub mod augment;
 pub mod field;
 pub mod hough;
 pub mod inference;
+pub mod labels;
 pub mod loss;
 pub mod metrics;
 pub mod model;

@@ -13,7 +13,8 @@ layer for layer with the same parameter names, initialisation scheme and optimis
 
 Run it with the python of the venv made by scripts/setup (torch 2.15.0, the libtorch that
 vapo links), e.g. ~/.cache/vapo/torch-2.15.0/bin/python. Only torch and the standard library
-are needed. --threads defaults to libtorch's default, which is also what vapo uses.
+are needed. --threads defaults to 1, as `vapo bench nn` (one thread is fastest on this
+machine's single shared core; see docs/affordance.md).
 """
 
 import argparse
@@ -27,8 +28,8 @@ import torch.nn.functional as F
 from torch import nn
 
 NUM_CLASSES = 2
-ENCODER_CHANNELS = (16, 32, 64, 128)
-DECODER_CHANNELS = (128, 64, 32)
+ENCODER_CHANNELS = (8, 16, 32, 64)
+DECODER_CHANNELS = (16, 16, 8)
 LOSS_WEIGHTS = dict(cross_entropy=1.0, dice=5.0, direction=2.5, background_direction=0.1)
 LEARNING_RATE = 1e-3
 WEIGHT_DECAY = 1e-3
@@ -231,7 +232,7 @@ def main():
     unet.add_argument("--width", type=int, default=200)
     unet.add_argument("--reps", type=int, default=3)
     unet.add_argument("--inference-reps", type=int, default=20)
-    unet.add_argument("--threads", type=int, default=torch.get_num_threads())
+    unet.add_argument("--threads", type=int, default=1)
     parity = commands.add_parser("check", help="replay a vapo parity case")
     parity.add_argument("case")
     args = parser.parse_args()

@@ -9,14 +9,17 @@
 //! robot.
 
 use std::path::Path;
+use std::time::Instant;
 
 use nalgebra::Point3;
 use tch::Device;
 use vapo_sim::render::Camera as PinholeCamera;
 
-use crate::hough::{HoughConfig, HoughError, HoughInput, HoughResult, HoughVoter};
-use crate::model::{images_to_tensor, AffordanceModel, AffordancePrediction, ModelError};
-use crate::run::load_trained;
+use crate::hough::{bench_hough, HoughConfig, HoughError, HoughInput, HoughResult, HoughVoter};
+use crate::model::{
+    images_to_tensor, AffordanceModel, AffordancePrediction, Camera, ModelConfig, ModelError,
+};
+use crate::run::{load_trained, RunConfig};
 use crate::train::TrainError;
 
 /// Default half-width of the depth search window, in pixels (the authors' real-robot value).
@@ -33,7 +36,7 @@ pub enum InferenceError {
          {model_height}x{model_width} images"
     )]
     CameraSize {
-        model_camera: crate::model::Camera,
+        model_camera: Camera,
         camera_height: usize,
         camera_width: usize,
         model_height: usize,
@@ -228,11 +231,53 @@ pub fn deproject_centre(
     best.map(|(_, value)| camera.deproject(col, row, f64::from(value)))
 }
 
+/// Milliseconds per image of the two stages of a detection on the CPU.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DetectionTiming {
+    /// The default (untrained) model of the camera: input conversion, forward pass, softmax,
+    /// argmax and normalised directions back in host memory.
+    pub model_ms: f64,
+    /// Hough voting on a realistic field (see [`bench_hough`]: static 5 regions of 14 px at
+    /// 200x200, gripper 2 of 10 px at 64x64, directions off by up to 0.2 rad), with the
+    /// camera's default voting parameters.
+    pub hough_ms: f64,
+}
+
+impl DetectionTiming {
+    pub fn total_ms(&self) -> f64 {
+        self.model_ms + self.hough_ms
+    }
+}
+
+/// Times both stages for `camera`, each as the mean over `reps` runs after a warm-up. An
+/// untrained model's mask is noise, so voting is timed on a realistic field instead.
+/// libtorch's current thread count applies.
+pub fn bench_detection(camera: Camera, reps: usize) -> Result<DetectionTiming, TrainError> {
+    let reps = reps.max(1);
+    let config = ModelConfig::for_camera(camera);
+    let model = AffordanceModel::new(config.clone(), Device::Cpu, 0)?;
+    let image: Vec<u8> = (0..config.height * config.width)
+        .map(|i| (i * 37 % 251) as u8)
+        .collect();
+    model.predict(&[&image])?;
+    let started = Instant::now();
+    for _ in 0..reps {
+        std::hint::black_box(model.predict(&[&image])?);
+    }
+    let model_ms = started.elapsed().as_secs_f64() * 1e3 / reps as f64;
+    let (regions, radius) = match camera {
+        Camera::Static => (5, 14.0),
+        Camera::Gripper => (2, 10.0),
+    };
+    let hough = RunConfig::for_camera(camera).hough;
+    let hough_ms = bench_hough(&hough, config.height, config.width, regions, radius, reps)?;
+    Ok(DetectionTiming { model_ms, hough_ms })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::field::directions_from_centres;
-    use crate::model::{Camera, ModelConfig};
     use nalgebra::{Translation3, UnitQuaternion};
     use vapo_sim::math::Iso;
     use vapo_sim::render::{CameraConfig, Mesh, Projection, RenderItem, Renderer, RendererConfig};

@@ -8,6 +8,7 @@ pub mod labels;
 pub mod loss;
 pub mod metrics;
 pub mod model;
+pub mod overlay;
 pub mod plot;
 pub mod run;
 pub mod sample;

@@ -157,8 +157,8 @@ pub struct ModelConfig {
 
 impl ModelConfig {
     /// The default model of a camera: the authors' input sizes (static 200x200, gripper
-    /// 64x64) and decoder (128, 64, 32), with the from-scratch encoder 16-32-64-128
-    /// (see [`crate::unet`]).
+    /// 64x64) and layout, narrowed to encoder 8-16-32-64 and decoder (16, 16, 8) so that it
+    /// trains from scratch on one CPU core (see [`crate::unet`] and docs/affordance.md).
     pub fn for_camera(camera: Camera) -> Self {
         let side = match camera {
             Camera::Static => 200,
@@ -168,8 +168,8 @@ impl ModelConfig {
             camera,
             height: side,
             width: side,
-            encoder_channels: [16, 32, 64, 128],
-            decoder_channels: [128, 64, 32],
+            encoder_channels: [8, 16, 32, 64],
+            decoder_channels: [16, 16, 8],
         }
     }
 

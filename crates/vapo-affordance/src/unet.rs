@@ -1,4 +1,4 @@
-//! The affordance U-Net: a small encoder trained from scratch and the authors' decoder.
+//! The affordance U-Net: the authors' three-stage layout, narrowed to train from scratch.
 //!
 //! Layout (strides relative to the input, `e` = encoder channels, `d` = decoder channels):
 //!
@@ -11,22 +11,24 @@
 //!                                                      mask head (2) ┘   └ direction head (2)
 //! ```
 //!
-//! The decoder mirrors the authors' `segmentation_models_pytorch.Unet` with encoder depth 3
-//! and decoder channels (128, 64, 32): every block upsamples x2 (nearest), concatenates the
-//! encoder feature of that stride (the last block has none), then applies conv3x3-BN-ReLU
-//! twice. The mask head is a 3x3 conv to 2 logits with bias (smp's segmentation head), the
-//! direction head a 1x1 conv to 2 channels without bias (the authors' centre head). Input
-//! sides must be divisible by 8.
+//! The decoder follows the authors' `segmentation_models_pytorch.Unet` with encoder depth 3
+//! block for block: every block upsamples x2 (nearest), concatenates the encoder feature of
+//! that stride (the last block has none), then applies conv3x3-BN-ReLU twice. The mask head
+//! is a 3x3 conv to 2 logits with bias (smp's segmentation head), the direction head a 1x1
+//! conv to 2 channels without bias (the authors' centre head). Input sides must be divisible
+//! by 8.
 //!
-//! The authors used a frozen ImageNet resnet18 encoder. No pretrained weights exist offline,
-//! so the encoder here trains from scratch and is deliberately narrow: a full-resolution stem
-//! conv then three stages of (stride-2 conv3x3, conv3x3), each conv followed by BN-ReLU, with
-//! channels 16-32-64-128 by default. It needs 0.42 GMAC at 200x200 against 0.68 for the
-//! resnet18 stages it replaces and has 0.29 M parameters instead of 0.68 M, which suits a few
-//! thousand grayscale frames and one CPU core; the decoder (3.3 GMAC at 200x200) dominates the
-//! cost either way. Its receptive field at the output is
-//! about 73 px, several times the 14 px static and 10 px gripper label radii, so every pixel
-//! of a labelled disc sees the disc's centre.
+//! The authors ran decoder channels (128, 64, 32) on a frozen ImageNet resnet18 encoder. No
+//! pretrained weights exist offline, so every layer here trains from scratch, on one shared
+//! CPU core: the encoder is a full-resolution stem conv then three stages of (stride-2
+//! conv3x3, conv3x3), each conv followed by BN-ReLU, and the defaults
+//! ([`crate::model::ModelConfig::for_camera`]) are narrow, encoder 8-16-32-64 and decoder
+//! (16, 16, 8): 0.29 GMAC per 200x200 image (0.11 encoder, 0.18 decoder) and 98 k parameters,
+//! against 3.8 GMAC (3.3 in the decoder) and 0.82 M parameters with encoder 16-32-64-128 and
+//! the authors' decoder, which took 16-21 s per training step of 32 images here. The
+//! measured trade-off is in docs/affordance.md. The receptive field at the output is about
+//! 73 px, several times the 14 px static and 10 px gripper training radii, so every pixel of
+//! a labelled disc sees the disc's centre.
 //!
 //! Convolutions that feed a batch norm have no bias (the norm's shift replaces it).
 

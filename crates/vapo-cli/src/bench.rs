@@ -7,6 +7,9 @@ use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use serde_json::{json, Map, Value};
 use std::time::Instant;
+use vapo_affordance::inference::bench_detection;
+use vapo_affordance::model::{Camera, ModelConfig};
+use vapo_affordance::train::bench_unet_step;
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::{objects, scene};
@@ -19,6 +22,9 @@ pub struct BenchArgs {
     /// Scale the number of repetitions (1 = default).
     #[arg(long, default_value_t = 1.0)]
     scale: f64,
+    /// libtorch CPU threads for the nn target.
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
     #[arg(long)]
     json: bool,
 }
@@ -26,12 +32,15 @@ pub struct BenchArgs {
 #[derive(Clone, Copy, ValueEnum)]
 enum BenchTarget {
     Sim,
+    /// The affordance model: a training step, detections (model + Hough) on one image.
+    Nn,
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
     let mut out = Map::new();
     match args.target {
         BenchTarget::Sim => bench_sim(args.scale, &mut out)?,
+        BenchTarget::Nn => bench_nn(args.scale, args.threads, &mut out)?,
     }
     report(args.json, &Value::Object(out));
     Ok(())
@@ -109,5 +118,33 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
         "substeps_per_env_step".into(),
         json!(env.world().expect("reset").substeps()),
     );
+    Ok(())
+}
+
+/// The figures the affordance issue asks for, all on the CPU: `unet_step_ms` (the default
+/// static model, batch 32 of 1x200x200, forward + backward + Adam; compare with
+/// `python bench/pytorch_reference.py unet`), and per camera the detection of one image
+/// (`affordance_*_ms` = model + Hough voting, with both parts).
+fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()> {
+    if threads < 1 {
+        anyhow::bail!("--threads must be at least 1, got {threads}");
+    }
+    tch::set_num_threads(threads);
+    let n = |base: f64| ((base * scale).ceil() as usize).max(1);
+    let static_model = ModelConfig::for_camera(Camera::Static);
+    out.insert("torch_threads".into(), json!(threads));
+    out.insert(
+        "unet_step_ms".into(),
+        json!(bench_unet_step(&static_model, 32, n(3.0))?),
+    );
+    for camera in [Camera::Static, Camera::Gripper] {
+        let timing = bench_detection(camera, n(20.0))?;
+        out.insert(format!("affordance_{camera}_ms"), json!(timing.total_ms()));
+        out.insert(
+            format!("unet_{camera}_inference_ms"),
+            json!(timing.model_ms),
+        );
+        out.insert(format!("hough_{camera}_ms"), json!(timing.hough_ms));
+    }
     Ok(())
 }

@@ -14,7 +14,17 @@ pub fn load<T: DeserializeOwned + Serialize + Default>(
     file: Option<&Path>,
     overrides: &[String],
 ) -> Result<T> {
-    let mut table = toml::Table::try_from(T::default()).context("serialising defaults")?;
+    load_onto(T::default(), file, overrides)
+}
+
+/// Like [`load`], starting from `base` instead of `T::default()` (for configs whose defaults
+/// depend on a command-line choice).
+pub fn load_onto<T: DeserializeOwned + Serialize>(
+    base: T,
+    file: Option<&Path>,
+    overrides: &[String],
+) -> Result<T> {
+    let mut table = toml::Table::try_from(base).context("serialising defaults")?;
     if let Some(path) = file {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading config {}", path.display()))?;

@@ -3,6 +3,7 @@
 //! Every command that reports figures accepts `--json` and then prints one JSON object as
 //! the last line of stdout. Errors go to stderr with a non-zero exit code.
 
+mod affordance;
 mod bench;
 mod config;
 mod demo;
@@ -33,6 +34,12 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Camera snapshots and calibration, or an oracle episode as a video.
     Render(render::RenderArgs),
+    /// Train one camera's affordance model on a labelled dataset (or resume a run).
+    TrainAffordance(affordance::TrainArgs),
+    /// Score a trained affordance model on any labelled dataset.
+    EvalAffordance(affordance::EvalArgs),
+    /// Draw a trained model's detections on fresh simulator frames (paper Figure 2 style).
+    PredictAffordance(affordance::PredictArgs),
 }
 
 fn main() {
@@ -49,6 +56,9 @@ fn main() {
         Command::Bench(args) => bench::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Render(args) => render::run(args),
+        Command::TrainAffordance(args) => affordance::train(args),
+        Command::EvalAffordance(args) => affordance::eval(args),
+        Command::PredictAffordance(args) => affordance::predict(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

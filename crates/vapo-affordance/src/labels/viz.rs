@@ -13,7 +13,7 @@ use vapo_sim::render::{save_png, side_by_side, RgbView};
 /// Height in pixels of each panel of a figure.
 pub const PANEL_HEIGHT: usize = 256;
 const CENTRE_MARK: Rgb<u8> = Rgb([255, 40, 40]);
-const BACKGROUND: [u8; 3] = [32, 32, 32];
+pub(crate) const BACKGROUND: [u8; 3] = [32, 32, 32];
 
 /// The colour of a (row, col) direction: hue by angle on a cyclic (sinebow) wheel.
 pub fn direction_colour(direction: [f32; 2]) -> [u8; 3] {
@@ -62,7 +62,7 @@ pub fn label_figure(frame: &LabelledFrame, radius_px: f32) -> Result<RgbImage, L
 }
 
 /// The legend wheel in an h x w panel.
-fn colour_wheel(h: usize, w: usize) -> Vec<u8> {
+pub(crate) fn colour_wheel(h: usize, w: usize) -> Vec<u8> {
     let (cr, cc) = (h as f32 / 2.0, w as f32 / 2.0);
     let radius = cr.min(cc) - 1.0;
     (0..h * w)
@@ -79,7 +79,7 @@ fn colour_wheel(h: usize, w: usize) -> Vec<u8> {
 }
 
 /// A cross at canvas position (x, y), clipped to the columns of its panel.
-fn mark(canvas: &mut RgbImage, x: f32, y: f32, columns: std::ops::Range<u32>) {
+pub(crate) fn mark(canvas: &mut RgbImage, x: f32, y: f32, columns: std::ops::Range<u32>) {
     const ARM: i64 = 6;
     let (x, y) = (x.floor() as i64, y.floor() as i64);
     for d in -ARM..=ARM {

@@ -1,0 +1,425 @@
+//! `vapo train-affordance`, `vapo eval-affordance` and `vapo predict-affordance`: training
+//! the affordance model of one camera on a labelled dataset, scoring a trained model on any
+//! labelled dataset, and drawing its detections on fresh simulator frames.
+
+use crate::config;
+use crate::output::{progress, report};
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vapo_affordance::hough::HoughVoter;
+use vapo_affordance::inference::AffordanceDetector;
+use vapo_affordance::labels::evaluation::is_graspable;
+use vapo_affordance::labels::labeller::rgb_to_gray;
+use vapo_affordance::labels::{read_split, CameraKind, Split};
+use vapo_affordance::model::{Camera, DeviceChoice};
+use vapo_affordance::overlay::detection_figure;
+use vapo_affordance::run::{
+    evaluation_settings, load_trained, DataInfo, RunConfig, TrainingRun, METRICS_CSV, METRICS_PLOT,
+};
+use vapo_affordance::sample::LabelledFrame;
+use vapo_affordance::train::{evaluate, Evaluation};
+use vapo_sim::control::Action;
+use vapo_sim::env::{Env, EnvConfig, TaskKind};
+use vapo_sim::math::Iso;
+use vapo_sim::render::{save_png, Camera as PinholeCamera, Frame};
+use vapo_sim::scene::SceneKind;
+
+/// Options shared by the three commands.
+#[derive(Args)]
+pub struct TorchArgs {
+    /// Where the network runs: cpu, cuda, or auto (CUDA when available).
+    #[arg(long, default_value = "auto")]
+    device: DeviceChoice,
+    /// libtorch CPU threads. One is fastest on a shared single core (see docs/affordance.md).
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
+}
+
+impl TorchArgs {
+    fn device(&self) -> Result<tch::Device> {
+        if self.threads < 1 {
+            bail!("--threads must be at least 1, got {}", self.threads);
+        }
+        tch::set_num_threads(self.threads);
+        Ok(self.device.resolve()?)
+    }
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Labelled dataset (written by `vapo label`).
+    #[arg(long)]
+    data: PathBuf,
+    /// Which camera's model to train: static or gripper.
+    #[arg(long)]
+    camera: Camera,
+    /// Directory of a new run.
+    #[arg(long, conflicts_with = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its last finished epoch.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Epochs the run should have in total (a resumed run trains the missing ones).
+    #[arg(long, default_value_t = 10)]
+    epochs: usize,
+    /// Wall-clock budget in minutes: no epoch is started that, at the pace of the last one,
+    /// would end after it.
+    #[arg(long)]
+    minutes: Option<f64>,
+    /// Run config (TOML) over the camera's defaults; `--set key=value` overrides single keys
+    /// (e.g. `--set batch_size=8`, `--set optimizer.learning_rate=3e-4`). New runs only.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long = "set")]
+    overrides: Vec<String>,
+    #[command(flatten)]
+    torch: TorchArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SplitChoice {
+    All,
+    Training,
+    Validation,
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A training run directory.
+    #[arg(long)]
+    model: PathBuf,
+    /// Labelled dataset to score on (any: seen or unseen objects).
+    #[arg(long)]
+    data: PathBuf,
+    /// Which frames of the dataset: all (for data never trained on), training or validation.
+    #[arg(long, value_enum, default_value = "all")]
+    split: SplitChoice,
+    #[command(flatten)]
+    torch: TorchArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct PredictArgs {
+    /// A training run directory; its camera decides which camera is rendered.
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long, default_value = "tabletop")]
+    scene: SceneKind,
+    /// Object selection: seen, unseen, all, names, or OBJ paths.
+    #[arg(long, default_value = "unseen")]
+    objects: String,
+    /// Seed of the first scene; scene i uses seed + i.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Number of scenes.
+    #[arg(long, default_value_t = 4)]
+    scenes: u64,
+    /// Folder for the figures and detections.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Env config (TOML); `--set key=value` overrides single keys.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long = "set")]
+    overrides: Vec<String>,
+    #[command(flatten)]
+    torch: TorchArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+fn camera_kind(camera: Camera) -> CameraKind {
+    match camera {
+        Camera::Static => CameraKind::Static,
+        Camera::Gripper => CameraKind::Gripper,
+    }
+}
+
+fn read_frames(data: &Path, camera: Camera, splits: &[Split]) -> Result<Vec<LabelledFrame>> {
+    let mut frames = Vec::new();
+    for &split in splits {
+        frames.extend(
+            read_split(data, camera_kind(camera), split)
+                .with_context(|| format!("reading the {camera} labels of {}", data.display()))?,
+        );
+    }
+    Ok(frames)
+}
+
+/// The figures of an evaluation under the names the issue reports them by.
+fn evaluation_json(evaluation: &Evaluation) -> Value {
+    let metrics = &evaluation.metrics;
+    json!({
+        "val_iou": metrics.iou,
+        "val_dice": metrics.dice,
+        "centre_precision": metrics.centre_precision,
+        "centre_recall": metrics.centre_recall,
+        "val_loss": evaluation.loss.total,
+        "val_frames": metrics.frames,
+        "label_centres": metrics.centres.labelled,
+        "predicted_centres": metrics.centres.predicted,
+    })
+}
+
+fn merge(mut base: Value, extra: Value) -> Value {
+    if let (Value::Object(base), Value::Object(extra)) = (&mut base, extra) {
+        base.extend(extra);
+    }
+    base
+}
+
+fn ratio(value: Option<f64>) -> String {
+    value.map_or("-".into(), |v| format!("{v:.3}"))
+}
+
+pub fn train(args: TrainArgs) -> Result<()> {
+    let device = args.torch.device()?;
+    let training = read_frames(&args.data, args.camera, &[Split::Training])?;
+    let validation = read_frames(&args.data, args.camera, &[Split::Validation])?;
+    let data = DataInfo {
+        source: args.data.display().to_string(),
+        training_frames: training.len(),
+        validation_frames: validation.len(),
+    };
+    let (dir, mut run) = match (&args.resume, &args.out) {
+        (Some(dir), _) => {
+            if args.config.is_some() || !args.overrides.is_empty() {
+                bail!("--config and --set apply to new runs; a resumed run keeps its run.json");
+            }
+            (dir, TrainingRun::resume(dir, args.camera, &data, device)?)
+        }
+        (None, Some(out)) => {
+            let config = config::load_onto(
+                RunConfig::for_camera(args.camera),
+                args.config.as_deref(),
+                &args.overrides,
+            )?;
+            (out, TrainingRun::create(out, config, data, device)?)
+        }
+        (None, None) => bail!("give --out RUN for a new run or --resume RUN"),
+    };
+    let batches_per_epoch = training.len().div_ceil(run.config().batch_size);
+    let missing = args.epochs.saturating_sub(run.epochs_done());
+    let bar = progress((missing * batches_per_epoch) as u64, "train");
+    let started = Instant::now();
+    let mut last_epoch_seconds = 0.0;
+    let mut plot_warned = false;
+    while run.epochs_done() < args.epochs {
+        if let Some(minutes) = args.minutes {
+            if started.elapsed().as_secs_f64() + last_epoch_seconds > minutes * 60.0 {
+                break;
+            }
+        }
+        let epoch_started = Instant::now();
+        let outcome = run.train_epoch(&training, &validation, |step| {
+            bar.inc(1);
+            bar.set_message(format!("epoch {} loss {:.3}", step.epoch, step.loss.total));
+        })?;
+        last_epoch_seconds = epoch_started.elapsed().as_secs_f64();
+        if let (Some(problem), false) = (&outcome.plot_problem, plot_warned) {
+            bar.println(format!("warning: {METRICS_PLOT} not written: {problem}"));
+            plot_warned = true;
+        }
+        let record = &outcome.record;
+        let metrics = &record.validation.metrics;
+        if !args.json {
+            bar.println(format!(
+                "epoch {}: train loss {:.4}, val loss {:.4}, val_iou {}, val_dice {}, \
+                 centre precision {} recall {} ({:.0} s + {:.0} s)",
+                record.epoch,
+                record.train.total,
+                record.validation.loss.total,
+                ratio(metrics.iou),
+                ratio(metrics.dice),
+                ratio(metrics.centre_precision),
+                ratio(metrics.centre_recall),
+                record.train_seconds,
+                record.validation_seconds,
+            ));
+        }
+    }
+    bar.finish_and_clear();
+    let mut summary = json!({
+        "run": dir.display().to_string(),
+        "camera": args.camera.to_string(),
+        "device": format!("{device:?}"),
+        "epochs": run.epochs_done(),
+        "training_frames": run.data().training_frames,
+        "validation_frames": run.data().validation_frames,
+        "seconds": started.elapsed().as_secs_f64(),
+        "metrics_csv": dir.join(METRICS_CSV).display().to_string(),
+        "metrics_plot": dir.join(METRICS_PLOT).display().to_string(),
+    });
+    if let Some(last) = run.history().last() {
+        summary = merge(summary, evaluation_json(&last.validation));
+        summary = merge(
+            summary,
+            json!({ "steps": last.steps, "train_loss": last.train.total }),
+        );
+    }
+    report(args.json, &summary);
+    Ok(())
+}
+
+pub fn eval(args: EvalArgs) -> Result<()> {
+    let device = args.torch.device()?;
+    let (config, model) = load_trained(&args.model, device)?;
+    let camera = config.model.camera;
+    let (split_name, splits): (&str, &[Split]) = match args.split {
+        SplitChoice::All => ("all", &[Split::Training, Split::Validation]),
+        SplitChoice::Training => ("training", &[Split::Training]),
+        SplitChoice::Validation => ("validation", &[Split::Validation]),
+    };
+    let frames = read_frames(&args.data, camera, splits)?;
+    let voter = HoughVoter::new(config.hough.clone())?;
+    let refs: Vec<&LabelledFrame> = frames.iter().collect();
+    let started = Instant::now();
+    let evaluation = evaluate(&model, &refs, &evaluation_settings(&config, &voter))?;
+    let summary = merge(
+        json!({
+            "model": args.model.display().to_string(),
+            "data": args.data.display().to_string(),
+            "camera": camera.to_string(),
+            "split": split_name,
+            "label_radius_px": config.label_radius_px,
+            "centre_tolerance_px": config.centre_tolerance_px,
+            "seconds": started.elapsed().as_secs_f64(),
+        }),
+        evaluation_json(&evaluation),
+    );
+    report(args.json, &summary);
+    Ok(())
+}
+
+/// Where the gripper camera looks from in `predict-affordance`: 25 cm above the middle of
+/// the object region, top-down (no ground truth is used to aim it).
+const GRIPPER_VIEW_TCP: [f64; 3] = [0.5, 0.0, 0.25];
+/// Control steps allowed for the arm to reach that view.
+const GRIPPER_VIEW_STEPS: usize = 90;
+
+/// Moves the TCP to [`GRIPPER_VIEW_TCP`] and returns the gripper camera's frame there.
+fn gripper_view(env: &mut Env) -> Result<(Frame, PinholeCamera)> {
+    let [x, y, z] = GRIPPER_VIEW_TCP;
+    let target = Iso::from_parts(
+        nalgebra::Translation3::new(x, y, z),
+        nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+    );
+    let action = Action::Absolute {
+        tcp: target,
+        close_gripper: false,
+    };
+    let mut step = env.step(&action)?;
+    for _ in 1..GRIPPER_VIEW_STEPS {
+        step = env.step(&action)?;
+    }
+    let camera = env.camera_rig().gripper_camera(&step.obs.robot.tcp_pose());
+    let frame = step
+        .obs
+        .images
+        .gripper_cam
+        .context("the env rendered no gripper frame")?;
+    Ok((frame, camera))
+}
+
+pub fn predict(args: PredictArgs) -> Result<()> {
+    let device = args.torch.device()?;
+    let detector = AffordanceDetector::from_run(&args.model, device)?;
+    let camera = detector.model().config().camera;
+    let mut cfg: EnvConfig = config::load(args.config.as_deref(), &args.overrides)?;
+    cfg.task = TaskKind::Play;
+    cfg.max_steps = usize::MAX;
+    cfg.scene.kind = args.scene;
+    cfg.scene.objects = args.objects.clone();
+    cfg.render.static_camera = camera == Camera::Static;
+    cfg.render.gripper_camera = camera == Camera::Gripper;
+    let mut env = Env::new(cfg)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let bar = progress(args.scenes, "predict");
+    let (mut files, mut scenes) = (Vec::new(), Vec::new());
+    let (mut centres_total, mut on_objects, mut detect_seconds) = (0usize, 0usize, 0.0);
+    for i in 0..args.scenes {
+        let seed = args.seed + i;
+        let obs = env.reset(seed)?;
+        let (frame, pinhole) = match camera {
+            Camera::Static => (
+                obs.images
+                    .static_cam
+                    .context("the env rendered no static frame")?,
+                env.camera_rig().static_camera.clone(),
+            ),
+            Camera::Gripper => gripper_view(&mut env)?,
+        };
+        let gray: Vec<u8> = rgb_to_gray(&frame.rgb).collect();
+        let started = Instant::now();
+        let detection = detector.detect(&gray, &frame.depth, &pinhole)?;
+        detect_seconds += started.elapsed().as_secs_f64();
+        let figure = detection_figure(&frame.rgb, &detection)?;
+        let path = args.out.join(format!("{camera}_seed_{seed:04}.png"));
+        save_png(
+            &path,
+            figure.as_raw(),
+            figure.width() as usize,
+            figure.height() as usize,
+        )?;
+        files.push(path.display().to_string());
+        // Ground truth only scores the detections here; it never reaches the model.
+        let centres: Vec<Value> = detection
+            .centres
+            .iter()
+            .map(|centre| {
+                let (row, col) = (centre.pixel[0] as usize, centre.pixel[1] as usize);
+                let on_object = frame
+                    .seg_at(row.min(frame.height - 1), col.min(frame.width - 1))
+                    .is_some_and(is_graspable);
+                on_objects += usize::from(on_object);
+                json!({
+                    "pixel_row_col": centre.pixel,
+                    "world": centre.world.map(|p| [p.x, p.y, p.z]),
+                    "robustness": centre.robustness,
+                    "score": centre.score,
+                    "pixels": centre.n_pixels,
+                    "on_object": on_object,
+                })
+            })
+            .collect();
+        centres_total += centres.len();
+        scenes.push(
+            json!({ "seed": seed, "figure": path.display().to_string(), "centres": centres }),
+        );
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let detections_path = args.out.join("detections.json");
+    vapo_sim::io::write_atomic(
+        &detections_path,
+        serde_json::to_string_pretty(&json!({ "camera": camera.to_string(), "scenes": scenes }))?
+            .as_bytes(),
+    )
+    .with_context(|| format!("writing {}", detections_path.display()))?;
+    files.push(detections_path.display().to_string());
+    if !args.json {
+        for file in &files {
+            println!("wrote {file}");
+        }
+    }
+    report(
+        args.json,
+        &json!({
+            "camera": camera.to_string(),
+            "scenes": args.scenes,
+            "centres": centres_total,
+            "centres_on_objects": on_objects,
+            "detect_ms": detect_seconds * 1e3 / args.scenes.max(1) as f64,
+            "files": files,
+        }),
+    );
+    Ok(())
+}

@@ -1,12 +1,24 @@
 //! One recorded play episode in memory: what a real robot records, and nothing more.
 //!
-//! Ground truth (segmentation, object poses) is kept apart in [`GroundTruth`], read only by
-//! evaluation. The on-disk layout of these fields is documented in docs/data-format.md.
+//! Ground truth (segmentation, object poses, the teleoperator's own log) is kept apart in
+//! [`GroundTruth`], read only by evaluation. The on-disk layout of these fields is documented in
+//! docs/data-format.md.
 
 use serde::{Deserialize, Serialize};
+use vapo_sim::math::Iso;
+use vapo_sim::render::{iso_from_rows, iso_to_rows, Camera, GripperCameraMount, Intrinsics};
+
+/// Frames per second of every recording (the authors' teleoperation and recording rate).
+pub const FPS: f64 = 30.0;
+
+/// Seconds since the episode start of frame `frame_index`.
+pub fn frame_time(frame_index: usize) -> f64 {
+    frame_index as f64 / FPS
+}
 
 /// A pinhole camera's calibration as stored with the data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Calibration {
     pub width: usize,
     pub height: usize,
@@ -19,6 +31,60 @@ pub struct Calibration {
     pub extrinsic: [[f64; 4]; 4],
 }
 
+impl Calibration {
+    /// The static camera's calibration (extrinsic = world_T_cam).
+    pub fn of_static_camera(camera: &Camera) -> Calibration {
+        Calibration::new(&camera.intrinsics, &camera.world_T_cam)
+    }
+
+    /// The gripper camera's calibration (extrinsic = tcp_T_cam).
+    pub fn of_gripper_mount(mount: &GripperCameraMount) -> Calibration {
+        Calibration::new(&mount.intrinsics, &mount.tcp_T_cam)
+    }
+
+    fn new(intrinsics: &Intrinsics, extrinsic: &Iso) -> Calibration {
+        Calibration {
+            width: intrinsics.width,
+            height: intrinsics.height,
+            fx: intrinsics.fx,
+            fy: intrinsics.fy,
+            cx: intrinsics.cx,
+            cy: intrinsics.cy,
+            extrinsic: iso_to_rows(extrinsic),
+        }
+    }
+
+    pub fn intrinsics(&self) -> Intrinsics {
+        Intrinsics {
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+        }
+    }
+
+    /// The extrinsic as a rigid transform; the reason is returned when it is not one.
+    pub fn extrinsic_iso(&self) -> Result<Iso, String> {
+        iso_from_rows(&self.extrinsic)
+    }
+
+    /// The camera placed at `world_T_parent * extrinsic`: pass the identity for the static
+    /// camera and the frame's world_T_tcp for the gripper camera.
+    #[allow(non_snake_case)]
+    pub fn camera(&self, world_T_parent: &Iso) -> Result<Camera, String> {
+        let extrinsic = self.extrinsic_iso()?;
+        Camera::new(
+            self.intrinsics(),
+            world_T_parent * extrinsic,
+            Camera::DEFAULT_NEAR,
+            Camera::DEFAULT_FAR,
+        )
+        .map_err(|e| e.to_string())
+    }
+}
+
 /// Per-frame images of one camera, row-major.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CameraFrames {
@@ -26,27 +92,79 @@ pub struct CameraFrames {
     pub height: usize,
     /// T x H x W x 3.
     pub rgb: Vec<u8>,
-    /// T x H x W metres along the optical axis (0 = no return).
+    /// T x H x W metres along the optical axis (0 = no return). Stored on disk as whole
+    /// millimetres, so a read-back episode is quantised to 1 mm.
     pub depth: Vec<f32>,
 }
 
-/// Robot state and commands at one 30 Hz frame.
+impl CameraFrames {
+    pub fn new(width: usize, height: usize) -> CameraFrames {
+        CameraFrames {
+            width,
+            height,
+            ..CameraFrames::default()
+        }
+    }
+
+    pub fn pixels(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// Frame `t`'s RGB image (H x W x 3).
+    pub fn rgb_frame(&self, t: usize) -> &[u8] {
+        let n = self.pixels() * 3;
+        &self.rgb[t * n..(t + 1) * n]
+    }
+
+    /// Frame `t`'s depth map (H x W metres).
+    pub fn depth_frame(&self, t: usize) -> &[f32] {
+        let n = self.pixels();
+        &self.depth[t * n..(t + 1) * n]
+    }
+}
+
+/// Robot state and commands at one 30 Hz frame. The state (TCP, width, joints, `gripper_closed`)
+/// is what the robot reported when the frame's images were taken; the actions are what the
+/// teleoperator then sent.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameState {
     pub frame_index: usize,
+    /// Seconds since the episode start (`frame_index / FPS`).
     pub time: f64,
     pub tcp_pos: [f64; 3],
     pub tcp_quat_xyzw: [f64; 4],
+    /// Extrinsic xyz (roll, pitch, yaw), radians.
     pub tcp_euler: [f64; 3],
     /// Measured distance between the finger pads, metres.
     pub gripper_width: f64,
-    /// The gripper command in force at this frame: true = closed.
+    /// The gripper command in force while this frame was taken, i.e. the one sent with the
+    /// previous frame's action (open at frame 0): true = closed. The authors' `robot_obs[14]`.
     pub gripper_closed: bool,
+    /// Arm joint angles, radians (NaN where an imported recording has none).
     pub joints: [f64; 7],
-    /// The absolute action: the TCP target (position, Euler) and gripper (+1 open, -1 closed).
+    /// The absolute action sent at this frame: the TCP target (position, Euler) and the
+    /// gripper command (+1 open, -1 closed).
     pub action_abs: [f64; 7],
     /// The relative action in [-1, 1] (2 cm, 0.05 rad scaling) and gripper.
     pub action_rel: [f64; 7],
+}
+
+/// What the scripted teleoperator did at a frame, judged with the simulator's ground truth.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TeleopEvent {
+    /// The gripper closed near an object's grasp region or the drawer handle (`target` is the
+    /// object name or "drawer"); `held` says whether the target was in the grip after lifting
+    /// (objects) or moved with the pull (drawer).
+    GraspAttempt {
+        frame: usize,
+        target: String,
+        held: bool,
+    },
+    /// A held object left the fingers before the teleoperator opened them.
+    Drop { frame: usize, target: String },
+    /// The gripper closed and reopened in free space, touching nothing.
+    FreeSpaceClose { frame: usize },
 }
 
 /// Evaluation-only ground truth of an episode.
@@ -58,6 +176,16 @@ pub struct GroundTruth {
     pub gripper_seg: Vec<u32>,
     /// Segmentation id -> name ("table", "robot", an object name, "drawer_handle", ...).
     pub seg_names: Vec<(u32, String)>,
+    /// The movable objects, in the order of `object_poses` and `object_in_grip`.
+    pub object_names: Vec<String>,
+    /// T x N world_T_object poses as [x, y, z, qx, qy, qz, qw].
+    pub object_poses: Vec<[f64; 7]>,
+    /// T x N: whether the object is held between the fingers.
+    pub object_in_grip: Vec<bool>,
+    /// T drawer openings in metres (empty when the scene has no drawer).
+    pub drawer_opening: Vec<f64>,
+    /// The teleoperator's log, in frame order.
+    pub events: Vec<TeleopEvent>,
 }
 
 /// A recorded episode.
@@ -70,4 +198,15 @@ pub struct Episode {
     pub gripper_cam: CameraFrames,
     pub frames: Vec<FrameState>,
     pub ground_truth: Option<GroundTruth>,
+}
+
+impl Episode {
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
 }

@@ -1,3 +1,8 @@
 //! `vapo-play`: the scripted teleoperator, the recorder and the play-data format.
 
 pub mod episode;
+pub mod format;
+pub mod reader;
+
+#[cfg(test)]
+mod tests;

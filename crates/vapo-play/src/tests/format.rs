@@ -1,0 +1,267 @@
+//! Writing episodes and reading them back, and the reader's errors on damaged files.
+
+use std::io::{Cursor, Read};
+use std::path::Path;
+
+use ndarray::{Array1, Array2};
+use ndarray_npy::WriteNpyExt;
+use zip::write::SimpleFileOptions;
+use zip::{ZipArchive, ZipWriter};
+
+use super::{scratch_dir, small_cameras, synthetic_episode};
+use crate::episode::Episode;
+use crate::format::{
+    depth_from_mm, depth_to_mm, encode_episode, episode_file, write_episode_files,
+    write_manifest, Compression, FormatError, Manifest, FORMAT_NAME, FORMAT_VERSION,
+};
+use crate::reader::Dataset;
+
+const FRAMES: usize = 6;
+
+fn write_dataset(dir: &Path, episodes: &[Episode]) -> Manifest {
+    let entries = episodes
+        .iter()
+        .map(|e| write_episode_files(dir, e, Some(7), Compression::default()).unwrap())
+        .collect();
+    let manifest = Manifest {
+        format: FORMAT_NAME.into(),
+        format_version: FORMAT_VERSION,
+        fps: 30.0,
+        source: "simulation".into(),
+        cameras: small_cameras(),
+        scene: serde_json::json!({"kind": "test"}),
+        seed: Some(7),
+        config: serde_json::json!({}),
+        episodes: entries,
+    };
+    write_manifest(dir, &manifest).unwrap();
+    manifest
+}
+
+fn new_dataset(name: &str) -> (std::path::PathBuf, Episode) {
+    let dir = scratch_dir(name);
+    crate::format::create_dataset_dirs(&dir).unwrap();
+    let episode = synthetic_episode(0, FRAMES, 11);
+    write_dataset(&dir, std::slice::from_ref(&episode));
+    (dir, episode)
+}
+
+fn quantised(mut episode: Episode) -> Episode {
+    for cam in [&mut episode.static_cam, &mut episode.gripper_cam] {
+        for d in &mut cam.depth {
+            *d = depth_from_mm(depth_to_mm(*d));
+        }
+    }
+    episode
+}
+
+#[test]
+fn episode_and_ground_truth_round_trip() {
+    let (dir, episode) = new_dataset("round-trip");
+    let dataset = Dataset::open(&dir).unwrap();
+    assert_eq!(dataset.len(), 1);
+    assert_eq!(dataset.frames(), FRAMES);
+    let read = dataset.episode(0).unwrap();
+    let ground_truth = dataset.ground_truth(0).unwrap();
+    let expected = quantised(episode);
+    assert_eq!(Some(ground_truth), expected.ground_truth);
+    assert_eq!(
+        read,
+        Episode {
+            ground_truth: None,
+            ..expected
+        }
+    );
+}
+
+#[test]
+fn depth_is_stored_to_the_millimetre() {
+    assert_eq!(depth_to_mm(0.12345), 123);
+    assert_eq!(depth_to_mm(0.1235), 124);
+    assert_eq!(depth_to_mm(f32::NAN), 0);
+    assert_eq!(depth_to_mm(-1.0), 0);
+    assert_eq!(depth_to_mm(1e6), u16::MAX);
+    assert!((depth_from_mm(depth_to_mm(1.2345)) - 1.2345).abs() <= 0.0005);
+}
+
+#[test]
+fn encoding_is_byte_reproducible_and_level_dependent() {
+    let episode = synthetic_episode(0, FRAMES, 3);
+    let path = Path::new("episode.npz");
+    let fast = encode_episode(path, &episode, Compression { level: 1 }).unwrap();
+    assert_eq!(fast, encode_episode(path, &episode, Compression { level: 1 }).unwrap());
+    let stored = encode_episode(path, &episode, Compression { level: 0 }).unwrap();
+    assert!(stored.len() > fast.len());
+    let bad = encode_episode(path, &episode, Compression { level: 12 }).unwrap_err();
+    assert!(bad.to_string().contains("compression level"), "{bad}");
+}
+
+/// Rebuilds the npz at `path` without the entries named in `drop`, then lets `add` append more.
+fn rewrite_npz(path: &Path, drop: &[&str], add: impl FnOnce(&mut ZipWriter<Cursor<Vec<u8>>>)) {
+    let bytes = std::fs::read(path).unwrap();
+    let mut archive = ZipArchive::new(Cursor::new(bytes)).unwrap();
+    let mut writer = ZipWriter::new(Cursor::new(Vec::new()));
+    for i in 0..archive.len() {
+        let file = archive.by_index_raw(i).unwrap();
+        let name = file.name().unwrap().to_string();
+        if !drop.iter().any(|d| name == format!("{d}.npy")) {
+            writer.raw_copy_file(file).unwrap();
+        }
+    }
+    add(&mut writer);
+    std::fs::write(path, writer.finish().unwrap().into_inner()).unwrap();
+}
+
+fn add_array<A: WriteNpyExt>(writer: &mut ZipWriter<Cursor<Vec<u8>>>, name: &str, array: &A) {
+    writer
+        .start_file(format!("{name}.npy"), SimpleFileOptions::default())
+        .unwrap();
+    array.write_npy(writer).unwrap();
+}
+
+fn episode_error(dir: &Path) -> FormatError {
+    Dataset::open(dir).unwrap().episode(0).unwrap_err()
+}
+
+fn episode_path(dir: &Path) -> std::path::PathBuf {
+    dir.join(episode_file(0))
+}
+
+#[test]
+fn truncated_file_is_reported_with_its_path() {
+    let (dir, _) = new_dataset("truncated");
+    let path = episode_path(&dir);
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let error = episode_error(&dir);
+    assert!(matches!(&error, FormatError::Archive { path: p, .. } if *p == path), "{error}");
+    assert!(error.to_string().contains("truncated"), "{error}");
+}
+
+#[test]
+fn corrupt_field_is_named() {
+    let (dir, _) = new_dataset("corrupt");
+    let path = episode_path(&dir);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let (start, len) = {
+        let mut archive = ZipArchive::new(Cursor::new(bytes.clone())).unwrap();
+        let file = archive.by_name("rgb_static.npy").unwrap();
+        (file.data_start().unwrap() as usize, file.compressed_size() as usize)
+    };
+    for b in &mut bytes[start + len / 3..start + len / 3 + 16] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&path, bytes).unwrap();
+    let error = episode_error(&dir);
+    assert!(
+        matches!(&error, FormatError::Corrupt { field, .. } if field == "rgb_static"),
+        "{error}"
+    );
+    assert!(error.to_string().contains(&path.display().to_string()));
+}
+
+#[test]
+fn wrong_shape_is_named() {
+    let (dir, _) = new_dataset("shape");
+    rewrite_npz(&episode_path(&dir), &["tcp_pos"], |w| {
+        add_array(w, "tcp_pos", &Array2::<f64>::zeros((FRAMES, 2)))
+    });
+    let error = episode_error(&dir);
+    assert!(
+        matches!(&error, FormatError::Shape { field, actual, .. }
+            if field == "tcp_pos" && *actual == vec![FRAMES, 2]),
+        "{error}"
+    );
+}
+
+#[test]
+fn frame_count_differing_from_the_manifest_is_a_shape_error() {
+    let (dir, _) = new_dataset("frames");
+    rewrite_npz(&episode_path(&dir), &["frame_index"], |w| {
+        add_array(w, "frame_index", &Array1::<i64>::from_iter(0..FRAMES as i64 - 1))
+    });
+    let error = episode_error(&dir);
+    assert!(
+        matches!(&error, FormatError::Shape { field, .. } if field == "frame_index"),
+        "{error}"
+    );
+}
+
+#[test]
+fn wrong_dtype_is_named() {
+    let (dir, _) = new_dataset("dtype");
+    rewrite_npz(&episode_path(&dir), &["gripper_width"], |w| {
+        add_array(w, "gripper_width", &Array1::<f32>::zeros(FRAMES))
+    });
+    let error = episode_error(&dir);
+    assert!(
+        matches!(&error, FormatError::Dtype { field, actual, .. }
+            if field == "gripper_width" && actual.contains("f4")),
+        "{error}"
+    );
+}
+
+#[test]
+fn missing_and_unknown_keys_are_named() {
+    let (dir, _) = new_dataset("keys");
+    let path = episode_path(&dir);
+    let original = std::fs::read(&path).unwrap();
+    rewrite_npz(&path, &["joints"], |_| {});
+    let error = episode_error(&dir);
+    assert!(
+        matches!(&error, FormatError::MissingField { field, .. } if field == "joints"),
+        "{error}"
+    );
+    std::fs::write(&path, &original).unwrap();
+    rewrite_npz(&path, &[], |w| add_array(w, "extra", &Array1::<f64>::zeros(1)));
+    let error = episode_error(&dir);
+    assert!(
+        matches!(&error, FormatError::UnknownField { field, .. } if field == "extra"),
+        "{error}"
+    );
+}
+
+#[test]
+fn non_finite_state_is_named() {
+    let (dir, _) = new_dataset("nan");
+    let mut tcp = Array2::<f64>::zeros((FRAMES, 3));
+    tcp[[2, 1]] = f64::NAN;
+    rewrite_npz(&episode_path(&dir), &["tcp_pos"], |w| add_array(w, "tcp_pos", &tcp));
+    let error = episode_error(&dir);
+    assert!(
+        matches!(&error, FormatError::Invalid { field, reason, .. }
+            if field == "tcp_pos" && reason.contains("element 7")),
+        "{error}"
+    );
+}
+
+#[test]
+fn corrupt_ground_truth_is_named() {
+    let (dir, _) = new_dataset("gt");
+    let path = dir.join(crate::format::ground_truth_file(0));
+    rewrite_npz(&path, &["object_in_grip"], |w| {
+        add_array(w, "object_in_grip", &Array2::<u8>::zeros((FRAMES, 2)))
+    });
+    let error = Dataset::open(&dir).unwrap().ground_truth(0).unwrap_err();
+    assert!(
+        matches!(&error, FormatError::Dtype { field, .. } if field == "object_in_grip"),
+        "{error}"
+    );
+}
+
+#[test]
+fn manifest_with_a_foreign_format_is_rejected() {
+    let (dir, _) = new_dataset("manifest");
+    let path = dir.join(crate::format::MANIFEST_FILE);
+    let mut text = String::new();
+    std::fs::File::open(&path)
+        .unwrap()
+        .read_to_string(&mut text)
+        .unwrap();
+    std::fs::write(&path, text.replace("\"format_version\": 1", "\"format_version\": 99")).unwrap();
+    let error = Dataset::open(&dir).unwrap_err();
+    assert!(
+        matches!(&error, FormatError::Invalid { field, .. } if field == "format_version"),
+        "{error}"
+    );
+}

@@ -16,6 +16,58 @@ pub fn frame_time(frame_index: usize) -> f64 {
     frame_index as f64 / FPS
 }
 
+/// Relative actions scale position steps by 2 cm and orientation steps by 0.05 rad before
+/// clipping to [-1, 1], as the authors' `to_relative_action`.
+pub const REL_POSITION_SCALE: f64 = 0.02;
+pub const REL_ORIENTATION_SCALE: f64 = 0.05;
+
+/// The gripper entry of an action: +1 open, -1 closed (the authors' convention).
+pub fn gripper_action(closed: bool) -> f64 {
+    if closed {
+        -1.0
+    } else {
+        1.0
+    }
+}
+
+/// An absolute action: target position, target Euler angles (extrinsic xyz) and gripper.
+pub fn absolute_action(target: &Iso, close_gripper: bool) -> [f64; 7] {
+    let p = target.translation.vector;
+    let (roll, pitch, yaw) = target.rotation.euler_angles();
+    [
+        p.x,
+        p.y,
+        p.z,
+        roll,
+        pitch,
+        yaw,
+        gripper_action(close_gripper),
+    ]
+}
+
+/// The relative form of `action_abs` from the state (`tcp_pos`, `tcp_euler`): position and
+/// Euler differences (angles wrapped to (-pi, pi]) divided by [`REL_POSITION_SCALE`] and
+/// [`REL_ORIENTATION_SCALE`] and clipped to [-1, 1]; the gripper entry is kept.
+pub fn relative_action(
+    tcp_pos: &[f64; 3],
+    tcp_euler: &[f64; 3],
+    action_abs: &[f64; 7],
+) -> [f64; 7] {
+    let wrap = |a: f64| {
+        let w = a.rem_euclid(std::f64::consts::TAU);
+        if w > std::f64::consts::PI {
+            w - std::f64::consts::TAU
+        } else {
+            w
+        }
+    };
+    std::array::from_fn(|i| match i {
+        0..=2 => ((action_abs[i] - tcp_pos[i]) / REL_POSITION_SCALE).clamp(-1.0, 1.0),
+        3..=5 => (wrap(action_abs[i] - tcp_euler[i - 3]) / REL_ORIENTATION_SCALE).clamp(-1.0, 1.0),
+        _ => action_abs[6],
+    })
+}
+
 /// A pinhole camera's calibration as stored with the data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -47,7 +47,9 @@ pub enum FormatError {
     Archive { path: PathBuf, reason: String },
     #[error("{path}: field `{field}` is missing")]
     MissingField { path: PathBuf, field: String },
-    #[error("{path}: unexpected field `{field}` (format version {FORMAT_VERSION} has no such key)")]
+    #[error(
+        "{path}: unexpected field `{field}` (format version {FORMAT_VERSION} has no such key)"
+    )]
     UnknownField { path: PathBuf, field: String },
     #[error("{path}: field `{field}` has dtype {actual}, expected {expected}")]
     Dtype {
@@ -197,7 +199,11 @@ pub const EPISODE_FIELDS: &[Field] = &[
 
 /// The keys of a ground-truth npz, in the order they are written.
 pub const GROUND_TRUTH_FIELDS: &[Field] = &[
-    field("seg_static", Dtype::U16, &[Frames, StaticHeight, StaticWidth]),
+    field(
+        "seg_static",
+        Dtype::U16,
+        &[Frames, StaticHeight, StaticWidth],
+    ),
     field(
         "seg_gripper",
         Dtype::U16,
@@ -398,10 +404,7 @@ impl<'a> NpzBuilder<'a> {
         let view = ArrayView::from_shape(IxDyn(&shape), data).map_err(|_| FormatError::Write {
             path: self.path.to_path_buf(),
             field: field.name.to_string(),
-            reason: format!(
-                "{} values do not fill the shape {shape:?}",
-                data.len()
-            ),
+            reason: format!("{} values do not fill the shape {shape:?}", data.len()),
         })?;
         self.writer
             .add_array(field.name, &view)
@@ -466,10 +469,19 @@ pub fn encode_episode(
     npz.add(column("frame_index"), &indices)?;
     npz.add(column("time"), &per_frame(frames, |f| [f.time]))?;
     npz.add(column("tcp_pos"), &per_frame(frames, |f| f.tcp_pos))?;
-    npz.add(column("tcp_quat_xyzw"), &per_frame(frames, |f| f.tcp_quat_xyzw))?;
+    npz.add(
+        column("tcp_quat_xyzw"),
+        &per_frame(frames, |f| f.tcp_quat_xyzw),
+    )?;
     npz.add(column("tcp_euler"), &per_frame(frames, |f| f.tcp_euler))?;
-    npz.add(column("gripper_width"), &per_frame(frames, |f| [f.gripper_width]))?;
-    npz.add(column("gripper_closed"), &per_frame(frames, |f| [f.gripper_closed]))?;
+    npz.add(
+        column("gripper_width"),
+        &per_frame(frames, |f| [f.gripper_width]),
+    )?;
+    npz.add(
+        column("gripper_closed"),
+        &per_frame(frames, |f| [f.gripper_closed]),
+    )?;
     npz.add(column("joints"), &per_frame(frames, |f| f.joints))?;
     npz.add(column("actions"), &per_frame(frames, |f| f.action_abs))?;
     npz.add(column("rel_actions"), &per_frame(frames, |f| f.action_rel))?;
@@ -477,7 +489,10 @@ pub fn encode_episode(
     npz.add(column("rgb_static"), &episode.static_cam.rgb)?;
     npz.add(column("depth_static_mm"), &to_mm(&episode.static_cam.depth))?;
     npz.add(column("rgb_gripper"), &episode.gripper_cam.rgb)?;
-    npz.add(column("depth_gripper_mm"), &to_mm(&episode.gripper_cam.depth))?;
+    npz.add(
+        column("depth_gripper_mm"),
+        &to_mm(&episode.gripper_cam.depth),
+    )?;
     npz.finish()
 }
 

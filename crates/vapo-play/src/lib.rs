@@ -2,6 +2,7 @@
 
 pub mod episode;
 pub mod format;
+pub mod import;
 pub mod reader;
 
 #[cfg(test)]

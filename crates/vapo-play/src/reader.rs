@@ -11,9 +11,8 @@ use ndarray_npy::{NpzReader, ReadNpyError, ReadNpzError, ReadableElement};
 
 use crate::episode::{CameraFrames, Episode, FrameState, GroundTruth};
 use crate::format::{
-    depth_from_mm, ground_truth_from_parts, Cameras, Extents, Field, FormatError,
-    GroundTruthInfo, Manifest, EPISODE_FIELDS, FORMAT_NAME, FORMAT_VERSION, GROUND_TRUTH_FIELDS,
-    MANIFEST_FILE,
+    depth_from_mm, ground_truth_from_parts, Cameras, Extents, Field, FormatError, GroundTruthInfo,
+    Manifest, EPISODE_FIELDS, FORMAT_NAME, FORMAT_VERSION, GROUND_TRUTH_FIELDS, MANIFEST_FILE,
 };
 
 /// Largest accepted deviation of a stored quaternion's norm from 1.
@@ -96,7 +95,10 @@ impl Dataset {
             FormatError::invalid(
                 &self.dir.join(MANIFEST_FILE),
                 "episodes",
-                format!("there is no episode {index} (the dataset has {})", self.len()),
+                format!(
+                    "there is no episode {index} (the dataset has {})",
+                    self.len()
+                ),
             )
         })
     }
@@ -440,7 +442,12 @@ impl Checker<'_> {
     }
 
     fn finite(&self, field: &str, values: &[f64]) -> Result<(), FormatError> {
-        self.first_bad(field, values, |v| !v.is_finite(), "expected a finite number")
+        self.first_bad(
+            field,
+            values,
+            |v| !v.is_finite(),
+            "expected a finite number",
+        )
     }
 
     fn no_infinity(&self, field: &str, values: &[f64]) -> Result<(), FormatError> {

@@ -11,8 +11,8 @@ use zip::{ZipArchive, ZipWriter};
 use super::{scratch_dir, small_cameras, synthetic_episode};
 use crate::episode::Episode;
 use crate::format::{
-    depth_from_mm, depth_to_mm, encode_episode, episode_file, write_episode_files,
-    write_manifest, Compression, FormatError, Manifest, FORMAT_NAME, FORMAT_VERSION,
+    depth_from_mm, depth_to_mm, encode_episode, episode_file, write_episode_files, write_manifest,
+    Compression, FormatError, Manifest, FORMAT_NAME, FORMAT_VERSION,
 };
 use crate::reader::Dataset;
 
@@ -89,7 +89,10 @@ fn encoding_is_byte_reproducible_and_level_dependent() {
     let episode = synthetic_episode(0, FRAMES, 3);
     let path = Path::new("episode.npz");
     let fast = encode_episode(path, &episode, Compression { level: 1 }).unwrap();
-    assert_eq!(fast, encode_episode(path, &episode, Compression { level: 1 }).unwrap());
+    assert_eq!(
+        fast,
+        encode_episode(path, &episode, Compression { level: 1 }).unwrap()
+    );
     let stored = encode_episode(path, &episode, Compression { level: 0 }).unwrap();
     assert!(stored.len() > fast.len());
     let bad = encode_episode(path, &episode, Compression { level: 12 }).unwrap_err();
@@ -134,7 +137,10 @@ fn truncated_file_is_reported_with_its_path() {
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
     let error = episode_error(&dir);
-    assert!(matches!(&error, FormatError::Archive { path: p, .. } if *p == path), "{error}");
+    assert!(
+        matches!(&error, FormatError::Archive { path: p, .. } if *p == path),
+        "{error}"
+    );
     assert!(error.to_string().contains("truncated"), "{error}");
 }
 
@@ -146,7 +152,10 @@ fn corrupt_field_is_named() {
     let (start, len) = {
         let mut archive = ZipArchive::new(Cursor::new(bytes.clone())).unwrap();
         let file = archive.by_name("rgb_static.npy").unwrap();
-        (file.data_start().unwrap() as usize, file.compressed_size() as usize)
+        (
+            file.data_start().unwrap() as usize,
+            file.compressed_size() as usize,
+        )
     };
     for b in &mut bytes[start + len / 3..start + len / 3 + 16] {
         *b ^= 0x5a;
@@ -178,7 +187,11 @@ fn wrong_shape_is_named() {
 fn frame_count_differing_from_the_manifest_is_a_shape_error() {
     let (dir, _) = new_dataset("frames");
     rewrite_npz(&episode_path(&dir), &["frame_index"], |w| {
-        add_array(w, "frame_index", &Array1::<i64>::from_iter(0..FRAMES as i64 - 1))
+        add_array(
+            w,
+            "frame_index",
+            &Array1::<i64>::from_iter(0..FRAMES as i64 - 1),
+        )
     });
     let error = episode_error(&dir);
     assert!(
@@ -213,7 +226,9 @@ fn missing_and_unknown_keys_are_named() {
         "{error}"
     );
     std::fs::write(&path, &original).unwrap();
-    rewrite_npz(&path, &[], |w| add_array(w, "extra", &Array1::<f64>::zeros(1)));
+    rewrite_npz(&path, &[], |w| {
+        add_array(w, "extra", &Array1::<f64>::zeros(1))
+    });
     let error = episode_error(&dir);
     assert!(
         matches!(&error, FormatError::UnknownField { field, .. } if field == "extra"),
@@ -226,7 +241,9 @@ fn non_finite_state_is_named() {
     let (dir, _) = new_dataset("nan");
     let mut tcp = Array2::<f64>::zeros((FRAMES, 3));
     tcp[[2, 1]] = f64::NAN;
-    rewrite_npz(&episode_path(&dir), &["tcp_pos"], |w| add_array(w, "tcp_pos", &tcp));
+    rewrite_npz(&episode_path(&dir), &["tcp_pos"], |w| {
+        add_array(w, "tcp_pos", &tcp)
+    });
     let error = episode_error(&dir);
     assert!(
         matches!(&error, FormatError::Invalid { field, reason, .. }
@@ -258,7 +275,11 @@ fn manifest_with_a_foreign_format_is_rejected() {
         .unwrap()
         .read_to_string(&mut text)
         .unwrap();
-    std::fs::write(&path, text.replace("\"format_version\": 1", "\"format_version\": 99")).unwrap();
+    std::fs::write(
+        &path,
+        text.replace("\"format_version\": 1", "\"format_version\": 99"),
+    )
+    .unwrap();
     let error = Dataset::open(&dir).unwrap_err();
     assert!(
         matches!(&error, FormatError::Invalid { field, .. } if field == "format_version"),

@@ -1,6 +1,7 @@
 //! Unit tests of the format, reader, importer and collector.
 
 mod format;
+mod import;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -64,17 +65,29 @@ pub(crate) fn synthetic_episode(index: usize, frames: usize, seed: u64) -> Episo
                 gripper_closed: closed,
                 joints: std::array::from_fn(|_| rng.random_range(-2.0..2.0)),
                 action_abs: [0.5, 0.0, 0.1, roll, pitch, yaw, grip],
-                action_rel: std::array::from_fn(|j| if j == 6 { grip } else { rng.random_range(-1.0..1.0) }),
+                action_rel: std::array::from_fn(|j| {
+                    if j == 6 {
+                        grip
+                    } else {
+                        rng.random_range(-1.0..1.0)
+                    }
+                }),
             }
         })
         .collect();
     let seg = |c: &Calibration, rng: &mut ChaCha8Rng| -> Vec<u32> {
-        (0..c.width * c.height * frames).map(|_| rng.random_range(0..5)).collect()
+        (0..c.width * c.height * frames)
+            .map(|_| rng.random_range(0..5))
+            .collect()
     };
     let ground_truth = GroundTruth {
         static_seg: seg(&cameras.static_camera, &mut rng),
         gripper_seg: seg(&cameras.gripper, &mut rng),
-        seg_names: vec![(1, "table".into()), (3, "hammer_1".into()), (4, "bowl_1".into())],
+        seg_names: vec![
+            (1, "table".into()),
+            (3, "hammer_1".into()),
+            (4, "bowl_1".into()),
+        ],
         object_names: vec!["hammer_1".into(), "bowl_1".into()],
         object_poses: (0..frames * 2)
             .map(|_| [rng.random(), rng.random(), rng.random(), 0.0, 0.0, 0.0, 1.0])

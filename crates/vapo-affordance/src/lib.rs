@@ -2,4 +2,8 @@
 
 pub mod field;
 pub mod hough;
+pub mod loss;
+pub mod model;
 pub mod sample;
+pub mod train;
+pub mod unet;

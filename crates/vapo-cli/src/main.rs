@@ -7,6 +7,7 @@ mod bench;
 mod config;
 mod demo;
 mod output;
+mod play;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -30,6 +31,12 @@ enum Command {
     Bench(bench::BenchArgs),
     /// The end-to-end demo on small built-in defaults.
     Demo(demo::DemoArgs),
+    /// Play data from the scripted teleoperator: one compressed npz per episode.
+    Collect(play::CollectArgs),
+    /// Play-data tools: view an episode.
+    Play(play::PlayArgs),
+    /// Convert a real robot's recordings (PNG folders, CSV/JSON lines, calibration) to play data.
+    Import(play::ImportArgs),
 }
 
 fn main() {
@@ -45,6 +52,9 @@ fn main() {
         Command::Sim(args) => sim::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Collect(args) => play::run_collect(args),
+        Command::Play(args) => play::run_play(args),
+        Command::Import(args) => play::run_import(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -12,7 +12,7 @@
 //! last: an episode whose npz exists is complete. Files are byte-reproducible: zip entries carry
 //! a fixed timestamp and the arrays are written in the fixed order of the schema below.
 
-use std::io::{Cursor, Write};
+use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use ndarray::{ArrayView, IxDyn};
@@ -313,6 +313,8 @@ pub struct Segment {
 pub struct GroundTruthInfo {
     pub episode: usize,
     pub frames: usize,
+    /// The seed the episode's scene was built from.
+    pub seed: Option<u64>,
     pub objects: Vec<String>,
     pub segments: Vec<Segment>,
     pub events: Vec<TeleopEvent>,
@@ -508,6 +510,7 @@ fn per_frame<T: Copy, const N: usize>(
 pub fn encode_ground_truth(
     path: &Path,
     episode: &Episode,
+    seed: Option<u64>,
     compression: Compression,
 ) -> Result<(Vec<u8>, GroundTruthInfo), FormatError> {
     let gt = episode
@@ -542,6 +545,7 @@ pub fn encode_ground_truth(
     let info = GroundTruthInfo {
         episode: episode.index,
         frames: episode.len(),
+        seed,
         objects: gt.object_names.clone(),
         segments: gt
             .seg_names
@@ -590,30 +594,20 @@ pub fn to_json_bytes<T: Serialize>(path: &Path, value: &T) -> Result<Vec<u8>, Fo
     Ok(bytes)
 }
 
-/// Writes `bytes` to a temporary sibling of `path` (a dot name ending in `.tmp`, which
-/// [`remove_stale_temporaries`] recognises), syncs it and renames it over `path`.
+/// Writes `bytes` to a temporary sibling of `path`, syncs it and renames it over `path`
+/// ([`vapo_sim::io::write_atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FormatError> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| FormatError::invalid(path, "path", "has no file name"))?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(".tmp");
-    let tmp = path.with_file_name(tmp_name);
-    let result = (|| {
-        let mut file = std::fs::File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(source) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(FormatError::io(path, source));
-    }
-    Ok(())
+    vapo_sim::io::write_atomic(path, bytes).map_err(|e| FormatError::io(path, e))
 }
 
-/// Removes temporaries a crashed writer left in `dir` (dot names ending in `.tmp`).
+/// Whether `name` is a temporary of [`vapo_sim::io::temp_path`]: `<name>.tmp<pid>`.
+fn is_temporary(name: &str) -> bool {
+    name.rsplit_once(".tmp").is_some_and(|(stem, pid)| {
+        !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
+    })
+}
+
+/// Removes temporaries a crashed writer left in `dir`; returns how many.
 pub fn remove_stale_temporaries(dir: &Path) -> Result<usize, FormatError> {
     let entries = match std::fs::read_dir(dir) {
         Ok(entries) => entries,
@@ -623,9 +617,7 @@ pub fn remove_stale_temporaries(dir: &Path) -> Result<usize, FormatError> {
     let mut removed = 0;
     for entry in entries {
         let entry = entry.map_err(|e| FormatError::io(dir, e))?;
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        if name.starts_with('.') && name.ends_with(".tmp") {
+        if is_temporary(&entry.file_name().to_string_lossy()) {
             std::fs::remove_file(entry.path()).map_err(|e| FormatError::io(&entry.path(), e))?;
             removed += 1;
         }
@@ -655,7 +647,7 @@ pub fn write_episode_files(
         Some(_) => {
             let npz_name = ground_truth_file(episode.index);
             let npz_path = dir.join(&npz_name);
-            let (bytes, info) = encode_ground_truth(&npz_path, episode, compression)?;
+            let (bytes, info) = encode_ground_truth(&npz_path, episode, seed, compression)?;
             write_atomic(&npz_path, &bytes)?;
             let info_path = dir.join(ground_truth_info_file(episode.index));
             write_atomic(&info_path, &to_json_bytes(&info_path, &info)?)?;

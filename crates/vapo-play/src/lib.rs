@@ -4,6 +4,9 @@ pub mod episode;
 pub mod format;
 pub mod import;
 pub mod reader;
+pub mod recorder;
+pub mod teleop;
+pub mod view;
 
 #[cfg(test)]
 mod tests;

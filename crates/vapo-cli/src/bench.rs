@@ -26,14 +26,29 @@ pub struct BenchArgs {
 #[derive(Clone, Copy, ValueEnum)]
 enum BenchTarget {
     Sim,
+    /// Play-data collection: recording, and encoding at deflate levels 0, 1 and 6.
+    Play,
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
     let mut out = Map::new();
     match args.target {
         BenchTarget::Sim => bench_sim(args.scale, &mut out)?,
+        BenchTarget::Play => bench_play(args.scale, &mut out)?,
     }
     report(args.json, &Value::Object(out));
+    Ok(())
+}
+
+fn bench_play(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
+    let cfg = vapo_play::recorder::CollectConfig {
+        frames_per_episode: ((300.0 * scale).ceil() as usize).max(1),
+        ..Default::default()
+    };
+    let bench = vapo_play::recorder::bench_collect(&cfg, 0, &[0, 1, 6])?;
+    if let Value::Object(fields) = serde_json::to_value(bench)? {
+        out.extend(fields);
+    }
     Ok(())
 }
 

@@ -213,8 +213,13 @@ pub enum TeleopEvent {
         target: String,
         held: bool,
     },
-    /// A held object left the fingers before the teleoperator opened them.
-    Drop { frame: usize, target: String },
+    /// A carried object fell: it slipped out of the fingers (`slipped`), or the teleoperator
+    /// let go of it in mid-air.
+    Drop {
+        frame: usize,
+        target: String,
+        slipped: bool,
+    },
     /// The gripper closed and reopened in free space, touching nothing.
     FreeSpaceClose { frame: usize },
 }

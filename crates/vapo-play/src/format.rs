@@ -255,6 +255,18 @@ pub struct Cameras {
     pub gripper: Calibration,
 }
 
+impl Cameras {
+    /// The extents of a file with `frames` frames and `objects` objects seen by these cameras.
+    pub fn extents(&self, frames: usize, objects: usize) -> Extents {
+        Extents {
+            frames,
+            static_hw: (self.static_camera.height, self.static_camera.width),
+            gripper_hw: (self.gripper.height, self.gripper.width),
+            objects,
+        }
+    }
+}
+
 /// One line of the manifest's episode list.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -285,18 +297,6 @@ pub struct Manifest {
     /// The full configuration the data was produced with; free-form JSON.
     pub config: serde_json::Value,
     pub episodes: Vec<EpisodeEntry>,
-}
-
-impl Manifest {
-    pub fn extents(&self, frames: usize) -> Extents {
-        let cams = &self.cameras;
-        Extents {
-            frames,
-            static_hw: (cams.static_camera.height, cams.static_camera.width),
-            gripper_hw: (cams.gripper.height, cams.gripper.width),
-            objects: 0,
-        }
-    }
 }
 
 /// One segment of the ground-truth segmentation maps.

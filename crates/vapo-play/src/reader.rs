@@ -305,12 +305,7 @@ pub fn read_episode(
         }
         values
     };
-    let extents = Extents {
-        frames: frame_index.len(),
-        static_hw: (cameras.static_camera.height, cameras.static_camera.width),
-        gripper_hw: (cameras.gripper.height, cameras.gripper.width),
-        objects: 0,
-    };
+    let extents = cameras.extents(frame_index.len(), 0);
     let check = Checker { path };
     let time: Vec<f64> = npz.required("time", schema, &extents)?;
     check.finite("time", &time)?;
@@ -394,12 +389,7 @@ pub fn read_ground_truth(
     }
     let schema = GROUND_TRUTH_FIELDS;
     let mut npz = CheckedNpz::open(npz_path, schema)?;
-    let extents = Extents {
-        frames,
-        static_hw: (cameras.static_camera.height, cameras.static_camera.width),
-        gripper_hw: (cameras.gripper.height, cameras.gripper.width),
-        objects: info.objects.len(),
-    };
+    let extents = cameras.extents(frames, info.objects.len());
     let static_seg: Vec<u16> = npz.required("seg_static", schema, &extents)?;
     let gripper_seg: Vec<u16> = npz.required("seg_gripper", schema, &extents)?;
     let poses: Vec<f64> = npz.required("object_poses", schema, &extents)?;

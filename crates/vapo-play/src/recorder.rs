@@ -25,9 +25,9 @@ use crate::episode::{
 };
 use crate::format::{
     create_dataset_dirs, episode_file, ground_truth_info_file, remove_stale_temporaries,
-    write_episode_files, write_manifest, Cameras, Compression, EpisodeEntry, FormatError,
-    GroundTruthInfo, Manifest, EPISODES_DIR, FORMAT_NAME, FORMAT_VERSION, GROUND_TRUTH_DIR,
-    MANIFEST_FILE,
+    to_json_bytes, write_episode_files, write_manifest, Cameras, Compression, EpisodeEntry,
+    FormatError, GroundTruthInfo, Manifest, EPISODES_DIR, FORMAT_NAME, FORMAT_VERSION,
+    GROUND_TRUTH_DIR, MANIFEST_FILE,
 };
 use crate::reader::read_manifest;
 use crate::teleop::{PlayArea, Teleop, TeleopConfig, DRAWER_TARGET};
@@ -463,6 +463,14 @@ fn check_resumable(dir: &Path, fresh: &Manifest, requested: usize) -> Result<(),
         return Ok(());
     }
     let existing = read_manifest(&path)?;
+    // Compare as read back: JSON float parsing may differ from the value in the last bit.
+    let fresh: Manifest =
+        serde_json::from_slice(&to_json_bytes(&path, fresh)?).map_err(|source| {
+            FormatError::Json {
+                path: path.clone(),
+                source,
+            }
+        })?;
     let mismatch = |reason: String| CollectError::Mismatch {
         path: path.clone(),
         reason,
@@ -602,5 +610,61 @@ pub fn collect(
         drops: tally.drops,
         free_space_closes: tally.free_space_closes,
         interactions: tally.interactions,
+    })
+}
+
+/// How fast one deflate level encodes an episode (recorded part and ground truth).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EncodingSpeed {
+    pub level: u32,
+    pub frames_per_s: f64,
+    pub bytes_per_frame: f64,
+    pub ground_truth_bytes_per_frame: f64,
+}
+
+/// Stage speeds of collection on one tabletop episode, for `vapo bench play`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CollectBench {
+    pub frames: usize,
+    /// Teleoperation, physics, rendering both cameras and recording, without encoding.
+    pub record_frames_per_s: f64,
+    pub encodings: Vec<EncodingSpeed>,
+}
+
+/// Times recording one episode of `cfg.frames_per_episode` frames, then encoding it at each
+/// of `levels`.
+pub fn bench_collect(
+    cfg: &CollectConfig,
+    seed: u64,
+    levels: &[u32],
+) -> Result<CollectBench, CollectError> {
+    cfg.validate()?;
+    let mut env = Env::new(cfg.env_config(SceneKind::Tabletop))?;
+    let began = Instant::now();
+    let (episode, scene_seed) =
+        record_episode(&mut env, &cfg.teleop, cfg.frames_per_episode, 0, seed)?;
+    let record_seconds = began.elapsed().as_secs_f64();
+    let frames = episode.len();
+    let path = Path::new("bench.npz");
+    let encodings = levels
+        .iter()
+        .map(|&level| {
+            let compression = Compression { level };
+            let began = Instant::now();
+            let recorded = crate::format::encode_episode(path, &episode, compression)?;
+            let (truth, _) =
+                crate::format::encode_ground_truth(path, &episode, Some(scene_seed), compression)?;
+            Ok(EncodingSpeed {
+                level,
+                frames_per_s: frames as f64 / began.elapsed().as_secs_f64(),
+                bytes_per_frame: recorded.len() as f64 / frames as f64,
+                ground_truth_bytes_per_frame: truth.len() as f64 / frames as f64,
+            })
+        })
+        .collect::<Result<Vec<_>, CollectError>>()?;
+    Ok(CollectBench {
+        frames,
+        record_frames_per_s: frames as f64 / record_seconds,
+        encodings,
     })
 }

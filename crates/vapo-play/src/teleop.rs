@@ -273,6 +273,8 @@ enum Phase {
     },
     /// After closing in the air: log a free-space close if nothing is between the fingers.
     CheckFreeSpace,
+    /// Open the hand over the table in mid-air, dropping what it carries.
+    LetGo,
 }
 
 /// Ornstein-Uhlenbeck noise with a given stationary standard deviation.
@@ -414,11 +416,7 @@ impl Teleop {
         }
     }
 
-    /// What happened so far, in frame order.
-    pub fn events(&self) -> &[TeleopEvent] {
-        &self.events
-    }
-
+    /// What happened, in frame order.
     pub fn into_events(self) -> Vec<TeleopEvent> {
         self.events
     }
@@ -459,6 +457,16 @@ impl Teleop {
                     (false, _) => self.give_up(),
                 }
             }
+            Phase::LetGo => {
+                if let Some(carry) = self.carry.take() {
+                    self.events.push(TeleopEvent::Drop {
+                        frame,
+                        target: world.objects()[carry.object].spec.name.clone(),
+                        slipped: false,
+                    });
+                }
+                self.close_gripper = false;
+            }
             Phase::CheckFreeSpace => {
                 let touching = (0..world.objects().len()).any(|i| world.object_in_grip(i))
                     || world.handle_in_grip();
@@ -486,6 +494,7 @@ impl Teleop {
             self.events.push(TeleopEvent::Drop {
                 frame: (frame + 1).saturating_sub(DROP_FRAMES),
                 target,
+                slipped: true,
             });
             self.carry = None;
             self.path.clear();
@@ -712,7 +721,7 @@ impl Teleop {
                     },
                     style: MoveStyle::Transit,
                 },
-                Phase::Gripper { close: false },
+                Phase::LetGo,
             ]);
         } else {
             let put_down = Waypoint {

@@ -1,5 +1,6 @@
 //! Unit tests of the format, reader, importer and collector.
 
+mod collect;
 mod format;
 mod import;
 

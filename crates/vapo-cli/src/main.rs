@@ -7,6 +7,7 @@ mod bench;
 mod config;
 mod demo;
 mod output;
+mod play;
 mod render;
 mod sim;
 
@@ -33,6 +34,12 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Camera snapshots and calibration, or an oracle episode as a video.
     Render(render::RenderArgs),
+    /// Play data from the scripted teleoperator: one compressed npz per episode.
+    Collect(play::CollectArgs),
+    /// Play-data tools: view an episode.
+    Play(play::PlayArgs),
+    /// Convert a real robot's recordings (PNG folders, CSV/JSON lines, calibration) to play data.
+    Import(play::ImportArgs),
 }
 
 fn main() {
@@ -49,6 +56,9 @@ fn main() {
         Command::Bench(args) => bench::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Render(args) => render::run(args),
+        Command::Collect(args) => play::run_collect(args),
+        Command::Play(args) => play::run_play(args),
+        Command::Import(args) => play::run_import(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -8,6 +8,7 @@ mod bench;
 mod config;
 mod demo;
 mod output;
+mod play;
 mod render;
 mod sim;
 
@@ -40,6 +41,12 @@ enum Command {
     EvalAffordance(affordance::EvalArgs),
     /// Draw a trained model's detections on fresh simulator frames (paper Figure 2 style).
     PredictAffordance(affordance::PredictArgs),
+    /// Play data from the scripted teleoperator: one compressed npz per episode.
+    Collect(play::CollectArgs),
+    /// Play-data tools: view an episode.
+    Play(play::PlayArgs),
+    /// Convert a real robot's recordings (PNG folders, CSV/JSON lines, calibration) to play data.
+    Import(play::ImportArgs),
 }
 
 fn main() {
@@ -59,6 +66,9 @@ fn main() {
         Command::TrainAffordance(args) => affordance::train(args),
         Command::EvalAffordance(args) => affordance::eval(args),
         Command::PredictAffordance(args) => affordance::predict(args),
+        Command::Collect(args) => play::run_collect(args),
+        Command::Play(args) => play::run_play(args),
+        Command::Import(args) => play::run_import(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

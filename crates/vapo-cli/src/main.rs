@@ -6,6 +6,7 @@
 mod bench;
 mod config;
 mod demo;
+mod label;
 mod output;
 mod sim;
 
@@ -30,6 +31,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// The end-to-end demo on small built-in defaults.
     Demo(demo::DemoArgs),
+    /// Self-supervised affordance labels from play data.
+    Label(label::LabelArgs),
 }
 
 fn main() {
@@ -45,6 +48,7 @@ fn main() {
         Command::Sim(args) => sim::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Label(args) => label::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

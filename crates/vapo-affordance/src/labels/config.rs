@@ -14,6 +14,8 @@ pub struct LabelConfig {
     /// before the close (inclusive). The authors' `back_frames` [5, 50] labels 4..=48 frames
     /// before; the nearest frames are skipped because the arm hides the object.
     pub static_frames_before_grasp: [usize; 2],
+    /// Drops points the camera cannot see, judged by the recorded depth.
+    pub depth_check: DepthCheck,
     /// Static frames right after a release in which the released point is not yet labelled:
     /// the hand is still over the object, as in the frames skipped before a grasp.
     pub static_frames_skipped_after_release: usize,
@@ -35,6 +37,7 @@ impl Default for LabelConfig {
     fn default() -> Self {
         LabelConfig {
             grasp_check: GraspCheck::default(),
+            depth_check: DepthCheck::default(),
             static_frames_before_grasp: [5, 50],
             static_frames_skipped_after_release: 5,
             release_point_removal_radius_m: 0.09,
@@ -62,15 +65,67 @@ pub struct GraspCheck {
 }
 
 impl Default for GraspCheck {
-    /// The simulated fingers close within 2-3 frames and meet at width 0 when empty; the
-    /// Panda opens to 0.08 m.
+    /// The fingers close at 0.1 m/s each (the real hand and the simulator), so an empty
+    /// gripper meets at width 0 about 12 frames after the close, inside the window of frames
+    /// 5 to 19; the Panda opens to 0.08 m.
     fn default() -> Self {
         GraspCheck {
             enabled: true,
             settle_frames: 5,
-            hold_frames: 10,
+            hold_frames: 15,
             closed_width_m: 0.004,
-            open_width_m: 0.076,
+            open_width_m: 0.078,
+        }
+    }
+}
+
+/// A point is labelled only where the camera sees something at its depth: the recorded
+/// depth at its pixel must lie within `tolerance_m` of the point's own camera depth. Nearer
+/// means something hides it (the arm over the object); farther means nothing is there (a
+/// point in mid-air, such as an object let go above the table, which falls elsewhere). The
+/// tolerance allows for the object's own surface around a grasp point inside the object.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DepthCheck {
+    pub enabled: bool,
+    pub tolerance_m: f64,
+    /// Static camera: a release point ends for good once the depth at its pixel recedes
+    /// this far behind the depth first seen there: the object was taken or pushed away.
+    pub release_surface_recede_m: f64,
+}
+
+impl Default for DepthCheck {
+    fn default() -> Self {
+        DepthCheck {
+            enabled: true,
+            tolerance_m: 0.04,
+            release_surface_recede_m: 0.01,
+        }
+    }
+}
+
+/// What the recorded depth says about a projected point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Visibility {
+    Visible,
+    /// Something nearer is in front of it.
+    Occluded,
+    /// The camera sees past it: nothing is there.
+    InFreeSpace,
+}
+
+impl DepthCheck {
+    /// Judges a point at camera depth `point_depth` against the `recorded_depth` at its pixel.
+    pub fn judge(&self, recorded_depth: f32, point_depth: f64) -> Visibility {
+        let recorded = recorded_depth as f64;
+        if !self.enabled {
+            Visibility::Visible
+        } else if recorded < point_depth - self.tolerance_m {
+            Visibility::Occluded
+        } else if recorded > point_depth + self.tolerance_m {
+            Visibility::InFreeSpace
+        } else {
+            Visibility::Visible
         }
     }
 }
@@ -104,6 +159,17 @@ impl LabelConfig {
         ] {
             if !(r.is_finite() && r > 0.0) {
                 return invalid(field, format!("must be finite and > 0, got {r}"));
+            }
+        }
+        for (field, value) in [
+            ("depth_check.tolerance_m", self.depth_check.tolerance_m),
+            (
+                "depth_check.release_surface_recede_m",
+                self.depth_check.release_surface_recede_m,
+            ),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return invalid(field, format!("must be finite and >= 0, got {value}"));
             }
         }
         let fraction = self.validation_fraction;

@@ -48,7 +48,10 @@ pub struct Interaction {
 pub struct Release {
     /// First frame commanded open after the grasp.
     pub frame: usize,
-    pub point: Point3<f64>,
+    /// The TCP position there, where the object was put down; None when the object slipped
+    /// out before (with the check on: the fingers met while still commanded closed), so where
+    /// it lies is unknown.
+    pub point: Option<Point3<f64>>,
 }
 
 /// Every close of an episode and the interactions made of the accepted ones.
@@ -75,6 +78,7 @@ pub fn detect_events(recording: &Recording, check: &GraspCheck) -> Events {
     let frames = recording.frames;
     let mut events = Events::default();
     let mut holding = false;
+    let mut slipped = false;
     for t in 1..frames.len() {
         let (was_closed, closed) = (frames[t - 1].gripper_closed, frames[t].gripper_closed);
         if closed && !was_closed {
@@ -86,6 +90,7 @@ pub fn detect_events(recording: &Recording, check: &GraspCheck) -> Events {
                     release: None,
                 });
                 holding = true;
+                slipped = false;
             }
             events.closes.push(Close {
                 frame: t,
@@ -99,9 +104,11 @@ pub fn detect_events(recording: &Recording, check: &GraspCheck) -> Events {
                 .expect("holding implies an interaction");
             interaction.release = Some(Release {
                 frame: t,
-                point: recording.tcp_position(t),
+                point: (!slipped).then(|| recording.tcp_position(t)),
             });
             holding = false;
+        } else if closed && holding && check.enabled {
+            slipped |= frames[t].gripper_width <= check.closed_width_m;
         }
     }
     events

@@ -1,9 +1,11 @@
 //! Labels of one episode: grayscale frames with the projected interaction points as centres.
 
-use super::config::LabelConfig;
+use super::config::{DepthCheck, LabelConfig, Visibility};
 use super::events::{detect_events, Events};
 use super::recording::{CameraKind, Recording};
 use super::schedule::Schedule;
+use serde::{Deserialize, Serialize};
+use std::collections::{HashMap, HashSet};
 use vapo_sim::render::Projection;
 
 /// The labelled frames of one camera of one episode.
@@ -17,8 +19,30 @@ pub struct CameraLabels {
     pub gray: Vec<u8>,
     /// Per labelled frame, the centres as continuous (row, col) pixel coordinates.
     pub centres: Vec<Vec<[f32; 2]>>,
-    /// Scheduled points that fell behind the camera or outside the image.
-    pub points_dropped: usize,
+    /// Scheduled points that were not labelled, by reason.
+    pub dropped: DroppedPoints,
+}
+
+/// Counts of scheduled points (one per frame they were due in) that got no centre.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DroppedPoints {
+    /// Behind the camera or outside the image.
+    pub outside_image: usize,
+    /// Something nearer hides it in the recorded depth.
+    pub occluded: usize,
+    /// The recorded depth shows nothing there: the camera sees past it.
+    pub in_free_space: usize,
+    /// A release point whose object was taken or pushed away (static camera).
+    pub moved_away: usize,
+}
+
+impl DroppedPoints {
+    pub fn add(&mut self, other: &DroppedPoints) {
+        self.outside_image += other.outside_image;
+        self.occluded += other.occluded;
+        self.in_free_space += other.in_free_space;
+        self.moved_away += other.moved_away;
+    }
 }
 
 impl CameraLabels {
@@ -63,7 +87,7 @@ pub fn label_episode(recording: &Recording, cfg: &LabelConfig) -> EpisodeLabels 
     let events = detect_events(recording, &cfg.grasp_check);
     let schedule = Schedule::new(&events.interactions, recording.len(), cfg);
     let [static_labels, gripper_labels] =
-        CameraKind::BOTH.map(|kind| label_camera(recording, &schedule, kind));
+        CameraKind::BOTH.map(|kind| label_camera(recording, &schedule, kind, &cfg.depth_check));
     EpisodeLabels {
         episode: recording.episode,
         events,
@@ -72,23 +96,57 @@ pub fn label_episode(recording: &Recording, cfg: &LabelConfig) -> EpisodeLabels 
     }
 }
 
-fn label_camera(recording: &Recording, schedule: &Schedule, kind: CameraKind) -> CameraLabels {
+fn label_camera(
+    recording: &Recording,
+    schedule: &Schedule,
+    kind: CameraKind,
+    depth_check: &DepthCheck,
+) -> CameraLabels {
     let images = recording.images(kind);
     let pixels = images.height * images.width;
     let frame_index = schedule.labelled_frames(kind);
     let mut gray = Vec::with_capacity(frame_index.len() * pixels);
     let mut centres = Vec::with_capacity(frame_index.len());
-    let mut points_dropped = 0;
+    let mut dropped = DroppedPoints::default();
+    // Static camera: the depth first seen at each release point, and the release points whose
+    // object has gone. The gripper camera moves, so its depths cannot be compared over time.
+    let mut release_surface: HashMap<usize, f32> = HashMap::new();
+    let mut gone: HashSet<usize> = HashSet::new();
     for &t in &frame_index {
+        let depth = &images.depth[t * pixels..(t + 1) * pixels];
         gray.extend(rgb_to_gray(
             &images.rgb[t * pixels * 3..(t + 1) * pixels * 3],
         ));
         let camera = recording.camera(kind, t);
         let mut frame_centres = Vec::new();
-        for point in schedule.points(kind, t) {
-            match camera.project(&point) {
-                Projection::InImage { u, v, .. } => frame_centres.push([v as f32, u as f32]),
-                Projection::OutsideImage { .. } | Projection::BehindCamera => points_dropped += 1,
+        for scheduled in schedule.points(kind, t) {
+            let tracked = scheduled.release_of.filter(|_| kind == CameraKind::Static);
+            if tracked.is_some_and(|m| gone.contains(&m)) {
+                dropped.moved_away += 1;
+                continue;
+            }
+            let Projection::InImage { u, v, depth: z } = camera.project(&scheduled.point) else {
+                dropped.outside_image += 1;
+                continue;
+            };
+            let (row, col) = camera.pixel_of(u, v).expect("inside the image");
+            let recorded = depth[row * images.width + col];
+            match depth_check.judge(recorded, z) {
+                Visibility::Occluded => dropped.occluded += 1,
+                Visibility::InFreeSpace => dropped.in_free_space += 1,
+                Visibility::Visible => {
+                    if let (Some(m), true) = (tracked, depth_check.enabled) {
+                        let first_seen = *release_surface.entry(m).or_insert(recorded);
+                        if recorded as f64
+                            > first_seen as f64 + depth_check.release_surface_recede_m
+                        {
+                            gone.insert(m);
+                            dropped.moved_away += 1;
+                            continue;
+                        }
+                    }
+                    frame_centres.push([v as f32, u as f32]);
+                }
             }
         }
         centres.push(frame_centres);
@@ -99,7 +157,7 @@ fn label_camera(recording: &Recording, schedule: &Schedule, kind: CameraKind) ->
         frame_index,
         gray,
         centres,
-        points_dropped,
+        dropped,
     }
 }
 

@@ -25,9 +25,9 @@ pub mod viz;
 #[cfg(test)]
 mod tests;
 
-pub use config::{GraspCheck, LabelConfig};
+pub use config::{DepthCheck, GraspCheck, LabelConfig, Visibility};
 pub use events::{detect_events, Close, Events, Interaction, Release, Verdict};
-pub use labeller::{label_episode, CameraLabels, EpisodeLabels};
+pub use labeller::{label_episode, CameraLabels, DroppedPoints, EpisodeLabels};
 pub use recording::{CameraKind, Recording};
 pub use store::{
     episode_path, read_episode, read_manifest, read_split, split_episodes, CameraInfo,
@@ -41,6 +41,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use thiserror::Error;
 use vapo_play::episode::Episode;
+use vapo_play::format::FormatError;
+use vapo_play::reader::Dataset;
 
 /// Everything that can go wrong while labelling or reading labels.
 #[derive(Debug, Error)]
@@ -97,9 +99,9 @@ pub struct LabelSummary {
     pub gripper_frames: usize,
     pub static_centres: usize,
     pub gripper_centres: usize,
-    /// Scheduled points behind the camera or outside the image.
-    pub static_points_dropped: usize,
-    pub gripper_points_dropped: usize,
+    /// Scheduled points that got no centre, by reason.
+    pub static_points_dropped: DroppedPoints,
+    pub gripper_points_dropped: DroppedPoints,
     /// Closes kept as grasps and closes rejected by the delta-t check.
     pub events_accepted: usize,
     pub events_rejected: usize,
@@ -193,8 +195,8 @@ where
         summary.gripper_frames += g.len();
         summary.static_centres += s.centre_count();
         summary.gripper_centres += g.centre_count();
-        summary.static_points_dropped += s.points_dropped;
-        summary.gripper_points_dropped += g.points_dropped;
+        summary.static_points_dropped.add(&s.dropped);
+        summary.gripper_points_dropped.add(&g.dropped);
         summary.events_accepted += labels.events.accepted();
         summary.events_rejected += labels.events.rejected();
         entries.push(EpisodeEntry {
@@ -239,4 +241,24 @@ where
     summary.label_precision_gripper = precision[1].precision();
     summary.frames_per_s = summary.frames as f64 / start.elapsed().as_secs_f64().max(1e-9);
     Ok(summary)
+}
+
+/// Labels a play-data folder written by `vapo collect` or `vapo import` into `out_dir`.
+///
+/// Ground truth, where the dataset has it (simulated data), is attached to each episode for
+/// the precision figures only; [`label_dataset`] keeps it away from the labeller.
+pub fn label_play_data(
+    play: &Dataset,
+    out_dir: &Path,
+    cfg: &LabelConfig,
+    progress: &mut dyn FnMut(LabelProgress),
+) -> Result<LabelSummary, LabelError> {
+    let episodes = (0..play.len()).map(|i| {
+        let mut episode = play.episode(i)?;
+        if play.manifest().episodes[i].ground_truth.is_some() {
+            episode.ground_truth = Some(play.ground_truth(i)?);
+        }
+        Ok::<_, FormatError>(episode)
+    });
+    label_dataset(episodes, out_dir, cfg, progress)
 }

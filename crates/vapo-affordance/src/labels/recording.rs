@@ -220,5 +220,17 @@ fn check_images(
             ),
         ));
     }
+    let expected = frames * images.width * images.height;
+    if images.depth.len() != expected {
+        return Err((
+            format!("{kind}_cam.depth"),
+            format!(
+                "expected {frames} x {} x {} = {expected} values, got {}",
+                images.height,
+                images.width,
+                images.depth.len()
+            ),
+        ));
+    }
     Ok(())
 }

@@ -15,12 +15,36 @@ use super::recording::CameraKind;
 use std::ops::Range;
 use vapo_sim::math::Point3;
 
+/// A world point to label in one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScheduledPoint {
+    pub point: Point3<f64>,
+    /// For a release point, the index of the interaction that released it.
+    pub release_of: Option<usize>,
+}
+
+impl ScheduledPoint {
+    fn grasp(point: Point3<f64>) -> Self {
+        ScheduledPoint {
+            point,
+            release_of: None,
+        }
+    }
+
+    fn release(point: Point3<f64>, interaction: usize) -> Self {
+        ScheduledPoint {
+            point,
+            release_of: Some(interaction),
+        }
+    }
+}
+
 /// Frame ranges of every labelled point of one episode.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Schedule {
     frames: usize,
-    /// Static camera: (frames, world point), grasp points and release points alike.
-    static_points: Vec<(Range<usize>, Point3<f64>)>,
+    /// Static camera: (frames, point), grasp points and release points alike.
+    static_points: Vec<(Range<usize>, ScheduledPoint)>,
     /// Gripper camera, one entry per approach.
     approaches: Vec<Approach>,
 }
@@ -29,9 +53,9 @@ pub struct Schedule {
 #[derive(Clone, Debug, PartialEq)]
 struct Approach {
     frames: Range<usize>,
-    grasp_point: Point3<f64>,
+    grasp_point: ScheduledPoint,
     /// Release points in place during the whole approach (all were released before it).
-    release_points: Vec<Point3<f64>>,
+    release_points: Vec<ScheduledPoint>,
 }
 
 impl Schedule {
@@ -55,31 +79,31 @@ impl Schedule {
             start..(grasp + 1).saturating_sub(nearest).max(start)
         };
         // The first later grasp within the removal radius of each release point.
+        let release_point = |i: usize| interactions[i].release.as_ref().and_then(|r| r.point);
         let replaced_by = |i: usize| -> Option<usize> {
-            let release = interactions[i].release.as_ref()?;
+            let point = release_point(i)?;
             (i + 1..interactions.len()).find(|&j| {
-                (interactions[j].grasp_point - release.point).norm()
-                    <= cfg.release_point_removal_radius_m
+                (interactions[j].grasp_point - point).norm() <= cfg.release_point_removal_radius_m
             })
         };
 
         let mut static_points = Vec::new();
         for (i, interaction) in interactions.iter().enumerate() {
-            static_points.push((static_grasp_frames(i), interaction.grasp_point));
-            if let Some(release) = &interaction.release {
+            let grasp = ScheduledPoint::grasp(interaction.grasp_point);
+            static_points.push((static_grasp_frames(i), grasp));
+            if let (Some(release), Some(point)) = (&interaction.release, release_point(i)) {
                 let start = release.frame + cfg.static_frames_skipped_after_release;
                 let end = replaced_by(i).map_or(frames, |j| static_grasp_frames(j).start);
-                static_points.push((start.min(end)..end, release.point));
+                static_points.push((start.min(end)..end, ScheduledPoint::release(point, i)));
             }
         }
         let approaches = (0..interactions.len())
             .map(|i| Approach {
                 frames: approach_start(i)..interactions[i].grasp_frame + 1,
-                grasp_point: interactions[i].grasp_point,
+                grasp_point: ScheduledPoint::grasp(interactions[i].grasp_point),
                 release_points: (0..i)
                     .filter(|&m| replaced_by(m).is_none_or(|j| j > i))
-                    .filter_map(|m| interactions[m].release.as_ref())
-                    .map(|r| r.point)
+                    .filter_map(|m| Some(ScheduledPoint::release(release_point(m)?, m)))
                     .collect(),
             })
             .collect();
@@ -103,14 +127,14 @@ impl Schedule {
         }
     }
 
-    /// World points labelled in frame `t` of `camera`.
-    pub fn points(&self, camera: CameraKind, t: usize) -> Vec<Point3<f64>> {
+    /// Points labelled in frame `t` of `camera`.
+    pub fn points(&self, camera: CameraKind, t: usize) -> Vec<ScheduledPoint> {
         match camera {
             CameraKind::Static => self
                 .static_points
                 .iter()
                 .filter(|(frames, _)| frames.contains(&t))
-                .map(|&(_, p)| p)
+                .map(|&(_, point)| point)
                 .collect(),
             CameraKind::Gripper => self
                 .approaches

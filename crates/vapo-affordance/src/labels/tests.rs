@@ -118,7 +118,7 @@ impl Script {
         let static_cam = static_camera();
         let mount = GripperCameraConfig::default().mount().unwrap();
         let t = self.frames.len();
-        let images = |w: usize, h: usize| CameraFrames {
+        let images = |w: usize, h: usize, depth: Vec<f32>| CameraFrames {
             width: w,
             height: h,
             // Every frame has its own colour, so frames are told apart after the grayscale.
@@ -128,25 +128,57 @@ impl Script {
                     std::iter::repeat_n(c, w * h).flatten()
                 })
                 .collect(),
-            depth: vec![1.0; t * w * h],
+            depth,
         };
+        // The cameras see a floor at the objects' grasp height, TABLE_Z.
+        let floor_depth = |camera: &Camera| -> Vec<f32> {
+            let k = camera.intrinsics;
+            (0..k.height * k.width)
+                .map(|i| {
+                    let (u, v) = ((i % k.width) as f64 + 0.5, (i / k.width) as f64 + 0.5);
+                    let ray = camera.ray_direction(u, v);
+                    let along = (TABLE_Z - camera.position().z) / ray.z;
+                    let hit = camera.position() + ray * along.max(0.0);
+                    camera.world_T_cam.inverse_transform_point(&hit).z as f32
+                })
+                .collect()
+        };
+        let static_depth = floor_depth(&static_cam).repeat(t);
+        let gripper_depth = self
+            .frames
+            .iter()
+            .flat_map(|f| {
+                let [x, y, z, w] = f.tcp_quat_xyzw;
+                let world_t_tcp = Iso::from_parts(
+                    f.tcp_pos.into(),
+                    UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+                );
+                floor_depth(&mount.camera(&world_t_tcp))
+            })
+            .collect();
         let gripper_camera = mount.camera(&Iso::identity());
         Episode {
             index,
             static_calibration: Some(calibration(&static_cam, &static_cam.world_T_cam)),
             gripper_calibration: Some(calibration(&gripper_camera, &mount.tcp_T_cam)),
-            static_cam: images(STATIC_SIDE, STATIC_SIDE),
-            gripper_cam: images(mount.intrinsics.width, mount.intrinsics.height),
+            static_cam: images(STATIC_SIDE, STATIC_SIDE, static_depth),
+            gripper_cam: images(
+                mount.intrinsics.width,
+                mount.intrinsics.height,
+                gripper_depth,
+            ),
             frames: self.frames.clone(),
             ground_truth: None,
         }
     }
 }
 
+/// Height of the grasp and release points: the cameras see a floor there.
+const TABLE_Z: f64 = 0.03;
 /// The grasp point, straight below the static camera.
-const OBJECT: [f64; 3] = [0.5, 0.0, 0.03];
+const OBJECT: [f64; 3] = [0.5, 0.0, TABLE_Z];
 /// Where the object is put down.
-const PLACE: [f64; 3] = [0.62, -0.12, 0.03];
+const PLACE: [f64; 3] = [0.62, -0.12, TABLE_Z];
 
 /// Approach and grasp at frame 60, carry and release at frame 100, leave, come back and grasp
 /// the placed object again at frame 200, carry it off and release at frame 230.
@@ -165,7 +197,7 @@ fn pick_and_place_twice() -> Script {
         .move_to([0.615, -0.118, 0.15], 20, false)
         .move_to([0.615, -0.118, 0.03], 19, false) // frame 199
         .close(HELD, 16) // frame 200 to 215
-        .move_to([0.45, 0.1, 0.10], 14, true)
+        .move_to([0.45, 0.1, TABLE_Z], 14, true)
         .open(10); // frame 230
     s
 }
@@ -303,15 +335,43 @@ fn gripper_frames_of_the_approach_label_the_grasp_point() {
     assert_eq!(g.centres[close].len(), 1);
 }
 
+#[test]
+fn an_object_that_slips_out_leaves_no_release_point() {
+    let mut s = Script::new([0.45, 0.15, 0.30]);
+    s.push(false);
+    s.move_to(OBJECT, 59, false)
+        .close(HELD, 16) // frame 60: the close, held
+        .move_to([0.6, -0.1, 0.2], 10, true);
+    s.width = 0.0; // frame 86 on: the fingers meet, the object is gone
+    s.move_to(PLACE, 14, true)
+        .open(1) // frame 100
+        .move_to([0.3, 0.1, 0.2], 60, false);
+    let episode = s.episode(0);
+    let recording = Recording::new(&episode).unwrap();
+    let events = detect_events(&recording, &GraspCheck::default());
+    assert_eq!(events.accepted(), 1);
+    let release = events.interactions[0].release.as_ref().unwrap();
+    assert_eq!((release.frame, release.point), (100, None));
+    let labels = label_episode(&recording, &LabelConfig::default());
+    assert!(labels.static_labels.centres[61..].iter().all(Vec::is_empty));
+
+    // Without the check (the authors' behaviour) the release point is kept.
+    let mut unchecked = GraspCheck::default();
+    unchecked.enabled = false;
+    let events = detect_events(&recording, &unchecked);
+    let release = events.interactions[0].release.as_ref().unwrap();
+    assert_eq!(release.point, Some(Point3::from(PLACE)));
+}
+
 /// Approach, a free-space close (fingers meet), open, then a close held for 4 frames only.
 fn free_space_closes() -> Script {
     let mut s = Script::new([0.45, 0.15, 0.30]);
     s.push(false);
-    s.move_to([0.5, 0.0, 0.10], 30, false)
-        .close(0.0, 20) // frame 31: fingers meet
+    s.move_to([0.5, 0.0, TABLE_Z], 30, false)
+        .close(0.0, 25) // frame 31: fingers meet
         .open(10)
-        .move_to([0.55, 0.05, 0.10], 10, false)
-        .close(0.0, 4) // frame 71: reopened after 4 frames
+        .move_to([0.55, 0.05, TABLE_Z], 10, false)
+        .close(0.0, 4) // frame 76: reopened after 4 frames
         .open(20);
     s
 }
@@ -333,7 +393,7 @@ fn delta_t_check_rejects_free_space_closes() {
                     width: 0.0
                 }
             ),
-            (71, Verdict::ReopenedEarly { frame: 75 })
+            (76, Verdict::ReopenedEarly { frame: 80 })
         ]
     );
     let labels = label_episode(&recording, &LabelConfig::default());
@@ -349,7 +409,7 @@ fn delta_t_check_rejects_free_space_closes() {
     assert!(labels.static_labels.centre_count() > 0);
     assert!(labels.gripper_labels.centre_count() > 0);
     let camera = static_camera();
-    let close_point = project(&camera.world_T_cam, &camera, &Point3::new(0.5, 0.0, 0.10));
+    let close_point = project(&camera.world_T_cam, &camera, &Point3::from(OBJECT));
     assert_near(labels.static_labels.centres[20][0], close_point, "frame 20");
 }
 
@@ -414,8 +474,53 @@ fn points_behind_the_camera_or_outside_the_image_are_dropped() {
         }
         let labels = label_episode(&Recording::new(&episode).unwrap(), &cfg);
         assert_eq!(labels.static_labels.centre_count(), 0);
-        assert!(labels.static_labels.points_dropped > 100);
+        assert!(labels.static_labels.dropped.outside_image > 100);
     }
+}
+
+#[test]
+fn points_the_recorded_depth_does_not_show_are_dropped() {
+    let mut episode = pick_and_place_twice().episode(0);
+    // The floor lies 0.97 m from the static camera. Something 0.5 m away hides it in frames
+    // 20..30; in frames 45..50 the camera sees 0.5 m past the grasp point (nothing is there);
+    // in frame 40 a surface 3 cm in front of the point is the object itself.
+    let pixels = STATIC_SIDE * STATIC_SIDE;
+    episode.static_cam.depth[20 * pixels..30 * pixels].fill(0.5);
+    episode.static_cam.depth[45 * pixels..50 * pixels].fill(1.47);
+    episode.static_cam.depth[40 * pixels..41 * pixels].fill(0.94);
+    let cfg = LabelConfig::default();
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &cfg);
+    let s = &labels.static_labels;
+    assert!(s.centres[20..30].iter().all(Vec::is_empty));
+    assert!(s.centres[45..50].iter().all(Vec::is_empty));
+    let kept = [19, 30, 40, 44, 50].map(|t| s.centres[t].len());
+    assert_eq!(kept, [1; 5]);
+    assert_eq!((s.dropped.occluded, s.dropped.in_free_space), (10, 5));
+
+    let mut off = cfg.clone();
+    off.depth_check.enabled = false;
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &off);
+    let s = &labels.static_labels;
+    assert!(s.centres[20..50].iter().all(|c| c.len() == 1));
+    assert_eq!(s.dropped, DroppedPoints::default());
+}
+
+#[test]
+fn a_release_point_ends_when_its_surface_recedes() {
+    let mut episode = pick_and_place_twice().episode(0);
+    // From frame 120 the floor under the placed object lies 2 cm farther for 10 frames: the
+    // object was pushed away. Later frames look as before, but the point stays gone.
+    let pixels = STATIC_SIDE * STATIC_SIDE;
+    for d in &mut episode.static_cam.depth[120 * pixels..130 * pixels] {
+        *d += 0.02;
+    }
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    let s = &labels.static_labels;
+    assert!(s.centres[105..120].iter().all(|c| c.len() == 1));
+    assert!(s.centres[120..150].iter().all(Vec::is_empty));
+    assert_eq!(s.dropped.moved_away, 30);
+    // The re-grasp's own point is not a release point and is labelled as before.
+    assert!(s.centres[150..=195].iter().all(|c| c.len() == 1));
 }
 
 #[test]
@@ -686,6 +791,7 @@ fn precision_counts_centres_on_objects_and_the_drawer_handle() {
             (6, "drawer_handle".into()),
             (10, "mug".into()),
         ],
+        ..Default::default()
     });
     let dir = tempfile::tempdir().unwrap();
     let summary = label(

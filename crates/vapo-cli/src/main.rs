@@ -8,6 +8,8 @@ mod config;
 mod demo;
 mod label;
 mod output;
+mod play;
+mod render;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +33,14 @@ enum Command {
     Bench(bench::BenchArgs),
     /// The end-to-end demo on small built-in defaults.
     Demo(demo::DemoArgs),
+    /// Camera snapshots and calibration, or an oracle episode as a video.
+    Render(render::RenderArgs),
+    /// Play data from the scripted teleoperator: one compressed npz per episode.
+    Collect(play::CollectArgs),
+    /// Play-data tools: view an episode.
+    Play(play::PlayArgs),
+    /// Convert a real robot's recordings (PNG folders, CSV/JSON lines, calibration) to play data.
+    Import(play::ImportArgs),
     /// Self-supervised affordance labels from play data.
     Label(label::LabelArgs),
 }
@@ -48,6 +58,10 @@ fn main() {
         Command::Sim(args) => sim::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Render(args) => render::run(args),
+        Command::Collect(args) => play::run_collect(args),
+        Command::Play(args) => play::run_play(args),
+        Command::Import(args) => play::run_import(args),
         Command::Label(args) => label::run(args),
     };
     if let Err(err) = result {

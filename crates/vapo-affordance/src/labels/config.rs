@@ -115,10 +115,11 @@ pub enum Visibility {
 }
 
 impl DepthCheck {
-    /// Judges a point at camera depth `point_depth` against the `recorded_depth` at its pixel.
+    /// Judges a point at camera depth `point_depth` against the `recorded_depth` at its pixel;
+    /// a recorded 0 (no return, or data imported without depth) says nothing.
     pub fn judge(&self, recorded_depth: f32, point_depth: f64) -> Visibility {
         let recorded = recorded_depth as f64;
-        if !self.enabled {
+        if !self.enabled || recorded <= 0.0 {
             Visibility::Visible
         } else if recorded < point_depth - self.tolerance_m {
             Visibility::Occluded

@@ -135,7 +135,7 @@ fn label_camera(
                 Visibility::Occluded => dropped.occluded += 1,
                 Visibility::InFreeSpace => dropped.in_free_space += 1,
                 Visibility::Visible => {
-                    if let (Some(m), true) = (tracked, depth_check.enabled) {
+                    if let (Some(m), true) = (tracked, depth_check.enabled && recorded > 0.0) {
                         let first_seen = *release_surface.entry(m).or_insert(recorded);
                         if recorded as f64
                             > first_seen as f64 + depth_check.release_surface_recede_m

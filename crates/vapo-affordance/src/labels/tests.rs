@@ -356,8 +356,10 @@ fn an_object_that_slips_out_leaves_no_release_point() {
     assert!(labels.static_labels.centres[61..].iter().all(Vec::is_empty));
 
     // Without the check (the authors' behaviour) the release point is kept.
-    let mut unchecked = GraspCheck::default();
-    unchecked.enabled = false;
+    let unchecked = GraspCheck {
+        enabled: false,
+        ..Default::default()
+    };
     let events = detect_events(&recording, &unchecked);
     let release = events.interactions[0].release.as_ref().unwrap();
     assert_eq!(release.point, Some(Point3::from(PLACE)));
@@ -496,6 +498,14 @@ fn points_the_recorded_depth_does_not_show_are_dropped() {
     let kept = [19, 30, 40, 44, 50].map(|t| s.centres[t].len());
     assert_eq!(kept, [1; 5]);
     assert_eq!((s.dropped.occluded, s.dropped.in_free_space), (10, 5));
+
+    // Without depth (imported data may have none: zeros) every point is kept.
+    episode.static_cam.depth.fill(0.0);
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &cfg);
+    assert!(labels.static_labels.centres[10..=55]
+        .iter()
+        .all(|c| c.len() == 1));
+    assert_eq!(labels.static_labels.dropped, DroppedPoints::default());
 
     let mut off = cfg.clone();
     off.depth_check.enabled = false;

@@ -7,6 +7,7 @@ mod affordance;
 mod bench;
 mod config;
 mod demo;
+mod label;
 mod output;
 mod play;
 mod render;
@@ -47,6 +48,8 @@ enum Command {
     Play(play::PlayArgs),
     /// Convert a real robot's recordings (PNG folders, CSV/JSON lines, calibration) to play data.
     Import(play::ImportArgs),
+    /// Self-supervised affordance labels from play data.
+    Label(label::LabelArgs),
 }
 
 fn main() {
@@ -69,6 +72,7 @@ fn main() {
         Command::Collect(args) => play::run_collect(args),
         Command::Play(args) => play::run_play(args),
         Command::Import(args) => play::run_import(args),
+        Command::Label(args) => label::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -1,0 +1,93 @@
+//! `vapo label` on a small collected dataset: JSON summary, files, determinism, config errors.
+
+use std::path::Path;
+use std::process::Command;
+
+fn vapo(args: &[&str]) -> std::process::Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_vapo"))
+        .args(args)
+        .output()
+        .expect("runs vapo");
+    assert!(
+        out.status.success(),
+        "vapo {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn last_json(out: &std::process::Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last().expect("some output")).expect("JSON last line")
+}
+
+fn label(play: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "label",
+        "--play",
+        play.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    last_json(&vapo(&args))
+}
+
+#[test]
+fn labels_collected_play_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let play = dir.path().join("play");
+    vapo(&[
+        "collect",
+        "--scene",
+        "tabletop",
+        "--objects",
+        "seen",
+        "--episodes",
+        "2",
+        "--frames",
+        "160",
+        "--seed",
+        "5",
+        "--out",
+        play.to_str().unwrap(),
+    ]);
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let summary = label(&play, &a, &["--viz", "1"]);
+    assert_eq!(summary["episodes"], 2);
+    assert_eq!(summary["frames"], 320);
+    assert_eq!(summary["static_frames"], 320);
+    assert_eq!(summary["validation_episodes"], 1);
+    assert!(
+        summary["events_accepted"].as_u64().unwrap() >= 1,
+        "{summary}"
+    );
+    assert!(summary["static_centres"].as_u64().unwrap() > 0, "{summary}");
+    assert!(summary["frames_per_s"].as_f64().unwrap() > 0.0);
+    // Collected data has ground truth, so precision is measured.
+    assert!(
+        summary["label_precision_static"].as_f64().is_some(),
+        "{summary}"
+    );
+    assert!(summary["viz_files"].as_u64().unwrap() >= 1, "{summary}");
+
+    label(&play, &b, &[]);
+    for file in [
+        "split.json",
+        "static/episode_000000.npz",
+        "gripper/episode_000001.npz",
+    ] {
+        let same = std::fs::read(a.join(file)).unwrap() == std::fs::read(b.join(file)).unwrap();
+        assert!(same, "{file} differs between runs");
+    }
+
+    let bad = Command::new(env!("CARGO_BIN_EXE_vapo"))
+        .args(["label", "--play", play.to_str().unwrap(), "--out"])
+        .arg(dir.path().join("c"))
+        .args(["--set", "static_radius=3"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("static_radius"));
+}

@@ -56,6 +56,10 @@ pub struct RunConfig {
     pub hough: HoughConfig,
     /// A predicted centre this close to a label centre (inclusive) counts as a detection.
     pub centre_tolerance_px: f32,
+    /// An epoch trains on every k-th training frame (1: all). Play data is recorded at
+    /// 30 Hz, so neighbouring frames are near copies; a stride buys more epochs (and more
+    /// validations and checkpoints) for the same compute.
+    pub training_frame_stride: usize,
     /// Per-epoch validation uses at most this many frames, evenly spaced over the split
     /// (0: all). `vapo eval-affordance` always uses every frame.
     pub max_validation_frames: usize,
@@ -80,6 +84,7 @@ impl RunConfig {
             augmentation: Augmentation::default(),
             hough,
             centre_tolerance_px,
+            training_frame_stride: 1,
             max_validation_frames: 600,
         }
     }
@@ -92,6 +97,9 @@ impl RunConfig {
         let invalid = |field, reason: String| Err(TrainError::InvalidSetting { field, reason });
         if self.batch_size == 0 {
             return invalid("batch_size", "must be at least 1".into());
+        }
+        if self.training_frame_stride == 0 {
+            return invalid("training_frame_stride", "must be at least 1".into());
         }
         if !(self.label_radius_px.is_finite() && self.label_radius_px > 0.0) {
             return invalid(
@@ -339,9 +347,11 @@ impl TrainingRun {
         let started = Instant::now();
         let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
         rng.set_stream(epoch as u64);
-        let mut order: Vec<usize> = (0..training.len()).collect();
+        let mut order: Vec<usize> = (0..training.len())
+            .step_by(self.config.training_frame_stride)
+            .collect();
         order.shuffle(&mut rng);
-        let batches = order.len().div_ceil(self.config.batch_size);
+        let batches = self.batches_per_epoch(training.len());
         let mut train_loss = LossMean::default();
         for (batch_index, chunk) in order.chunks(self.config.batch_size).enumerate() {
             let frames: Vec<&LabelledFrame> = chunk.iter().map(|&i| &training[i]).collect();
@@ -391,6 +401,13 @@ impl TrainingRun {
             record,
             plot_problem,
         })
+    }
+
+    /// Optimiser steps per epoch over `training_frames` frames.
+    pub fn batches_per_epoch(&self, training_frames: usize) -> usize {
+        training_frames
+            .div_ceil(self.config.training_frame_stride)
+            .div_ceil(self.config.batch_size)
     }
 
     /// Settings for evaluating this run's model on any labelled frames.
@@ -654,6 +671,7 @@ mod tests {
                 ..HoughConfig::gripper_camera()
             },
             centre_tolerance_px: 3.0,
+            training_frame_stride: 1,
             max_validation_frames: 0,
         }
     }
@@ -837,6 +855,28 @@ mod tests {
             ),
             "{error}"
         );
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_frame_stride_trains_on_every_kth_frame() {
+        let training = synthetic_frames(12, 0, 8);
+        let validation = synthetic_frames(2, 1, 9);
+        let config = RunConfig {
+            training_frame_stride: 3,
+            batch_size: 3,
+            ..test_config()
+        };
+        let dir = test_dir("stride");
+        let mut run =
+            TrainingRun::create(&dir, config, data_info(&training, &validation), Device::Cpu)
+                .unwrap();
+        assert_eq!(run.batches_per_epoch(training.len()), 2);
+        let mut sizes = Vec::new();
+        run.train_epoch(&training, &validation, |r| sizes.push(r.batches))
+            .unwrap();
+        assert_eq!(sizes, [2, 2]);
+        assert_eq!(run.history()[0].steps, 2);
         std::fs::remove_dir_all(dir).unwrap();
     }
 

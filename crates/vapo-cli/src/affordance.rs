@@ -40,10 +40,7 @@ pub struct TorchArgs {
 
 impl TorchArgs {
     fn device(&self) -> Result<tch::Device> {
-        if self.threads < 1 {
-            bail!("--threads must be at least 1, got {}", self.threads);
-        }
-        tch::set_num_threads(self.threads);
+        crate::torch::configure(self.threads)?;
         Ok(self.device.resolve()?)
     }
 }
@@ -205,7 +202,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
         }
         (None, None) => bail!("give --out RUN for a new run or --resume RUN"),
     };
-    let batches_per_epoch = training.len().div_ceil(run.config().batch_size);
+    let batches_per_epoch = run.batches_per_epoch(training.len());
     let missing = args.epochs.saturating_sub(run.epochs_done());
     let bar = progress((missing * batches_per_epoch) as u64, "train");
     let started = Instant::now();

@@ -141,10 +141,7 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
 /// `python bench/pytorch_reference.py unet`), and per camera the detection of one image
 /// (`affordance_*_ms` = model + Hough voting, with both parts).
 fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()> {
-    if threads < 1 {
-        anyhow::bail!("--threads must be at least 1, got {threads}");
-    }
-    tch::set_num_threads(threads);
+    crate::torch::configure(threads)?;
     let n = |base: f64| ((base * scale).ceil() as usize).max(1);
     let static_model = ModelConfig::for_camera(Camera::Static);
     out.insert("torch_threads".into(), json!(threads));

@@ -12,6 +12,7 @@ mod output;
 mod play;
 mod render;
 mod sim;
+mod torch;
 
 use clap::{Parser, Subcommand};
 

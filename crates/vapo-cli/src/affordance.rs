@@ -180,6 +180,15 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let device = args.torch.device()?;
     let training = read_frames(&args.data, args.camera, &[Split::Training])?;
     let validation = read_frames(&args.data, args.camera, &[Split::Validation])?;
+    for (frames, split) in [(&training, "training"), (&validation, "validation")] {
+        if frames.is_empty() {
+            bail!(
+                "{} holds no {} {split} frames to train on",
+                args.data.display(),
+                args.camera
+            );
+        }
+    }
     let data = DataInfo {
         source: args.data.display().to_string(),
         training_frames: training.len(),

@@ -1,0 +1,149 @@
+//! `vapo train-affordance`, `eval-affordance` and `predict-affordance` on a small collected
+//! and labelled dataset: JSON summaries, run files, resume, refusals.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vapo"))
+        .args(args)
+        .output()
+        .expect("runs vapo")
+}
+
+fn vapo(args: &[&str]) -> Output {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "vapo {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn last_json(out: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last().expect("some output")).expect("JSON last line")
+}
+
+fn as_refs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let (play, labels, model) = (
+        dir.path().join("play"),
+        dir.path().join("labels"),
+        dir.path().join("run"),
+    );
+    vapo(&[
+        "collect",
+        "--scene",
+        "tabletop",
+        "--objects",
+        "seen",
+        "--episodes",
+        "2",
+        "--frames",
+        "160",
+        "--seed",
+        "5",
+        "--out",
+        path(&play),
+    ]);
+    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+    let train = |extra: &[&str]| {
+        let mut args = vec![
+            "train-affordance",
+            "--data",
+            path(&labels),
+            "--camera",
+            "gripper",
+            "--device",
+            "cpu",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        args.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+
+    let first = last_json(&vapo(&as_refs(&train(&[
+        "--out",
+        path(&model),
+        "--epochs",
+        "1",
+    ]))));
+    assert_eq!(first["epochs"], 1);
+    assert_eq!(first["camera"], "gripper");
+    for key in [
+        "val_iou",
+        "val_dice",
+        "centre_precision",
+        "centre_recall",
+        "train_loss",
+    ] {
+        assert!(first.get(key).is_some(), "{key} missing: {first}");
+    }
+    for file in ["run.json", "checkpoint.json", "metrics.csv", "metrics.png"] {
+        assert!(model.join(file).exists(), "{file}");
+    }
+
+    let resumed = last_json(&vapo(&as_refs(&train(&[
+        "--resume",
+        path(&model),
+        "--epochs",
+        "2",
+    ]))));
+    assert_eq!(resumed["epochs"], 2);
+    let steps = first["steps"].as_u64().unwrap();
+    assert_eq!(resumed["steps"].as_u64().unwrap(), 2 * steps);
+
+    // The run trains the gripper camera; a new run may not overwrite it.
+    let mut wrong = train(&["--resume", path(&model)]);
+    wrong[4] = "static".into();
+    let out = run(&as_refs(&wrong));
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("gripper camera"));
+    let out = run(&as_refs(&train(&["--out", path(&model)])));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("already holds a run"));
+
+    let eval = last_json(&vapo(&[
+        "eval-affordance",
+        "--model",
+        path(&model),
+        "--data",
+        path(&labels),
+        "--device",
+        "cpu",
+        "--json",
+    ]));
+    let frames =
+        first["training_frames"].as_u64().unwrap() + first["validation_frames"].as_u64().unwrap();
+    assert_eq!(eval["val_frames"].as_u64().unwrap(), frames);
+    assert_eq!(eval["split"], "all");
+
+    let figures = dir.path().join("figures");
+    let predicted = last_json(&vapo(&[
+        "predict-affordance",
+        "--model",
+        path(&model),
+        "--objects",
+        "unseen",
+        "--scenes",
+        "1",
+        "--out",
+        path(&figures),
+        "--device",
+        "cpu",
+        "--json",
+    ]));
+    assert_eq!(predicted["camera"], "gripper");
+    assert!(figures.join("gripper_seed_0000.png").exists());
+    assert!(figures.join("detections.json").exists());
+}

@@ -617,11 +617,8 @@ mod tests {
             .map(|_| {
                 let square = [rng.random_range(6..18), rng.random_range(6..18)];
                 let distractor = loop {
-                    let d = [rng.random_range(4..20), rng.random_range(4..20)];
-                    if (d[0] as i32 - square[0] as i32).abs()
-                        + (d[1] as i32 - square[1] as i32).abs()
-                        > 12
-                    {
+                    let d: [usize; 2] = [rng.random_range(4..20), rng.random_range(4..20)];
+                    if d[0].abs_diff(square[0]) + d[1].abs_diff(square[1]) > 12 {
                         break d;
                     }
                 };

@@ -170,12 +170,15 @@ impl Batch {
     }
 }
 
+/// A label's foreground mask and unit directions, row-major.
+type LabelField = (Vec<bool>, Vec<[f32; 2]>);
+
 /// The (mask, direction) fields of frames checked against the model's input size.
 fn label_fields(
     config: &ModelConfig,
     frames: &[&LabelledFrame],
     radius_px: f32,
-) -> Result<Vec<(Vec<bool>, Vec<[f32; 2]>)>, TrainError> {
+) -> Result<Vec<LabelField>, TrainError> {
     if frames.is_empty() {
         return Err(ModelError::EmptyBatch.into());
     }

@@ -5,9 +5,28 @@
 //! an error naming it, never silently ignored.
 
 use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// The `--config FILE` and `--set key=value` options every configurable command takes.
+#[derive(Args, Debug, Default)]
+pub struct ConfigArgs {
+    /// Config file (TOML) over the command's defaults (see README for the sections).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Overrides one key, e.g. `--set physics.solver_iterations=8`; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+impl ConfigArgs {
+    /// The defaults of `T`, then the file, then the overrides.
+    pub fn load<T: DeserializeOwned + Serialize + Default>(&self) -> Result<T> {
+        load(self.config.as_deref(), &self.overrides)
+    }
+}
 
 /// Loads `T` from its defaults, then `file` (if given), then each `key=value` override.
 pub fn load<T: DeserializeOwned + Serialize + Default>(

@@ -17,11 +17,8 @@ pub struct LabelArgs {
     /// Folder for the labelled dataset (docs/data-format.md, "Labels").
     #[arg(long)]
     out: PathBuf,
-    /// Label config (TOML); `--set key=value` overrides single keys.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    #[arg(long = "set")]
-    overrides: Vec<String>,
+    #[command(flatten)]
+    config: config::ConfigArgs,
     /// Also write K pictures per camera like the paper's Figure 2 into OUT/viz.
     #[arg(long, value_name = "K")]
     viz: Option<usize>,
@@ -30,7 +27,7 @@ pub struct LabelArgs {
 }
 
 pub fn run(args: LabelArgs) -> Result<()> {
-    let cfg: LabelConfig = config::load(args.config.as_deref(), &args.overrides)?;
+    let cfg: LabelConfig = args.config.load()?;
     let play = Dataset::open(&args.play)
         .with_context(|| format!("opening play data {}", args.play.display()))?;
     let bar = progress(play.frames() as u64, "label");

@@ -28,17 +28,14 @@ pub struct CollectArgs {
     /// The dataset folder; a restart with the same arguments continues an interrupted run.
     #[arg(long)]
     out: PathBuf,
-    /// Collect config (TOML: env, teleop, scenes, ...); `--set key=value` overrides single keys.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    #[arg(long = "set")]
-    overrides: Vec<String>,
+    #[command(flatten)]
+    config: config::ConfigArgs,
     #[arg(long)]
     json: bool,
 }
 
 pub fn run_collect(args: CollectArgs) -> Result<()> {
-    let mut cfg: CollectConfig = config::load(args.config.as_deref(), &args.overrides)?;
+    let mut cfg: CollectConfig = args.config.load()?;
     if let Some(scenes) = args.scene {
         cfg.scenes = scenes;
     }

@@ -35,16 +35,14 @@ pub struct RenderArgs {
     /// With --oracle: write the episode from both cameras to this GIF.
     #[arg(long)]
     video: Option<PathBuf>,
-    #[arg(long)]
-    config: Option<PathBuf>,
-    #[arg(long = "set")]
-    overrides: Vec<String>,
+    #[command(flatten)]
+    config: config::ConfigArgs,
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: RenderArgs) -> Result<()> {
-    let mut cfg: EnvConfig = config::load(args.config.as_deref(), &args.overrides)?;
+    let mut cfg: EnvConfig = args.config.load()?;
     cfg.scene.kind = args.scene;
     cfg.scene.objects = args.objects.clone();
     cfg.render.static_camera = true;

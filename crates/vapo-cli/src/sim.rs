@@ -7,7 +7,6 @@ use clap::{Args, Subcommand};
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
 use serde_json::json;
-use std::path::PathBuf;
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::objects;
@@ -48,11 +47,8 @@ pub struct OracleArgs {
     episodes: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Env config (TOML); `--set key=value` overrides single keys.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    #[arg(long = "set")]
-    overrides: Vec<String>,
+    #[command(flatten)]
+    config: config::ConfigArgs,
     #[arg(long)]
     json: bool,
 }
@@ -90,7 +86,7 @@ fn fk(joints: &[f64], json: bool) -> Result<()> {
 }
 
 fn run_oracle(args: OracleArgs) -> Result<()> {
-    let mut cfg: EnvConfig = config::load(args.config.as_deref(), &args.overrides)?;
+    let mut cfg: EnvConfig = args.config.load()?;
     cfg.task = args.task;
     match args.task {
         TaskKind::Lift => lift_every_object(cfg, &args),

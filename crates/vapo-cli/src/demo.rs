@@ -21,12 +21,13 @@ pub struct DemoArgs {
     out: PathBuf,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Play episodes to collect (450 frames each).
-    #[arg(long, default_value_t = 12)]
+    /// Play episodes to collect (300 frames each; a quarter of them validate).
+    #[arg(long, default_value_t = 4)]
     episodes: usize,
-    /// Training budget of the static model, minutes (the gripper model gets half).
-    #[arg(long, default_value_t = 3.0)]
-    minutes: f64,
+    /// Training epochs of the static model (about 2-3 minutes each here); the gripper model,
+    /// ten times cheaper, gets four times as many.
+    #[arg(long, default_value_t = 1)]
+    epochs: usize,
     #[arg(long)]
     json: bool,
 }
@@ -66,34 +67,84 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let (static_run, gripper_run) = (out.join("static_model"), out.join("gripper_model"));
 
     let oracle = vapo(&s(&["sim", "oracle", "--objects", "seen", "--seed", &seed]))?;
-    let drawer = vapo(&s(&["sim", "oracle", "--task", "drawer", "--episodes", "3", "--seed", &seed]))?;
+    let drawer = vapo(&s(&[
+        "sim",
+        "oracle",
+        "--task",
+        "drawer",
+        "--episodes",
+        "3",
+        "--seed",
+        &seed,
+    ]))?;
     let episodes = args.episodes.to_string();
     let collect = vapo(&s(&[
-        "collect", "--scene", "mixed", "--objects", "seen", "--episodes", &episodes, "--frames",
-        "450", "--seed", &seed, "--out", &path(&play),
+        "collect",
+        "--scene",
+        "mixed",
+        "--objects",
+        "seen",
+        "--episodes",
+        &episodes,
+        "--frames",
+        "300",
+        "--seed",
+        &seed,
+        "--out",
+        &path(&play),
     ]))?;
-    let label = vapo(&s(&["label", "--play", &path(&play), "--out", &path(&labels), "--viz", "4"]))?;
+    let label = vapo(&s(&[
+        "label",
+        "--play",
+        &path(&play),
+        "--out",
+        &path(&labels),
+        "--viz",
+        "4",
+    ]))?;
     let mut trained = serde_json::Map::new();
-    for (camera, run, minutes) in [
-        ("static", &static_run, args.minutes),
-        ("gripper", &gripper_run, args.minutes / 2.0),
+    for (camera, run, epochs) in [
+        ("static", &static_run, args.epochs),
+        ("gripper", &gripper_run, 4 * args.epochs),
     ] {
         if run.exists() {
             std::fs::remove_dir_all(run).with_context(|| format!("clearing {}", run.display()))?;
         }
         let summary = vapo(&s(&[
-            "train-affordance", "--data", &path(&labels), "--camera", camera, "--out", &path(run),
-            "--epochs", "100", "--minutes", &minutes.to_string(),
+            "train-affordance",
+            "--data",
+            &path(&labels),
+            "--camera",
+            camera,
+            "--out",
+            &path(run),
+            "--epochs",
+            &epochs.to_string(),
+            "--set",
+            "max_validation_frames=200",
         ]))?;
         trained.insert(camera.into(), summary);
     }
     let mut overlays = serde_json::Map::new();
-    for (objects, model) in [("seen", &static_run), ("unseen", &static_run), ("unseen", &gripper_run)] {
+    for (objects, model) in [
+        ("seen", &static_run),
+        ("unseen", &static_run),
+        ("unseen", &gripper_run),
+    ] {
         let name = format!("{}_{objects}", model.file_name().unwrap().to_string_lossy());
         let dir = out.join("overlays").join(&name);
         let summary = vapo(&s(&[
-            "predict-affordance", "--model", &path(model), "--objects", objects, "--seed", &seed,
-            "--scenes", "2", "--out", &path(&dir),
+            "predict-affordance",
+            "--model",
+            &path(model),
+            "--objects",
+            objects,
+            "--seed",
+            &seed,
+            "--scenes",
+            "2",
+            "--out",
+            &path(&dir),
         ]))?;
         overlays.insert(name, json!({ "dir": path(&dir), "summary": summary }));
     }
@@ -118,10 +169,22 @@ pub fn run(args: DemoArgs) -> Result<()> {
     vapo_sim::io::write_atomic(&file, serde_json::to_string_pretty(&summary)?.as_bytes())
         .with_context(|| format!("writing {}", file.display()))?;
     if !args.json {
-        println!("demo finished in {:.0} s; summary in {}", started.elapsed().as_secs_f64(), file.display());
+        println!(
+            "demo finished in {:.0} s; summary in {}",
+            started.elapsed().as_secs_f64(),
+            file.display()
+        );
         println!("  play data:       {}", play.display());
-        println!("  labels:          {} (figures in {})", labels.display(), labels.join("viz").display());
-        println!("  models:          {}, {} (metrics.csv and a plot each)", static_run.display(), gripper_run.display());
+        println!(
+            "  labels:          {} (figures in {})",
+            labels.display(),
+            labels.join("viz").display()
+        );
+        println!(
+            "  models:          {}, {} (metrics.csv and a plot each)",
+            static_run.display(),
+            gripper_run.display()
+        );
         println!("  overlays:        {}", out.join("overlays").display());
         println!(
             "  oracle lifted {}/{} seen objects; play: {} grasps held of {}; static model val_iou {}, centre_recall {}",

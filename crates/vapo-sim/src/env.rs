@@ -7,9 +7,11 @@
 use crate::control::{self, Action, ActionError, ControlConfig, MotionReport};
 use crate::math::{quat_xyzw, Iso, Translation3};
 use crate::objects::{self, ObjectSpec};
-use crate::render::{CameraConfig, CameraRig, Frame, RenderError, Renderer, RendererConfig};
+use crate::render::{
+    CameraConfig, CameraRig, Frame, Randomization, RenderError, Renderer, RendererConfig,
+};
 use crate::scene::{self, SceneConfig, SceneError, SceneKind};
-use crate::world::{PhysicsConfig, World};
+use crate::world::{seg, PhysicsConfig, World};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -71,6 +73,9 @@ pub struct RenderConfig {
     pub static_camera: bool,
     pub gripper_camera: bool,
     pub renderer: RendererConfig,
+    /// Seeded domain randomisation, drawn anew at every reset from the episode's seed
+    /// (all zero, i.e. off, by default).
+    pub randomization: Randomization,
 }
 
 impl Default for RenderConfig {
@@ -79,6 +84,7 @@ impl Default for RenderConfig {
             static_camera: false,
             gripper_camera: false,
             renderer: RendererConfig::default(),
+            randomization: Randomization::default(),
         }
     }
 }
@@ -272,12 +278,18 @@ impl Env {
                 &drawn
             }
         };
-        self.world = Some(scene::build(
-            &self.cfg.scene,
-            &self.cfg.physics,
-            objects,
-            &mut rng,
-        )?);
+        let mut world = scene::build(&self.cfg.scene, &self.cfg.physics, objects, &mut rng)?;
+        if self.cfg.render.randomization != Randomization::default() {
+            let perturbation = self.cfg.render.randomization.sample(seed)?;
+            self.renderer = Renderer::new(perturbation.renderer_config(&self.cfg.render.renderer))?;
+            self.rig = perturbation.camera_rig(&self.cfg.cameras.rig()?);
+            world.recolor(|color, seg_id| match seg_id {
+                seg::TABLE => perturbation.table_color(color),
+                id if id >= seg::OBJECT_SEG_BASE => perturbation.object_color(color, id),
+                _ => color,
+            });
+        }
+        self.world = Some(world);
         self.steps = 0;
         self.done = false;
         self.lift_target = None;

@@ -745,6 +745,13 @@ impl World {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Changes the colour of every visual (domain randomisation); physics is untouched.
+    pub fn recolor(&mut self, mut color_of: impl FnMut([u8; 3], u32) -> [u8; 3]) {
+        for visual in &mut self.visuals {
+            visual.color = color_of(visual.color, visual.seg_id);
+        }
+    }
+
     /// Wakes up every body (after a teleport, for example).
     pub fn wake_all(&mut self) {
         for (_, body) in self.physics.bodies.iter_mut() {

@@ -226,3 +226,27 @@ fn physics_rates_must_divide() {
     cfg.physics.physics_hz = 250.0;
     assert!(matches!(Env::new(cfg), Err(EnvError::Config(_))));
 }
+
+#[test]
+fn domain_randomisation_is_seeded_and_changes_the_images() {
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
+    cfg.render.static_camera = true;
+    let plain = Env::new(cfg.clone())
+        .unwrap()
+        .reset(4)
+        .unwrap()
+        .images
+        .static_cam
+        .unwrap();
+    cfg.render.randomization.object_color_jitter = 60.0;
+    cfg.render.randomization.table_color_jitter = 40.0;
+    cfg.render.randomization.light_dir_jitter_deg = 20.0;
+    cfg.render.randomization.camera_translation_jitter_mm = 5.0;
+    let mut env = Env::new(cfg).unwrap();
+    let first = env.reset(4).unwrap().images.static_cam.unwrap();
+    let again = env.reset(4).unwrap().images.static_cam.unwrap();
+    let other = env.reset(5).unwrap().images.static_cam.unwrap();
+    assert_eq!(first.rgb, again.rgb, "same seed, same randomisation");
+    assert_ne!(first.rgb, plain.rgb, "randomisation changed nothing");
+    assert_ne!(first.rgb, other.rgb);
+}

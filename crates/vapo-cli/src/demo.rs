@@ -24,9 +24,9 @@ pub struct DemoArgs {
     /// Play episodes to collect (300 frames each; a quarter of them validate).
     #[arg(long, default_value_t = 4)]
     episodes: usize,
-    /// Training epochs of the static model (about 2-3 minutes each here); the gripper model,
-    /// ten times cheaper, gets four times as many.
-    #[arg(long, default_value_t = 1)]
+    /// Training epochs of the static model (about 2 minutes each here); the gripper model,
+    /// thirty times cheaper, gets four times as many.
+    #[arg(long, default_value_t = 3)]
     epochs: usize,
     #[arg(long)]
     json: bool,

@@ -66,12 +66,8 @@ pub struct TrainArgs {
     /// would end after it.
     #[arg(long)]
     minutes: Option<f64>,
-    /// Run config (TOML) over the camera's defaults; `--set key=value` overrides single keys
-    /// (e.g. `--set batch_size=8`, `--set optimizer.learning_rate=3e-4`). New runs only.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    #[arg(long = "set")]
-    overrides: Vec<String>,
+    #[command(flatten)]
+    config: config::ConfigArgs,
     #[command(flatten)]
     torch: TorchArgs,
     #[arg(long)]
@@ -121,11 +117,8 @@ pub struct PredictArgs {
     /// Folder for the figures and detections.json.
     #[arg(long)]
     out: PathBuf,
-    /// Env config (TOML); `--set key=value` overrides single keys.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    #[arg(long = "set")]
-    overrides: Vec<String>,
+    #[command(flatten)]
+    config: config::ConfigArgs,
     #[command(flatten)]
     torch: TorchArgs,
     #[arg(long)]
@@ -187,17 +180,13 @@ pub fn train(args: TrainArgs) -> Result<()> {
     };
     let (dir, mut run) = match (&args.resume, &args.out) {
         (Some(dir), _) => {
-            if args.config.is_some() || !args.overrides.is_empty() {
+            if args.config.is_set() {
                 bail!("--config and --set apply to new runs; a resumed run keeps its run.json");
             }
             (dir, TrainingRun::resume(dir, args.camera, &data, device)?)
         }
         (None, Some(out)) => {
-            let config = config::load_onto(
-                RunConfig::for_camera(args.camera),
-                args.config.as_deref(),
-                &args.overrides,
-            )?;
+            let config = args.config.load_onto(RunConfig::for_camera(args.camera))?;
             (out, TrainingRun::create(out, config, data, device)?)
         }
         (None, None) => bail!("give --out RUN for a new run or --resume RUN"),
@@ -329,7 +318,7 @@ pub fn predict(args: PredictArgs) -> Result<()> {
     let device = args.torch.device()?;
     let detector = AffordanceDetector::from_run(&args.model, device)?;
     let camera = detector.model().config().camera;
-    let mut cfg: EnvConfig = config::load(args.config.as_deref(), &args.overrides)?;
+    let mut cfg: EnvConfig = args.config.load()?;
     cfg.task = TaskKind::Play;
     cfg.max_steps = usize::MAX;
     cfg.scene.kind = args.scene;

@@ -26,6 +26,16 @@ impl ConfigArgs {
     pub fn load<T: DeserializeOwned + Serialize + Default>(&self) -> Result<T> {
         load(self.config.as_deref(), &self.overrides)
     }
+
+    /// `base`, then the file, then the overrides.
+    pub fn load_onto<T: DeserializeOwned + Serialize>(&self, base: T) -> Result<T> {
+        load_onto(base, self.config.as_deref(), &self.overrides)
+    }
+
+    /// Whether a file or any override was given.
+    pub fn is_set(&self) -> bool {
+        self.config.is_some() || !self.overrides.is_empty()
+    }
 }
 
 /// Loads `T` from its defaults, then `file` (if given), then each `key=value` override.

@@ -1,11 +1,12 @@
-//! Keeps libtorch_cuda in this crate's test, bench and example binaries.
+//! Keeps libtorch_cuda in the binaries of the package running it (vapo-affordance's tests and
+//! examples, and vapo-cli's `vapo`, whose Cargo.toml points `build` here).
 //!
 //! torch-sys asks for `-ltorch_cuda`, but the linker's default `--as-needed` drops it because no
 //! symbol of it is referenced directly, and then tch reports no CUDA even on a GPU machine.
 //! Linking it with `--no-as-needed` keeps its CUDA hooks registered. The flag is only emitted
 //! when the libtorch in use ships libtorch_cuda, so CPU-only libtorch builds are unaffected.
-//! Cargo applies `rustc-link-arg` to this package's own binaries only: a binary crate that
-//! depends on this one needs the same line in its own build script.
+//! Cargo applies `rustc-link-arg` to the running package's own binaries only, which is why
+//! vapo-cli runs this same script.
 //!
 //! Untested on a real GPU: no GPU machine was available when this was written.
 

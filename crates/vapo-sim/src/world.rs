@@ -50,6 +50,10 @@ pub struct PhysicsConfig {
     pub finger_friction: f64,
     /// Speed of each finger while opening or closing, m/s (the real hand: up to 0.05-0.1).
     pub finger_speed: f64,
+    /// rapier's merging of a compound's per-part contact manifolds into at most 4 points per
+    /// contact plane. Off by default: with it, thin objects resting on several parts
+    /// (screwdrivers, spatulas) jitter at up to 6 rad/s, never sleep and creep 1-5 mm in 2 s.
+    pub contact_clustering: bool,
 }
 
 impl Default for PhysicsConfig {
@@ -64,6 +68,7 @@ impl Default for PhysicsConfig {
             table_friction: 0.8,
             finger_friction: 1.0,
             finger_speed: 0.1,
+            contact_clustering: false,
         }
     }
 }
@@ -204,6 +209,7 @@ impl World {
         params.dt = (1.0 / config.physics_hz) as f32;
         params.num_solver_iterations = config.solver_iterations;
         params.contact_softness.natural_frequency = config.contact_natural_frequency as f32;
+        params.contact_clustering = config.contact_clustering;
 
         let mut visuals = Vec::new();
         let table_pose = Iso::translation(TABLE_CENTRE_X, 0.0, -TABLE_HALF_EXTENTS[2]);

@@ -101,9 +101,8 @@ fn closing_on_nothing_fails_the_lift() {
     assert!(step.terminated && !step.info.success && step.info.lifted_object.is_none());
 }
 
-/// Objects known to creep 1-5 mm in 2 s on the table instead of falling asleep.
-const CREEPING: [&str; 3] = ["flat_screwdriver", "spatula", "plaster_spatula"];
-
+/// Every object of seeds 0-5, thin ones included (with rapier's contact clustering on, a
+/// screwdriver and two spatulas crept 1-5 mm here: docs/simulator.md).
 #[test]
 fn objects_at_rest_stay_put_and_nothing_passes_through_the_table() {
     let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
@@ -126,11 +125,8 @@ fn objects_at_rest_stay_put_and_nothing_passes_through_the_table() {
         let world = env.world().unwrap();
         for (i, pose) in before.iter().enumerate() {
             let drift = (world.object_pose(i).translation.vector - pose.translation.vector).norm();
-            // Thin, light objects resting on an edge creep in rapier (docs/simulator.md).
-            let name = world.objects()[i].spec.name.as_str();
-            let bound = if CREEPING.contains(&name) { 5e-3 } else { 1e-3 };
             assert!(
-                drift < bound,
+                drift < 1e-3,
                 "seed {seed}: {} drifted {drift} m in 2 s",
                 world.objects()[i].spec.name
             );

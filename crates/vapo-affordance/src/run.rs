@@ -21,6 +21,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rand::seq::SliceRandom;
+use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -56,9 +57,9 @@ pub struct RunConfig {
     pub hough: HoughConfig,
     /// A predicted centre this close to a label centre (inclusive) counts as a detection.
     pub centre_tolerance_px: f32,
-    /// An epoch trains on every k-th training frame (1: all). Play data is recorded at
-    /// 30 Hz, so neighbouring frames are near copies; a stride buys more epochs (and more
-    /// validations and checkpoints) for the same compute.
+    /// An epoch trains on every k-th training frame (1: all), from an offset drawn per epoch.
+    /// Play data is recorded at 30 Hz, so neighbouring frames are near copies; a stride buys
+    /// more epochs (and more validations and checkpoints) for the same compute.
     pub training_frame_stride: usize,
     /// Per-epoch validation uses at most this many frames, evenly spaced over the split
     /// (0: all). `vapo eval-affordance` always uses every frame.
@@ -347,8 +348,11 @@ impl TrainingRun {
         let started = Instant::now();
         let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
         rng.set_stream(epoch as u64);
-        let mut order: Vec<usize> = (0..training.len())
-            .step_by(self.config.training_frame_stride)
+        // Every k-th frame from an offset drawn per epoch, so that epochs see different frames.
+        let stride = self.config.training_frame_stride;
+        let offset = rng.random_range(0..stride);
+        let mut order: Vec<usize> = (0..training.len().div_ceil(stride))
+            .map(|j| (offset + j * stride) % training.len())
             .collect();
         order.shuffle(&mut rng);
         let batches = self.batches_per_epoch(training.len());
@@ -596,8 +600,6 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError>
 
 #[cfg(test)]
 mod tests {
-    use rand::Rng;
-
     use super::*;
     use crate::train::tests::small_config;
 

@@ -612,7 +612,8 @@ impl Teleop {
         }
     }
 
-    /// An object on the table, favouring those not touched yet in this episode.
+    /// An object on the table, strongly favouring those not touched yet in this episode (an
+    /// object never touched gets no static labels: docs/data-format.md).
     fn choose_object(&mut self, world: &World) -> Option<usize> {
         let candidates: Vec<usize> = (0..world.objects().len())
             .filter(|&i| {
@@ -626,7 +627,7 @@ impl Teleop {
             .collect();
         let weights: Vec<f64> = candidates
             .iter()
-            .map(|&i| 1.0 / (1.0 + 2.0 * self.touched[i] as f64))
+            .map(|&i| 1.0 / (1.0 + 8.0 * self.touched[i] as f64))
             .collect();
         let total: f64 = weights.iter().sum();
         if candidates.is_empty() {

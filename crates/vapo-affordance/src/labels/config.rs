@@ -14,6 +14,12 @@ pub struct LabelConfig {
     /// before the close (inclusive). The authors' `back_frames` [5, 50] labels 4..=48 frames
     /// before; the nearest frames are skipped because the arm hides the object.
     pub static_frames_before_grasp: [usize; 2],
+    /// The paper's "positions from where a grasp will occur": an upcoming grasp point is
+    /// labelled in every static frame since its object was put there (the episode start or
+    /// its release), up to the nearest frame of `static_frames_before_grasp`, as long as the
+    /// recorded depth shows the surface seen just before the grasp. Off: only within
+    /// `static_frames_before_grasp`, as the authors' code.
+    pub static_grasp_since_placed: bool,
     /// Drops points the camera cannot see, judged by the recorded depth.
     pub depth_check: DepthCheck,
     /// Static frames right after a release in which the released point is not yet labelled:
@@ -39,6 +45,7 @@ impl Default for LabelConfig {
             grasp_check: GraspCheck::default(),
             depth_check: DepthCheck::default(),
             static_frames_before_grasp: [5, 50],
+            static_grasp_since_placed: true,
             static_frames_skipped_after_release: 5,
             release_point_removal_radius_m: 0.09,
             static_radius_px: 10.0,

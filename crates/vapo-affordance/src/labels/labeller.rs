@@ -3,9 +3,10 @@
 use super::config::{DepthCheck, LabelConfig, Visibility};
 use super::events::{detect_events, Events};
 use super::recording::{CameraKind, Recording};
-use super::schedule::Schedule;
+use super::schedule::{PointSource, Schedule};
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
+use vapo_sim::math::Point3;
 use vapo_sim::render::Projection;
 
 /// The labelled frames of one camera of one episode.
@@ -32,7 +33,8 @@ pub struct DroppedPoints {
     pub occluded: usize,
     /// The recorded depth shows nothing there: the camera sees past it.
     pub in_free_space: usize,
-    /// A release point whose object was taken or pushed away (static camera).
+    /// A release point whose object was taken or pushed away, or an upcoming grasp point
+    /// whose object was not there yet (static camera).
     pub moved_away: usize,
 }
 
@@ -96,6 +98,16 @@ pub fn label_episode(recording: &Recording, cfg: &LabelConfig) -> EpisodeLabels 
     }
 }
 
+/// Where a world point falls in one recorded frame.
+struct Sight {
+    u: f64,
+    v: f64,
+    /// The recorded depth at its pixel.
+    recorded: f32,
+    /// The point's own camera depth.
+    depth: f64,
+}
+
 fn label_camera(
     recording: &Recording,
     schedule: &Schedule,
@@ -108,30 +120,60 @@ fn label_camera(
     let mut gray = Vec::with_capacity(frame_index.len() * pixels);
     let mut centres = Vec::with_capacity(frame_index.len());
     let mut dropped = DroppedPoints::default();
+    // A point's pixel (u, v) in frame t, the recorded depth there and its own camera depth;
+    // None behind the camera or outside the image.
+    let sight = |t: usize, point: &Point3<f64>| -> Option<Sight> {
+        let camera = recording.camera(kind, t);
+        let Projection::InImage { u, v, depth } = camera.project(point) else {
+            return None;
+        };
+        let (row, col) = camera.pixel_of(u, v)?;
+        let recorded = images.depth[t * pixels + row * images.width + col];
+        Some(Sight {
+            u,
+            v,
+            recorded,
+            depth,
+        })
+    };
     // Static camera: the depth first seen at each release point, and the release points whose
-    // object has gone. The gripper camera moves, so its depths cannot be compared over time.
+    // object has gone; the first frame each upcoming grasp point's object is in place. The
+    // gripper camera moves, so its depths cannot be compared over time.
     let mut release_surface: HashMap<usize, f32> = HashMap::new();
     let mut gone: HashSet<usize> = HashSet::new();
+    let placed_from: HashMap<usize, usize> = match kind {
+        CameraKind::Static => grasp_surfaces_placed_from(schedule, depth_check, &sight),
+        CameraKind::Gripper => HashMap::new(),
+    };
     for &t in &frame_index {
-        let depth = &images.depth[t * pixels..(t + 1) * pixels];
         gray.extend(rgb_to_gray(
             &images.rgb[t * pixels * 3..(t + 1) * pixels * 3],
         ));
-        let camera = recording.camera(kind, t);
         let mut frame_centres = Vec::new();
         for scheduled in schedule.points(kind, t) {
-            let tracked = scheduled.release_of.filter(|_| kind == CameraKind::Static);
-            if tracked.is_some_and(|m| gone.contains(&m)) {
-                dropped.moved_away += 1;
-                continue;
-            }
-            let Projection::InImage { u, v, depth: z } = camera.project(&scheduled.point) else {
+            let tracked = match (kind, scheduled.source) {
+                (CameraKind::Static, PointSource::Release(m)) => Some(m),
+                _ => None,
+            };
+            let Some(Sight {
+                u,
+                v,
+                recorded,
+                depth,
+            }) = sight(t, &scheduled.point)
+            else {
                 dropped.outside_image += 1;
                 continue;
             };
-            let (row, col) = camera.pixel_of(u, v).expect("inside the image");
-            let recorded = depth[row * images.width + col];
-            match depth_check.judge(recorded, z) {
+            let not_placed_yet = match (kind, scheduled.source) {
+                (CameraKind::Static, PointSource::Grasp(i)) => placed_from.get(&i) > Some(&t),
+                _ => false,
+            };
+            if not_placed_yet || tracked.is_some_and(|m| gone.contains(&m)) {
+                dropped.moved_away += 1;
+                continue;
+            }
+            match depth_check.judge(recorded, depth) {
                 Visibility::Occluded => dropped.occluded += 1,
                 Visibility::InFreeSpace => dropped.in_free_space += 1,
                 Visibility::Visible => {
@@ -159,6 +201,59 @@ fn label_camera(
         centres,
         dropped,
     }
+}
+
+/// For each upcoming grasp point of the static camera, the first frame from which its object
+/// is in place, where the depth says so: the reference surface is the median recorded depth
+/// over the visible frames of the authors' window just before the grasp, and going back from
+/// the grasp the labels end where the depth recedes `release_surface_recede_m` behind it (the
+/// table shows: the object was not there yet). A point the recorded depth never shows in
+/// its window is labelled in its window only; without recorded depth (zeros) nothing is cut.
+fn grasp_surfaces_placed_from(
+    schedule: &Schedule,
+    depth_check: &DepthCheck,
+    sight: &dyn Fn(usize, &Point3<f64>) -> Option<Sight>,
+) -> HashMap<usize, usize> {
+    let mut placed_from = HashMap::new();
+    if !depth_check.enabled {
+        return placed_from;
+    }
+    let visible_depth = |t: usize, point: &Point3<f64>| {
+        let s = sight(t, point)?;
+        (s.recorded > 0.0 && depth_check.judge(s.recorded, s.depth) == Visibility::Visible)
+            .then_some(s.recorded)
+    };
+    for entry in schedule.static_entries() {
+        let PointSource::Grasp(i) = entry.point.source else {
+            continue;
+        };
+        let point = &entry.point.point;
+        let mut window: Vec<f32> = entry
+            .window
+            .clone()
+            .filter_map(|t| visible_depth(t, point))
+            .collect();
+        window.sort_by(f32::total_cmp);
+        let Some(&reference) = window.get(window.len() / 2) else {
+            let depth_recorded = entry
+                .window
+                .clone()
+                .any(|t| sight(t, point).is_some_and(|s| s.recorded > 0.0));
+            if depth_recorded {
+                placed_from.insert(i, entry.window.start);
+            }
+            continue;
+        };
+        let receded = entry.frames.clone().rev().find(|&t| {
+            visible_depth(t, point).is_some_and(|d| {
+                d as f64 > reference as f64 + depth_check.release_surface_recede_m
+            })
+        });
+        if let Some(t) = receded {
+            placed_from.insert(i, t + 1);
+        }
+    }
+    placed_from
 }
 
 /// ITU-R 601 luma, as torchvision's Grayscale that the authors use.

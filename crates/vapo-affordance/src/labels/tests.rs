@@ -239,25 +239,43 @@ fn script_has_the_intended_event_frames() {
     assert!((events.interactions[0].grasp_point - Point3::from(OBJECT)).norm() < 1e-9);
 }
 
+/// The authors' static labels: an upcoming grasp only in the window of frames before it.
+fn authors_window() -> LabelConfig {
+    LabelConfig {
+        static_grasp_since_placed: false,
+        ..LabelConfig::default()
+    }
+}
+
+/// Asserts that exactly the frames `labelled` of `0..=end` carry one centre, near `expected`.
+fn assert_labelled_frames(
+    s: &CameraLabels,
+    end: usize,
+    labelled: std::ops::RangeInclusive<usize>,
+    expected: [f64; 2],
+) {
+    for t in 0..=end {
+        let centres = &s.centres[t];
+        if labelled.contains(&t) {
+            assert_eq!(centres.len(), 1, "frame {t}");
+            assert_near(centres[0], expected, &format!("frame {t}"));
+        } else {
+            assert!(centres.is_empty(), "frame {t}: {centres:?}");
+        }
+    }
+}
+
 #[test]
 fn grasp_labels_the_static_frames_before_it_at_the_projected_point() {
     let episode = pick_and_place_twice().episode(0);
-    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &authors_window());
     let s = &labels.static_labels;
     assert_eq!(s.frame_index, (0..episode.frames.len()).collect::<Vec<_>>());
     let camera = static_camera();
     let object = project(&camera.world_T_cam, &camera, &Point3::from(OBJECT));
     // Straight below the camera: the image centre.
     assert!((object[0] - 60.0).abs() < 1e-9 && (object[1] - 60.0).abs() < 1e-9);
-    for t in 0..=60 {
-        let centres = &s.centres[t];
-        if (10..=55).contains(&t) {
-            assert_eq!(centres.len(), 1, "frame {t}");
-            assert_near(centres[0], object, &format!("frame {t}"));
-        } else {
-            assert!(centres.is_empty(), "frame {t}: {centres:?}");
-        }
-    }
+    assert_labelled_frames(s, 60, 10..=55, object);
     // The grayscale frames are the recorded frames, in order.
     let rgb = &episode.static_cam.rgb[37 * STATIC_SIDE * STATIC_SIDE * 3..][..3];
     let gray = (299 * rgb[0] as u32 + 587 * rgb[1] as u32 + 114 * rgb[2] as u32 + 500) / 1000;
@@ -502,7 +520,7 @@ fn points_the_recorded_depth_does_not_show_are_dropped() {
     // Without depth (imported data may have none: zeros) every point is kept.
     episode.static_cam.depth.fill(0.0);
     let labels = label_episode(&Recording::new(&episode).unwrap(), &cfg);
-    assert!(labels.static_labels.centres[10..=55]
+    assert!(labels.static_labels.centres[0..=55]
         .iter()
         .all(|c| c.len() == 1));
     assert_eq!(labels.static_labels.dropped, DroppedPoints::default());
@@ -524,13 +542,45 @@ fn a_release_point_ends_when_its_surface_recedes() {
     for d in &mut episode.static_cam.depth[120 * pixels..130 * pixels] {
         *d += 0.02;
     }
-    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &authors_window());
     let s = &labels.static_labels;
     assert!(s.centres[105..120].iter().all(|c| c.len() == 1));
     assert!(s.centres[120..150].iter().all(Vec::is_empty));
     assert_eq!(s.dropped.moved_away, 30);
     // The re-grasp's own point is not a release point and is labelled as before.
     assert!(s.centres[150..=195].iter().all(|c| c.len() == 1));
+}
+
+#[test]
+fn an_upcoming_grasp_is_labelled_back_to_where_its_object_was_placed() {
+    let mut episode = pick_and_place_twice().episode(0);
+    let camera = static_camera();
+    let object = project(&camera.world_T_cam, &camera, &Point3::from(OBJECT));
+    let regrasp = project(
+        &camera.world_T_cam,
+        &camera,
+        &Point3::new(0.615, -0.118, 0.03),
+    );
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    let s = &labels.static_labels;
+    // The first object lay there since the episode start; the placed one since its release
+    // (frame 100, labelled from 105), with the re-grasp's point in place of the release point.
+    assert_labelled_frames(s, 60, 0..=55, object);
+    assert!(s.centres[61..105].iter().all(Vec::is_empty));
+    for t in 105..=195 {
+        assert_eq!(s.centres[t].len(), 1, "frame {t}");
+        assert_near(s.centres[t][0], regrasp, &format!("frame {t}"));
+    }
+
+    // Until frame 20 the table shows 2 cm behind the surface seen just before the grasp: the
+    // object was not there yet, so the labels start at frame 20.
+    let pixels = STATIC_SIDE * STATIC_SIDE;
+    for d in &mut episode.static_cam.depth[..20 * pixels] {
+        *d += 0.02;
+    }
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    assert_labelled_frames(&labels.static_labels, 60, 20..=55, object);
+    assert_eq!(labels.static_labels.dropped.moved_away, 20);
 }
 
 #[test]
@@ -786,7 +836,7 @@ fn precision_counts_centres_on_objects_and_the_drawer_handle() {
         static_seg[f * pixels + row as usize * STATIC_SIDE + col as usize] = 10;
     }
     let count = evaluation::count_on_target(s, &static_seg, t, 0, "seg").unwrap();
-    let on_first_grasp = (10..=55).count();
+    let on_first_grasp = (0..=55).count();
     assert_eq!(count.centres, s.centre_count());
     assert_eq!(count.on_target, on_first_grasp);
     assert!(evaluation::is_graspable(6) && evaluation::is_graspable(12));

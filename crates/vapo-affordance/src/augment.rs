@@ -1,10 +1,12 @@
-//! Photometric augmentation of grayscale training images: brightness, contrast and noise.
+//! Augmentation of grayscale training images: brightness, contrast and noise, and mirroring.
 //!
 //! The authors jitter brightness and contrast by up to 5 % twice and add Gaussian noise of
-//! sigma 0.01 to the normalised image; they use no geometric augmentation (labels would have
-//! to move with the image). The same three operations are applied here, once each, in a fixed
-//! order, every random number drawn from the caller's seeded generator, so a training epoch is
-//! reproducible from its seed.
+//! sigma 0.01 to the normalised image; they use no geometric augmentation. The same three
+//! photometric operations are applied here, once each, in a fixed order. Beyond the authors,
+//! images may be mirrored left to right: the targets are rebuilt from the stored centres, so
+//! the centres simply mirror with the image (measured in docs/affordance.md). Every random
+//! number is drawn from the caller's seeded generator, so a training epoch is reproducible
+//! from its seed.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -31,15 +33,20 @@ pub struct Augmentation {
     pub contrast: f32,
     /// Standard deviation of per-pixel Gaussian noise added to the normalised [-1, 1] image.
     pub noise_std: f32,
+    /// Mirror half of the images (and their centres) left to right.
+    #[serde(default)]
+    pub mirror: bool,
 }
 
 impl Default for Augmentation {
-    /// About the authors' strength: their 5 % jitter applied twice, and their noise.
+    /// About the authors' strength: their 5 % jitter applied twice, and their noise; no
+    /// mirroring (in 20 minutes of static training it did not help: docs/affordance.md).
     fn default() -> Self {
         Self {
             brightness: 0.1,
             contrast: 0.1,
             noise_std: 0.01,
+            mirror: false,
         }
     }
 }
@@ -50,6 +57,7 @@ impl Augmentation {
         brightness: 0.0,
         contrast: 0.0,
         noise_std: 0.0,
+        mirror: false,
     };
 
     /// Factors must lie in [0, 1) (a factor range reaching 0 would blank the image) and the
@@ -93,6 +101,27 @@ impl Augmentation {
         }
         values
     }
+
+    /// Whether to mirror the next image; draws one number from `rng` whatever the setting.
+    pub fn draw_mirror(&self, rng: &mut ChaCha8Rng) -> bool {
+        rng.random_bool(0.5) && self.mirror
+    }
+}
+
+/// Reverses each row of a row-major image `width` pixels wide.
+pub fn mirror_image<T>(values: &mut [T], width: usize) {
+    for row in values.chunks_exact_mut(width) {
+        row.reverse();
+    }
+}
+
+/// Centres (row, col) in continuous pixel coordinates after [`mirror_image`]: pixel c covers
+/// [c, c + 1), so a column position x becomes width - x.
+pub fn mirror_centres(centres: &[[f32; 2]], width: usize) -> Vec<[f32; 2]> {
+    centres
+        .iter()
+        .map(|&[row, col]| [row, width as f32 - col])
+        .collect()
 }
 
 #[cfg(test)]
@@ -102,6 +131,25 @@ mod tests {
 
     fn ramp() -> Vec<u8> {
         (0..=255).collect()
+    }
+
+    #[test]
+    fn mirroring_moves_a_pixel_and_its_centre_together() {
+        let (height, width) = (3, 5);
+        let mut image = vec![0u8; height * width];
+        image[width + 1] = 9; // row 1, col 1
+        mirror_image(&mut image, width);
+        assert_eq!(image.iter().position(|&v| v == 9), Some(width + 3));
+        // The centre of pixel (1, 1) is (1.5, 1.5); of pixel (1, 3), (1.5, 3.5).
+        assert_eq!(mirror_centres(&[[1.5, 1.5]], width), vec![[1.5, 3.5]]);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mirroring = Augmentation {
+            mirror: true,
+            ..Augmentation::NONE
+        };
+        let draws: Vec<bool> = (0..64).map(|_| mirroring.draw_mirror(&mut rng)).collect();
+        assert!(draws.contains(&true) && draws.contains(&false));
+        assert!((0..64).all(|_| !Augmentation::NONE.draw_mirror(&mut rng)));
     }
 
     #[test]
@@ -129,8 +177,7 @@ mod tests {
     fn perturbations_stay_within_their_strength() {
         let augmentation = Augmentation {
             brightness: 0.2,
-            contrast: 0.0,
-            noise_std: 0.0,
+            ..Augmentation::NONE
         };
         let gray = vec![100u8; 16];
         for seed in 0..20 {

@@ -136,7 +136,8 @@ mod tests {
 
     #[test]
     fn writes_a_png_of_the_requested_size() {
-        let path = std::env::temp_dir().join(format!("vapo-plot-{}.png", std::process::id()));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.png");
         let losses = [Curve {
             name: "train",
             values: vec![Some(3.0), Some(2.0), Some(1.5)],

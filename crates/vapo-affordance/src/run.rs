@@ -64,6 +64,10 @@ pub struct RunConfig {
     /// Per-epoch validation uses at most this many frames, evenly spaced over the split
     /// (0: all). `vapo eval-affordance` always uses every frame.
     pub max_validation_frames: usize,
+    /// 0: a constant learning rate. Otherwise it falls along a half cosine to 1 % of
+    /// `optimizer.learning_rate` over this many epochs, and stays there.
+    #[serde(default)]
+    pub learning_rate_decay_epochs: usize,
 }
 
 impl RunConfig {
@@ -87,6 +91,7 @@ impl RunConfig {
             centre_tolerance_px,
             training_frame_stride: 1,
             max_validation_frames: 600,
+            learning_rate_decay_epochs: 0,
         }
     }
 
@@ -367,6 +372,8 @@ impl TrainingRun {
                 &mut rng,
                 self.model.device(),
             )?;
+            let scale = self.learning_rate_scale(training.len());
+            self.trainer.set_learning_rate_scale(scale);
             let loss = self.trainer.step(&self.model, &batch)?;
             if !loss.total.is_finite() {
                 return Err(TrainError::InvalidSetting {
@@ -408,6 +415,17 @@ impl TrainingRun {
     }
 
     /// Optimiser steps per epoch over `training_frames` frames.
+    /// The learning-rate factor of the next step under `learning_rate_decay_epochs`.
+    fn learning_rate_scale(&self, training_frames: usize) -> f64 {
+        match self.config.learning_rate_decay_epochs {
+            0 => 1.0,
+            epochs => cosine_decay(
+                self.trainer.steps(),
+                (epochs * self.batches_per_epoch(training_frames)) as u64,
+            ),
+        }
+    }
+
     pub fn batches_per_epoch(&self, training_frames: usize) -> usize {
         training_frames
             .div_ceil(self.config.training_frame_stride)
@@ -533,8 +551,15 @@ fn read_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
     read_json(&path).map(Some)
 }
 
+/// A half cosine from 1 at step 0 to 1 % at step `total`, and 1 % after it.
+fn cosine_decay(step: u64, total: u64) -> f64 {
+    const FINAL: f64 = 0.01;
+    let progress = (step as f64 / total.max(1) as f64).min(1.0);
+    FINAL + (1.0 - FINAL) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
+}
+
 /// At most `limit` frames (0: all), evenly spaced so every part of the split is seen.
-fn evenly_spaced(frames: &[LabelledFrame], limit: usize) -> Vec<&LabelledFrame> {
+pub fn evenly_spaced(frames: &[LabelledFrame], limit: usize) -> Vec<&LabelledFrame> {
     if limit == 0 || frames.len() <= limit {
         return frames.iter().collect();
     }
@@ -605,10 +630,35 @@ mod tests {
 
     const SIDE: usize = 24;
 
-    fn test_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("vapo-run-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        dir
+    /// A run directory that does not exist yet, inside a temporary folder removed on drop.
+    struct TestDir {
+        _parent: tempfile::TempDir,
+        run: PathBuf,
+    }
+
+    impl std::ops::Deref for TestDir {
+        type Target = Path;
+
+        fn deref(&self) -> &Path {
+            &self.run
+        }
+    }
+
+    impl AsRef<Path> for TestDir {
+        fn as_ref(&self) -> &Path {
+            &self.run
+        }
+    }
+
+    fn test_dir(name: &str) -> TestDir {
+        let parent = tempfile::Builder::new()
+            .prefix("vapo-run-")
+            .tempdir()
+            .expect("create a temporary folder");
+        TestDir {
+            run: parent.path().join(name),
+            _parent: parent,
+        }
     }
 
     /// Frames with a bright labelled square and a mid-grey unlabelled disc (a distractor the
@@ -672,6 +722,7 @@ mod tests {
             centre_tolerance_px: 3.0,
             training_frame_stride: 1,
             max_validation_frames: 0,
+            learning_rate_decay_epochs: 0,
         }
     }
 
@@ -855,6 +906,16 @@ mod tests {
             "{error}"
         );
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn cosine_decay_falls_from_one_to_one_percent() {
+        assert_eq!(cosine_decay(0, 100), 1.0);
+        assert!((cosine_decay(50, 100) - 0.505).abs() < 1e-12);
+        assert!((cosine_decay(100, 100) - 0.01).abs() < 1e-12);
+        assert!((cosine_decay(250, 100) - 0.01).abs() < 1e-12);
+        let falling = (0..100).map(|t| cosine_decay(t, 100)).collect::<Vec<_>>();
+        assert!(falling.windows(2).all(|w| w[1] < w[0]));
     }
 
     #[test]

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
-use crate::augment::{Augmentation, AugmentationError};
+use crate::augment::{mirror_centres, mirror_image, Augmentation, AugmentationError};
 use crate::field::{directions_from_centres, FieldError};
 use crate::hough::{HoughError, HoughInput, HoughVoter};
 use crate::loss::{affordance_loss, AffordanceTargets, LossTerms, LossWeights};
@@ -145,8 +145,8 @@ impl Batch {
         Ok(Self::new(config, &images, &fields, device)?)
     }
 
-    /// Like [`from_frames`](Self::from_frames), with each image perturbed by `augmentation`
-    /// in frame order from `rng`.
+    /// Like [`from_frames`](Self::from_frames), with each image (and, when mirrored, its
+    /// centres) perturbed by `augmentation` in frame order from `rng`.
     pub fn augmented(
         config: &ModelConfig,
         frames: &[&LabelledFrame],
@@ -155,11 +155,24 @@ impl Batch {
         rng: &mut ChaCha8Rng,
         device: Device,
     ) -> Result<Self, TrainError> {
-        let fields = label_fields(config, frames, radius_px)?;
-        let values: Vec<f32> = frames
-            .iter()
-            .flat_map(|frame| augmentation.apply(&frame.gray, rng))
-            .collect();
+        if frames.is_empty() {
+            return Err(ModelError::EmptyBatch.into());
+        }
+        let mut values = Vec::with_capacity(frames.len() * config.height * config.width);
+        let mut fields = Vec::with_capacity(frames.len());
+        for (index, frame) in frames.iter().enumerate() {
+            let mirror = augmentation.draw_mirror(rng);
+            let mut image = augmentation.apply(&frame.gray, rng);
+            let centres = match mirror {
+                true => {
+                    mirror_image(&mut image, frame.width);
+                    mirror_centres(&frame.centres, frame.width)
+                }
+                false => frame.centres.clone(),
+            };
+            values.extend(image);
+            fields.push(label_field(config, index, frame, &centres, radius_px)?);
+        }
         let (height, width) = (config.height as i64, config.width as i64);
         Ok(Self {
             images: Tensor::from_slice(&values)
@@ -185,16 +198,25 @@ fn label_fields(
     frames
         .iter()
         .enumerate()
-        .map(|(index, frame)| {
-            check_frame_size(config, index, frame)?;
-            Ok(directions_from_centres(
-                frame.height,
-                frame.width,
-                &frame.centres,
-                radius_px,
-            )?)
-        })
+        .map(|(index, frame)| label_field(config, index, frame, &frame.centres, radius_px))
         .collect()
+}
+
+/// The field of frame `index` of a batch with the given centres (its own, or mirrored).
+fn label_field(
+    config: &ModelConfig,
+    index: usize,
+    frame: &LabelledFrame,
+    centres: &[[f32; 2]],
+    radius_px: f32,
+) -> Result<LabelField, TrainError> {
+    check_frame_size(config, index, frame)?;
+    Ok(directions_from_centres(
+        frame.height,
+        frame.width,
+        centres,
+        radius_px,
+    )?)
 }
 
 fn check_frame_size(
@@ -292,6 +314,8 @@ pub struct Trainer {
     config: TrainConfig,
     parameters: Vec<Parameter>,
     steps: u64,
+    /// Multiplies the configured learning rate (a schedule's factor; 1 by default).
+    learning_rate_scale: f64,
 }
 
 impl Trainer {
@@ -313,7 +337,14 @@ impl Trainer {
             config,
             parameters,
             steps: 0,
+            learning_rate_scale: 1.0,
         })
+    }
+
+    /// Scales the learning rate of the following steps (a schedule recomputes it from
+    /// [`steps`](Self::steps) before each step, so it needs no checkpoint).
+    pub fn set_learning_rate_scale(&mut self, scale: f64) {
+        self.learning_rate_scale = scale;
     }
 
     pub fn config(&self) -> &TrainConfig {
@@ -340,7 +371,7 @@ impl Trainer {
         self.steps += 1;
         let bias_correction1 = 1.0 - ADAM_BETA1.powf(self.steps as f64);
         let bias_correction2_sqrt = (1.0 - ADAM_BETA2.powf(self.steps as f64)).sqrt();
-        let step_size = self.config.learning_rate / bias_correction1;
+        let step_size = self.config.learning_rate * self.learning_rate_scale / bias_correction1;
         let weight_decay = self.config.weight_decay;
         tch::no_grad(|| {
             for parameter in &mut self.parameters {

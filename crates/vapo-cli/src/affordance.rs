@@ -17,7 +17,7 @@ use vapo_affordance::labels::{read_split, CameraKind, Split};
 use vapo_affordance::model::{Camera, DeviceChoice};
 use vapo_affordance::overlay::detection_figure;
 use vapo_affordance::run::{
-    evaluation_settings, load_trained, DataInfo, RunConfig, TrainingRun, METRICS_CSV, METRICS_PLOT,
+    evaluation_settings, evenly_spaced, load_trained, DataInfo, RunConfig, TrainingRun, METRICS_CSV, METRICS_PLOT,
 };
 use vapo_affordance::sample::LabelledFrame;
 use vapo_affordance::train::{evaluate, Evaluation};
@@ -92,6 +92,9 @@ pub struct EvalArgs {
     /// Which frames of the dataset: all (for data never trained on), training or validation.
     #[arg(long, value_enum, default_value = "all")]
     split: SplitChoice,
+    /// Score at most this many frames, evenly spaced over the split (0: all).
+    #[arg(long, default_value_t = 0)]
+    max_frames: usize,
     #[command(flatten)]
     torch: TorchArgs,
     #[arg(long)]
@@ -274,7 +277,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     };
     let frames = read_frames(&args.data, camera, splits)?;
     let voter = HoughVoter::new(config.hough.clone())?;
-    let refs: Vec<&LabelledFrame> = frames.iter().collect();
+    let refs = evenly_spaced(&frames, args.max_frames);
     let started = Instant::now();
     let evaluation = evaluate(&model, &refs, &evaluation_settings(&config, &voter))?;
     let summary = merge(

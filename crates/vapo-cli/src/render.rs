@@ -161,7 +161,7 @@ fn oracle_video(mut cfg: EnvConfig, args: &RenderArgs, video: &Path) -> Result<(
     env.set_observer(Some(Box::new(move |world: &World| {
         frame += 1;
         // 30 Hz control, 15 fps video.
-        if frame % 2 == 0 {
+        if frame.is_multiple_of(2) {
             if let Err(e) = push_views(&mut gif_in.borrow_mut(), &renderer, &rig, world) {
                 failure_in.borrow_mut().get_or_insert(e);
             }

@@ -1,37 +1,12 @@
 //! `vapo train-affordance`, `eval-affordance` and `predict-affordance` on a small collected
 //! and labelled dataset: JSON summaries, run files, resume, refusals.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vapo"))
-        .args(args)
-        .output()
-        .expect("runs vapo")
-}
-
-fn vapo(args: &[&str]) -> Output {
-    let out = run(args);
-    assert!(
-        out.status.success(),
-        "vapo {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn last_json(out: &Output) -> serde_json::Value {
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(stdout.lines().last().expect("some output")).expect("JSON last line")
-}
+use common::{collect_small, last_json, path, run, vapo};
 
 fn as_refs(args: &[String]) -> Vec<&str> {
     args.iter().map(String::as_str).collect()
-}
-
-fn path(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]
@@ -42,21 +17,7 @@ fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
         dir.path().join("labels"),
         dir.path().join("run"),
     );
-    vapo(&[
-        "collect",
-        "--scene",
-        "tabletop",
-        "--objects",
-        "seen",
-        "--episodes",
-        "2",
-        "--frames",
-        "160",
-        "--seed",
-        "5",
-        "--out",
-        path(&play),
-    ]);
+    collect_small(&play);
     vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
     let train = |extra: &[&str]| {
         let mut args = vec![
@@ -127,6 +88,19 @@ fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
         first["training_frames"].as_u64().unwrap() + first["validation_frames"].as_u64().unwrap();
     assert_eq!(eval["val_frames"].as_u64().unwrap(), frames);
     assert_eq!(eval["split"], "all");
+    let sampled = last_json(&vapo(&[
+        "eval-affordance",
+        "--model",
+        path(&model),
+        "--data",
+        path(&labels),
+        "--max-frames",
+        "7",
+        "--device",
+        "cpu",
+        "--json",
+    ]));
+    assert_eq!(sampled["val_frames"], 7);
 
     let figures = dir.path().join("figures");
     let predicted = last_json(&vapo(&[

@@ -1,19 +1,8 @@
 //! The `vapo` binary: JSON output, config errors, files it writes.
 
-use std::process::Command;
+mod common;
 
-fn vapo(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_vapo"))
-        .args(args)
-        .output()
-        .expect("runs vapo")
-}
-
-fn last_json(out: &std::process::Output) -> serde_json::Value {
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let line = stdout.lines().last().expect("some output");
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
-}
+use common::{last_json, run, vapo};
 
 #[test]
 fn fk_prints_flange_and_tcp_in_the_base_frame() {
@@ -24,11 +13,6 @@ fn fk_prints_flange_and_tcp_in_the_base_frame() {
         "0,0,0,-1.5708,0,1.5708,0.7854",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let v = last_json(&out);
     let tcp: Vec<f64> = serde_json::from_value(v["tcp_pos"].clone()).unwrap();
     let flange: Vec<f64> = serde_json::from_value(v["flange_pos"].clone()).unwrap();
@@ -44,10 +28,10 @@ fn fk_prints_flange_and_tcp_in_the_base_frame() {
 
 #[test]
 fn bad_joints_and_unknown_config_keys_are_errors() {
-    let out = vapo(&["sim", "fk", "--joints", "0,0,0"]);
+    let out = run(&["sim", "fk", "--joints", "0,0,0"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("7 values"));
-    let out = vapo(&[
+    let out = run(&[
         "sim",
         "oracle",
         "--set",
@@ -57,7 +41,7 @@ fn bad_joints_and_unknown_config_keys_are_errors() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("solver_iterationz"), "{err}");
-    let out = vapo(&["sim", "oracle", "--config", "/nonexistent/env.toml"]);
+    let out = run(&["sim", "oracle", "--config", "/nonexistent/env.toml"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/env.toml"));
 }
 
@@ -72,11 +56,6 @@ fn oracle_honours_config_overrides() {
         "scene.n_objects=2",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let v = last_json(&out);
     assert_eq!(v["objects"], 2);
     assert!(v["per_object"]["marker"].is_boolean());
@@ -85,7 +64,7 @@ fn oracle_honours_config_overrides() {
 #[test]
 fn render_writes_images_and_calibration() {
     let dir = tempfile::tempdir().unwrap();
-    let out = vapo(&[
+    vapo(&[
         "render",
         "--seed",
         "3",
@@ -93,11 +72,6 @@ fn render_writes_images_and_calibration() {
         dir.path().to_str().unwrap(),
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for name in [
         "static_rgb",
         "static_depth",

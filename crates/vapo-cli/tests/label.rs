@@ -1,33 +1,17 @@
 //! `vapo label` on a small collected dataset: JSON summary, files, determinism, config errors.
 
+mod common;
+
+use common::{collect_small, last_json, path, run, vapo};
 use std::path::Path;
-use std::process::Command;
-
-fn vapo(args: &[&str]) -> std::process::Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_vapo"))
-        .args(args)
-        .output()
-        .expect("runs vapo");
-    assert!(
-        out.status.success(),
-        "vapo {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn last_json(out: &std::process::Output) -> serde_json::Value {
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(stdout.lines().last().expect("some output")).expect("JSON last line")
-}
 
 fn label(play: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
     let mut args = vec![
         "label",
         "--play",
-        play.to_str().unwrap(),
+        path(play),
         "--out",
-        out.to_str().unwrap(),
+        path(out),
         "--json",
     ];
     args.extend_from_slice(extra);
@@ -38,21 +22,7 @@ fn label(play: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
 fn labels_collected_play_data() {
     let dir = tempfile::tempdir().unwrap();
     let play = dir.path().join("play");
-    vapo(&[
-        "collect",
-        "--scene",
-        "tabletop",
-        "--objects",
-        "seen",
-        "--episodes",
-        "2",
-        "--frames",
-        "160",
-        "--seed",
-        "5",
-        "--out",
-        play.to_str().unwrap(),
-    ]);
+    collect_small(&play);
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let summary = label(&play, &a, &["--viz", "1"]);
     assert_eq!(summary["episodes"], 2);
@@ -82,12 +52,16 @@ fn labels_collected_play_data() {
         assert!(same, "{file} differs between runs");
     }
 
-    let bad = Command::new(env!("CARGO_BIN_EXE_vapo"))
-        .args(["label", "--play", play.to_str().unwrap(), "--out"])
-        .arg(dir.path().join("c"))
-        .args(["--set", "static_radius=3"])
-        .output()
-        .unwrap();
+    let c = dir.path().join("c");
+    let bad = run(&[
+        "label",
+        "--play",
+        path(&play),
+        "--out",
+        path(&c),
+        "--set",
+        "static_radius=3",
+    ]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("static_radius"));
 }

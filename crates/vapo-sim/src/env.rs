@@ -67,7 +67,7 @@ impl Default for LiftConfig {
 
 /// Which cameras are rendered into each observation (RL renders only the gripper camera;
 /// play-data collection both).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderConfig {
     pub static_camera: bool,
@@ -76,17 +76,6 @@ pub struct RenderConfig {
     /// Seeded domain randomisation, drawn anew at every reset from the episode's seed
     /// (all zero, i.e. off, by default).
     pub randomization: Randomization,
-}
-
-impl Default for RenderConfig {
-    fn default() -> Self {
-        Self {
-            static_camera: false,
-            gripper_camera: false,
-            renderer: RendererConfig::default(),
-            randomization: Randomization::default(),
-        }
-    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -50,6 +50,12 @@ fn project(world_t_cam: &Iso, camera: &Camera, p: &Point3<f64>) -> [f64; 2] {
     [k.fy * q.y / q.z + k.cy, k.fx * q.x / q.z + k.cx]
 }
 
+/// Where a world point appears in [`static_camera`], (row, col).
+fn in_static_camera(p: [f64; 3]) -> [f64; 2] {
+    let camera = static_camera();
+    project(&camera.world_T_cam, &camera, &Point3::from(p))
+}
+
 /// Builds an episode frame by frame.
 struct Script {
     frames: Vec<FrameState>,
@@ -179,6 +185,8 @@ const TABLE_Z: f64 = 0.03;
 const OBJECT: [f64; 3] = [0.5, 0.0, TABLE_Z];
 /// Where the object is put down.
 const PLACE: [f64; 3] = [0.62, -0.12, TABLE_Z];
+/// Where the placed object is grasped again.
+const REGRASP: [f64; 3] = [0.615, -0.118, 0.03];
 
 /// Approach and grasp at frame 60, carry and release at frame 100, leave, come back and grasp
 /// the placed object again at frame 200, carry it off and release at frame 230.
@@ -195,7 +203,7 @@ fn pick_and_place_twice() -> Script {
         .move_to([0.62, -0.12, 0.25], 20, false)
         .move_to([0.40, 0.10, 0.25], 40, false)
         .move_to([0.615, -0.118, 0.15], 20, false)
-        .move_to([0.615, -0.118, 0.03], 19, false) // frame 199
+        .move_to(REGRASP, 19, false) // frame 199
         .close(HELD, 16) // frame 200 to 215
         .move_to([0.45, 0.1, TABLE_Z], 14, true)
         .open(10); // frame 230
@@ -271,8 +279,7 @@ fn grasp_labels_the_static_frames_before_it_at_the_projected_point() {
     let labels = label_episode(&Recording::new(&episode).unwrap(), &authors_window());
     let s = &labels.static_labels;
     assert_eq!(s.frame_index, (0..episode.frames.len()).collect::<Vec<_>>());
-    let camera = static_camera();
-    let object = project(&camera.world_T_cam, &camera, &Point3::from(OBJECT));
+    let object = in_static_camera(OBJECT);
     // Straight below the camera: the image centre.
     assert!((object[0] - 60.0).abs() < 1e-9 && (object[1] - 60.0).abs() < 1e-9);
     assert_labelled_frames(s, 60, 10..=55, object);
@@ -287,13 +294,8 @@ fn release_point_persists_until_grasped_again_nearby() {
     let episode = pick_and_place_twice().episode(0);
     let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
     let s = &labels.static_labels;
-    let camera = static_camera();
-    let place = project(&camera.world_T_cam, &camera, &Point3::from(PLACE));
-    let regrasp = project(
-        &camera.world_T_cam,
-        &camera,
-        &Point3::new(0.615, -0.118, 0.03),
-    );
+    let place = in_static_camera(PLACE);
+    let regrasp = in_static_camera(REGRASP);
     // Carrying: nothing labelled. After the release (skipping 5 frames) the placed object is
     // labelled until the re-grasp's own window starts 50 frames before it (frame 150).
     for t in 61..105 {
@@ -336,7 +338,7 @@ fn gripper_frames_of_the_approach_label_the_grasp_point() {
         let grasp = if t <= 60 {
             Point3::from(OBJECT)
         } else {
-            Point3::new(0.615, -0.118, 0.03)
+            Point3::from(REGRASP)
         };
         let [row, col] = project(&camera.world_T_cam, &camera, &grasp);
         let visible = (0.0..64.0).contains(&row) && (0.0..64.0).contains(&col);
@@ -428,8 +430,7 @@ fn delta_t_check_rejects_free_space_closes() {
     assert_eq!((labels.events.accepted(), labels.events.rejected()), (2, 0));
     assert!(labels.static_labels.centre_count() > 0);
     assert!(labels.gripper_labels.centre_count() > 0);
-    let camera = static_camera();
-    let close_point = project(&camera.world_T_cam, &camera, &Point3::from(OBJECT));
+    let close_point = in_static_camera(OBJECT);
     assert_near(labels.static_labels.centres[20][0], close_point, "frame 20");
 }
 
@@ -554,13 +555,8 @@ fn a_release_point_ends_when_its_surface_recedes() {
 #[test]
 fn an_upcoming_grasp_is_labelled_back_to_where_its_object_was_placed() {
     let mut episode = pick_and_place_twice().episode(0);
-    let camera = static_camera();
-    let object = project(&camera.world_T_cam, &camera, &Point3::from(OBJECT));
-    let regrasp = project(
-        &camera.world_T_cam,
-        &camera,
-        &Point3::new(0.615, -0.118, 0.03),
-    );
+    let object = in_static_camera(OBJECT);
+    let regrasp = in_static_camera(REGRASP);
     let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
     let s = &labels.static_labels;
     // The first object lay there since the episode start; the placed one since its release

@@ -8,7 +8,7 @@ use ndarray_npy::WriteNpyExt;
 use zip::write::SimpleFileOptions;
 use zip::{ZipArchive, ZipWriter};
 
-use super::{scratch_dir, small_cameras, synthetic_episode};
+use super::{scratch_dir, small_cameras, synthetic_episode, ScratchDir};
 use crate::episode::Episode;
 use crate::format::{
     depth_from_mm, depth_to_mm, encode_episode, episode_file, write_episode_files, write_manifest,
@@ -38,7 +38,7 @@ fn write_dataset(dir: &Path, episodes: &[Episode]) -> Manifest {
     manifest
 }
 
-fn new_dataset(name: &str) -> (std::path::PathBuf, Episode) {
+fn new_dataset(name: &str) -> (ScratchDir, Episode) {
     let dir = scratch_dir(name);
     crate::format::create_dataset_dirs(&dir).unwrap();
     let episode = synthetic_episode(0, FRAMES, 11);

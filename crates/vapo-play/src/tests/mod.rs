@@ -115,10 +115,28 @@ pub(crate) fn synthetic_episode(index: usize, frames: usize, seed: u64) -> Episo
     }
 }
 
-/// A fresh empty folder under the target directory's temp area, unique per test name.
-pub(crate) fn scratch_dir(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("vapo-play-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("create scratch dir");
-    dir
+/// A fresh empty folder in the system's temp area, removed when the value is dropped; it
+/// derefs to its path.
+pub(crate) struct ScratchDir(tempfile::TempDir);
+
+impl std::ops::Deref for ScratchDir {
+    type Target = std::path::Path;
+
+    fn deref(&self) -> &std::path::Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<std::path::Path> for ScratchDir {
+    fn as_ref(&self) -> &std::path::Path {
+        self.0.path()
+    }
+}
+
+pub(crate) fn scratch_dir(name: &str) -> ScratchDir {
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("vapo-play-test-{name}-"))
+        .tempdir()
+        .expect("create scratch dir");
+    ScratchDir(dir)
 }

@@ -1,0 +1,55 @@
+//! Helpers shared by the binary's integration tests: run `vapo`, read its JSON summary, and
+//! collect the small play dataset several tests start from.
+#![allow(dead_code)] // each test file uses its own subset
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs `vapo` with `args`, whatever its exit status.
+pub fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vapo"))
+        .args(args)
+        .output()
+        .expect("runs vapo")
+}
+
+/// Runs `vapo` with `args` and asserts that it succeeded, showing its stderr otherwise.
+pub fn vapo(args: &[&str]) -> Output {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "vapo {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// The JSON object on the last line of stdout (every `--json` summary).
+pub fn last_json(out: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().last().expect("some output");
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
+}
+
+pub fn path(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Two tabletop episodes of 160 frames with the seen objects (seed 5) into `play`.
+pub fn collect_small(play: &Path) {
+    vapo(&[
+        "collect",
+        "--scene",
+        "tabletop",
+        "--objects",
+        "seen",
+        "--episodes",
+        "2",
+        "--frames",
+        "160",
+        "--seed",
+        "5",
+        "--out",
+        path(play),
+    ]);
+}

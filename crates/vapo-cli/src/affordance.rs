@@ -17,7 +17,8 @@ use vapo_affordance::labels::{read_split, CameraKind, Split};
 use vapo_affordance::model::{Camera, DeviceChoice};
 use vapo_affordance::overlay::detection_figure;
 use vapo_affordance::run::{
-    evaluation_settings, evenly_spaced, load_trained, DataInfo, RunConfig, TrainingRun, METRICS_CSV, METRICS_PLOT,
+    evaluation_settings, evenly_spaced, load_trained, DataInfo, RunConfig, TrainingRun,
+    METRICS_CSV, METRICS_PLOT,
 };
 use vapo_affordance::sample::LabelledFrame;
 use vapo_affordance::train::{evaluate, Evaluation};

@@ -6,14 +6,7 @@ use common::{collect_small, last_json, path, run, vapo};
 use std::path::Path;
 
 fn label(play: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
-    let mut args = vec![
-        "label",
-        "--play",
-        path(play),
-        "--out",
-        path(out),
-        "--json",
-    ];
+    let mut args = vec!["label", "--play", path(play), "--out", path(out), "--json"];
     args.extend_from_slice(extra);
     last_json(&vapo(&args))
 }

@@ -245,9 +245,8 @@ fn grasp_surfaces_placed_from(
             continue;
         };
         let receded = entry.frames.clone().rev().find(|&t| {
-            visible_depth(t, point).is_some_and(|d| {
-                d as f64 > reference as f64 + depth_check.release_surface_recede_m
-            })
+            visible_depth(t, point)
+                .is_some_and(|d| d as f64 > reference as f64 + depth_check.release_surface_recede_m)
         });
         if let Some(t) = receded {
             placed_from.insert(i, t + 1);

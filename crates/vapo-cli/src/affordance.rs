@@ -25,7 +25,7 @@ use vapo_affordance::train::{evaluate, Evaluation};
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::math::Iso;
-use vapo_sim::render::{save_png, Camera as PinholeCamera, Frame};
+use vapo_sim::render::{save_rgb_image, Camera as PinholeCamera, Frame};
 use vapo_sim::scene::SceneKind;
 
 /// Options shared by the three commands.
@@ -362,12 +362,7 @@ pub fn predict(args: PredictArgs) -> Result<()> {
         detect_seconds += started.elapsed().as_secs_f64();
         let figure = detection_figure(&frame.rgb, &detection)?;
         let path = args.out.join(format!("{camera}_seed_{seed:04}.png"));
-        save_png(
-            &path,
-            figure.as_raw(),
-            figure.width() as usize,
-            figure.height() as usize,
-        )?;
+        save_rgb_image(&path, &figure)?;
         files.push(path.display().to_string());
         // Ground truth only scores the detections here; it never reaches the model.
         let centres: Vec<Value> = detection

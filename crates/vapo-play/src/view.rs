@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use vapo_sim::render::{save_png, side_by_side, GifWriter, RenderError, RgbView};
+use vapo_sim::render::{save_rgb_image, side_by_side, GifWriter, RenderError, RgbView};
 
 use crate::episode::Episode;
 
@@ -82,10 +82,5 @@ pub fn write_frame_png(episode: &Episode, t: usize, path: &Path) -> Result<(), R
     }
     let strip = frame_strip(episode, t);
     let image = side_by_side(&panels(episode, t, &strip)?, PANEL_HEIGHT)?;
-    save_png(
-        path,
-        image.as_raw(),
-        image.width() as usize,
-        image.height() as usize,
-    )
+    save_rgb_image(path, &image)
 }

@@ -8,7 +8,7 @@ use crate::field::directions_from_centres;
 use crate::sample::LabelledFrame;
 use image::{Rgb, RgbImage};
 use std::path::{Path, PathBuf};
-use vapo_sim::render::{save_png, side_by_side, RgbView};
+use vapo_sim::render::{save_rgb_image, side_by_side, RgbView};
 
 /// Height in pixels of each panel of a figure.
 pub const PANEL_HEIGHT: usize = 256;
@@ -134,12 +134,7 @@ pub fn write_visualisations(
                     "{kind}_episode_{episode:06}_frame_{:06}.png",
                     file.frame_index[i]
                 ));
-                save_png(
-                    &path,
-                    figure.as_raw(),
-                    figure.width() as usize,
-                    figure.height() as usize,
-                )?;
+                save_rgb_image(&path, &figure)?;
                 written.push(path);
             }
         }

@@ -35,6 +35,16 @@ impl<'a> RgbView<'a> {
     }
 }
 
+/// Writes an `image` RGB buffer (a composed figure) as PNG, atomically.
+pub fn save_rgb_image(path: &Path, image: &RgbImage) -> Result<(), RenderError> {
+    save_png(
+        path,
+        image.as_raw(),
+        image.width() as usize,
+        image.height() as usize,
+    )
+}
+
 /// Writes an RGB image as PNG, atomically.
 pub fn save_png(path: &Path, rgb: &[u8], width: usize, height: usize) -> Result<(), RenderError> {
     let view = RgbView::new(rgb, width, height)?;

@@ -27,7 +27,7 @@ pub use camera::{
     GripperCameraConfig, GripperCameraMount, Intrinsics, Projection, StaticCameraConfig,
 };
 pub use colormap::{depth_to_colormap, seg_to_colors};
-pub use image_out::{save_png, side_by_side, GifWriter, RgbView};
+pub use image_out::{save_png, save_rgb_image, side_by_side, GifWriter, RgbView};
 pub use mesh::Mesh;
 pub use randomize::{Perturbation, Randomization};
 pub use raster::{Frame, RenderItem, RenderOutputs, Renderer, RendererConfig};

@@ -334,6 +334,33 @@ fn above(point: Vector3<f64>, height: f64, yaw: f64) -> Waypoint {
 }
 
 /// Minimum-jerk time scaling: position fraction at time fraction `tau`.
+/// Reach above the grasp, descend to it, close and hold `close_frames`, move what is held
+/// along `moved`, then check that it is still held.
+fn grasp_and_move(
+    approach: Waypoint,
+    grasp: Waypoint,
+    close_frames: usize,
+    (goal, style): (Waypoint, MoveStyle),
+    target: Target,
+) -> [Phase; 6] {
+    [
+        Phase::Move {
+            goal: approach,
+            style: MoveStyle::Transit,
+        },
+        Phase::Move {
+            goal: grasp,
+            style: MoveStyle::Fine,
+        },
+        Phase::Gripper { close: true },
+        Phase::Hold {
+            frames: close_frames,
+        },
+        Phase::Move { goal, style },
+        Phase::CheckGrasp { target },
+    ]
+}
+
 fn minimum_jerk(tau: f64) -> f64 {
     let t = tau.clamp(0.0, 1.0);
     t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
@@ -688,25 +715,13 @@ impl Teleop {
             yaw: grasp_yaw,
         };
         let close = uniform_frames(&mut self.rng, cfg.close_frames);
-        self.plan.extend([
-            Phase::Move {
-                goal: approach,
-                style: MoveStyle::Transit,
-            },
-            Phase::Move {
-                goal: at_grasp,
-                style: MoveStyle::Fine,
-            },
-            Phase::Gripper { close: true },
-            Phase::Hold { frames: close },
-            Phase::Move {
-                goal: lifted,
-                style: MoveStyle::Direct,
-            },
-            Phase::CheckGrasp {
-                target: Target::Object(object),
-            },
-        ]);
+        self.plan.extend(grasp_and_move(
+            approach,
+            at_grasp,
+            close,
+            (lifted, MoveStyle::Direct),
+            Target::Object(object),
+        ));
         let turn = self.rng.random_range(-1.0..1.0) * cfg.carry_turn;
         let place = self.place_position(world, object, grasp, turn);
         let place_yaw = self.grasp_yaw(grasp_yaw + turn);
@@ -840,24 +855,14 @@ impl Teleop {
         let approach_height = uniform(&mut self.rng, cfg.approach_height);
         let close = uniform_frames(&mut self.rng, cfg.close_frames);
         let open = uniform_frames(&mut self.rng, cfg.open_frames);
+        self.plan.extend(grasp_and_move(
+            above(grasp, approach_height, yaw),
+            at_handle,
+            close,
+            (moved, MoveStyle::Fine),
+            Target::Drawer,
+        ));
         self.plan.extend([
-            Phase::Move {
-                goal: above(grasp, approach_height, yaw),
-                style: MoveStyle::Transit,
-            },
-            Phase::Move {
-                goal: at_handle,
-                style: MoveStyle::Fine,
-            },
-            Phase::Gripper { close: true },
-            Phase::Hold { frames: close },
-            Phase::Move {
-                goal: moved,
-                style: MoveStyle::Fine,
-            },
-            Phase::CheckGrasp {
-                target: Target::Drawer,
-            },
             Phase::Gripper { close: false },
             Phase::Hold { frames: open },
             Phase::Move {

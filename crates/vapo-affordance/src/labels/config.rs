@@ -97,7 +97,9 @@ pub struct DepthCheck {
     pub enabled: bool,
     pub tolerance_m: f64,
     /// Static camera: a release point ends for good once the depth at its pixel recedes
-    /// this far behind the depth first seen there: the object was taken or pushed away.
+    /// this far behind the depth first seen there (the object was taken or pushed away), and
+    /// an upcoming grasp point's labels, going back in time, end where the depth recedes this
+    /// far behind the surface seen just before the grasp (the object was not there yet).
     pub release_surface_recede_m: f64,
 }
 
@@ -122,6 +124,11 @@ pub enum Visibility {
 }
 
 impl DepthCheck {
+    /// Whether a recorded depth lies `release_surface_recede_m` behind a reference surface.
+    pub fn receded(&self, recorded: f32, reference: f32) -> bool {
+        recorded as f64 > reference as f64 + self.release_surface_recede_m
+    }
+
     /// Judges a point at camera depth `point_depth` against the `recorded_depth` at its pixel;
     /// a recorded 0 (no return, or data imported without depth) says nothing.
     pub fn judge(&self, recorded_depth: f32, point_depth: f64) -> Visibility {

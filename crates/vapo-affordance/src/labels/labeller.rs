@@ -179,9 +179,7 @@ fn label_camera(
                 Visibility::Visible => {
                     if let (Some(m), true) = (tracked, depth_check.enabled && recorded > 0.0) {
                         let first_seen = *release_surface.entry(m).or_insert(recorded);
-                        if recorded as f64
-                            > first_seen as f64 + depth_check.release_surface_recede_m
-                        {
+                        if depth_check.receded(recorded, first_seen) {
                             gone.insert(m);
                             dropped.moved_away += 1;
                             continue;
@@ -244,10 +242,10 @@ fn grasp_surfaces_placed_from(
             }
             continue;
         };
-        let receded = entry.frames.clone().rev().find(|&t| {
-            visible_depth(t, point)
-                .is_some_and(|d| d as f64 > reference as f64 + depth_check.release_surface_recede_m)
-        });
+        let receded =
+            entry.frames.clone().rev().find(|&t| {
+                visible_depth(t, point).is_some_and(|d| depth_check.receded(d, reference))
+            });
         if let Some(t) = receded {
             placed_from.insert(i, t + 1);
         }

@@ -1,10 +1,12 @@
-//! Augmentation of grayscale training images: brightness, contrast and noise, and mirroring.
+//! Augmentation of grayscale training images: brightness, contrast and noise, mirroring and
+//! shifts.
 //!
 //! The authors jitter brightness and contrast by up to 5 % twice and add Gaussian noise of
 //! sigma 0.01 to the normalised image; they use no geometric augmentation. The same three
 //! photometric operations are applied here, once each, in a fixed order. Beyond the authors,
-//! images may be mirrored left to right: the targets are rebuilt from the stored centres, so
-//! the centres simply mirror with the image (measured in docs/affordance.md). Every random
+//! images may be mirrored left to right and shifted by a few pixels: the targets are rebuilt
+//! from the stored centres, so the centres simply move with the image (measured in
+//! docs/affordance.md). Every random
 //! number is drawn from the caller's seeded generator, so a training epoch is reproducible
 //! from its seed.
 
@@ -36,6 +38,10 @@ pub struct Augmentation {
     /// Mirror half of the images (and their centres) left to right.
     #[serde(default)]
     pub mirror: bool,
+    /// Translate each image (and its centres) by whole pixels drawn uniformly from
+    /// [-s, s] in each axis, repeating the edge pixels into the uncovered border.
+    #[serde(default)]
+    pub max_shift_px: usize,
 }
 
 impl Default for Augmentation {
@@ -47,6 +53,7 @@ impl Default for Augmentation {
             contrast: 0.1,
             noise_std: 0.01,
             mirror: false,
+            max_shift_px: 0,
         }
     }
 }
@@ -58,6 +65,7 @@ impl Augmentation {
         contrast: 0.0,
         noise_std: 0.0,
         mirror: false,
+        max_shift_px: 0,
     };
 
     /// Factors must lie in [0, 1) (a factor range reaching 0 would blank the image) and the
@@ -106,6 +114,39 @@ impl Augmentation {
     pub fn draw_mirror(&self, rng: &mut ChaCha8Rng) -> bool {
         rng.random_bool(0.5) && self.mirror
     }
+
+    /// The translation of the next image; draws two numbers from `rng` whatever the setting
+    /// (the modulo's bias is below 1e-8 for any sensible shift).
+    pub fn draw_shift(&self, rng: &mut ChaCha8Rng) -> Shift {
+        let span = 2 * self.max_shift_px as u64 + 1;
+        let mut draw = || (rng.random::<u32>() as u64 % span) as i32 - self.max_shift_px as i32;
+        (draw(), draw())
+    }
+}
+
+/// A translation by whole pixels, (rows, cols).
+pub type Shift = (i32, i32);
+
+/// Moves the content of a row-major `height` x `width` image by `shift`; the uncovered
+/// border repeats the nearest edge pixel.
+pub fn shift_image<T: Copy>(values: &[T], height: usize, width: usize, shift: Shift) -> Vec<T> {
+    let source = |index: usize, by: i32, len: usize| {
+        (index as i64 - i64::from(by)).clamp(0, len as i64 - 1) as usize
+    };
+    let mut shifted = Vec::with_capacity(values.len());
+    for row in 0..height {
+        let from = source(row, shift.0, height) * width;
+        shifted.extend((0..width).map(|col| values[from + source(col, shift.1, width)]));
+    }
+    shifted
+}
+
+/// Centres after [`shift_image`] (they may leave the image; their discs are then cut off).
+pub fn shift_centres(centres: &[[f32; 2]], shift: Shift) -> Vec<[f32; 2]> {
+    centres
+        .iter()
+        .map(|&[row, col]| [row + shift.0 as f32, col + shift.1 as f32])
+        .collect()
 }
 
 /// Reverses each row of a row-major image `width` pixels wide.
@@ -150,6 +191,32 @@ mod tests {
         let draws: Vec<bool> = (0..64).map(|_| mirroring.draw_mirror(&mut rng)).collect();
         assert!(draws.contains(&true) && draws.contains(&false));
         assert!((0..64).all(|_| !Augmentation::NONE.draw_mirror(&mut rng)));
+    }
+
+    #[test]
+    fn shifting_moves_a_pixel_and_its_centre_together_and_repeats_the_edge() {
+        let (height, width) = (4, 5);
+        let mut image: Vec<u8> = (0..20).map(|i| 100 + i % 5).collect();
+        image[width + 1] = 9; // row 1, col 1
+        let shifted = shift_image(&image, height, width, (2, -1));
+        assert_eq!(shifted.iter().position(|&v| v == 9), Some(3 * width));
+        // Rows 0 and 1 repeat the old row 0; the last column repeats the old last column.
+        assert_eq!(&shifted[..width], &[101, 102, 103, 104, 104]);
+        assert_eq!(&shifted[width..2 * width], &shifted[..width]);
+        assert_eq!(shift_centres(&[[1.5, 1.5]], (2, -1)), vec![[3.5, 0.5]]);
+        assert_eq!(shift_image(&image, height, width, (0, 0)), image);
+
+        let shifting = Augmentation {
+            max_shift_px: 3,
+            ..Augmentation::NONE
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let draws: Vec<Shift> = (0..400).map(|_| shifting.draw_shift(&mut rng)).collect();
+        let rows: std::collections::BTreeSet<i32> = draws.iter().map(|d| d.0).collect();
+        let cols: std::collections::BTreeSet<i32> = draws.iter().map(|d| d.1).collect();
+        let all: std::collections::BTreeSet<i32> = (-3..=3).collect();
+        assert_eq!((rows, cols), (all.clone(), all));
+        assert!((0..64).all(|_| Augmentation::NONE.draw_shift(&mut rng) == (0, 0)));
     }
 
     #[test]

@@ -61,6 +61,12 @@ pub struct RunConfig {
     /// Play data is recorded at 30 Hz, so neighbouring frames are near copies; a stride buys
     /// more epochs (and more validations and checkpoints) for the same compute.
     pub training_frame_stride: usize,
+    /// Training and validation read only every k-th frame of each episode (1: all), so that
+    /// a dataset of many episodes fits in memory (a static frame takes 40 kB): at 30 Hz the
+    /// frames left out are near copies of those kept. `training_frame_stride` then applies
+    /// to the frames read.
+    #[serde(default = "one")]
+    pub read_frame_stride: usize,
     /// Per-epoch validation uses at most this many frames, evenly spaced over the split
     /// (0: all). `vapo eval-affordance` always uses every frame.
     pub max_validation_frames: usize,
@@ -90,6 +96,7 @@ impl RunConfig {
             hough,
             centre_tolerance_px,
             training_frame_stride: 1,
+            read_frame_stride: 1,
             max_validation_frames: 600,
             learning_rate_decay_epochs: 0,
         }
@@ -106,6 +113,9 @@ impl RunConfig {
         }
         if self.training_frame_stride == 0 {
             return invalid("training_frame_stride", "must be at least 1".into());
+        }
+        if self.read_frame_stride == 0 {
+            return invalid("read_frame_stride", "must be at least 1".into());
         }
         if !(self.label_radius_px.is_finite() && self.label_radius_px > 0.0) {
             return invalid(
@@ -524,23 +534,24 @@ pub fn evaluation_settings<'a>(
     }
 }
 
+/// The config recorded in a run directory's `run.json`.
+pub fn run_config(dir: &Path) -> Result<RunConfig, TrainError> {
+    read_json::<RunFile>(&dir.join(RUN_FILE)).map(|run| run.config)
+}
+
 /// A finished (or partly trained) run's config and latest model, for evaluation and
 /// inference. Fails if no epoch has been checkpointed yet.
 pub fn load_trained(
     dir: &Path,
     device: Device,
 ) -> Result<(RunConfig, AffordanceModel), TrainError> {
-    let run_file: RunFile = read_json(&dir.join(RUN_FILE))?;
+    let config = run_config(dir)?;
     let checkpoint = read_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
         path: dir.join(CHECKPOINT_FILE),
         reason: "missing: no epoch of this run has finished yet".into(),
     })?;
-    let model = AffordanceModel::load(
-        &dir.join(&checkpoint.model),
-        run_file.config.model.camera,
-        device,
-    )?;
-    Ok((run_file.config, model))
+    let model = AffordanceModel::load(&dir.join(&checkpoint.model), config.model.camera, device)?;
+    Ok((config, model))
 }
 
 fn read_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
@@ -549,6 +560,10 @@ fn read_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
         return Ok(None);
     }
     read_json(&path).map(Some)
+}
+
+fn one() -> usize {
+    1
 }
 
 /// A half cosine from 1 at step 0 to 1 % at step `total`, and 1 % after it.
@@ -721,6 +736,7 @@ mod tests {
             },
             centre_tolerance_px: 3.0,
             training_frame_stride: 1,
+            read_frame_stride: 1,
             max_validation_frames: 0,
             learning_rate_decay_epochs: 0,
         }

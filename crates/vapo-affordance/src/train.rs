@@ -9,7 +9,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
-use crate::augment::{mirror_centres, mirror_image, Augmentation, AugmentationError};
+use crate::augment::{
+    mirror_centres, mirror_image, shift_centres, shift_image, Augmentation, AugmentationError,
+};
 use crate::field::{directions_from_centres, FieldError};
 use crate::hough::{HoughError, HoughInput, HoughVoter};
 use crate::loss::{affordance_loss, AffordanceTargets, LossTerms, LossWeights};
@@ -145,8 +147,8 @@ impl Batch {
         Ok(Self::new(config, &images, &fields, device)?)
     }
 
-    /// Like [`from_frames`](Self::from_frames), with each image (and, when mirrored, its
-    /// centres) perturbed by `augmentation` in frame order from `rng`.
+    /// Like [`from_frames`](Self::from_frames), with each image (and, when mirrored or
+    /// shifted, its centres) perturbed by `augmentation` in frame order from `rng`.
     pub fn augmented(
         config: &ModelConfig,
         frames: &[&LabelledFrame],
@@ -162,14 +164,19 @@ impl Batch {
         let mut fields = Vec::with_capacity(frames.len());
         for (index, frame) in frames.iter().enumerate() {
             let mirror = augmentation.draw_mirror(rng);
+            let shift = augmentation.draw_shift(rng);
             let mut image = augmentation.apply(&frame.gray, rng);
-            let centres = match mirror {
+            let mut centres = match mirror {
                 true => {
                     mirror_image(&mut image, frame.width);
                     mirror_centres(&frame.centres, frame.width)
                 }
                 false => frame.centres.clone(),
             };
+            if shift != (0, 0) {
+                image = shift_image(&image, frame.height, frame.width, shift);
+                centres = shift_centres(&centres, shift);
+            }
             values.extend(image);
             fields.push(label_field(config, index, frame, &centres, radius_px)?);
         }
@@ -202,7 +209,7 @@ fn label_fields(
         .collect()
 }
 
-/// The field of frame `index` of a batch with the given centres (its own, or mirrored).
+/// The field of frame `index` of a batch with the given centres (its own, or moved).
 fn label_field(
     config: &ModelConfig,
     index: usize,

@@ -17,7 +17,7 @@ use vapo_affordance::labels::{read_split, CameraKind, Split};
 use vapo_affordance::model::{Camera, DeviceChoice};
 use vapo_affordance::overlay::detection_figure;
 use vapo_affordance::run::{
-    evaluation_settings, evenly_spaced, load_trained, DataInfo, RunConfig, TrainingRun,
+    evaluation_settings, evenly_spaced, load_trained, run_config, DataInfo, RunConfig, TrainingRun,
     METRICS_CSV, METRICS_PLOT,
 };
 use vapo_affordance::sample::LabelledFrame;
@@ -136,11 +136,17 @@ fn camera_kind(camera: Camera) -> CameraKind {
     }
 }
 
-fn read_frames(data: &Path, camera: Camera, splits: &[Split]) -> Result<Vec<LabelledFrame>> {
+/// The frames of `splits`, every `frame_stride`-th of each episode.
+fn read_frames(
+    data: &Path,
+    camera: Camera,
+    splits: &[Split],
+    frame_stride: usize,
+) -> Result<Vec<LabelledFrame>> {
     let mut frames = Vec::new();
     for &split in splits {
         frames.extend(
-            read_split(data, camera_kind(camera), split)
+            read_split(data, camera_kind(camera), split, frame_stride)
                 .with_context(|| format!("reading the {camera} labels of {}", data.display()))?,
         );
     }
@@ -175,8 +181,22 @@ fn ratio(value: Option<f64>) -> String {
 
 pub fn train(args: TrainArgs) -> Result<()> {
     let device = args.torch.device()?;
-    let training = read_frames(&args.data, args.camera, &[Split::Training])?;
-    let validation = read_frames(&args.data, args.camera, &[Split::Validation])?;
+    let (dir, config) = match (&args.resume, &args.out) {
+        (Some(dir), _) => {
+            if args.config.is_set() {
+                bail!("--config and --set apply to new runs; a resumed run keeps its run.json");
+            }
+            (dir, run_config(dir)?)
+        }
+        (None, Some(out)) => (
+            out,
+            args.config.load_onto(RunConfig::for_camera(args.camera))?,
+        ),
+        (None, None) => bail!("give --out RUN for a new run or --resume RUN"),
+    };
+    let read = |split| read_frames(&args.data, args.camera, &[split], config.read_frame_stride);
+    let training = read(Split::Training)?;
+    let validation = read(Split::Validation)?;
     for (frames, split) in [(&training, "training"), (&validation, "validation")] {
         if frames.is_empty() {
             bail!(
@@ -191,18 +211,10 @@ pub fn train(args: TrainArgs) -> Result<()> {
         training_frames: training.len(),
         validation_frames: validation.len(),
     };
-    let (dir, mut run) = match (&args.resume, &args.out) {
-        (Some(dir), _) => {
-            if args.config.is_set() {
-                bail!("--config and --set apply to new runs; a resumed run keeps its run.json");
-            }
-            (dir, TrainingRun::resume(dir, args.camera, &data, device)?)
-        }
-        (None, Some(out)) => {
-            let config = args.config.load_onto(RunConfig::for_camera(args.camera))?;
-            (out, TrainingRun::create(out, config, data, device)?)
-        }
-        (None, None) => bail!("give --out RUN for a new run or --resume RUN"),
+    let mut run = if args.resume.is_some() {
+        TrainingRun::resume(dir, args.camera, &data, device)?
+    } else {
+        TrainingRun::create(dir, config, data, device)?
     };
     let batches_per_epoch = run.batches_per_epoch(training.len());
     let missing = args.epochs.saturating_sub(run.epochs_done());
@@ -276,7 +288,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         SplitChoice::Training => ("training", &[Split::Training]),
         SplitChoice::Validation => ("validation", &[Split::Validation]),
     };
-    let frames = read_frames(&args.data, camera, splits)?;
+    let frames = read_frames(&args.data, camera, splits, 1)?;
     let voter = HoughVoter::new(config.hough.clone())?;
     let refs = evenly_spaced(&frames, args.max_frames);
     let started = Instant::now();

@@ -28,11 +28,11 @@ fn labels_collected_play_data() {
     );
     assert!(summary["static_centres"].as_u64().unwrap() > 0, "{summary}");
     assert!(summary["frames_per_s"].as_f64().unwrap() > 0.0);
-    // Collected data has ground truth, so precision is measured.
-    assert!(
-        summary["label_precision_static"].as_f64().is_some(),
-        "{summary}"
-    );
+    // Collected data has ground truth, so precision and coverage are measured.
+    for figure in ["label_precision_static", "label_coverage_static"] {
+        let value = summary[figure].as_f64();
+        assert!(value.is_some_and(|v| v > 0.0 && v <= 1.0), "{summary}");
+    }
     assert!(summary["viz_files"].as_u64().unwrap() >= 1, "{summary}");
 
     label(&play, &b, &[]);

@@ -34,7 +34,7 @@ pub use store::{
     EpisodeEntry, EpisodeFile, LabelManifest, Split, MANIFEST_FILE,
 };
 
-use evaluation::{count_on_target, PrecisionCount};
+use evaluation::{count_against_truth, GroundTruthCount};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -109,6 +109,12 @@ pub struct LabelSummary {
     /// (evaluation only); None without ground truth or without centres.
     pub label_precision_static: Option<f64>,
     pub label_precision_gripper: Option<f64>,
+    /// Fraction of the graspable parts in view (at least `evaluation::VISIBLE_PIXELS`
+    /// pixels) of the labelled frames that carry a centre (evaluation only): objects the
+    /// teleoperator never touches, or holds, lower it, and a model that finds every object
+    /// is scored against it. None without ground truth or with nothing in view.
+    pub label_coverage_static: Option<f64>,
+    pub label_coverage_gripper: Option<f64>,
     /// Recorded frames labelled per second, reading and writing included.
     pub frames_per_s: f64,
 }
@@ -123,8 +129,8 @@ pub struct LabelProgress {
 /// Labels `episodes` into `out_dir` (see [`store`]) and returns the run's figures.
 ///
 /// Episodes are labelled one at a time, each from its own recording only. Ground truth, when
-/// an episode has it, is read afterwards to measure label precision and nothing else. The
-/// split is chosen once all episodes are labelled; `split.json` is written last.
+/// an episode has it, is read afterwards to measure label precision and coverage and nothing
+/// else. The split is chosen once all episodes are labelled; `split.json` is written last.
 pub fn label_dataset<I, E>(
     episodes: I,
     out_dir: &Path,
@@ -141,7 +147,7 @@ where
     let mut entries = Vec::new();
     let mut seen = BTreeSet::new();
     let mut image_sizes: Option<[(usize, usize); 2]> = None;
-    let mut precision = [PrecisionCount::default(); 2];
+    let mut truth_counts = [GroundTruthCount::default(); 2];
     let mut summary = LabelSummary::default();
     for episode in episodes {
         let episode = episode.map_err(|e| LabelError::PlayData(e.into()))?;
@@ -178,7 +184,7 @@ where
                 (0, CameraKind::Static, &truth.static_seg),
                 (1, CameraKind::Gripper, &truth.gripper_seg),
             ] {
-                precision[slot].add(count_on_target(
+                truth_counts[slot].add(count_against_truth(
                     labels.camera(kind),
                     seg,
                     episode.frames.len(),
@@ -237,8 +243,10 @@ where
             config: cfg.clone(),
         },
     )?;
-    summary.label_precision_static = precision[0].precision();
-    summary.label_precision_gripper = precision[1].precision();
+    summary.label_precision_static = truth_counts[0].precision();
+    summary.label_precision_gripper = truth_counts[1].precision();
+    summary.label_coverage_static = truth_counts[0].coverage();
+    summary.label_coverage_gripper = truth_counts[1].coverage();
     summary.frames_per_s = summary.frames as f64 / start.elapsed().as_secs_f64().max(1e-9);
     Ok(summary)
 }

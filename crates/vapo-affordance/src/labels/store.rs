@@ -226,16 +226,21 @@ pub fn read_manifest(dir: &Path) -> Result<LabelManifest, LabelError> {
     Ok(manifest)
 }
 
-/// The labelled frames of one camera in one split, episode by episode.
+/// The labelled frames of one camera in one split, episode by episode, keeping every
+/// `frame_stride`-th frame of each episode from its first (1: all). Every file is still
+/// read and checked in full; the stride only bounds what stays in memory.
 pub fn read_split(
     dir: &Path,
     kind: CameraKind,
     split: Split,
+    frame_stride: usize,
 ) -> Result<Vec<LabelledFrame>, LabelError> {
     let manifest = read_manifest(dir)?;
+    let stride = frame_stride.max(1);
     let mut frames = Vec::new();
     for &episode in manifest.split(split) {
-        frames.extend(read_episode(dir, &manifest, kind, episode)?.frames);
+        let file = read_episode(dir, &manifest, kind, episode)?;
+        frames.extend(file.frames.into_iter().step_by(stride));
     }
     Ok(frames)
 }

@@ -668,7 +668,7 @@ fn dataset_is_deterministic_and_reads_back() {
     for kind in CameraKind::BOTH {
         let mut read: Vec<LabelledFrame> = Vec::new();
         for split in [Split::Training, Split::Validation] {
-            read.extend(read_split(a.path(), kind, split).unwrap());
+            read.extend(read_split(a.path(), kind, split, 1).unwrap());
         }
         read.sort_by_key(|f| f.episode);
         let expected: Vec<LabelledFrame> = episodes
@@ -694,6 +694,23 @@ fn dataset_is_deterministic_and_reads_back() {
             CameraKind::Gripper => summary.gripper_centres,
         };
         assert_eq!(centres, counted);
+
+        // A stride keeps frames 0, 3, 6, ... of each episode.
+        let strided = read_split(a.path(), kind, Split::Training, 3).unwrap();
+        let training: Vec<&LabelledFrame> = expected
+            .iter()
+            .filter(|f| manifest.training.contains(&f.episode))
+            .collect();
+        let mut kept = Vec::new();
+        for &episode in &manifest.training {
+            let frames = training.iter().filter(|f| f.episode == episode);
+            kept.extend(frames.step_by(3).map(|f| (*f).clone()));
+        }
+        assert!(
+            kept.len() < training.len(),
+            "{kind}: the stride must drop frames"
+        );
+        assert_eq!(strided, kept, "{kind}");
     }
 }
 
@@ -819,7 +836,7 @@ fn relabelling_removes_the_old_manifest_first() {
 }
 
 #[test]
-fn precision_counts_centres_on_objects_and_the_drawer_handle() {
+fn precision_and_coverage_count_centres_on_objects_and_the_drawer_handle() {
     let mut episode = pick_and_place_twice().episode(0);
     let cfg = LabelConfig::default();
     let labels = label_episode(&Recording::new(&episode).unwrap(), &cfg);
@@ -831,10 +848,44 @@ fn precision_counts_centres_on_objects_and_the_drawer_handle() {
     for f in 0..t {
         static_seg[f * pixels + row as usize * STATIC_SIDE + col as usize] = 10;
     }
-    let count = evaluation::count_on_target(s, &static_seg, t, 0, "seg").unwrap();
+    let count = evaluation::count_against_truth(s, &static_seg, t, 0, "seg").unwrap();
     let on_first_grasp = (0..=55).count();
     assert_eq!(count.centres, s.centre_count());
     assert_eq!(count.on_target, on_first_grasp);
+    // One pixel is too small to count as in view.
+    assert_eq!((count.parts_in_view, count.coverage()), (0, None));
+
+    // In view: object 11, a 9x9 block around the first grasp point (labelled in the frames
+    // up to its grasp), and object 12, a 10x10 block in the corner (never labelled).
+    let mut seg_in_view = vec![1u32; t * pixels];
+    let in_block =
+        |r: usize, c: usize| r.abs_diff(row as usize) < 5 && c.abs_diff(col as usize) < 5;
+    for f in 0..t {
+        for r in 0..STATIC_SIDE {
+            for c in 0..STATIC_SIDE {
+                let id = match (in_block(r, c), r < 10 && c < 10) {
+                    (true, _) => 11,
+                    (false, true) => 12,
+                    (false, false) => continue,
+                };
+                seg_in_view[f * pixels + r * STATIC_SIDE + c] = id;
+            }
+        }
+    }
+    let count = evaluation::count_against_truth(s, &seg_in_view, t, 0, "seg").unwrap();
+    let frames_labelled_on_11 = s
+        .centres
+        .iter()
+        .filter(|frame| frame.iter().any(|&[r, c]| in_block(r as usize, c as usize)))
+        .count();
+    assert!(frames_labelled_on_11 >= on_first_grasp);
+    assert!(s
+        .centres
+        .iter()
+        .flatten()
+        .all(|&[r, c]| r >= 10.0 || c >= 10.0));
+    assert_eq!(count.parts_in_view, 2 * s.len());
+    assert_eq!(count.parts_labelled, frames_labelled_on_11);
     assert!(evaluation::is_graspable(6) && evaluation::is_graspable(12));
     assert!(!evaluation::is_graspable(5) && !evaluation::is_graspable(2));
 
@@ -858,9 +909,20 @@ fn precision_counts_centres_on_objects_and_the_drawer_handle() {
     let expected = on_first_grasp as f64 / s.centre_count() as f64;
     assert!((summary.label_precision_static.unwrap() - expected).abs() < 1e-12);
     assert_eq!(summary.label_precision_gripper, Some(1.0));
+    // The drawer handle fills every gripper frame, so coverage is the share of approach
+    // frames with a centre.
+    let gripper_labels = &labels.gripper_labels;
+    let with_centres = gripper_labels
+        .centres
+        .iter()
+        .filter(|c| !c.is_empty())
+        .count();
+    let coverage = with_centres as f64 / gripper_labels.len() as f64;
+    assert!(coverage > 0.0);
+    assert_eq!(summary.label_coverage_gripper, Some(coverage));
 
     episode.ground_truth.as_mut().unwrap().gripper_seg.pop();
-    let err = evaluation::count_on_target(
+    let err = evaluation::count_against_truth(
         &labels.gripper_labels,
         &episode.ground_truth.as_ref().unwrap().gripper_seg,
         t,

@@ -1,11 +1,11 @@
-//! Augmentation of grayscale training images: brightness, contrast and noise, mirroring and
-//! shifts.
+//! Augmentation of grayscale training images: brightness, contrast and noise, mirroring,
+//! shifts and crops.
 //!
 //! The authors jitter brightness and contrast by up to 5 % twice and add Gaussian noise of
 //! sigma 0.01 to the normalised image; they use no geometric augmentation. The same three
 //! photometric operations are applied here, once each, in a fixed order. Beyond the authors,
-//! images may be mirrored left to right and shifted by a few pixels: the targets are rebuilt
-//! from the stored centres, so the centres simply move with the image (measured in
+//! images may be mirrored left to right, shifted by a few pixels and cropped: the targets are
+//! rebuilt from the stored centres, so the centres simply move with the image (measured in
 //! docs/affordance.md). Every random
 //! number is drawn from the caller's seeded generator, so a training epoch is reproducible
 //! from its seed.
@@ -42,6 +42,12 @@ pub struct Augmentation {
     /// [-s, s] in each axis, repeating the edge pixels into the uncovered border.
     #[serde(default)]
     pub max_shift_px: usize,
+    /// Train on a square crop this many pixels wide at a uniformly drawn position (0: the
+    /// whole image), after the other perturbations. The network is fully convolutional, so
+    /// it still infers on whole images; a step costs about the share of pixels kept. A
+    /// multiple of 8 (the U-Net's three stride-2 stages).
+    #[serde(default)]
+    pub crop_px: usize,
 }
 
 impl Default for Augmentation {
@@ -54,6 +60,7 @@ impl Default for Augmentation {
             noise_std: 0.01,
             mirror: false,
             max_shift_px: 0,
+            crop_px: 0,
         }
     }
 }
@@ -66,6 +73,7 @@ impl Augmentation {
         noise_std: 0.0,
         mirror: false,
         max_shift_px: 0,
+        crop_px: 0,
     };
 
     /// Factors must lie in [0, 1) (a factor range reaching 0 would blank the image) and the
@@ -85,6 +93,13 @@ impl Augmentation {
                 field: "noise_std",
                 value: self.noise_std,
                 expected: "a finite value >= 0",
+            });
+        }
+        if !self.crop_px.is_multiple_of(8) {
+            return Err(AugmentationError {
+                field: "crop_px",
+                value: self.crop_px as f32,
+                expected: "0 or a multiple of 8",
             });
         }
         Ok(())
@@ -122,6 +137,22 @@ impl Augmentation {
         let mut draw = || (rng.random::<u32>() as u64 % span) as i32 - self.max_shift_px as i32;
         (draw(), draw())
     }
+
+    /// The (rows, cols) size of the training images cut from `height` x `width` frames.
+    pub fn crop_size(&self, height: usize, width: usize) -> (usize, usize) {
+        match self.crop_px {
+            0 => (height, width),
+            crop => (crop.min(height), crop.min(width)),
+        }
+    }
+
+    /// The top-left corner of the next crop from a `height` x `width` image; draws two
+    /// numbers from `rng` whatever the setting.
+    pub fn draw_crop_origin(&self, height: usize, width: usize, rng: &mut ChaCha8Rng) -> Shift {
+        let (rows, cols) = self.crop_size(height, width);
+        let mut draw = |free: usize| (rng.random::<u32>() as u64 % (free as u64 + 1)) as i32;
+        (draw(height - rows), draw(width - cols))
+    }
 }
 
 /// A translation by whole pixels, (rows, cols).
@@ -141,7 +172,24 @@ pub fn shift_image<T: Copy>(values: &[T], height: usize, width: usize, shift: Sh
     shifted
 }
 
-/// Centres after [`shift_image`] (they may leave the image; their discs are then cut off).
+/// The `size` (rows, cols) window of a row-major image `width` pixels wide whose top-left
+/// pixel is `origin`; the window must lie inside the image.
+pub fn crop_image<T: Copy>(
+    values: &[T],
+    width: usize,
+    origin: Shift,
+    size: (usize, usize),
+) -> Vec<T> {
+    let (top, left) = (origin.0 as usize, origin.1 as usize);
+    let mut cropped = Vec::with_capacity(size.0 * size.1);
+    for row in top..top + size.0 {
+        cropped.extend_from_slice(&values[row * width + left..row * width + left + size.1]);
+    }
+    cropped
+}
+
+/// Centres after [`shift_image`], or after [`crop_image`] with the negated origin (they may
+/// leave the image; their discs are then cut off).
 pub fn shift_centres(centres: &[[f32; 2]], shift: Shift) -> Vec<[f32; 2]> {
     centres
         .iter()
@@ -217,6 +265,39 @@ mod tests {
         let all: std::collections::BTreeSet<i32> = (-3..=3).collect();
         assert_eq!((rows, cols), (all.clone(), all));
         assert!((0..64).all(|_| Augmentation::NONE.draw_shift(&mut rng) == (0, 0)));
+    }
+
+    #[test]
+    fn cropping_cuts_the_window_and_moves_the_centres_to_it() {
+        let (height, width) = (4, 5);
+        let image: Vec<u8> = (0..20).collect();
+        assert_eq!(
+            crop_image(&image, width, (1, 2), (2, 3)),
+            vec![7, 8, 9, 12, 13, 14]
+        );
+        assert_eq!(shift_centres(&[[1.5, 2.5]], (-1, -2)), vec![[0.5, 0.5]]);
+
+        let cropping = Augmentation {
+            crop_px: 16,
+            ..Augmentation::NONE
+        };
+        assert_eq!(cropping.crop_size(200, 200), (16, 16));
+        assert_eq!(cropping.crop_size(8, 200), (8, 16));
+        assert_eq!(Augmentation::NONE.crop_size(height, width), (height, width));
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let origins: Vec<Shift> = (0..400)
+            .map(|_| cropping.draw_crop_origin(20, 24, &mut rng))
+            .collect();
+        assert!(origins
+            .iter()
+            .all(|&(r, c)| (0..=4).contains(&r) && (0..=8).contains(&c)));
+        assert!(origins.contains(&(0, 0)) && origins.iter().any(|&(r, c)| r == 4 && c == 8));
+        assert!((0..64).all(|_| Augmentation::NONE.draw_crop_origin(20, 24, &mut rng) == (0, 0)));
+        let odd = Augmentation {
+            crop_px: 12,
+            ..Augmentation::NONE
+        };
+        assert_eq!(odd.validate().unwrap_err().field, "crop_px");
     }
 
     #[test]

@@ -31,7 +31,10 @@ pub enum ModelError {
         expected: usize,
         actual: usize,
     },
-    #[error("model input has shape {actual:?}, expected [batch, 1, {height}, {width}]")]
+    #[error(
+        "model input has shape {actual:?}, expected [batch, 1, {height}, {width}] or a crop of \
+         it with sides that are multiples of 8"
+    )]
     InputShape {
         actual: Vec<i64>,
         height: i64,
@@ -407,12 +410,21 @@ impl AffordanceModel {
         &self.var_store
     }
 
-    /// Runs the network on `[B, 1, H, W]` images of the configured size. `train` selects
+    /// Runs the network on `[B, 1, H, W]` images of the configured size, or crops of it with
+    /// sides that are multiples of 8 (training on crops). `train` selects
     /// batch statistics (and updates the running ones) instead of the running statistics.
     pub fn forward_t(&self, images: &Tensor, train: bool) -> Result<UNetOutput, ModelError> {
         let size = images.size();
         let (height, width) = (self.config.height as i64, self.config.width as i64);
-        if size.len() != 4 || size[1] != 1 || size[2] != height || size[3] != width {
+        // Training may feed crops (`Augmentation::crop_px`); the three stride-2 stages need
+        // sides divisible by 8, which the configured size already is.
+        let side_fits =
+            |side: i64, full: i64| side == full || (side % 8 == 0 && (8..full).contains(&side));
+        if size.len() != 4
+            || size[1] != 1
+            || !side_fits(size[2], height)
+            || !side_fits(size[3], width)
+        {
             return Err(ModelError::InputShape {
                 actual: size,
                 height,
@@ -646,6 +658,11 @@ mod tests {
         let transposed = Tensor::zeros([1, 1, 24, 16], (Kind::Float, Device::Cpu));
         let error = model.forward_t(&transposed, false).unwrap_err();
         assert!(matches!(error, ModelError::InputShape { .. }), "{error}");
+        let odd_crop = Tensor::zeros([1, 1, 12, 16], (Kind::Float, Device::Cpu));
+        assert!(model.forward_t(&odd_crop, false).is_err());
+        let crop = Tensor::zeros([2, 1, 8, 16], (Kind::Float, Device::Cpu));
+        let output = model.forward_t(&crop, false).unwrap();
+        assert_eq!(output.mask_logits.size(), [2, 2, 8, 16]);
     }
 
     #[test]

@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
 use crate::augment::{
-    mirror_centres, mirror_image, shift_centres, shift_image, Augmentation, AugmentationError,
+    crop_image, mirror_centres, mirror_image, shift_centres, shift_image, Augmentation,
+    AugmentationError,
 };
 use crate::field::{directions_from_centres, FieldError};
 use crate::hough::{HoughError, HoughInput, HoughVoter};
@@ -147,8 +148,8 @@ impl Batch {
         Ok(Self::new(config, &images, &fields, device)?)
     }
 
-    /// Like [`from_frames`](Self::from_frames), with each image (and, when mirrored or
-    /// shifted, its centres) perturbed by `augmentation` in frame order from `rng`.
+    /// Like [`from_frames`](Self::from_frames), with each image (and, when mirrored, shifted
+    /// or cropped, its centres) perturbed by `augmentation` in frame order from `rng`.
     pub fn augmented(
         config: &ModelConfig,
         frames: &[&LabelledFrame],
@@ -160,11 +161,14 @@ impl Batch {
         if frames.is_empty() {
             return Err(ModelError::EmptyBatch.into());
         }
-        let mut values = Vec::with_capacity(frames.len() * config.height * config.width);
+        let (height, width) = augmentation.crop_size(config.height, config.width);
+        let mut values = Vec::with_capacity(frames.len() * height * width);
         let mut fields = Vec::with_capacity(frames.len());
         for (index, frame) in frames.iter().enumerate() {
+            check_frame_size(config, index, frame)?;
             let mirror = augmentation.draw_mirror(rng);
             let shift = augmentation.draw_shift(rng);
+            let origin = augmentation.draw_crop_origin(frame.height, frame.width, rng);
             let mut image = augmentation.apply(&frame.gray, rng);
             let mut centres = match mirror {
                 true => {
@@ -177,15 +181,18 @@ impl Batch {
                 image = shift_image(&image, frame.height, frame.width, shift);
                 centres = shift_centres(&centres, shift);
             }
+            if (height, width) != (frame.height, frame.width) {
+                image = crop_image(&image, frame.width, origin, (height, width));
+                centres = shift_centres(&centres, (-origin.0, -origin.1));
+            }
             values.extend(image);
-            fields.push(label_field(config, index, frame, &centres, radius_px)?);
+            fields.push(directions_from_centres(height, width, &centres, radius_px)?);
         }
-        let (height, width) = (config.height as i64, config.width as i64);
         Ok(Self {
             images: Tensor::from_slice(&values)
-                .view([frames.len() as i64, 1, height, width])
+                .view([frames.len() as i64, 1, height as i64, width as i64])
                 .to_device(device),
-            targets: AffordanceTargets::from_fields(config.height, config.width, &fields, device)?,
+            targets: AffordanceTargets::from_fields(height, width, &fields, device)?,
         })
     }
 }
@@ -205,25 +212,16 @@ fn label_fields(
     frames
         .iter()
         .enumerate()
-        .map(|(index, frame)| label_field(config, index, frame, &frame.centres, radius_px))
+        .map(|(index, frame)| {
+            check_frame_size(config, index, frame)?;
+            Ok(directions_from_centres(
+                frame.height,
+                frame.width,
+                &frame.centres,
+                radius_px,
+            )?)
+        })
         .collect()
-}
-
-/// The field of frame `index` of a batch with the given centres (its own, or moved).
-fn label_field(
-    config: &ModelConfig,
-    index: usize,
-    frame: &LabelledFrame,
-    centres: &[[f32; 2]],
-    radius_px: f32,
-) -> Result<LabelField, TrainError> {
-    check_frame_size(config, index, frame)?;
-    Ok(directions_from_centres(
-        frame.height,
-        frame.width,
-        centres,
-        radius_px,
-    )?)
 }
 
 fn check_frame_size(
@@ -855,6 +853,44 @@ pub(crate) mod tests {
         );
         assert!(error.to_string().contains("adam.safetensors"), "{error}");
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn augmented_crops_mirrors_and_shifts_keep_labels_on_their_discs() {
+        // Bright pixels are exactly the label discs, so after any geometric augmentation the
+        // target mask must still be the bright pixels (images are normalised: 60..99 dark,
+        // 200..239 bright, so 0 on the [-1, 1] scale separates them).
+        // Discs at least 3 px (the largest shift) from the border, so that the edge pixels a
+        // shift repeats are dark.
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let frames: Vec<LabelledFrame> = [[10.5, 12.0], [13.0, 11.0], [12.0, 13.5], [10.0, 14.0]]
+            .iter()
+            .map(|&centre| disc_frame(SIDE, &[centre], RADIUS, 0, &mut rng))
+            .collect();
+        let refs: Vec<&LabelledFrame> = frames.iter().collect();
+        let augmentation = Augmentation {
+            mirror: true,
+            max_shift_px: 3,
+            crop_px: 16,
+            ..Augmentation::NONE
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..8 {
+            let batch = Batch::augmented(
+                &small_config(),
+                &refs,
+                RADIUS,
+                &augmentation,
+                &mut rng,
+                Device::Cpu,
+            )
+            .unwrap();
+            assert_eq!(batch.images.size(), [4, 1, 16, 16]);
+            let bright = batch.images.squeeze_dim(1).gt(0.0);
+            let mask = batch.targets.labels.eq(1);
+            assert!(bright.equal(&mask));
+            assert!(mask.any().int64_value(&[]) == 1);
+        }
     }
 
     #[test]

@@ -203,10 +203,12 @@ fn label_camera(
 
 /// For each upcoming grasp point of the static camera, the first frame from which its object
 /// is in place, where the depth says so: the reference surface is the median recorded depth
-/// over the visible frames of the authors' window just before the grasp, and going back from
-/// the grasp the labels end where the depth recedes `release_surface_recede_m` behind it (the
-/// table shows: the object was not there yet). A point the recorded depth never shows in
-/// its window is labelled in its window only; without recorded depth (zeros) nothing is cut.
+/// over the visible frames of the authors' window just before the grasp (if the hand hides
+/// the point in all of them, over as many of the nearest visible frames before the window),
+/// and going back from the grasp the labels end where the depth recedes
+/// `release_surface_recede_m` behind it (the table shows: the object was not there yet). A
+/// point the recorded depth never shows is labelled in its window only; without recorded
+/// depth (zeros) nothing is cut.
 fn grasp_surfaces_placed_from(
     schedule: &Schedule,
     depth_check: &DepthCheck,
@@ -231,6 +233,16 @@ fn grasp_surfaces_placed_from(
             .clone()
             .filter_map(|t| visible_depth(t, point))
             .collect();
+        if window.is_empty() {
+            // The hand hid the point throughout the window (it approached along the static
+            // camera's line of sight): as many of the nearest visible frames before the
+            // window show the surface instead.
+            window = (entry.frames.start..entry.window.start)
+                .rev()
+                .filter_map(|t| visible_depth(t, point))
+                .take(entry.window.len().max(1))
+                .collect();
+        }
         window.sort_by(f32::total_cmp);
         let Some(&reference) = window.get(window.len() / 2) else {
             let depth_recorded = entry

@@ -580,6 +580,28 @@ fn an_upcoming_grasp_is_labelled_back_to_where_its_object_was_placed() {
 }
 
 #[test]
+fn a_grasp_point_hidden_throughout_its_window_takes_its_surface_from_the_frames_before() {
+    let mut episode = pick_and_place_twice().episode(0);
+    let object = in_static_camera(OBJECT);
+    // The hand hides the first grasp point in its whole window (frames 10..=55 before the
+    // close at 60); before frame 4 the table shows 2 cm behind the surface.
+    let pixels = STATIC_SIDE * STATIC_SIDE;
+    episode.static_cam.depth[10 * pixels..56 * pixels].fill(0.5);
+    for d in &mut episode.static_cam.depth[..4 * pixels] {
+        *d += 0.02;
+    }
+    let labels = label_episode(&Recording::new(&episode).unwrap(), &LabelConfig::default());
+    let s = &labels.static_labels;
+    assert!(s.centres[..4].iter().all(Vec::is_empty));
+    for t in 4..10 {
+        assert_eq!(s.centres[t].len(), 1, "frame {t}");
+        assert_near(s.centres[t][0], object, &format!("frame {t}"));
+    }
+    assert!(s.centres[10..=55].iter().all(Vec::is_empty));
+    assert_eq!((s.dropped.moved_away, s.dropped.occluded), (4, 46));
+}
+
+#[test]
 fn split_holds_a_quarter_of_the_episodes_and_at_least_one() {
     for n in 2..=13 {
         let episodes: Vec<usize> = (0..n).map(|i| 3 * i + 1).collect();

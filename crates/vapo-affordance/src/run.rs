@@ -80,11 +80,13 @@ impl RunConfig {
     /// The defaults of a camera: its model ([`ModelConfig::for_camera`]) and Hough
     /// parameters, the authors' training radii (static 14 px, gripper 10 px, which their
     /// Hough parameters are tuned for: smaller discs reach too few angle bins), the issue's
-    /// centre tolerances (static 8 px, gripper 5 px).
+    /// centre tolerances (static 8 px, gripper 5 px), and for the static camera 128 px
+    /// training crops (the fixed camera's network otherwise learns image positions:
+    /// docs/affordance.md).
     pub fn for_camera(camera: Camera) -> Self {
-        let (label_radius_px, hough, centre_tolerance_px) = match camera {
-            Camera::Static => (14.0, HoughConfig::static_camera(), 8.0),
-            Camera::Gripper => (10.0, HoughConfig::gripper_camera(), 5.0),
+        let (label_radius_px, hough, centre_tolerance_px, crop_px) = match camera {
+            Camera::Static => (14.0, HoughConfig::static_camera(), 8.0, 128),
+            Camera::Gripper => (10.0, HoughConfig::gripper_camera(), 5.0, 0),
         };
         Self {
             model: ModelConfig::for_camera(camera),
@@ -92,7 +94,10 @@ impl RunConfig {
             batch_size: 16,
             seed: 0,
             label_radius_px,
-            augmentation: Augmentation::default(),
+            augmentation: Augmentation {
+                crop_px,
+                ..Augmentation::default()
+            },
             hough,
             centre_tolerance_px,
             training_frame_stride: 1,

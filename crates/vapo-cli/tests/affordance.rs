@@ -65,6 +65,37 @@ fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
     let steps = first["steps"].as_u64().unwrap();
     assert_eq!(resumed["steps"].as_u64().unwrap(), 2 * steps);
 
+    // A run that keeps every 3rd frame of each episode in memory; its resume reads the
+    // same frames again (from run.json's stride) or the frame counts would not match.
+    let strided_run = dir.path().join("strided");
+    let strided = last_json(&vapo(&as_refs(&train(&[
+        "--out",
+        path(&strided_run),
+        "--epochs",
+        "1",
+        "--set",
+        "read_frame_stride=3",
+    ]))));
+    let all_frames = first["training_frames"].as_u64().unwrap();
+    let kept = strided["training_frames"].as_u64().unwrap();
+    assert!(
+        kept < all_frames && 3 * kept >= all_frames,
+        "{kept} of {all_frames}"
+    );
+    let strided = last_json(&vapo(&as_refs(&train(&[
+        "--resume",
+        path(&strided_run),
+        "--epochs",
+        "2",
+    ]))));
+    assert_eq!(
+        (
+            strided["epochs"].as_u64(),
+            strided["training_frames"].as_u64()
+        ),
+        (Some(2), Some(kept))
+    );
+
     // The run trains the gripper camera; a new run may not overwrite it.
     let mut wrong = train(&["--resume", path(&model)]);
     wrong[4] = "static".into();

@@ -6,9 +6,8 @@
 //! photometric operations are applied here, once each, in a fixed order. Beyond the authors,
 //! images may be mirrored left to right, shifted by a few pixels and cropped: the targets are
 //! rebuilt from the stored centres, so the centres simply move with the image (measured in
-//! docs/affordance.md). Every random
-//! number is drawn from the caller's seeded generator, so a training epoch is reproducible
-//! from its seed.
+//! docs/affordance.md). Every random number is drawn from the caller's seeded generator, so
+//! a training epoch is reproducible from its seed.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -158,38 +157,30 @@ impl Augmentation {
 /// A translation by whole pixels, (rows, cols).
 pub type Shift = (i32, i32);
 
-/// Moves the content of a row-major `height` x `width` image by `shift`; the uncovered
-/// border repeats the nearest edge pixel.
-pub fn shift_image<T: Copy>(values: &[T], height: usize, width: usize, shift: Shift) -> Vec<T> {
-    let source = |index: usize, by: i32, len: usize| {
-        (index as i64 - i64::from(by)).clamp(0, len as i64 - 1) as usize
-    };
-    let mut shifted = Vec::with_capacity(values.len());
-    for row in 0..height {
-        let from = source(row, shift.0, height) * width;
-        shifted.extend((0..width).map(|col| values[from + source(col, shift.1, width)]));
-    }
-    shifted
-}
-
-/// The `size` (rows, cols) window of a row-major image `width` pixels wide whose top-left
-/// pixel is `origin`; the window must lie inside the image.
-pub fn crop_image<T: Copy>(
+/// The `size` (rows, cols) window of a row-major `height` x `width` image whose top-left
+/// pixel is `origin`; where the window reaches past the image, the nearest edge pixel is
+/// repeated. A shift by `s` is the full-size window at `-s`; a crop, a smaller window inside
+/// the image; a shift then a crop at `o`, one window at `o - s`.
+pub fn window_image<T: Copy>(
     values: &[T],
+    height: usize,
     width: usize,
     origin: Shift,
     size: (usize, usize),
 ) -> Vec<T> {
-    let (top, left) = (origin.0 as usize, origin.1 as usize);
-    let mut cropped = Vec::with_capacity(size.0 * size.1);
-    for row in top..top + size.0 {
-        cropped.extend_from_slice(&values[row * width + left..row * width + left + size.1]);
+    let source = |index: usize, from: i32, len: usize| {
+        (index as i64 + i64::from(from)).clamp(0, len as i64 - 1) as usize
+    };
+    let mut window = Vec::with_capacity(size.0 * size.1);
+    for row in 0..size.0 {
+        let start = source(row, origin.0, height) * width;
+        window.extend((0..size.1).map(|col| values[start + source(col, origin.1, width)]));
     }
-    cropped
+    window
 }
 
-/// Centres after [`shift_image`], or after [`crop_image`] with the negated origin (they may
-/// leave the image; their discs are then cut off).
+/// Centres moved by `shift`: after [`window_image`], by the negated origin (they may leave
+/// the image; their discs are then cut off).
 pub fn shift_centres(centres: &[[f32; 2]], shift: Shift) -> Vec<[f32; 2]> {
     centres
         .iter()
@@ -246,13 +237,16 @@ mod tests {
         let (height, width) = (4, 5);
         let mut image: Vec<u8> = (0..20).map(|i| 100 + i % 5).collect();
         image[width + 1] = 9; // row 1, col 1
-        let shifted = shift_image(&image, height, width, (2, -1));
+        let shifted = window_image(&image, height, width, (-2, 1), (height, width));
         assert_eq!(shifted.iter().position(|&v| v == 9), Some(3 * width));
         // Rows 0 and 1 repeat the old row 0; the last column repeats the old last column.
         assert_eq!(&shifted[..width], &[101, 102, 103, 104, 104]);
         assert_eq!(&shifted[width..2 * width], &shifted[..width]);
         assert_eq!(shift_centres(&[[1.5, 1.5]], (2, -1)), vec![[3.5, 0.5]]);
-        assert_eq!(shift_image(&image, height, width, (0, 0)), image);
+        assert_eq!(
+            window_image(&image, height, width, (0, 0), (height, width)),
+            image
+        );
 
         let shifting = Augmentation {
             max_shift_px: 3,
@@ -272,7 +266,7 @@ mod tests {
         let (height, width) = (4, 5);
         let image: Vec<u8> = (0..20).collect();
         assert_eq!(
-            crop_image(&image, width, (1, 2), (2, 3)),
+            window_image(&image, height, width, (1, 2), (2, 3)),
             vec![7, 8, 9, 12, 13, 14]
         );
         assert_eq!(shift_centres(&[[1.5, 2.5]], (-1, -2)), vec![[0.5, 0.5]]);

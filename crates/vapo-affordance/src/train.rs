@@ -10,8 +10,7 @@ use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
 use crate::augment::{
-    crop_image, mirror_centres, mirror_image, shift_centres, shift_image, Augmentation,
-    AugmentationError,
+    mirror_centres, mirror_image, shift_centres, window_image, Augmentation, AugmentationError,
 };
 use crate::field::{directions_from_centres, FieldError};
 use crate::hough::{HoughError, HoughInput, HoughVoter};
@@ -177,12 +176,10 @@ impl Batch {
                 }
                 false => frame.centres.clone(),
             };
-            if shift != (0, 0) {
-                image = shift_image(&image, frame.height, frame.width, shift);
-                centres = shift_centres(&centres, shift);
-            }
-            if (height, width) != (frame.height, frame.width) {
-                image = crop_image(&image, frame.width, origin, (height, width));
+            // The shift and the crop in one window: a crop at `origin` of the shifted image.
+            let origin = (origin.0 - shift.0, origin.1 - shift.1);
+            if origin != (0, 0) || (height, width) != (frame.height, frame.width) {
+                image = window_image(&image, frame.height, frame.width, origin, (height, width));
                 centres = shift_centres(&centres, (-origin.0, -origin.1));
             }
             values.extend(image);

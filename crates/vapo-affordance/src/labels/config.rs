@@ -25,6 +25,13 @@ pub struct LabelConfig {
     /// Static frames right after a release in which the released point is not yet labelled:
     /// the hand is still over the object, as in the frames skipped before a grasp.
     pub static_frames_skipped_after_release: usize,
+    /// A release point the static camera sees past (the object was let go above the table
+    /// and fell) is moved straight down onto the first surface the recorded depth shows
+    /// below it. Off: such a point is dropped in every frame as in free space.
+    pub land_dropped_objects: bool,
+    /// Frames after a release before the way down is looked at: time for a dropped object to
+    /// fall and come to rest (a drop from 0.2 m takes 6 frames at 30 Hz, bounces more).
+    pub dropped_object_settle_frames: usize,
     /// A release point stops being labelled once an object is grasped within this distance of
     /// it (metres; the authors' `fixed_pt_del_radius`).
     pub release_point_removal_radius_m: f64,
@@ -47,6 +54,8 @@ impl Default for LabelConfig {
             static_frames_before_grasp: [5, 50],
             static_grasp_since_placed: true,
             static_frames_skipped_after_release: 5,
+            land_dropped_objects: true,
+            dropped_object_settle_frames: 15,
             release_point_removal_radius_m: 0.09,
             static_radius_px: 10.0,
             gripper_radius_px: 8.0,

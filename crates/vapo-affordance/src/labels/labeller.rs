@@ -6,7 +6,7 @@ use super::recording::{CameraKind, Recording};
 use super::schedule::{PointSource, Schedule};
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
-use vapo_sim::math::Point3;
+use vapo_sim::math::{Point3, Vector3};
 use vapo_sim::render::Projection;
 
 /// The labelled frames of one camera of one episode.
@@ -86,7 +86,10 @@ impl EpisodeLabels {
 
 /// Labels one episode from its robot states, calibrations and images alone.
 pub fn label_episode(recording: &Recording, cfg: &LabelConfig) -> EpisodeLabels {
-    let events = detect_events(recording, &cfg.grasp_check);
+    let mut events = detect_events(recording, &cfg.grasp_check);
+    if cfg.land_dropped_objects {
+        land_dropped_objects(recording, &mut events, cfg);
+    }
     let schedule = Schedule::new(&events.interactions, recording.len(), cfg);
     let [static_labels, gripper_labels] =
         CameraKind::BOTH.map(|kind| label_camera(recording, &schedule, kind, &cfg.depth_check));
@@ -108,6 +111,86 @@ struct Sight {
     depth: f64,
 }
 
+/// A world point's pixel (u, v) in frame `t` of `kind`, the recorded depth there and its own
+/// camera depth; None behind the camera or outside the image.
+fn sight(recording: &Recording, kind: CameraKind, t: usize, point: &Point3<f64>) -> Option<Sight> {
+    let images = recording.images(kind);
+    let camera = recording.camera(kind, t);
+    let Projection::InImage { u, v, depth } = camera.project(point) else {
+        return None;
+    };
+    let (row, col) = camera.pixel_of(u, v)?;
+    let recorded = images.depth[(t * images.height + row) * images.width + col];
+    Some(Sight {
+        u,
+        v,
+        recorded,
+        depth,
+    })
+}
+
+/// How far below a release point [`land_dropped_objects`] looks for a surface, and in what
+/// steps (well inside the depth check's tolerance, so no surface is stepped over), and how far
+/// the TCP must have moved away first (the hand's own surfaces lie within the depth check's
+/// tolerance of its TCP).
+const LANDING_SEARCH_M: f64 = 0.5;
+const LANDING_STEP_M: f64 = 0.005;
+const LANDING_HAND_CLEARANCE_M: f64 = 0.15;
+
+/// Moves every release point the static camera sees past (the object was let go above the
+/// table) straight down onto the first surface the recorded depth shows below it. It is
+/// judged in the first frame, from `dropped_object_settle_frames` after the release to the
+/// next close, in which the hand has moved away and nothing nearer hides the way down; a
+/// point the camera sees, or whose way down stays hidden or leaves the image, is kept. Only
+/// the static camera's depth and calibration are read, as a real robot's. (Objects that slip
+/// out of the fingers while carried stay without a point: the TCP where the fingers met,
+/// dropped the same way, put 0.6 % of the static centres on the table in 24 episodes.)
+fn land_dropped_objects(recording: &Recording, events: &mut Events, cfg: &LabelConfig) {
+    let check = &cfg.depth_check;
+    if !check.enabled {
+        return;
+    }
+    let frames = recording.frames;
+    // The first surface straight below `point` in frame t: Err(()) when something nearer
+    // hides the way down (the arm), Ok(None) when the frame cannot tell.
+    let surface_below = |t: usize, point: &Point3<f64>| -> Result<Option<Point3<f64>>, ()> {
+        let steps = (LANDING_SEARCH_M / LANDING_STEP_M).round() as usize;
+        for k in 0..=steps {
+            let below = point - Vector3::z() * (k as f64 * LANDING_STEP_M);
+            let Some(s) = sight(recording, CameraKind::Static, t, &below) else {
+                return Ok(None);
+            };
+            if s.recorded <= 0.0 {
+                return Ok(None);
+            }
+            match check.judge(s.recorded, s.depth) {
+                // The surface itself: where the way down first reaches the recorded depth.
+                Visibility::Visible if s.recorded as f64 <= s.depth => return Ok(Some(below)),
+                Visibility::Visible | Visibility::InFreeSpace => {}
+                Visibility::Occluded => return Err(()),
+            }
+        }
+        Ok(None)
+    };
+    for interaction in &mut events.interactions {
+        let Some(release) = interaction.release.as_mut() else {
+            continue;
+        };
+        let Some(point) = release.point else {
+            continue;
+        };
+        let next_close = (release.frame..frames.len())
+            .find(|&t| frames[t].gripper_closed)
+            .unwrap_or(frames.len());
+        let first_clear = (release.frame + cfg.dropped_object_settle_frames..next_close)
+            .filter(|&t| (recording.tcp_position(t) - point).norm() > LANDING_HAND_CLEARANCE_M)
+            .find_map(|t| surface_below(t, &point).ok());
+        if let Some(Some(landed)) = first_clear {
+            release.point = Some(landed);
+        }
+    }
+}
+
 fn label_camera(
     recording: &Recording,
     schedule: &Schedule,
@@ -120,22 +203,7 @@ fn label_camera(
     let mut gray = Vec::with_capacity(frame_index.len() * pixels);
     let mut centres = Vec::with_capacity(frame_index.len());
     let mut dropped = DroppedPoints::default();
-    // A point's pixel (u, v) in frame t, the recorded depth there and its own camera depth;
-    // None behind the camera or outside the image.
-    let sight = |t: usize, point: &Point3<f64>| -> Option<Sight> {
-        let camera = recording.camera(kind, t);
-        let Projection::InImage { u, v, depth } = camera.project(point) else {
-            return None;
-        };
-        let (row, col) = camera.pixel_of(u, v)?;
-        let recorded = images.depth[t * pixels + row * images.width + col];
-        Some(Sight {
-            u,
-            v,
-            recorded,
-            depth,
-        })
-    };
+    let sight = |t: usize, point: &Point3<f64>| sight(recording, kind, t, point);
     // Static camera: the depth first seen at each release point, and the release points whose
     // object has gone; the first frame each upcoming grasp point's object is in place. The
     // gripper camera moves, so its depths cannot be compared over time.

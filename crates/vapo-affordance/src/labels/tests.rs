@@ -385,6 +385,65 @@ fn an_object_that_slips_out_leaves_no_release_point() {
     assert_eq!(release.point, Some(Point3::from(PLACE)));
 }
 
+#[test]
+fn an_object_let_go_above_the_table_is_labelled_on_the_surface_below() {
+    // Grasped at frame 60, let go 0.17 m above PLACE at frame 100, the hand then leaves.
+    let above = [PLACE[0], PLACE[1], TABLE_Z + 0.17];
+    let mut s = Script::new([0.45, 0.15, 0.30]);
+    s.push(false);
+    s.move_to(OBJECT, 59, false)
+        .close(HELD, 16)
+        .move_to(above, 25, true)
+        .open(1) // frame 101
+        .move_to([0.3, 0.1, 0.3], 40, false)
+        .open(60);
+    let mut episode = s.episode(0);
+    // The hand hides the way down until frame 135.
+    let pixels = STATIC_SIDE * STATIC_SIDE;
+    episode.static_cam.depth[101 * pixels..135 * pixels].fill(0.5);
+    let recording = Recording::new(&episode).unwrap();
+    let released = LabelConfig::default();
+    let labels = label_episode(&recording, &released);
+    let release = labels.events.interactions[0].release.as_ref().unwrap();
+    assert_eq!(release.frame, 101);
+    let landed = release.point.unwrap();
+    // Within one 5 mm step of the search.
+    assert!(
+        (landed - Point3::from(PLACE)).norm() <= 0.0051,
+        "landed at {landed}, the floor below is at {PLACE:?}"
+    );
+    let s = &labels.static_labels;
+    assert!(s.centres[101..135].iter().all(Vec::is_empty));
+    for t in 135..episode.frames.len() {
+        assert_eq!(s.centres[t].len(), 1, "frame {t}");
+        assert_near(
+            s.centres[t][0],
+            in_static_camera(PLACE),
+            &format!("frame {t}"),
+        );
+    }
+
+    // Off, the point stays in mid-air, where the camera sees past it.
+    let mut off = released.clone();
+    off.land_dropped_objects = false;
+    let labels = label_episode(&recording, &off);
+    assert_eq!(
+        labels.events.interactions[0]
+            .release
+            .as_ref()
+            .unwrap()
+            .point,
+        Some(Point3::from(above))
+    );
+    assert!(labels.static_labels.centres[101..]
+        .iter()
+        .all(Vec::is_empty));
+    assert_eq!(
+        labels.static_labels.dropped.in_free_space,
+        episode.frames.len() - 135
+    );
+}
+
 /// Approach, a free-space close (fingers meet), open, then a close held for 4 frames only.
 fn free_space_closes() -> Script {
     let mut s = Script::new([0.45, 0.15, 0.30]);

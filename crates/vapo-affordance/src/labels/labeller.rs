@@ -137,12 +137,13 @@ const LANDING_SEARCH_M: f64 = 0.5;
 const LANDING_STEP_M: f64 = 0.005;
 const LANDING_HAND_CLEARANCE_M: f64 = 0.15;
 
-/// Moves every release point the static camera sees past (the object was let go above the
-/// table) straight down onto the first surface the recorded depth shows below it. It is
-/// judged in the first frame, from `dropped_object_settle_frames` after the release to the
-/// next close, in which the hand has moved away and nothing nearer hides the way down; a
-/// point the camera sees, or whose way down stays hidden or leaves the image, is kept. Only
-/// the static camera's depth and calibration are read, as a real robot's. (Objects that slip
+/// Moves every release point the static camera sees past (the recorded depth lies beyond
+/// it: the object was let go above the table, or the TCP was above the object's top) straight
+/// down onto the first surface the recorded depth shows below it. It is judged in the first
+/// frame, from `dropped_object_settle_frames` after the release to the next close, in which
+/// the hand has moved away and nothing nearer hides the way down; a point on or behind the
+/// recorded surface, or whose way down stays hidden or leaves the image, is kept. Only the
+/// static camera's depth and calibration are read, as a real robot's. (Objects that slip
 /// out of the fingers while carried stay without a point: the TCP where the fingers met,
 /// dropped the same way, put 0.6 % of the static centres on the table in 24 episodes.)
 fn land_dropped_objects(recording: &Recording, events: &mut Events, cfg: &LabelConfig) {

@@ -387,7 +387,7 @@ fn an_object_that_slips_out_leaves_no_release_point() {
 
 #[test]
 fn an_object_let_go_above_the_table_is_labelled_on_the_surface_below() {
-    // Grasped at frame 60, let go 0.17 m above PLACE at frame 100, the hand then leaves.
+    // Grasped at frame 60, let go 0.17 m above PLACE at frame 101, the hand then leaves.
     let above = [PLACE[0], PLACE[1], TABLE_Z + 0.17];
     let mut s = Script::new([0.45, 0.15, 0.30]);
     s.push(false);

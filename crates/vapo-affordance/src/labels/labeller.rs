@@ -151,7 +151,6 @@ fn land_dropped_objects(recording: &Recording, events: &mut Events, cfg: &LabelC
     if !check.enabled {
         return;
     }
-    let frames = recording.frames;
     // The first surface straight below `point` in frame t: Err(()) when something nearer
     // hides the way down (the arm), Ok(None) when the frame cannot tell.
     let surface_below = |t: usize, point: &Point3<f64>| -> Result<Option<Point3<f64>>, ()> {
@@ -180,9 +179,12 @@ fn land_dropped_objects(recording: &Recording, events: &mut Events, cfg: &LabelC
         let Some(point) = release.point else {
             continue;
         };
-        let next_close = (release.frame..frames.len())
-            .find(|&t| frames[t].gripper_closed)
-            .unwrap_or(frames.len());
+        let next_close = events
+            .closes
+            .iter()
+            .map(|close| close.frame)
+            .find(|&frame| frame > release.frame)
+            .unwrap_or(recording.len());
         let first_clear = (release.frame + cfg.dropped_object_settle_frames..next_close)
             .filter(|&t| (recording.tcp_position(t) - point).norm() > LANDING_HAND_CLEARANCE_M)
             .find_map(|t| surface_below(t, &point).ok());

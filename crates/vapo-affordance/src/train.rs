@@ -1,13 +1,13 @@
-//! Training steps (Adam with saveable state), evaluation of a model on labelled frames, and
+//! Training steps, evaluation of a model on labelled frames, and
 //! the speed benchmarks of the affordance model.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
+use vapo_nn::optim::{Adam, AdamSettings, OptimError};
 
 use crate::augment::{
     mirror_centres, mirror_image, shift_centres, window_image, Augmentation, AugmentationError,
@@ -64,8 +64,8 @@ pub enum TrainError {
         path: PathBuf,
         source: tch::TchError,
     },
-    #[error("{path}: optimiser state does not fit the model: {reason}")]
-    OptimizerState { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Optimizer(#[from] OptimError),
     #[error("{path}: {reason}")]
     Run { path: PathBuf, reason: String },
     #[error("writing the metrics plot {path}: {reason}")]
@@ -293,60 +293,30 @@ impl LossMean {
     }
 }
 
-/// torch.optim.Adam's defaults.
-const ADAM_BETA1: f64 = 0.9;
-const ADAM_BETA2: f64 = 0.999;
-const ADAM_EPSILON: f64 = 1e-8;
-
-/// One trainable variable with its Adam moments.
-#[derive(Debug)]
-struct Parameter {
-    name: String,
-    value: Tensor,
-    first_moment: Tensor,
-    second_moment: Tensor,
-}
-
-/// Adam over all trainable variables of a model, written out here (rather than tch's
-/// optimiser, whose state cannot be read) so that its moments can be checkpointed and a
-/// resumed run continues exactly. The update is torch.optim.Adam's with coupled L2 weight
-/// decay, step for step.
+/// Trains an affordance model: its loss, then one [`Adam`] step over all of its variables.
 #[derive(Debug)]
 pub struct Trainer {
     config: TrainConfig,
-    parameters: Vec<Parameter>,
-    steps: u64,
-    /// Multiplies the configured learning rate (a schedule's factor; 1 by default).
-    learning_rate_scale: f64,
+    adam: Adam,
 }
 
 impl Trainer {
     pub fn new(model: &AffordanceModel, config: TrainConfig) -> Result<Self, TrainError> {
         config.validate()?;
-        let variables: BTreeMap<String, Tensor> =
-            model.var_store().variables().into_iter().collect();
-        let parameters = variables
-            .into_iter()
-            .filter(|(_, value)| value.requires_grad())
-            .map(|(name, value)| Parameter {
-                name,
-                first_moment: value.zeros_like(),
-                second_moment: value.zeros_like(),
-                value,
-            })
-            .collect();
-        Ok(Self {
-            config,
-            parameters,
-            steps: 0,
-            learning_rate_scale: 1.0,
-        })
+        let adam = Adam::for_var_store(
+            model.var_store(),
+            AdamSettings {
+                learning_rate: config.learning_rate,
+                weight_decay: config.weight_decay,
+            },
+        );
+        Ok(Self { config, adam })
     }
 
     /// Scales the learning rate of the following steps (a schedule recomputes it from
     /// [`steps`](Self::steps) before each step, so it needs no checkpoint).
     pub fn set_learning_rate_scale(&mut self, scale: f64) {
-        self.learning_rate_scale = scale;
+        self.adam.set_learning_rate_scale(scale);
     }
 
     pub fn config(&self) -> &TrainConfig {
@@ -355,7 +325,7 @@ impl Trainer {
 
     /// Optimisation steps taken so far (restored by [`load_state`](Self::load_state)).
     pub fn steps(&self) -> u64 {
-        self.steps
+        self.adam.steps()
     }
 
     /// Forward in training mode, backward, one Adam step; returns the loss before the step.
@@ -366,127 +336,19 @@ impl Trainer {
     ) -> Result<LossValues, ModelError> {
         let output = model.forward_t(&batch.images, true)?;
         let terms = affordance_loss(&output, &batch.targets, &self.config.loss);
-        for parameter in &mut self.parameters {
-            parameter.value.zero_grad();
-        }
-        terms.total.backward();
-        self.steps += 1;
-        let bias_correction1 = 1.0 - ADAM_BETA1.powf(self.steps as f64);
-        let bias_correction2_sqrt = (1.0 - ADAM_BETA2.powf(self.steps as f64)).sqrt();
-        let step_size = self.config.learning_rate * self.learning_rate_scale / bias_correction1;
-        let weight_decay = self.config.weight_decay;
-        tch::no_grad(|| {
-            for parameter in &mut self.parameters {
-                let gradient = parameter.value.grad();
-                if !gradient.defined() {
-                    continue;
-                }
-                let gradient = if weight_decay > 0.0 {
-                    gradient + &parameter.value * weight_decay
-                } else {
-                    gradient
-                };
-                let _ = parameter.first_moment.lerp_(&gradient, 1.0 - ADAM_BETA1);
-                let _ = parameter.second_moment.g_mul_scalar_(ADAM_BETA2);
-                let _ = parameter
-                    .second_moment
-                    .g_add_(&(&gradient * &gradient * (1.0 - ADAM_BETA2)));
-                let denominator =
-                    parameter.second_moment.sqrt() / bias_correction2_sqrt + ADAM_EPSILON;
-                let _ = parameter
-                    .value
-                    .g_sub_(&(&parameter.first_moment / denominator * step_size));
-            }
-        });
+        self.adam.backward_step(&terms.total);
         Ok(LossValues::from(&terms))
     }
 
-    /// Writes the step count and both moments of every parameter as safetensors
-    /// (`step`, `first_moment.NAME`, `second_moment.NAME`), through a temporary file.
+    /// Writes the optimiser state as safetensors (`step`, `first_moment.NAME`,
+    /// `second_moment.NAME`), atomically.
     pub fn save_state(&self, path: &Path) -> Result<(), TrainError> {
-        let mut named: Vec<(String, Tensor)> =
-            vec![("step".to_owned(), Tensor::from_slice(&[self.steps as i64]))];
-        for parameter in &self.parameters {
-            for (prefix, moment) in [
-                ("first_moment", &parameter.first_moment),
-                ("second_moment", &parameter.second_moment),
-            ] {
-                named.push((
-                    format!("{prefix}.{}", parameter.name),
-                    moment.to_device(Device::Cpu),
-                ));
-            }
-        }
-        let tmp = vapo_sim::io::temp_path(path);
-        let written = Tensor::write_safetensors(&named, &tmp)
-            .map_err(|source| TrainError::Torch {
-                path: tmp.clone(),
-                source,
-            })
-            .and_then(|()| {
-                std::fs::rename(&tmp, path).map_err(|source| TrainError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                })
-            });
-        if written.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
-        written
+        Ok(self.adam.save(path)?)
     }
 
     /// Restores a state written by [`save_state`](Self::save_state) for the same network.
     pub fn load_state(&mut self, path: &Path) -> Result<(), TrainError> {
-        let mismatch = |reason: String| TrainError::OptimizerState {
-            path: path.to_path_buf(),
-            reason,
-        };
-        let mut stored: BTreeMap<String, Tensor> = Tensor::read_safetensors(path)
-            .map_err(|source| TrainError::Torch {
-                path: path.to_path_buf(),
-                source,
-            })?
-            .into_iter()
-            .collect();
-        let step = stored
-            .remove("step")
-            .ok_or_else(|| mismatch("tensor `step` is missing".into()))?;
-        if step.kind() != Kind::Int64 || step.numel() != 1 || step.int64_value(&[0]) < 0 {
-            return Err(mismatch("`step` must hold one non-negative int64".into()));
-        }
-        let mut restored = Vec::with_capacity(2 * self.parameters.len());
-        for parameter in &self.parameters {
-            for prefix in ["first_moment", "second_moment"] {
-                let name = format!("{prefix}.{}", parameter.name);
-                let value = stored
-                    .remove(&name)
-                    .ok_or_else(|| mismatch(format!("tensor `{name}` is missing")))?;
-                if value.size() != parameter.value.size() || value.kind() != Kind::Float {
-                    return Err(mismatch(format!(
-                        "tensor `{name}` is {:?} {:?}, the model needs Float {:?}",
-                        value.kind(),
-                        value.size(),
-                        parameter.value.size()
-                    )));
-                }
-                restored.push(value);
-            }
-        }
-        if let Some(name) = stored.keys().next() {
-            return Err(mismatch(format!("tensor `{name}` belongs to no parameter")));
-        }
-        let device = self
-            .parameters
-            .first()
-            .map_or(Device::Cpu, |p| p.value.device());
-        tch::no_grad(|| {
-            for (parameter, moments) in self.parameters.iter_mut().zip(restored.chunks(2)) {
-                parameter.first_moment = moments[0].to_device(device);
-                parameter.second_moment = moments[1].to_device(device);
-            }
-        });
-        self.steps = step.int64_value(&[0]) as u64;
-        Ok(())
+        Ok(self.adam.load(path)?)
     }
 }
 
@@ -630,6 +492,8 @@ pub fn bench_unet_inference(config: &ModelConfig, reps: usize) -> Result<f64, Mo
 
 #[cfg(test)]
 pub(crate) mod tests {
+    use std::collections::BTreeMap;
+
     use rand::{Rng, SeedableRng};
 
     use super::*;
@@ -746,36 +610,6 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn first_adam_step_moves_every_parameter_by_the_learning_rate() {
-        // Adam's first update is lr * g / (|g| + eps): a step of lr per element whatever the
-        // gradient's scale, without weight decay.
-        let model = AffordanceModel::new(small_config(), Device::Cpu, 2).unwrap();
-        let before: BTreeMap<String, Tensor> = weights(&model)
-            .into_iter()
-            .map(|(name, value)| (name, value.copy()))
-            .collect();
-        let config = TrainConfig {
-            learning_rate: 1e-3,
-            weight_decay: 0.0,
-            ..Default::default()
-        };
-        let mut trainer = Trainer::new(&model, config).unwrap();
-        trainer.step(&model, &disc_batch()).unwrap();
-        assert_eq!(trainer.steps(), 1);
-        for (name, after) in weights(&model) {
-            if !after.requires_grad() {
-                continue;
-            }
-            let step = (&after - &before[&name]).abs();
-            let largest = step.max().double_value(&[]);
-            assert!(
-                (largest - 1e-3).abs() < 1e-5,
-                "{name}: largest step {largest}"
-            );
-        }
-    }
-
-    #[test]
     fn training_is_deterministic_for_a_seed() {
         let (_, first) = train(7, 4);
         let (_, again) = train(7, 4);
@@ -845,7 +679,7 @@ pub(crate) mod tests {
             .load_state(&path)
             .unwrap_err();
         assert!(
-            matches!(error, TrainError::OptimizerState { .. }),
+            matches!(error, TrainError::Optimizer(OptimError::State { .. })),
             "{error}"
         );
         assert!(error.to_string().contains("adam.safetensors"), "{error}");

@@ -350,6 +350,8 @@ pub fn predict(args: PredictArgs) -> Result<()> {
     cfg.scene.objects = args.objects.clone();
     cfg.render.static_camera = camera == Camera::Static;
     cfg.render.gripper_camera = camera == Camera::Gripper;
+    // Segmentation (ground truth) only scores the detections; the model never sees it.
+    cfg.render.renderer.outputs.seg = true;
     let mut env = Env::new(cfg)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

@@ -10,7 +10,7 @@ use std::time::Instant;
 use vapo_affordance::inference::bench_detection;
 use vapo_affordance::model::{Camera, ModelConfig};
 use vapo_affordance::train::bench_unet_step;
-use vapo_sim::control::Action;
+use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::{objects, scene};
 
@@ -72,11 +72,15 @@ fn rate(n: usize, mut f: impl FnMut()) -> f64 {
 
 fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
     let n = |base: f64| ((base * scale).ceil() as usize).max(1);
-    let cfg = EnvConfig {
+    // The lift task's pickup actions in a play env, which never terminates; segmentation on
+    // for the robot's pixel count below.
+    let mut cfg = EnvConfig {
         task: TaskKind::Play,
+        action_mode: Some(ActionMode::Pickup),
         max_steps: usize::MAX,
         ..Default::default()
     };
+    cfg.render.renderer.outputs.seg = true;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let pool = objects::select(&cfg.scene.objects)?;
     let drawn = scene::draw_objects(&cfg.scene, &pool, &mut rng);

@@ -6,9 +6,9 @@ use crate::output::report;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::json;
-use std::cell::RefCell;
 use std::path::{Path, PathBuf};
-use std::rc::Rc;
+use std::sync::{Arc, Mutex};
+use vapo_sim::control::ActionMode;
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::render::{
     depth_to_colormap, iso_to_rows, save_png, seg_to_colors, CameraRig, Frame, GifWriter, Renderer,
@@ -47,6 +47,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     cfg.scene.objects = args.objects.clone();
     cfg.render.static_camera = true;
     cfg.render.gripper_camera = true;
+    // The snapshot shows the ground-truth segmentation too.
+    cfg.render.renderer.outputs.seg = true;
     match (&args.video, args.oracle) {
         (Some(video), true) => oracle_video(cfg, &args, video),
         (Some(_), false) => bail!("--video records an oracle episode: add --oracle"),
@@ -148,13 +150,14 @@ fn oracle_video(mut cfg: EnvConfig, args: &RenderArgs, video: &Path) -> Result<(
         SceneKind::Tabletop => TaskKind::Lift,
         SceneKind::Drawer => TaskKind::Drawer,
     };
+    cfg.action_mode = Some(ActionMode::Absolute);
     cfg.max_steps = 300;
     if let Some(dir) = video.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let mut env = Env::new(cfg)?;
-    let gif = Rc::new(RefCell::new(GifWriter::new(video, 15.0)?));
-    let failure: Rc<RefCell<Option<anyhow::Error>>> = Rc::new(RefCell::new(None));
+    let gif = Arc::new(Mutex::new(GifWriter::new(video, 15.0)?));
+    let failure: Arc<Mutex<Option<anyhow::Error>>> = Arc::new(Mutex::new(None));
     let (renderer, rig) = (env.renderer().clone(), env.camera_rig().clone());
     let (gif_in, failure_in) = (gif.clone(), failure.clone());
     let mut frame = 0usize;
@@ -162,8 +165,12 @@ fn oracle_video(mut cfg: EnvConfig, args: &RenderArgs, video: &Path) -> Result<(
         frame += 1;
         // 30 Hz control, 15 fps video.
         if frame.is_multiple_of(2) {
-            if let Err(e) = push_views(&mut gif_in.borrow_mut(), &renderer, &rig, world) {
-                failure_in.borrow_mut().get_or_insert(e);
+            let mut gif = gif_in.lock().expect("the observer runs on this thread");
+            if let Err(e) = push_views(&mut gif, &renderer, &rig, world) {
+                failure_in
+                    .lock()
+                    .expect("the observer runs on this thread")
+                    .get_or_insert(e);
             }
         }
     })));
@@ -176,13 +183,14 @@ fn oracle_video(mut cfg: EnvConfig, args: &RenderArgs, video: &Path) -> Result<(
         SceneKind::Drawer => oracle::open_drawer(&mut env, args.seed)?,
     };
     env.set_observer(None);
-    if let Some(e) = failure.borrow_mut().take() {
+    if let Some(e) = failure.lock().expect("observer dropped").take() {
         return Err(e);
     }
-    let gif = Rc::try_unwrap(gif)
+    let gif = Arc::try_unwrap(gif)
         .ok()
         .expect("observer dropped")
-        .into_inner();
+        .into_inner()
+        .expect("observer dropped");
     let frames = gif.frames();
     let path = gif
         .finish()

@@ -2,14 +2,12 @@
 
 use crate::config;
 use crate::output::{progress, report};
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
-use rand::seq::SliceRandom;
-use rand_chacha::rand_core::SeedableRng;
 use serde_json::json;
+use vapo_sim::control::ActionMode;
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::math::quat_xyzw;
-use vapo_sim::objects;
 use vapo_sim::oracle;
 use vapo_sim::robot::kinematics;
 use vapo_sim::scene::SceneKind;
@@ -95,41 +93,21 @@ fn run_oracle(args: OracleArgs) -> Result<()> {
     }
 }
 
-fn lift_every_object(mut cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
-    cfg.scene.kind = SceneKind::Tabletop;
-    cfg.scene.objects = args.objects.clone();
-    let pool = objects::select(&args.objects)?;
-    let mut env = Env::new(cfg.clone())?;
-    let bar = progress(pool.len() as u64, "oracle lift");
-    let mut per_object = serde_json::Map::new();
-    let mut successes = 0;
-    for (i, target) in pool.iter().enumerate() {
-        let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(i as u64);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut others: Vec<_> = pool
-            .iter()
-            .filter(|o| o.name != target.name)
-            .cloned()
-            .collect();
-        others.shuffle(&mut rng);
-        others.truncate(cfg.scene.n_objects.saturating_sub(1));
-        let outcome = oracle::lift(&mut env, seed, target, &others)
-            .with_context(|| format!("oracle lift of '{}'", target.name))?;
-        successes += outcome.success as usize;
-        per_object.insert(target.name.clone(), json!(outcome.success));
-        bar.inc(1);
-    }
+fn lift_every_object(cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
+    let bar = progress(0, "oracle lift");
+    let lifted = oracle::lift_every_object(&cfg, &args.objects, args.seed, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
     bar.finish_and_clear();
-    report(
-        args.json,
-        &json!({ "objects": pool.len(), "successes": successes, "per_object": per_object }),
-    );
+    report(args.json, &serde_json::to_value(&lifted)?);
     Ok(())
 }
 
 fn open_drawer(mut cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
     cfg.scene.kind = SceneKind::Drawer;
     cfg.scene.objects = args.objects.clone();
+    cfg.action_mode = Some(ActionMode::Absolute);
     let mut env = Env::new(cfg)?;
     let bar = progress(args.episodes as u64, "oracle drawer");
     let mut successes = 0;

@@ -16,7 +16,7 @@ use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, EnvError, Obs, TaskKind};
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::render::Frame;
-use vapo_sim::scene::{SceneError, SceneKind};
+use vapo_sim::scene::SceneKind;
 use vapo_sim::world::{seg, World};
 
 use crate::episode::{
@@ -73,8 +73,12 @@ pub struct CollectConfig {
 
 impl Default for CollectConfig {
     fn default() -> Self {
+        // Collection records segmentation as ground truth (`env_config` turns it on either
+        // way); the default says so, so the manifest shows it.
+        let mut env = EnvConfig::default();
+        env.render.renderer.outputs.seg = true;
         CollectConfig {
-            env: EnvConfig::default(),
+            env,
             teleop: TeleopConfig::default(),
             scenes: Scenes::Tabletop,
             drawer_fraction: 0.4,
@@ -138,11 +142,10 @@ pub fn episode_seed(seed: u64, episode: usize) -> u64 {
     rng.next_u64()
 }
 
-/// Streams of an episode's seed: the scene (the env), the teleoperator, the scene choice.
+/// Streams of an episode's seed: the scene (the env, whose replacement seeds of crowded
+/// layouts use streams 16 and up), the teleoperator, the scene choice.
 const TELEOP_STREAM: u64 = 1;
 const SCENE_CHOICE_STREAM: u64 = 2;
-/// Streams from here on give the replacement seeds of crowded layouts.
-const LAYOUT_RETRY_STREAM: u64 = 16;
 
 fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -346,32 +349,8 @@ fn record_frame(
     Ok(())
 }
 
-/// Scene layouts tried before giving up: a seed whose objects find no room is replaced by
-/// seeds derived from it, so the episode still depends on its seed alone.
-const SCENE_ATTEMPTS: u64 = 8;
-
-/// Resets `env` from `seed`, or from the first seed derived from it whose layout has room
-/// for the objects; returns the observation and the seed used.
-fn reset_with_room(env: &mut Env, seed: u64) -> Result<(Obs, u64), CollectError> {
-    let mut attempt = 0;
-    loop {
-        let seed_used = if attempt == 0 {
-            seed
-        } else {
-            stream(seed, LAYOUT_RETRY_STREAM + attempt).next_u64()
-        };
-        match env.reset(seed_used) {
-            Ok(obs) => return Ok((obs, seed_used)),
-            Err(EnvError::Scene(SceneError::NoRoom(..))) if attempt + 1 < SCENE_ATTEMPTS => {
-                attempt += 1
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
-}
-
 /// Plays and records one episode of `frames` frames in `env` from `seed`; returns it with the
-/// seed its scene was built from (see [`SCENE_ATTEMPTS`]).
+/// seed its scene was built from ([`Env::scene_seed`]: a layout with no room is replaced).
 pub fn record_episode(
     env: &mut Env,
     teleop: &TeleopConfig,
@@ -379,7 +358,8 @@ pub fn record_episode(
     index: usize,
     seed: u64,
 ) -> Result<(Episode, u64), CollectError> {
-    let (mut obs, seed) = reset_with_room(env, seed)?;
+    let mut obs = env.reset(seed)?;
+    let seed = env.scene_seed().expect("reset builds a scene");
     let rig = env.camera_rig().clone();
     let area = play_area(env.config());
     let world = env.world().expect("reset builds a world");

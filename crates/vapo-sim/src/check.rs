@@ -1,9 +1,10 @@
 //! An env checker in the spirit of Gymnasium's `check_env`: run it on any [`EnvConfig`] to
 //! catch non-determinism, state leaking across resets, stepping after the end and accepted
-//! bad actions.
+//! bad actions (non-finite, out of range, or of another mode).
 
-use crate::control::Action;
+use crate::control::{Action, ActionMode, ActionSpace};
 use crate::env::{Env, EnvConfig, EnvError, Obs, Step};
+use crate::math::Iso;
 use crate::scene::describe;
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -45,17 +46,49 @@ fn obs_bits(obs: &Obs) -> Vec<u64> {
     bits
 }
 
-/// A seeded random action of the kind the env's task uses.
-pub fn random_action(cfg: &EnvConfig, rng: &mut ChaCha8Rng) -> Action {
-    let mut sample = || rng.random_range(-1.0..1.0);
-    match cfg.scene.kind {
-        crate::scene::SceneKind::Drawer => {
-            Action::Relative(std::array::from_fn(|i| if i == 6 { 1.0 } else { sample() }))
+/// A seeded random action of `space`, uniform within its bounds, with the gripper open (so a
+/// lift episode runs on).
+pub fn random_action(space: &ActionSpace, rng: &mut ChaCha8Rng) -> Action {
+    let gripper = space.mode.gripper_index();
+    let values: Vec<f64> = (0..space.dim())
+        .map(|i| {
+            if i == gripper {
+                1.0
+            } else {
+                rng.random_range(space.low[i]..space.high[i])
+            }
+        })
+        .collect();
+    Action::from_values(space.mode, &values).expect("a sample within the bounds is valid")
+}
+
+/// Actions `step` must reject in an env of `space`: non-finite or out-of-range components of
+/// its mode, and an action of another mode.
+fn bad_actions(space: &ActionSpace) -> Vec<Action> {
+    let (nan, inf) = (f64::NAN, f64::INFINITY);
+    let mut bad = match space.mode {
+        ActionMode::Pickup => vec![
+            Action::Pickup([nan, 0.0, 0.0, 0.0, 1.0]),
+            Action::Pickup([0.0, 0.0, 2.0, 0.0, 1.0]),
+        ],
+        ActionMode::Relative => vec![
+            Action::Relative([0.0, 0.0, 0.0, inf, 0.0, 0.0, 1.0]),
+            Action::Relative([0.0, -1.5, 0.0, 0.0, 0.0, 0.0, 1.0]),
+        ],
+        ActionMode::Absolute => {
+            let mut tcp = Iso::identity();
+            tcp.translation.vector.x = nan;
+            vec![Action::Absolute {
+                tcp,
+                close_gripper: false,
+            }]
         }
-        crate::scene::SceneKind::Tabletop => {
-            Action::Pickup(std::array::from_fn(|i| if i == 4 { 1.0 } else { sample() }))
-        }
-    }
+    };
+    bad.push(match space.mode {
+        ActionMode::Pickup => Action::Relative([0.0; 7]),
+        ActionMode::Relative | ActionMode::Absolute => Action::Pickup([0.0; 5]),
+    });
+    bad
 }
 
 /// Runs `steps` seeded random steps from `reset(seed)`; returns the observation bits of
@@ -64,7 +97,7 @@ fn rollout(env: &mut Env, seed: u64, steps: usize) -> Result<(Vec<Vec<u64>>, boo
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let mut trace = vec![obs_bits(&env.reset(seed)?)];
     for _ in 0..steps {
-        let action = random_action(env.config(), &mut rng);
+        let action = random_action(&env.action_space(), &mut rng);
         let Step {
             obs,
             terminated,
@@ -86,8 +119,12 @@ fn rollout(env: &mut Env, seed: u64, steps: usize) -> Result<(Vec<Vec<u64>>, boo
 /// Checks an env configuration; `steps` random steps per rollout.
 pub fn check_env(cfg: &EnvConfig, steps: usize) -> Result<(), CheckError> {
     let mut env = Env::new(cfg.clone())?;
+    let space = env.action_space();
+    if space.dim() != space.low.len() || space.dim() != space.high.len() {
+        return Err(fail("the action bounds do not match the action length"));
+    }
     if !matches!(
-        env.step(&random_action(cfg, &mut ChaCha8Rng::seed_from_u64(0))),
+        env.step(&random_action(&space, &mut ChaCha8Rng::seed_from_u64(0))),
         Err(EnvError::NotReset)
     ) {
         return Err(fail("step() before reset() must be an error"));
@@ -118,14 +155,18 @@ pub fn check_env(cfg: &EnvConfig, steps: usize) -> Result<(), CheckError> {
     }
     // Bad actions are rejected, and leave the episode usable.
     env.reset(3)?;
-    for bad in [
-        Action::Pickup([f64::NAN, 0.0, 0.0, 0.0, 1.0]),
-        Action::Pickup([0.0, 0.0, 2.0, 0.0, 1.0]),
-        Action::Relative([0.0, 0.0, 0.0, f64::INFINITY, 0.0, 0.0, 1.0]),
-    ] {
-        if !matches!(env.step(&bad), Err(EnvError::Action(_))) {
+    for bad in bad_actions(&space) {
+        let rejected = if bad.mode() == space.mode {
+            matches!(env.step(&bad), Err(EnvError::Action(_)))
+        } else {
+            matches!(env.step(&bad), Err(EnvError::ActionMode { .. }))
+        };
+        if !rejected {
             return Err(fail(format!("bad action {bad:?} was accepted")));
         }
+    }
+    if env.steps() != 0 {
+        return Err(fail("a rejected action counted as a step"));
     }
     // Stepping after the end is an error.
     let mut short = cfg.clone();
@@ -136,7 +177,7 @@ pub fn check_env(cfg: &EnvConfig, steps: usize) -> Result<(), CheckError> {
         return Err(fail("the episode did not end at max_steps"));
     }
     if !matches!(
-        env.step(&random_action(cfg, &mut ChaCha8Rng::seed_from_u64(1))),
+        env.step(&random_action(&space, &mut ChaCha8Rng::seed_from_u64(1))),
         Err(EnvError::EpisodeOver)
     ) {
         return Err(fail("step() after the episode ended must be an error"));

@@ -22,15 +22,147 @@ pub enum Action {
     Absolute { tcp: Iso, close_gripper: bool },
 }
 
+/// The three control modes, as an env config names the one its task takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionMode {
+    /// [`Action::Pickup`]: 5-D, all in [-1, 1].
+    Pickup,
+    /// [`Action::Relative`]: 7-D, all in [-1, 1].
+    Relative,
+    /// [`Action::Absolute`], as a vector the 7-D absolute action of the play data:
+    /// x, y, z (world metres), roll, pitch, yaw (extrinsic xyz, radians), gripper
+    /// (> 0 open, <= 0 close).
+    Absolute,
+}
+
+impl ActionMode {
+    /// Length of the mode's action vector.
+    pub fn dim(self) -> usize {
+        match self {
+            ActionMode::Pickup => 5,
+            ActionMode::Relative | ActionMode::Absolute => 7,
+        }
+    }
+
+    /// Index of the gripper component in the action vector.
+    pub fn gripper_index(self) -> usize {
+        self.dim() - 1
+    }
+}
+
+impl std::fmt::Display for ActionMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ActionMode::Pickup => "pickup",
+            ActionMode::Relative => "relative",
+            ActionMode::Absolute => "absolute",
+        })
+    }
+}
+
+impl std::str::FromStr for ActionMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "pickup" => Ok(Self::Pickup),
+            "relative" => Ok(Self::Relative),
+            "absolute" => Ok(Self::Absolute),
+            other => Err(format!(
+                "unknown action mode '{other}' (expected pickup, relative or absolute)"
+            )),
+        }
+    }
+}
+
+/// An env's action space: the mode and per-component bounds of its action vectors.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ActionSpace {
+    pub mode: ActionMode,
+    pub low: Vec<f64>,
+    pub high: Vec<f64>,
+}
+
+impl ActionSpace {
+    /// The bounds of `mode`: [-1, 1] for the pickup and relative modes; for the absolute mode
+    /// the workspace box, [-pi, pi] for the angles and [-1, 1] for the gripper.
+    pub fn new(mode: ActionMode, workspace: &WorkspaceBox) -> Self {
+        let (low, high) = match mode {
+            ActionMode::Pickup | ActionMode::Relative => {
+                (vec![-1.0; mode.dim()], vec![1.0; mode.dim()])
+            }
+            ActionMode::Absolute => {
+                let mut low = workspace.min.to_vec();
+                let mut high = workspace.max.to_vec();
+                low.extend([-PI, -PI, -PI, -1.0]);
+                high.extend([PI, PI, PI, 1.0]);
+                (low, high)
+            }
+        };
+        Self { mode, low, high }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.mode.dim()
+    }
+}
+
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ActionError {
     #[error("action component {index} is {value}: actions must be finite")]
     NotFinite { index: usize, value: f64 },
     #[error("action component {index} is {value}: relative actions must lie in [-1, 1]")]
     OutOfRange { index: usize, value: f64 },
+    #[error("a {mode} action has {expected} components, got {actual}")]
+    Length {
+        mode: ActionMode,
+        expected: usize,
+        actual: usize,
+    },
 }
 
 impl Action {
+    /// The action of `mode` from its vector form (see [`ActionMode`]); the values are checked
+    /// as [`Action::validate`] does.
+    pub fn from_values(mode: ActionMode, values: &[f64]) -> Result<Action, ActionError> {
+        if values.len() != mode.dim() {
+            return Err(ActionError::Length {
+                mode,
+                expected: mode.dim(),
+                actual: values.len(),
+            });
+        }
+        let action = match mode {
+            ActionMode::Pickup => Action::Pickup(std::array::from_fn(|i| values[i])),
+            ActionMode::Relative => Action::Relative(std::array::from_fn(|i| values[i])),
+            ActionMode::Absolute => {
+                if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                    return Err(ActionError::NotFinite {
+                        index,
+                        value: values[index],
+                    });
+                }
+                Action::Absolute {
+                    tcp: Iso::from_parts(
+                        Translation3::new(values[0], values[1], values[2]),
+                        UnitQuaternion::from_euler_angles(values[3], values[4], values[5]),
+                    ),
+                    close_gripper: values[6] <= 0.0,
+                }
+            }
+        };
+        action.validate()?;
+        Ok(action)
+    }
+
+    pub fn mode(&self) -> ActionMode {
+        match self {
+            Action::Pickup(_) => ActionMode::Pickup,
+            Action::Relative(_) => ActionMode::Relative,
+            Action::Absolute { .. } => ActionMode::Absolute,
+        }
+    }
+
     /// Rejects NaN, infinite and out-of-range actions.
     pub fn validate(&self) -> Result<(), ActionError> {
         let check = |values: &[f64], bounded: bool| {

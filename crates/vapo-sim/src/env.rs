@@ -4,7 +4,9 @@
 //! agent. The lift task is the paper's success test: when the gripper closes, the env closes
 //! it fully, lifts, and waits 2 s in the air; success if an object is still held.
 
-use crate::control::{self, Action, ActionError, ControlConfig, MotionReport};
+use crate::control::{
+    self, Action, ActionError, ActionMode, ActionSpace, ControlConfig, MotionReport,
+};
 use crate::math::{quat_xyzw, Iso, Translation3};
 use crate::objects::{self, ObjectSpec};
 use crate::render::{
@@ -12,7 +14,7 @@ use crate::render::{
 };
 use crate::scene::{self, SceneConfig, SceneError, SceneKind};
 use crate::world::{seg, PhysicsConfig, World};
-use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -37,6 +39,19 @@ impl std::str::FromStr for TaskKind {
             other => Err(format!(
                 "unknown task '{other}' (expected play, lift or drawer)"
             )),
+        }
+    }
+}
+
+impl TaskKind {
+    /// The action mode a task takes unless its config names another: the paper's 5-D pickup
+    /// action for the lift, its 7-D relative action for the drawer, and absolute poses for
+    /// play (the teleoperator's commands).
+    pub fn default_action_mode(self) -> ActionMode {
+        match self {
+            TaskKind::Play => ActionMode::Absolute,
+            TaskKind::Lift => ActionMode::Pickup,
+            TaskKind::Drawer => ActionMode::Relative,
         }
     }
 }
@@ -67,15 +82,30 @@ impl Default for LiftConfig {
 
 /// Which cameras are rendered into each observation (RL renders only the gripper camera;
 /// play-data collection both).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderConfig {
     pub static_camera: bool,
     pub gripper_camera: bool,
+    /// The renderer. Segmentation is ground truth, so observations carry none by default
+    /// (`renderer.outputs.seg = false`); labelling and evaluation turn it on.
     pub renderer: RendererConfig,
     /// Seeded domain randomisation, drawn anew at every reset from the episode's seed
     /// (all zero, i.e. off, by default).
     pub randomization: Randomization,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        let mut renderer = RendererConfig::default();
+        renderer.outputs.seg = false;
+        Self {
+            static_camera: false,
+            gripper_camera: false,
+            renderer,
+            randomization: Randomization::default(),
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -85,6 +115,9 @@ pub struct EnvConfig {
     pub physics: PhysicsConfig,
     pub control: ControlConfig,
     pub task: TaskKind,
+    /// The actions `step` takes; unset: the task's own ([`TaskKind::default_action_mode`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub action_mode: Option<ActionMode>,
     pub lift: LiftConfig,
     pub cameras: CameraConfig,
     pub render: RenderConfig,
@@ -100,6 +133,7 @@ impl Default for EnvConfig {
             physics: PhysicsConfig::default(),
             control: ControlConfig::default(),
             task: TaskKind::Lift,
+            action_mode: None,
             lift: LiftConfig::default(),
             cameras: CameraConfig::default(),
             render: RenderConfig::default(),
@@ -109,10 +143,27 @@ impl Default for EnvConfig {
     }
 }
 
+impl EnvConfig {
+    /// The action mode `step` takes: the configured one, else the task's.
+    pub fn action_mode(&self) -> ActionMode {
+        self.action_mode
+            .unwrap_or_else(|| self.task.default_action_mode())
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
     #[error("bad action: {0}")]
     Action(#[from] ActionError),
+    #[error(
+        "this env takes {expected} actions ({} components; action_mode in the env config), \
+         got a {got} action",
+        expected.dim()
+    )]
+    ActionMode {
+        expected: ActionMode,
+        got: ActionMode,
+    },
     #[error("step() called before reset()")]
     NotReset,
     #[error("step() called after the episode ended: call reset()")]
@@ -198,11 +249,31 @@ pub struct Step {
     pub info: StepInfo,
 }
 
-/// The environment. Simulator state, including ground truth, is reachable through
-/// [`Env::world`] for oracles, the scripted teleoperator and evaluation only.
 /// Called with the world after every control step, scripted ones (the lift) included.
-pub type StepObserver = Box<dyn FnMut(&World)>;
+pub type StepObserver = Box<dyn FnMut(&World) + Send>;
 
+/// Scene layouts tried per reset: a seed whose objects find no room on the table is replaced
+/// by seeds derived from it, so the episode still depends on its seed alone.
+pub const SCENE_ATTEMPTS: u64 = 8;
+/// ChaCha streams of a reset seed that give its replacement seeds (stream 16 + attempt).
+const LAYOUT_RETRY_STREAM: u64 = 16;
+
+/// The seed of layout attempt `attempt` of a reset from `seed` (attempt 0 is `seed` itself).
+pub fn layout_seed(seed: u64, attempt: u64) -> u64 {
+    if attempt == 0 {
+        return seed;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(LAYOUT_RETRY_STREAM + attempt);
+    rng.next_u64()
+}
+
+/// The environment. `reset(seed)` builds a fresh scene from the seed alone; `step(action)`
+/// takes actions of the config's [`ActionMode`] only (see [`Env::action_space`]).
+/// Observations hold proprioception and the selected cameras' images, without segmentation
+/// unless the config asks for it. Simulator state, including ground truth, is reachable
+/// through [`Env::world`] for oracles, the scripted teleoperator and evaluation only.
+/// An `Env` is `Send`, so evaluation envs can run in threads.
 pub struct Env {
     observer: Option<StepObserver>,
     cfg: EnvConfig,
@@ -210,6 +281,8 @@ pub struct Env {
     renderer: Renderer,
     pool: Vec<ObjectSpec>,
     world: Option<World>,
+    /// The seed the current scene was built from (see [`layout_seed`]).
+    scene_seed: Option<u64>,
     steps: usize,
     done: bool,
     /// Name of the object the lift task must raise (None: any object).
@@ -231,6 +304,7 @@ impl Env {
             renderer,
             pool,
             world: None,
+            scene_seed: None,
             steps: 0,
             done: false,
             lift_target: None,
@@ -241,12 +315,24 @@ impl Env {
         &self.cfg
     }
 
+    /// The mode and bounds of the actions `step` takes.
+    pub fn action_space(&self) -> ActionSpace {
+        ActionSpace::new(self.cfg.action_mode(), &self.cfg.control.workspace)
+    }
+
+    /// Length of an action vector of this env's mode.
+    pub fn action_dim(&self) -> usize {
+        self.cfg.action_mode().dim()
+    }
+
     /// The objects this env draws its scenes from.
     pub fn object_pool(&self) -> &[ObjectSpec] {
         &self.pool
     }
 
-    /// A fresh, independent episode: the scene is rebuilt from `seed` alone.
+    /// A fresh, independent episode: the scene is rebuilt from `seed` alone. A layout with no
+    /// room for its objects is replaced by the next of up to [`SCENE_ATTEMPTS`] seeds derived
+    /// from `seed` ([`layout_seed`]; [`Env::scene_seed`] says which one was used).
     pub fn reset(&mut self, seed: u64) -> Result<Obs, EnvError> {
         self.reset_with_objects(seed, None)
     }
@@ -258,6 +344,24 @@ impl Env {
         seed: u64,
         objects: Option<&[ObjectSpec]>,
     ) -> Result<Obs, EnvError> {
+        let mut attempt = 0;
+        loop {
+            match self.build_scene(layout_seed(seed, attempt), objects) {
+                Err(EnvError::Scene(SceneError::NoRoom(..))) if attempt + 1 < SCENE_ATTEMPTS => {
+                    attempt += 1
+                }
+                result => return result,
+            }
+        }
+    }
+
+    /// The seed the current scene was built from: the reset's seed, or the derived seed that
+    /// replaced a layout with no room. None before the first reset.
+    pub fn scene_seed(&self) -> Option<u64> {
+        self.scene_seed
+    }
+
+    fn build_scene(&mut self, seed: u64, objects: Option<&[ObjectSpec]>) -> Result<Obs, EnvError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let drawn;
         let objects = match objects {
@@ -279,6 +383,7 @@ impl Env {
             });
         }
         self.world = Some(world);
+        self.scene_seed = Some(seed);
         self.steps = 0;
         self.done = false;
         self.lift_target = None;
@@ -334,7 +439,15 @@ impl Env {
         Obs { robot, images }
     }
 
+    /// One control step of `action`, which must be of the env's [`ActionMode`].
     pub fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
+        let expected = self.cfg.action_mode();
+        if action.mode() != expected {
+            return Err(EnvError::ActionMode {
+                expected,
+                got: action.mode(),
+            });
+        }
         action.validate()?;
         if self.done {
             return Err(EnvError::EpisodeOver);

@@ -1,10 +1,17 @@
 //! Scripted oracles that read ground truth (object poses, grasp regions, the drawer handle).
-//! They check the physics and serve as upper baselines; no learner uses them.
+//! They check the physics and serve as upper baselines; no learner uses them. They command
+//! absolute TCP poses, so their env's action mode must be [`ActionMode::Absolute`].
 
-use crate::control::{tcp_yaw, top_down, Action};
-use crate::env::{Env, EnvError, Step};
+use crate::control::{tcp_yaw, top_down, Action, ActionMode};
+use crate::env::{Env, EnvConfig, EnvError, Step, TaskKind};
 use crate::math::{Iso, Translation3, Vector3};
-use crate::objects::ObjectSpec;
+use crate::objects::{self, ObjectSpec};
+use crate::scene::SceneKind;
+use rand::seq::SliceRandom;
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
 /// Height above the grasp point from which the oracle descends.
@@ -102,6 +109,59 @@ pub fn lift(
     })
 }
 
+/// The figures of [`lift_every_object`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LiftReport {
+    /// Objects attempted.
+    pub objects: usize,
+    pub successes: usize,
+    /// Per attempted object, whether the lift held it.
+    pub per_object: BTreeMap<String, bool>,
+}
+
+/// The oracle protocol behind the README's lift figure: every object of `selection` is lifted
+/// once, object `i` in a tabletop scene seeded `seed * 1_000_003 + i` together with
+/// `scene.n_objects - 1` other objects of the selection drawn from that seed. `cfg` gives
+/// everything else (physics, control, lift); its task, scene kind, objects and action mode
+/// are set here. `progress` is called after every object with (done, total).
+pub fn lift_every_object(
+    cfg: &EnvConfig,
+    selection: &str,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<LiftReport, EnvError> {
+    let mut cfg = cfg.clone();
+    cfg.task = TaskKind::Lift;
+    cfg.action_mode = Some(ActionMode::Absolute);
+    cfg.scene.kind = SceneKind::Tabletop;
+    cfg.scene.objects = selection.to_string();
+    let pool = objects::select(selection)?;
+    let mut env = Env::new(cfg.clone())?;
+    let mut report = LiftReport {
+        objects: pool.len(),
+        successes: 0,
+        per_object: BTreeMap::new(),
+    };
+    for (i, target) in pool.iter().enumerate() {
+        let seed = seed.wrapping_mul(1_000_003).wrapping_add(i as u64);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut others: Vec<_> = pool
+            .iter()
+            .filter(|o| o.name != target.name)
+            .cloned()
+            .collect();
+        others.shuffle(&mut rng);
+        others.truncate(cfg.scene.n_objects.saturating_sub(1));
+        let outcome = lift(&mut env, seed, target, &others)?;
+        report.successes += usize::from(outcome.success);
+        report
+            .per_object
+            .insert(target.name.clone(), outcome.success);
+        progress(i + 1, pool.len());
+    }
+    Ok(report)
+}
+
 /// Opens the drawer by its handle: top-down pinch across the vertical bar, then pull.
 /// The env's scene must be `drawer` and its task `drawer`.
 pub fn open_drawer(env: &mut Env, seed: u64) -> Result<OracleOutcome, EnvError> {
@@ -133,12 +193,19 @@ pub fn open_drawer(env: &mut Env, seed: u64) -> Result<OracleOutcome, EnvError> 
             close_gripper: true,
         })?);
     }
+    // The pull: one relative step's length (`max_rel_pos`) along the pull direction per
+    // control step, the orientation held.
+    let pull = Vector3::new(pull_dir.x, pull_dir.y, 0.0) * env.config().control.max_rel_pos;
     while let Some(step) = &last {
         if step.terminated || step.truncated {
             break;
         }
-        let a = [pull_dir.x, pull_dir.y, 0.0, 0.0, 0.0, 0.0, -1.0];
-        last = Some(env.step(&Action::Relative(a))?);
+        let mut tcp = env.world().expect("reset").tcp_pose();
+        tcp.translation.vector += pull;
+        last = Some(env.step(&Action::Absolute {
+            tcp,
+            close_gripper: true,
+        })?);
     }
     let step = last.expect("at least one step");
     Ok(OracleOutcome {

@@ -2,11 +2,11 @@
 //! objects at rest, bad input.
 
 use vapo_sim::check::check_env;
-use vapo_sim::control::Action;
-use vapo_sim::env::{Env, EnvConfig, EnvError, TaskKind};
+use vapo_sim::control::{Action, ActionMode};
+use vapo_sim::env::{layout_seed, Env, EnvConfig, EnvError, TaskKind};
 use vapo_sim::math::Iso;
+use vapo_sim::oracle;
 use vapo_sim::scene::SceneKind;
-use vapo_sim::{objects, oracle};
 
 fn config(kind: SceneKind, task: TaskKind) -> EnvConfig {
     let mut cfg = EnvConfig {
@@ -31,10 +31,24 @@ fn env_checker_passes_on_every_scene_and_task() {
 }
 
 #[test]
+fn env_checker_passes_in_every_action_mode() {
+    for mode in [
+        ActionMode::Pickup,
+        ActionMode::Relative,
+        ActionMode::Absolute,
+    ] {
+        let mut cfg = config(SceneKind::Tabletop, TaskKind::Lift);
+        cfg.action_mode = Some(mode);
+        check_env(&cfg, 10).unwrap_or_else(|e| panic!("{mode}: {e}"));
+    }
+}
+
+#[test]
 fn env_checker_covers_rendered_observations() {
     let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
     cfg.render.static_camera = true;
     cfg.render.gripper_camera = true;
+    cfg.render.renderer.outputs.seg = true;
     check_env(&cfg, 3).unwrap();
     let mut env = Env::new(cfg).unwrap();
     let obs = env.reset(0).unwrap();
@@ -61,24 +75,25 @@ fn env_checker_covers_rendered_observations() {
     }
 }
 
+/// The protocol of `vapo sim oracle --objects all` (README: 30 of 30).
 #[test]
 fn oracle_lifts_at_least_27_of_30_objects() {
-    let pool = objects::select("all").unwrap();
-    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Lift)).unwrap();
-    let mut failed = Vec::new();
-    for (i, target) in pool.iter().enumerate() {
-        let others: Vec<_> = pool.iter().cycle().skip(i + 1).take(4).cloned().collect();
-        let outcome = oracle::lift(&mut env, i as u64, target, &others).unwrap();
-        if !outcome.success {
-            failed.push(target.name.clone());
-        }
-    }
-    assert!(failed.len() <= 3, "oracle failed on {failed:?}");
+    let cfg = config(SceneKind::Tabletop, TaskKind::Lift);
+    let mut calls = 0;
+    let lifted = oracle::lift_every_object(&cfg, "all", 0, &mut |_, _| calls += 1).unwrap();
+    assert_eq!(
+        (lifted.objects, lifted.per_object.len(), calls),
+        (30, 30, 30)
+    );
+    let failed: Vec<_> = lifted.per_object.iter().filter(|(_, ok)| !**ok).collect();
+    assert!(lifted.successes >= 27, "oracle failed on {failed:?}");
 }
 
 #[test]
 fn oracle_opens_the_drawer() {
-    let mut env = Env::new(config(SceneKind::Drawer, TaskKind::Drawer)).unwrap();
+    let mut cfg = config(SceneKind::Drawer, TaskKind::Drawer);
+    cfg.action_mode = Some(ActionMode::Absolute);
+    let mut env = Env::new(cfg).unwrap();
     let opened = (0..5)
         .filter(|&s| oracle::open_drawer(&mut env, s).unwrap().success)
         .count();
@@ -88,7 +103,9 @@ fn oracle_opens_the_drawer() {
 
 #[test]
 fn closing_on_nothing_fails_the_lift() {
-    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Lift)).unwrap();
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Lift);
+    cfg.action_mode = Some(ActionMode::Absolute);
+    let mut env = Env::new(cfg).unwrap();
     let obs = env.reset(2).unwrap();
     let mut high = obs.robot.tcp_pose();
     high.translation.vector.z = 0.3;
@@ -177,33 +194,174 @@ fn the_hand_never_drives_through_the_table_or_onto_objects() {
 
 #[test]
 fn bad_actions_are_errors() {
-    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Play)).unwrap();
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
+    cfg.action_mode = Some(ActionMode::Pickup);
+    let mut env = Env::new(cfg.clone()).unwrap();
     assert!(matches!(
         env.step(&Action::Pickup([0.0; 5])),
         Err(EnvError::NotReset)
     ));
     env.reset(0).unwrap();
-    let mut nan_pose = env.world().unwrap().tcp_pose();
-    nan_pose.translation.vector.x = f64::NAN;
     for bad in [
         Action::Pickup([0.0, f64::NAN, 0.0, 0.0, 1.0]),
         Action::Pickup([0.0, 0.0, -1.5, 0.0, 1.0]),
-        Action::Relative([0.0, 0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY, 1.0]),
-        Action::Absolute {
-            tcp: nan_pose,
-            close_gripper: false,
-        },
     ] {
         assert!(
             matches!(env.step(&bad), Err(EnvError::Action(_))),
             "{bad:?} accepted"
         );
     }
+    cfg.action_mode = Some(ActionMode::Relative);
+    let mut env = Env::new(cfg.clone()).unwrap();
+    env.reset(0).unwrap();
+    let bad = Action::Relative([0.0, 0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY, 1.0]);
+    assert!(matches!(env.step(&bad), Err(EnvError::Action(_))));
+    cfg.action_mode = Some(ActionMode::Absolute);
+    let mut env = Env::new(cfg).unwrap();
+    env.reset(0).unwrap();
+    let mut nan_pose = env.world().unwrap().tcp_pose();
+    nan_pose.translation.vector.x = f64::NAN;
+    let bad = Action::Absolute {
+        tcp: nan_pose,
+        close_gripper: false,
+    };
+    assert!(matches!(env.step(&bad), Err(EnvError::Action(_))));
+    assert_eq!(env.steps(), 0, "a rejected action counted as a step");
+}
+
+#[test]
+fn each_task_takes_its_own_action_mode_and_rejects_the_others() {
+    for (kind, task, mode, dim) in [
+        (SceneKind::Tabletop, TaskKind::Lift, ActionMode::Pickup, 5),
+        (SceneKind::Drawer, TaskKind::Drawer, ActionMode::Relative, 7),
+        (SceneKind::Tabletop, TaskKind::Play, ActionMode::Absolute, 7),
+    ] {
+        let mut env = Env::new(config(kind, task)).unwrap();
+        let space = env.action_space();
+        assert_eq!((space.mode, env.action_dim()), (mode, dim), "{task:?}");
+        assert_eq!((space.low.len(), space.high.len()), (dim, dim));
+        assert!(space.low.iter().zip(&space.high).all(|(lo, hi)| lo < hi));
+        env.reset(0).unwrap();
+        let tcp = env.world().unwrap().tcp_pose();
+        for other in [
+            Action::Pickup([0.0, 0.0, 0.0, 0.0, 1.0]),
+            Action::Relative([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+            Action::Absolute {
+                tcp,
+                close_gripper: false,
+            },
+        ] {
+            let result = env.step(&other);
+            if other.mode() == mode {
+                result.unwrap_or_else(|e| panic!("{task:?} rejected its own {mode} action: {e}"));
+            } else {
+                let error = result.expect_err("an action of another mode was accepted");
+                assert!(
+                    matches!(error, EnvError::ActionMode { expected, got } if expected == mode && got == other.mode()),
+                    "{error}"
+                );
+                assert!(
+                    error.to_string().contains(&format!("takes {mode} actions")),
+                    "{error}"
+                );
+            }
+        }
+        assert_eq!(
+            env.steps(),
+            1,
+            "only the action of the env's mode was a step"
+        );
+    }
+    // Vectors of the mode's length convert; others are named errors.
+    let values = [0.5, 0.0, 0.3, std::f64::consts::PI, 0.0, 0.0, -1.0];
+    let action = Action::from_values(ActionMode::Absolute, &values).unwrap();
+    assert!(action.close_gripper() && action.mode() == ActionMode::Absolute);
+    assert!(Action::from_values(ActionMode::Pickup, &values).is_err());
+    assert!(Action::from_values(ActionMode::Pickup, &[0.0, 0.0, 3.0, 0.0, 1.0]).is_err());
+}
+
+#[test]
+fn a_default_rl_observation_holds_no_segmentation() {
+    let mut cfg = EnvConfig::default();
+    cfg.render.static_camera = true;
+    cfg.render.gripper_camera = true;
+    let obs = Env::new(cfg.clone()).unwrap().reset(0).unwrap();
+    for frame in [
+        obs.images.static_cam.unwrap(),
+        obs.images.gripper_cam.unwrap(),
+    ] {
+        assert!(frame.seg.is_empty(), "a learner's frame holds segmentation");
+        assert_eq!(frame.rgb.len(), frame.width * frame.height * 3);
+        assert_eq!(frame.depth.len(), frame.width * frame.height);
+    }
+    // Labelling and evaluation ask for it.
+    cfg.render.renderer.outputs.seg = true;
+    let obs = Env::new(cfg).unwrap().reset(0).unwrap();
+    let frame = obs.images.static_cam.unwrap();
+    assert_eq!(frame.seg.len(), frame.width * frame.height);
+    assert!(frame.seg.iter().any(|&id| id != 0));
+}
+
+#[test]
+fn an_env_moves_into_a_thread_and_runs_there_as_here() {
+    fn run(mut env: Env) -> Vec<[f64; 3]> {
+        env.reset(3).unwrap();
+        (0..5)
+            .map(|_| {
+                let step = env
+                    .step(&Action::Pickup([0.3, -0.2, -0.5, 0.1, 1.0]))
+                    .unwrap();
+                step.obs.robot.tcp_pos
+            })
+            .collect()
+    }
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Lift);
+    cfg.render.gripper_camera = true;
+    let mut env = Env::new(cfg.clone()).unwrap();
+    let counted = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = counted.clone();
+    env.set_observer(Some(Box::new(move |_| {
+        counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })));
+    let there = std::thread::spawn(move || run(env)).join().unwrap();
+    assert_eq!(there, run(Env::new(cfg).unwrap()));
+    assert_eq!(counted.load(std::sync::atomic::Ordering::Relaxed), 5);
+}
+
+#[test]
+fn a_layout_with_no_room_is_replaced_by_a_seed_derived_from_the_reset_seed() {
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
+    cfg.scene.objects = "all".into();
+    cfg.scene.n_objects = 7;
+    cfg.scene.region = [0.40, 0.62, -0.16, 0.16];
+    cfg.scene.settle_steps = 10;
+    let mut env = Env::new(cfg.clone()).unwrap();
+    let replaced = (0..40u64)
+        .find_map(|seed| {
+            env.reset(seed).ok()?;
+            let used = env.scene_seed().unwrap();
+            (used != seed).then_some((seed, used))
+        })
+        .expect("no reset in 40 seeds needed another layout: crowd the region more");
+    let (seed, used) = replaced;
+    assert!(
+        (1..8).any(|k| layout_seed(seed, k) == used),
+        "{used} is not derived from {seed}"
+    );
+    // The replacement is a plain function of the seed: the same in a fresh env, and the
+    // scene is the one its derived seed builds.
+    let mut fresh = Env::new(cfg).unwrap();
+    let first = fresh.reset(seed).unwrap();
+    assert_eq!(fresh.scene_seed(), Some(used));
+    assert_eq!(first, fresh.reset(used).unwrap());
+    assert_eq!(env.reset(seed).unwrap(), first);
 }
 
 #[test]
 fn targets_are_clipped_to_the_workspace_box() {
-    let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Play)).unwrap();
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Play);
+    cfg.action_mode = Some(ActionMode::Pickup);
+    let mut env = Env::new(cfg).unwrap();
     env.reset(0).unwrap();
     let mut clipped = false;
     for _ in 0..30 {

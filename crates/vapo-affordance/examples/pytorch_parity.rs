@@ -12,7 +12,8 @@ use std::error::Error;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tch::{Device, Tensor};
-use vapo_affordance::model::{AffordanceModel, Camera, ModelConfig};
+use vapo_affordance::camera::Camera;
+use vapo_affordance::model::{AffordanceModel, ModelConfig};
 use vapo_affordance::train::{Batch, TrainConfig, Trainer};
 
 const STEPS: usize = 3;

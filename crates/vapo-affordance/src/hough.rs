@@ -1,7 +1,7 @@
 //! Deterministic CPU Hough voting: from a foreground mask and a unit direction field to
 //! affordance-region centres and per-pixel instance assignments.
 //!
-//! This follows the UOIS voting kernel that VAPO uses (vapo-code-facts.md section 4) and fixes
+//! This follows the UOIS voting kernel that the authors' VAPO code uses and fixes
 //! its quirks:
 //! - voters are every `skip_pixels`-th foreground pixel in row-major order (the original
 //!   subsampled a list filled by atomics, so the vote set changed from run to run);
@@ -29,6 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::camera::Camera;
 use crate::field::directions_from_centres;
 
 /// Hough voting parameters; the defaults are the authors' gripper-camera configuration.
@@ -70,6 +71,14 @@ impl HoughConfig {
             percentage_threshold: 0.3,
             centre_kernel_radius: 10,
             max_centres: 50,
+        }
+    }
+
+    /// The authors' parameters of `camera`.
+    pub fn for_camera(camera: Camera) -> Self {
+        match camera {
+            Camera::Static => Self::static_camera(),
+            Camera::Gripper => Self::gripper_camera(),
         }
     }
 

@@ -8,19 +8,18 @@
 //! surface pixels, which is why the window exists; the authors search up to 5 px on the real
 //! robot.
 
-use std::path::Path;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use nalgebra::Point3;
 use tch::Device;
-use vapo_sim::render::Camera as PinholeCamera;
+use vapo_sim::render::{Camera as PinholeCamera, Frame};
 
+use crate::camera::Camera;
 use crate::hough::{bench_hough, HoughConfig, HoughError, HoughInput, HoughResult, HoughVoter};
 use crate::model::{
-    images_to_tensor, AffordanceModel, AffordancePrediction, Camera, ModelConfig, ModelError,
+    images_to_tensor, rgb_to_gray, AffordanceModel, AffordancePrediction, ModelConfig, ModelError,
 };
-use crate::run::{load_trained, RunConfig};
-use crate::train::TrainError;
 
 /// Default half-width of the depth search window, in pixels (the authors' real-robot value).
 pub const DEPTH_SEARCH_RADIUS_PX: usize = 5;
@@ -42,6 +41,17 @@ pub enum InferenceError {
         model_height: usize,
         model_width: usize,
     },
+    #[error(
+        "the frame is {frame_height}x{frame_width} but its camera {camera_height}x{camera_width}"
+    )]
+    FrameSize {
+        frame_height: usize,
+        frame_width: usize,
+        camera_height: usize,
+        camera_width: usize,
+    },
+    #[error("loading the trained model of {path}: {reason}")]
+    Load { path: PathBuf, reason: String },
     #[error("{what} has {actual} values, expected {expected} for a {height}x{width} image")]
     BufferSize {
         what: &'static str,
@@ -94,16 +104,6 @@ impl AffordanceDetector {
         })
     }
 
-    /// The latest model of a training run with the run's Hough parameters.
-    pub fn from_run(dir: &Path, device: Device) -> Result<Self, TrainError> {
-        let (config, model) = load_trained(dir, device)?;
-        Ok(Self {
-            model,
-            voter: HoughVoter::new(config.hough)?,
-            depth_search_radius_px: DEPTH_SEARCH_RADIUS_PX,
-        })
-    }
-
     pub fn with_depth_search_radius(mut self, radius_px: usize) -> Self {
         self.depth_search_radius_px = radius_px;
         self
@@ -113,10 +113,30 @@ impl AffordanceDetector {
         &self.model
     }
 
-    /// Runs the model and Hough voting on a row-major grayscale image and lifts the centres
-    /// with `depth` (row-major metres, same size) through `camera`, whose image must have the
-    /// model's input size.
-    pub fn detect(
+    /// Runs the model and Hough voting on a rendered (or recorded) frame's RGB image and lifts
+    /// the centres with its depth through `camera`, the camera that took it, whose image must
+    /// have the model's input size. The frame's segmentation, if any, is not read.
+    pub fn detect_frame(
+        &self,
+        frame: &Frame,
+        camera: &PinholeCamera,
+    ) -> Result<Detection, InferenceError> {
+        if (frame.height, frame.width) != (camera.height(), camera.width()) {
+            return Err(InferenceError::FrameSize {
+                frame_height: frame.height,
+                frame_width: frame.width,
+                camera_height: camera.height(),
+                camera_width: camera.width(),
+            });
+        }
+        check_len("RGB image", frame.rgb.len(), frame.height, frame.width, 3)?;
+        let gray: Vec<u8> = rgb_to_gray(&frame.rgb).collect();
+        self.detect_gray(&gray, &frame.depth, camera)
+    }
+
+    /// [`AffordanceDetector::detect_frame`] on a row-major grayscale image (the model's
+    /// input) and its depth.
+    fn detect_gray(
         &self,
         gray: &[u8],
         depth: &[f32],
@@ -133,8 +153,8 @@ impl AffordanceDetector {
                 model_width: width,
             });
         }
-        check_len("depth", depth.len(), height, width)?;
-        check_len("grayscale image", gray.len(), height, width)?;
+        check_len("depth", depth.len(), height, width, 1)?;
+        check_len("grayscale image", gray.len(), height, width, 1)?;
         let input = images_to_tensor(height, width, &[gray], self.model.device())?;
         let output = tch::no_grad(|| self.model.forward_t(&input, false))?;
         let prediction = AffordancePrediction::from_output(&output)
@@ -156,20 +176,23 @@ impl AffordanceDetector {
     }
 }
 
+/// Checks that an image buffer holds `per_pixel` values per pixel.
 fn check_len(
     what: &'static str,
     actual: usize,
     height: usize,
     width: usize,
+    per_pixel: usize,
 ) -> Result<(), InferenceError> {
-    if actual == height * width {
+    let expected = height * width * per_pixel;
+    if actual == expected {
         return Ok(());
     }
     Err(InferenceError::BufferSize {
         what,
         height,
         width,
-        expected: height * width,
+        expected,
         actual,
     })
 }
@@ -252,7 +275,7 @@ impl DetectionTiming {
 /// Times both stages for `camera`, each as the mean over `reps` runs after a warm-up. An
 /// untrained model's mask is noise, so voting is timed on a realistic field instead.
 /// libtorch's current thread count applies.
-pub fn bench_detection(camera: Camera, reps: usize) -> Result<DetectionTiming, TrainError> {
+pub fn bench_detection(camera: Camera, reps: usize) -> Result<DetectionTiming, InferenceError> {
     let reps = reps.max(1);
     let config = ModelConfig::for_camera(camera);
     let model = AffordanceModel::new(config.clone(), Device::Cpu, 0)?;
@@ -269,7 +292,7 @@ pub fn bench_detection(camera: Camera, reps: usize) -> Result<DetectionTiming, T
         Camera::Static => (5, 14.0),
         Camera::Gripper => (2, 10.0),
     };
-    let hough = RunConfig::for_camera(camera).hough;
+    let hough = HoughConfig::for_camera(camera);
     let hough_ms = bench_hough(&hough, config.height, config.width, regions, radius, reps)?;
     Ok(DetectionTiming { model_ms, hough_ms })
 }
@@ -384,8 +407,14 @@ mod tests {
         };
         let model = AffordanceModel::new(config, Device::Cpu, 0).unwrap();
         let detector = AffordanceDetector::new(model, HoughConfig::static_camera()).unwrap();
-        let gray = vec![90u8; 200 * 200];
-        let detection = detector.detect(&gray, &depth, &camera).unwrap();
+        let frame = Frame {
+            width: 200,
+            height: 200,
+            rgb: vec![90u8; 200 * 200 * 3],
+            depth: depth.clone(),
+            seg: Vec::new(),
+        };
+        let detection = detector.detect_frame(&frame, &camera).unwrap();
         assert_eq!(detection.prediction.foreground.len(), 200 * 200);
         assert_eq!(detection.assignment.len(), 200 * 200);
         for (pixel, assigned) in detection.assignment.iter().enumerate() {
@@ -394,7 +423,11 @@ mod tests {
                 assert!((*index as usize) < detection.centres.len());
             }
         }
-        let error = detector.detect(&gray, &depth[1..], &camera).unwrap_err();
+        let short_depth = Frame {
+            depth: depth[1..].to_vec(),
+            ..frame.clone()
+        };
+        let error = detector.detect_frame(&short_depth, &camera).unwrap_err();
         assert!(
             matches!(error, InferenceError::BufferSize { what: "depth", .. }),
             "{error}"
@@ -403,9 +436,34 @@ mod tests {
             .rig()
             .unwrap()
             .gripper_camera(&Iso::identity());
-        let error = detector.detect(&gray, &depth, &gripper).unwrap_err();
+        let error = detector.detect_frame(&frame, &gripper).unwrap_err();
+        assert!(matches!(error, InferenceError::FrameSize { .. }), "{error}");
+        // A frame of the gripper camera's size, for a static model.
+        let gripper_frame = Frame {
+            width: 64,
+            height: 64,
+            rgb: vec![90u8; 64 * 64 * 3],
+            depth: vec![0.3; 64 * 64],
+            seg: Vec::new(),
+        };
+        let error = detector.detect_frame(&gripper_frame, &gripper).unwrap_err();
         assert!(
             matches!(error, InferenceError::CameraSize { .. }),
+            "{error}"
+        );
+        let no_rgb = Frame {
+            rgb: Vec::new(),
+            ..frame
+        };
+        let error = detector.detect_frame(&no_rgb, &camera).unwrap_err();
+        assert!(
+            matches!(
+                error,
+                InferenceError::BufferSize {
+                    what: "RGB image",
+                    ..
+                }
+            ),
             "{error}"
         );
     }

@@ -1,6 +1,7 @@
 //! `vapo-affordance`: self-supervised labels, the affordance model and Hough voting.
 
 pub mod augment;
+pub mod camera;
 pub mod field;
 pub mod hough;
 pub mod inference;
@@ -12,5 +13,6 @@ pub mod overlay;
 pub mod plot;
 pub mod run;
 pub mod sample;
+pub mod scenes;
 pub mod train;
 pub mod unet;

@@ -2,8 +2,8 @@
 //! conversion, inference and checkpoints.
 //!
 //! A checkpoint is two files side by side: `NAME.safetensors` (the var store, written by tch)
-//! and `NAME.json` (the [`ModelConfig`] that rebuilds the network). Both are written to a
-//! temporary name and then renamed, weights first.
+//! and `NAME.json` (the [`ModelConfig`] that rebuilds the network), each written atomically,
+//! weights first.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -16,7 +16,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
+use crate::camera::Camera;
 use crate::unet::{UNet, UNetOutput};
+use vapo_nn::optim::{write_safetensors, OptimError};
 
 /// Everything that can go wrong building, feeding, saving or loading the model.
 #[derive(Debug, thiserror::Error)]
@@ -61,8 +63,6 @@ pub enum ModelError {
     EmptyBatch,
     #[error("unknown device `{0}`: expected cpu, cuda or auto")]
     UnknownDevice(String),
-    #[error("unknown camera `{0}`: expected static or gripper")]
-    UnknownCamera(String),
     #[error("--device cuda was requested but libtorch reports no usable CUDA device")]
     CudaUnavailable,
     #[error("checkpoint weights must end in .safetensors: {0}")]
@@ -72,6 +72,8 @@ pub enum ModelError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("writing the weights: {0}")]
+    Weights(#[from] OptimError),
     #[error("{path}: not a valid model config: {source}")]
     ConfigParse {
         path: PathBuf,
@@ -112,35 +114,6 @@ pub enum ModelError {
     },
     #[error("{path}: tensor `{name}` holds NaN or infinite values")]
     NonFiniteTensor { path: PathBuf, name: String },
-}
-
-/// Which camera a model serves; each camera has its own model.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Camera {
-    Static,
-    Gripper,
-}
-
-impl fmt::Display for Camera {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Camera::Static => "static",
-            Camera::Gripper => "gripper",
-        })
-    }
-}
-
-impl FromStr for Camera {
-    type Err = ModelError;
-
-    fn from_str(name: &str) -> Result<Self, Self::Err> {
-        match name {
-            "static" => Ok(Camera::Static),
-            "gripper" => Ok(Camera::Gripper),
-            other => Err(ModelError::UnknownCamera(other.to_owned())),
-        }
-    }
 }
 
 /// Everything needed to rebuild the network; stored next to the weights.
@@ -254,6 +227,15 @@ impl fmt::Display for DeviceChoice {
             DeviceChoice::Auto => "auto",
         })
     }
+}
+
+/// The model's input from an RGB image: ITU-R 601 luma, as torchvision's Grayscale that the
+/// authors use.
+pub fn rgb_to_gray(rgb: &[u8]) -> impl Iterator<Item = u8> + '_ {
+    rgb.chunks_exact(3).map(|p| {
+        let luma = 299 * p[0] as u32 + 587 * p[1] as u32 + 114 * p[2] as u32;
+        ((luma + 500) / 1000) as u8
+    })
 }
 
 /// Stacks row-major grayscale images into a `[B, 1, H, W]` float tensor normalised to
@@ -442,43 +424,20 @@ impl AffordanceModel {
         Ok(AffordancePrediction::from_output(&output))
     }
 
-    /// Writes `weights_path` (must end in `.safetensors`) and the config next to it
-    /// (`.json`), each to a temporary name first.
+    /// Writes `weights_path` (must end in `.safetensors`), then the config next to it
+    /// (`.json`), each atomically ([`vapo_sim::io::write_atomic`]).
     pub fn save(&self, weights_path: &Path) -> Result<(), ModelError> {
         let config_path = config_path_of(weights_path)?;
-        let weights_tmp = temporary_path(weights_path);
-        let config_tmp = temporary_path(&config_path);
         let config_json =
             serde_json::to_string_pretty(&self.config).expect("a model config always serialises");
-        let written = fs::write(&config_tmp, config_json + "\n")
-            .map_err(|source| ModelError::Io {
-                path: config_tmp.clone(),
+        let named: Vec<(String, Tensor)> = self.var_store.variables().into_iter().collect();
+        write_safetensors(&named, weights_path)?;
+        vapo_sim::io::write_atomic(&config_path, (config_json + "\n").as_bytes()).map_err(
+            |source| ModelError::Io {
+                path: config_path.clone(),
                 source,
-            })
-            .and_then(|()| {
-                self.var_store
-                    .save(&weights_tmp)
-                    .map_err(|source| ModelError::Torch {
-                        path: weights_tmp.clone(),
-                        source,
-                    })
-            })
-            .and_then(|()| {
-                [(&weights_tmp, weights_path), (&config_tmp, &config_path)]
-                    .into_iter()
-                    .try_for_each(|(from, to)| {
-                        fs::rename(from, to).map_err(|source| ModelError::Io {
-                            path: to.to_path_buf(),
-                            source,
-                        })
-                    })
-            });
-        if written.is_err() {
-            // Best effort: a failed save leaves no temporary files behind.
-            let _ = fs::remove_file(&weights_tmp);
-            let _ = fs::remove_file(&config_tmp);
-        }
-        written
+            },
+        )
     }
 
     /// Loads a checkpoint written by [`save`](Self::save), checking that it was trained for
@@ -556,17 +515,6 @@ fn config_path_of(weights_path: &Path) -> Result<PathBuf, ModelError> {
         Some(extension) if extension == "safetensors" => Ok(weights_path.with_extension("json")),
         _ => Err(ModelError::CheckpointExtension(weights_path.to_path_buf())),
     }
-}
-
-/// `dir/.NAME.partial-PID.EXT`: same directory (so the rename is atomic), same extension
-/// (tch picks the format from it), hidden and unique to this process.
-fn temporary_path(path: &Path) -> PathBuf {
-    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
-    let extension = path.extension().unwrap_or_default().to_string_lossy();
-    path.with_file_name(format!(
-        ".{stem}.partial-{}.{extension}",
-        std::process::id()
-    ))
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@
 //! never stopping (on the same device and thread count).
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -28,8 +28,10 @@ use serde::{Deserialize, Serialize};
 use tch::Device;
 
 use crate::augment::Augmentation;
+use crate::camera::Camera;
 use crate::hough::{HoughConfig, HoughVoter};
-use crate::model::{AffordanceModel, Camera, ModelConfig};
+use crate::inference::{AffordanceDetector, InferenceError};
+use crate::model::{AffordanceModel, ModelConfig};
 use crate::plot::{write_training_curves, Curve};
 use crate::sample::LabelledFrame;
 use crate::train::{
@@ -79,15 +81,16 @@ pub struct RunConfig {
 impl RunConfig {
     /// The defaults of a camera: its model ([`ModelConfig::for_camera`]) and Hough
     /// parameters, the authors' training radii (static 14 px, gripper 10 px, which their
-    /// Hough parameters are tuned for: smaller discs reach too few angle bins), the issue's
-    /// centre tolerances (static 8 px, gripper 5 px), and for the static camera 128 px
-    /// training crops (the fixed camera's network otherwise learns image positions:
+    /// Hough parameters are tuned for: smaller discs reach too few angle bins), the centre
+    /// tolerances the docs report (static 8 px, gripper 5 px), and for the static camera
+    /// 128 px training crops (the fixed camera's network otherwise learns image positions:
     /// docs/affordance.md).
     pub fn for_camera(camera: Camera) -> Self {
-        let (label_radius_px, hough, centre_tolerance_px, crop_px) = match camera {
-            Camera::Static => (14.0, HoughConfig::static_camera(), 8.0, 128),
-            Camera::Gripper => (10.0, HoughConfig::gripper_camera(), 5.0, 0),
+        let (label_radius_px, centre_tolerance_px, crop_px) = match camera {
+            Camera::Static => (14.0, 8.0, 128),
+            Camera::Gripper => (10.0, 5.0, 0),
         };
+        let hough = HoughConfig::for_camera(camera);
         Self {
             model: ModelConfig::for_camera(camera),
             optimizer: TrainConfig::default(),
@@ -429,7 +432,32 @@ impl TrainingRun {
         })
     }
 
-    /// Optimiser steps per epoch over `training_frames` frames.
+    /// Trains epochs until the run has `epochs` in total or, with a wall-clock `budget`, until
+    /// the next epoch would end after it at the pace of the last one (the first epoch always
+    /// starts). `on_step` sees every batch, `on_epoch` every finished epoch.
+    pub fn train_epochs(
+        &mut self,
+        training: &[LabelledFrame],
+        validation: &[LabelledFrame],
+        epochs: usize,
+        budget: Option<Duration>,
+        mut on_step: impl FnMut(StepReport),
+        mut on_epoch: impl FnMut(&EpochOutcome),
+    ) -> Result<(), TrainError> {
+        let started = Instant::now();
+        let mut last_epoch = Duration::ZERO;
+        while self.epochs_done() < epochs {
+            if budget.is_some_and(|budget| started.elapsed() + last_epoch > budget) {
+                break;
+            }
+            let epoch_started = Instant::now();
+            let outcome = self.train_epoch(training, validation, &mut on_step)?;
+            last_epoch = epoch_started.elapsed();
+            on_epoch(&outcome);
+        }
+        Ok(())
+    }
+
     /// The learning-rate factor of the next step under `learning_rate_decay_epochs`.
     fn learning_rate_scale(&self, training_frames: usize) -> f64 {
         match self.config.learning_rate_decay_epochs {
@@ -441,6 +469,7 @@ impl TrainingRun {
         }
     }
 
+    /// Optimiser steps per epoch over `training_frames` frames.
     pub fn batches_per_epoch(&self, training_frames: usize) -> usize {
         training_frames
             .div_ceil(self.config.training_frame_stride)
@@ -557,6 +586,17 @@ pub fn load_trained(
     })?;
     let model = AffordanceModel::load(&dir.join(&checkpoint.model), config.model.camera, device)?;
     Ok((config, model))
+}
+
+impl AffordanceDetector {
+    /// The latest model of a training run with the run's Hough parameters.
+    pub fn from_run(dir: &Path, device: Device) -> Result<Self, InferenceError> {
+        let (config, model) = load_trained(dir, device).map_err(|e| InferenceError::Load {
+            path: dir.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        AffordanceDetector::new(model, config.hough)
+    }
 }
 
 fn read_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {

@@ -497,8 +497,8 @@ pub(crate) mod tests {
     use rand::{Rng, SeedableRng};
 
     use super::*;
+    use crate::camera::Camera;
     use crate::hough::HoughConfig;
-    use crate::model::Camera;
 
     const SIDE: usize = 24;
     const RADIUS: f32 = 7.0;

@@ -8,24 +8,22 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
+use vapo_affordance::camera::Camera;
 use vapo_affordance::hough::HoughVoter;
 use vapo_affordance::inference::AffordanceDetector;
-use vapo_affordance::labels::evaluation::is_graspable;
-use vapo_affordance::labels::labeller::rgb_to_gray;
-use vapo_affordance::labels::{read_split, CameraKind, Split};
-use vapo_affordance::model::{Camera, DeviceChoice};
+use vapo_affordance::labels::{read_split, Split};
+use vapo_affordance::model::DeviceChoice;
 use vapo_affordance::overlay::detection_figure;
 use vapo_affordance::run::{
-    evaluation_settings, evenly_spaced, load_trained, run_config, DataInfo, RunConfig, TrainingRun,
-    METRICS_CSV, METRICS_PLOT,
+    evaluation_settings, evenly_spaced, load_trained, run_config, DataInfo, EpochOutcome,
+    RunConfig, StepReport, TrainingRun, METRICS_CSV, METRICS_PLOT,
 };
 use vapo_affordance::sample::LabelledFrame;
+use vapo_affordance::scenes::{detect_in_scene, scene_env_config};
 use vapo_affordance::train::{evaluate, Evaluation};
-use vapo_sim::control::Action;
-use vapo_sim::env::{Env, EnvConfig, TaskKind};
-use vapo_sim::math::Iso;
-use vapo_sim::render::{save_rgb_image, Camera as PinholeCamera, Frame};
+use vapo_sim::env::{Env, EnvConfig};
+use vapo_sim::render::save_rgb_image;
 use vapo_sim::scene::SceneKind;
 
 /// Options shared by the three commands.
@@ -129,13 +127,6 @@ pub struct PredictArgs {
     json: bool,
 }
 
-fn camera_kind(camera: Camera) -> CameraKind {
-    match camera {
-        Camera::Static => CameraKind::Static,
-        Camera::Gripper => CameraKind::Gripper,
-    }
-}
-
 /// The frames of `splits`, every `frame_stride`-th of each episode.
 fn read_frames(
     data: &Path,
@@ -146,14 +137,14 @@ fn read_frames(
     let mut frames = Vec::new();
     for &split in splits {
         frames.extend(
-            read_split(data, camera_kind(camera), split, frame_stride)
+            read_split(data, camera, split, frame_stride)
                 .with_context(|| format!("reading the {camera} labels of {}", data.display()))?,
         );
     }
     Ok(frames)
 }
 
-/// The figures of an evaluation under the names the issue reports them by.
+/// The figures of an evaluation under the names the docs report them by.
 fn evaluation_json(evaluation: &Evaluation) -> Value {
     let metrics = &evaluation.metrics;
     json!({
@@ -220,20 +211,15 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let missing = args.epochs.saturating_sub(run.epochs_done());
     let bar = progress((missing * batches_per_epoch) as u64, "train");
     let started = Instant::now();
-    let mut last_epoch_seconds = 0.0;
     let mut plot_warned = false;
-    while run.epochs_done() < args.epochs {
-        if let Some(minutes) = args.minutes {
-            if started.elapsed().as_secs_f64() + last_epoch_seconds > minutes * 60.0 {
-                break;
-            }
-        }
-        let epoch_started = Instant::now();
-        let outcome = run.train_epoch(&training, &validation, |step| {
-            bar.inc(1);
-            bar.set_message(format!("epoch {} loss {:.3}", step.epoch, step.loss.total));
-        })?;
-        last_epoch_seconds = epoch_started.elapsed().as_secs_f64();
+    let budget = args
+        .minutes
+        .map(|minutes| Duration::from_secs_f64(minutes * 60.0));
+    let on_step = |step: StepReport| {
+        bar.inc(1);
+        bar.set_message(format!("epoch {} loss {:.3}", step.epoch, step.loss.total));
+    };
+    let on_epoch = |outcome: &EpochOutcome| {
         if let (Some(problem), false) = (&outcome.plot_problem, plot_warned) {
             bar.println(format!("warning: {METRICS_PLOT} not written: {problem}"));
             plot_warned = true;
@@ -255,7 +241,15 @@ pub fn train(args: TrainArgs) -> Result<()> {
                 record.validation_seconds,
             ));
         }
-    }
+    };
+    run.train_epochs(
+        &training,
+        &validation,
+        args.epochs,
+        budget,
+        on_step,
+        on_epoch,
+    )?;
     bar.finish_and_clear();
     let mut summary = json!({
         "run": dir.display().to_string(),
@@ -309,50 +303,14 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// Where the gripper camera looks from in `predict-affordance`: 25 cm above the middle of
-/// the object region, top-down (no ground truth is used to aim it).
-const GRIPPER_VIEW_TCP: [f64; 3] = [0.5, 0.0, 0.25];
-/// Control steps allowed for the arm to reach that view.
-const GRIPPER_VIEW_STEPS: usize = 90;
-
-/// Moves the TCP to [`GRIPPER_VIEW_TCP`] and returns the gripper camera's frame there.
-fn gripper_view(env: &mut Env) -> Result<(Frame, PinholeCamera)> {
-    let [x, y, z] = GRIPPER_VIEW_TCP;
-    let target = Iso::from_parts(
-        nalgebra::Translation3::new(x, y, z),
-        nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
-    );
-    let action = Action::Absolute {
-        tcp: target,
-        close_gripper: false,
-    };
-    let mut step = env.step(&action)?;
-    for _ in 1..GRIPPER_VIEW_STEPS {
-        step = env.step(&action)?;
-    }
-    let camera = env.camera_rig().gripper_camera(&step.obs.robot.tcp_pose());
-    let frame = step
-        .obs
-        .images
-        .gripper_cam
-        .context("the env rendered no gripper frame")?;
-    Ok((frame, camera))
-}
-
 pub fn predict(args: PredictArgs) -> Result<()> {
     let device = args.torch.device()?;
     let detector = AffordanceDetector::from_run(&args.model, device)?;
     let camera = detector.model().config().camera;
-    let mut cfg: EnvConfig = args.config.load()?;
-    cfg.task = TaskKind::Play;
-    cfg.max_steps = usize::MAX;
-    cfg.scene.kind = args.scene;
-    cfg.scene.objects = args.objects.clone();
-    cfg.render.static_camera = camera == Camera::Static;
-    cfg.render.gripper_camera = camera == Camera::Gripper;
-    // Segmentation (ground truth) only scores the detections; the model never sees it.
-    cfg.render.renderer.outputs.seg = true;
-    let mut env = Env::new(cfg)?;
+    let mut base: EnvConfig = args.config.load()?;
+    base.scene.kind = args.scene;
+    base.scene.objects = args.objects.clone();
+    let mut env = Env::new(scene_env_config(&base, camera))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let bar = progress(args.scenes, "predict");
@@ -360,34 +318,18 @@ pub fn predict(args: PredictArgs) -> Result<()> {
     let (mut centres_total, mut on_objects, mut detect_seconds) = (0usize, 0usize, 0.0);
     for i in 0..args.scenes {
         let seed = args.seed + i;
-        let obs = env.reset(seed)?;
-        let (frame, pinhole) = match camera {
-            Camera::Static => (
-                obs.images
-                    .static_cam
-                    .context("the env rendered no static frame")?,
-                env.camera_rig().static_camera.clone(),
-            ),
-            Camera::Gripper => gripper_view(&mut env)?,
-        };
-        let gray: Vec<u8> = rgb_to_gray(&frame.rgb).collect();
-        let started = Instant::now();
-        let detection = detector.detect(&gray, &frame.depth, &pinhole)?;
-        detect_seconds += started.elapsed().as_secs_f64();
-        let figure = detection_figure(&frame.rgb, &detection)?;
+        let scene = detect_in_scene(&mut env, &detector, seed)?;
+        detect_seconds += scene.detect_seconds;
+        let figure = detection_figure(&scene.frame.rgb, &scene.detection)?;
         let path = args.out.join(format!("{camera}_seed_{seed:04}.png"));
         save_rgb_image(&path, &figure)?;
         files.push(path.display().to_string());
-        // Ground truth only scores the detections here; it never reaches the model.
-        let centres: Vec<Value> = detection
+        let centres: Vec<Value> = scene
+            .detection
             .centres
             .iter()
-            .map(|centre| {
-                let (row, col) = (centre.pixel[0] as usize, centre.pixel[1] as usize);
-                let on_object = frame
-                    .seg_at(row.min(frame.height - 1), col.min(frame.width - 1))
-                    .is_some_and(is_graspable);
-                on_objects += usize::from(on_object);
+            .zip(&scene.on_object)
+            .map(|(centre, &on_object)| {
                 json!({
                     "pixel_row_col": centre.pixel,
                     "world": centre.world.map(|p| [p.x, p.y, p.z]),
@@ -398,6 +340,7 @@ pub fn predict(args: PredictArgs) -> Result<()> {
                 })
             })
             .collect();
+        on_objects += scene.on_object.iter().filter(|&&on| on).count();
         centres_total += centres.len();
         scenes.push(
             json!({ "seed": seed, "figure": path.display().to_string(), "centres": centres }),

@@ -7,8 +7,9 @@ use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use serde_json::{json, Map, Value};
 use std::time::Instant;
+use vapo_affordance::camera::Camera;
 use vapo_affordance::inference::bench_detection;
-use vapo_affordance::model::{Camera, ModelConfig};
+use vapo_affordance::model::ModelConfig;
 use vapo_affordance::train::bench_unet_step;
 use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
@@ -140,7 +141,7 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
     Ok(())
 }
 
-/// The figures the affordance issue asks for, all on the CPU: `unet_step_ms` (the default
+/// The neural-network figures, all on the CPU: `unet_step_ms` (the default
 /// static model, batch 32 of 1x200x200, forward + backward + Adam; compare with
 /// `python bench/pytorch_reference.py unet`), and per camera the detection of one image
 /// (`affordance_*_ms` = model + Hough voting, with both parts).

@@ -2,8 +2,10 @@
 
 use super::config::{DepthCheck, LabelConfig, Visibility};
 use super::events::{detect_events, Events};
-use super::recording::{CameraKind, Recording};
+use super::recording::Recording;
 use super::schedule::{PointSource, Schedule};
+use crate::camera::Camera;
+use crate::model::rgb_to_gray;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
 use vapo_sim::math::{Point3, Vector3};
@@ -76,10 +78,10 @@ pub struct EpisodeLabels {
 }
 
 impl EpisodeLabels {
-    pub fn camera(&self, kind: CameraKind) -> &CameraLabels {
+    pub fn camera(&self, kind: Camera) -> &CameraLabels {
         match kind {
-            CameraKind::Static => &self.static_labels,
-            CameraKind::Gripper => &self.gripper_labels,
+            Camera::Static => &self.static_labels,
+            Camera::Gripper => &self.gripper_labels,
         }
     }
 }
@@ -92,7 +94,7 @@ pub fn label_episode(recording: &Recording, cfg: &LabelConfig) -> EpisodeLabels 
     }
     let schedule = Schedule::new(&events.interactions, recording.len(), cfg);
     let [static_labels, gripper_labels] =
-        CameraKind::BOTH.map(|kind| label_camera(recording, &schedule, kind, &cfg.depth_check));
+        Camera::BOTH.map(|kind| label_camera(recording, &schedule, kind, &cfg.depth_check));
     EpisodeLabels {
         episode: recording.episode,
         events,
@@ -113,7 +115,7 @@ struct Sight {
 
 /// A world point's pixel (u, v) in frame `t` of `kind`, the recorded depth there and its own
 /// camera depth; None behind the camera or outside the image.
-fn sight(recording: &Recording, kind: CameraKind, t: usize, point: &Point3<f64>) -> Option<Sight> {
+fn sight(recording: &Recording, kind: Camera, t: usize, point: &Point3<f64>) -> Option<Sight> {
     let images = recording.images(kind);
     let camera = recording.camera(kind, t);
     let Projection::InImage { u, v, depth } = camera.project(point) else {
@@ -157,7 +159,7 @@ fn land_dropped_objects(recording: &Recording, events: &mut Events, cfg: &LabelC
         let steps = (LANDING_SEARCH_M / LANDING_STEP_M).round() as usize;
         for k in 0..=steps {
             let below = point - Vector3::z() * (k as f64 * LANDING_STEP_M);
-            let Some(s) = sight(recording, CameraKind::Static, t, &below) else {
+            let Some(s) = sight(recording, Camera::Static, t, &below) else {
                 return Ok(None);
             };
             if s.recorded <= 0.0 {
@@ -197,7 +199,7 @@ fn land_dropped_objects(recording: &Recording, events: &mut Events, cfg: &LabelC
 fn label_camera(
     recording: &Recording,
     schedule: &Schedule,
-    kind: CameraKind,
+    kind: Camera,
     depth_check: &DepthCheck,
 ) -> CameraLabels {
     let images = recording.images(kind);
@@ -213,8 +215,8 @@ fn label_camera(
     let mut release_surface: HashMap<usize, f32> = HashMap::new();
     let mut gone: HashSet<usize> = HashSet::new();
     let placed_from: HashMap<usize, usize> = match kind {
-        CameraKind::Static => grasp_surfaces_placed_from(schedule, depth_check, &sight),
-        CameraKind::Gripper => HashMap::new(),
+        Camera::Static => grasp_surfaces_placed_from(schedule, depth_check, &sight),
+        Camera::Gripper => HashMap::new(),
     };
     for &t in &frame_index {
         gray.extend(rgb_to_gray(
@@ -223,7 +225,7 @@ fn label_camera(
         let mut frame_centres = Vec::new();
         for scheduled in schedule.points(kind, t) {
             let tracked = match (kind, scheduled.source) {
-                (CameraKind::Static, PointSource::Release(m)) => Some(m),
+                (Camera::Static, PointSource::Release(m)) => Some(m),
                 _ => None,
             };
             let Some(Sight {
@@ -237,7 +239,7 @@ fn label_camera(
                 continue;
             };
             let not_placed_yet = match (kind, scheduled.source) {
-                (CameraKind::Static, PointSource::Grasp(i)) => placed_from.get(&i) > Some(&t),
+                (Camera::Static, PointSource::Grasp(i)) => placed_from.get(&i) > Some(&t),
                 _ => false,
             };
             if not_placed_yet || tracked.is_some_and(|m| gone.contains(&m)) {
@@ -334,12 +336,4 @@ fn grasp_surfaces_placed_from(
         }
     }
     placed_from
-}
-
-/// ITU-R 601 luma, as torchvision's Grayscale that the authors use.
-pub fn rgb_to_gray(rgb: &[u8]) -> impl Iterator<Item = u8> + '_ {
-    rgb.chunks_exact(3).map(|p| {
-        let luma = 299 * p[0] as u32 + 587 * p[1] as u32 + 114 * p[2] as u32;
-        ((luma + 500) / 1000) as u8
-    })
 }

@@ -28,12 +28,13 @@ mod tests;
 pub use config::{DepthCheck, GraspCheck, LabelConfig, Visibility};
 pub use events::{detect_events, Close, Events, Interaction, Release, Verdict};
 pub use labeller::{label_episode, CameraLabels, DroppedPoints, EpisodeLabels};
-pub use recording::{CameraKind, Recording};
+pub use recording::Recording;
 pub use store::{
     episode_path, read_episode, read_manifest, read_split, split_episodes, CameraInfo,
     EpisodeEntry, EpisodeFile, LabelManifest, Split, MANIFEST_FILE,
 };
 
+use crate::camera::Camera;
 use evaluation::{count_against_truth, GroundTruthCount};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
@@ -160,7 +161,7 @@ where
         }
         let labels = label_episode(&Recording::new(&episode)?, cfg);
 
-        let sizes = CameraKind::BOTH.map(|kind| {
+        let sizes = Camera::BOTH.map(|kind| {
             let camera = labels.camera(kind);
             (camera.height, camera.width)
         });
@@ -175,14 +176,14 @@ where
         }
         image_sizes = Some(sizes);
 
-        for kind in CameraKind::BOTH {
+        for kind in Camera::BOTH {
             let path = store::episode_path(out_dir, kind, episode.index);
             store::write_camera_labels(&path, labels.camera(kind))?;
         }
         if let Some(truth) = &episode.ground_truth {
             for (slot, kind, seg) in [
-                (0, CameraKind::Static, &truth.static_seg),
-                (1, CameraKind::Gripper, &truth.gripper_seg),
+                (0, Camera::Static, &truth.static_seg),
+                (1, Camera::Gripper, &truth.gripper_seg),
             ] {
                 truth_counts[slot].add(count_against_truth(
                     labels.camera(kind),

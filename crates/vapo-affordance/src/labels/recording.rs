@@ -2,10 +2,11 @@
 //! never the simulator's ground truth.
 
 use super::LabelError;
+use crate::camera::Camera;
 use nalgebra::Quaternion;
 use vapo_play::episode::{Calibration, CameraFrames, Episode, FrameState};
 use vapo_sim::math::{Iso, Point3, Translation3, UnitQuaternion};
-use vapo_sim::render::{iso_from_rows, Camera, Intrinsics};
+use vapo_sim::render::{iso_from_rows, Camera as PinholeCamera, Intrinsics};
 
 /// A validated, ground-truth-free view of one recorded episode.
 #[derive(Clone, Copy, Debug)]
@@ -25,31 +26,6 @@ struct CameraModel {
     extrinsic: Iso,
 }
 
-/// Which of the two cameras.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum CameraKind {
-    Static,
-    Gripper,
-}
-
-impl CameraKind {
-    pub const BOTH: [CameraKind; 2] = [CameraKind::Static, CameraKind::Gripper];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            CameraKind::Static => "static",
-            CameraKind::Gripper => "gripper",
-        }
-    }
-}
-
-impl std::fmt::Display for CameraKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 impl<'a> Recording<'a> {
     /// Checks calibrations, image buffer sizes and robot states of `episode`.
     pub fn new(episode: &'a Episode) -> Result<Recording<'a>, LabelError> {
@@ -63,12 +39,12 @@ impl<'a> Recording<'a> {
         let mut models = Vec::with_capacity(2);
         for (kind, calibration, images) in [
             (
-                CameraKind::Static,
+                Camera::Static,
                 &episode.static_calibration,
                 &episode.static_cam,
             ),
             (
-                CameraKind::Gripper,
+                Camera::Gripper,
                 &episode.gripper_calibration,
                 &episode.gripper_cam,
             ),
@@ -129,10 +105,10 @@ impl<'a> Recording<'a> {
         self.frames.is_empty()
     }
 
-    pub fn images(&self, kind: CameraKind) -> &'a CameraFrames {
+    pub fn images(&self, kind: Camera) -> &'a CameraFrames {
         match kind {
-            CameraKind::Static => self.static_images,
-            CameraKind::Gripper => self.gripper_images,
+            Camera::Static => self.static_images,
+            Camera::Gripper => self.gripper_images,
         }
     }
 
@@ -150,19 +126,19 @@ impl<'a> Recording<'a> {
     }
 
     /// The camera as it was at frame `t` (the gripper camera rides on the TCP).
-    pub fn camera(&self, kind: CameraKind, t: usize) -> Camera {
+    pub fn camera(&self, kind: Camera, t: usize) -> PinholeCamera {
         let (model, world_t_cam) = match kind {
-            CameraKind::Static => (&self.static_camera, self.static_camera.extrinsic),
-            CameraKind::Gripper => (
+            Camera::Static => (&self.static_camera, self.static_camera.extrinsic),
+            Camera::Gripper => (
                 &self.gripper_camera,
                 self.world_t_tcp(t) * self.gripper_camera.extrinsic,
             ),
         };
-        Camera {
+        PinholeCamera {
             intrinsics: model.intrinsics,
             world_T_cam: world_t_cam,
-            near: Camera::DEFAULT_NEAR,
-            far: Camera::DEFAULT_FAR,
+            near: PinholeCamera::DEFAULT_NEAR,
+            far: PinholeCamera::DEFAULT_FAR,
         }
     }
 }
@@ -178,12 +154,12 @@ impl CameraModel {
             cy: calibration.cy,
         };
         let extrinsic = iso_from_rows(&calibration.extrinsic)?;
-        // Camera::new is the public check of intrinsics and pose.
-        Camera::new(
+        // PinholeCamera::new is the public check of intrinsics and pose.
+        PinholeCamera::new(
             intrinsics,
             extrinsic,
-            Camera::DEFAULT_NEAR,
-            Camera::DEFAULT_FAR,
+            PinholeCamera::DEFAULT_NEAR,
+            PinholeCamera::DEFAULT_FAR,
         )
         .map_err(|e| e.to_string())?;
         Ok(CameraModel {
@@ -194,7 +170,7 @@ impl CameraModel {
 }
 
 fn check_images(
-    kind: CameraKind,
+    kind: Camera,
     images: &CameraFrames,
     intrinsics: &Intrinsics,
     frames: usize,

@@ -13,7 +13,7 @@
 
 use super::config::LabelConfig;
 use super::events::Interaction;
-use super::recording::CameraKind;
+use crate::camera::Camera;
 use std::ops::Range;
 use vapo_sim::math::Point3;
 
@@ -167,10 +167,10 @@ impl Schedule {
 
     /// The frames of `camera` that go into the labelled dataset: every static frame, and the
     /// gripper frames of approaches (the only ones whose labels are known).
-    pub fn labelled_frames(&self, camera: CameraKind) -> Vec<usize> {
+    pub fn labelled_frames(&self, camera: Camera) -> Vec<usize> {
         match camera {
-            CameraKind::Static => (0..self.frames).collect(),
-            CameraKind::Gripper => self
+            Camera::Static => (0..self.frames).collect(),
+            Camera::Gripper => self
                 .approaches
                 .iter()
                 .flat_map(|a| a.frames.clone())
@@ -184,15 +184,15 @@ impl Schedule {
     }
 
     /// Points labelled in frame `t` of `camera`.
-    pub fn points(&self, camera: CameraKind, t: usize) -> Vec<ScheduledPoint> {
+    pub fn points(&self, camera: Camera, t: usize) -> Vec<ScheduledPoint> {
         match camera {
-            CameraKind::Static => self
+            Camera::Static => self
                 .static_points
                 .iter()
                 .filter(|entry| entry.frames.contains(&t))
                 .map(|entry| entry.point)
                 .collect(),
-            CameraKind::Gripper => self
+            Camera::Gripper => self
                 .approaches
                 .iter()
                 .filter(|a| a.frames.contains(&t))

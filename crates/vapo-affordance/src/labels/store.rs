@@ -4,8 +4,8 @@
 
 use super::config::LabelConfig;
 use super::labeller::CameraLabels;
-use super::recording::CameraKind;
 use super::LabelError;
+use crate::camera::Camera;
 use crate::sample::LabelledFrame;
 use ndarray::{Array1, Array2, Array3, Axis};
 use ndarray_npy::{NpzReader, NpzWriter};
@@ -68,10 +68,10 @@ pub enum Split {
 }
 
 impl LabelManifest {
-    pub fn camera(&self, kind: CameraKind) -> &CameraInfo {
+    pub fn camera(&self, kind: Camera) -> &CameraInfo {
         match kind {
-            CameraKind::Static => &self.static_camera,
-            CameraKind::Gripper => &self.gripper_camera,
+            Camera::Static => &self.static_camera,
+            Camera::Gripper => &self.gripper_camera,
         }
     }
 
@@ -106,7 +106,7 @@ pub fn split_episodes(
 }
 
 /// `dir/<camera>/episode_<index>.npz`.
-pub fn episode_path(dir: &Path, kind: CameraKind, episode: usize) -> PathBuf {
+pub fn episode_path(dir: &Path, kind: Camera, episode: usize) -> PathBuf {
     dir.join(kind.name())
         .join(format!("episode_{episode:06}.npz"))
 }
@@ -121,7 +121,7 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LabelError> {
 
 /// Removes the manifest so that a half-rewritten directory never looks complete.
 pub(super) fn begin_dataset(dir: &Path) -> Result<(), LabelError> {
-    for kind in CameraKind::BOTH {
+    for kind in Camera::BOTH {
         let sub = dir.join(kind.name());
         fs::create_dir_all(&sub).map_err(|source| LabelError::Io { path: sub, source })?;
     }
@@ -231,7 +231,7 @@ pub fn read_manifest(dir: &Path) -> Result<LabelManifest, LabelError> {
 /// read and checked in full; the stride only bounds what stays in memory.
 pub fn read_split(
     dir: &Path,
-    kind: CameraKind,
+    kind: Camera,
     split: Split,
     frame_stride: usize,
 ) -> Result<Vec<LabelledFrame>, LabelError> {
@@ -257,7 +257,7 @@ pub struct EpisodeFile {
 pub fn read_episode(
     dir: &Path,
     manifest: &LabelManifest,
-    kind: CameraKind,
+    kind: Camera,
     episode: usize,
 ) -> Result<EpisodeFile, LabelError> {
     let entry = manifest
@@ -308,8 +308,8 @@ pub fn read_episode(
         ));
     }
     let expected_frames = match kind {
-        CameraKind::Static => entry.static_frames,
-        CameraKind::Gripper => entry.gripper_frames,
+        Camera::Static => entry.static_frames,
+        Camera::Gripper => entry.gripper_frames,
     };
     if expected_frames != n {
         return Err(format_error(

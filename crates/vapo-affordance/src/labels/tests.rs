@@ -6,15 +6,15 @@ use crate::field::directions_from_centres;
 use nalgebra::Quaternion;
 use vapo_play::episode::{Calibration, CameraFrames, FrameState, GroundTruth};
 use vapo_sim::math::{Iso, Point3, UnitQuaternion, Vector3};
-use vapo_sim::render::{iso_to_rows, Camera, GripperCameraConfig};
+use vapo_sim::render::{iso_to_rows, Camera as PinholeCamera, GripperCameraConfig};
 
 const STATIC_SIDE: usize = 120;
 const OPEN: f64 = 0.08;
 const HELD: f64 = 0.04;
 
 /// A top-down static camera 1 m above (0.5, 0, 0): image rows run along -x, columns along -y.
-fn static_camera() -> Camera {
-    Camera::look_at(
+fn static_camera() -> PinholeCamera {
+    PinholeCamera::look_at(
         Point3::new(0.5, 0.0, 1.0),
         Point3::new(0.5, 0.0, 0.0),
         Vector3::x(),
@@ -25,7 +25,7 @@ fn static_camera() -> Camera {
     .unwrap()
 }
 
-fn calibration(camera: &Camera, extrinsic: &Iso) -> Calibration {
+fn calibration(camera: &PinholeCamera, extrinsic: &Iso) -> Calibration {
     let k = &camera.intrinsics;
     Calibration {
         width: k.width,
@@ -44,7 +44,7 @@ fn top_down() -> UnitQuaternion<f64> {
 }
 
 /// Pinhole projection written out by hand, (row, col).
-fn project(world_t_cam: &Iso, camera: &Camera, p: &Point3<f64>) -> [f64; 2] {
+fn project(world_t_cam: &Iso, camera: &PinholeCamera, p: &Point3<f64>) -> [f64; 2] {
     let q = world_t_cam.inverse_transform_point(p);
     let k = &camera.intrinsics;
     [k.fy * q.y / q.z + k.cy, k.fx * q.x / q.z + k.cx]
@@ -137,7 +137,7 @@ impl Script {
             depth,
         };
         // The cameras see a floor at the objects' grasp height, TABLE_Z.
-        let floor_depth = |camera: &Camera| -> Vec<f32> {
+        let floor_depth = |camera: &PinholeCamera| -> Vec<f32> {
             let k = camera.intrinsics;
             (0..k.height * k.width)
                 .map(|i| {
@@ -518,7 +518,7 @@ fn points_behind_the_camera_or_outside_the_image_are_dropped() {
     let script = pick_and_place_twice();
     let cfg = LabelConfig::default();
     // Looking up at the sky: every point is behind the camera.
-    let up = Camera::look_at(
+    let up = PinholeCamera::look_at(
         Point3::new(0.5, 0.0, 1.0),
         Point3::new(0.5, 0.0, 2.0),
         Vector3::x(),
@@ -528,7 +528,7 @@ fn points_behind_the_camera_or_outside_the_image_are_dropped() {
     )
     .unwrap();
     // Looking past the objects: they are in front but some 55 degrees off the axis.
-    let sideways = Camera::look_at(
+    let sideways = PinholeCamera::look_at(
         Point3::new(0.5, -0.5, 0.5),
         Point3::new(1.5, 0.5, 0.5),
         Vector3::z(),
@@ -746,7 +746,7 @@ fn dataset_is_deterministic_and_reads_back() {
     let manifest = read_manifest(a.path()).unwrap();
     assert_eq!(manifest.static_camera.radius_px, cfg.static_radius_px);
     assert_eq!(manifest.config, cfg);
-    for kind in CameraKind::BOTH {
+    for kind in Camera::BOTH {
         let mut read: Vec<LabelledFrame> = Vec::new();
         for split in [Split::Training, Split::Validation] {
             read.extend(read_split(a.path(), kind, split, 1).unwrap());
@@ -771,8 +771,8 @@ fn dataset_is_deterministic_and_reads_back() {
         assert_eq!(read, expected, "{kind}");
         let centres: usize = read.iter().map(|f| f.centres.len()).sum();
         let counted = match kind {
-            CameraKind::Static => summary.static_centres,
-            CameraKind::Gripper => summary.gripper_centres,
+            Camera::Static => summary.static_centres,
+            Camera::Gripper => summary.gripper_centres,
         };
         assert_eq!(centres, counted);
 
@@ -845,10 +845,10 @@ fn reader_names_the_file_and_field_of_bad_data() {
     let dir = tempfile::tempdir().unwrap();
     label(&episodes, dir.path(), &LabelConfig::default());
     let manifest = read_manifest(dir.path()).unwrap();
-    let path = episode_path(dir.path(), CameraKind::Static, 0);
+    let path = episode_path(dir.path(), Camera::Static, 0);
     let original = std::fs::read(&path).unwrap();
     let expect_error = |field: &str| {
-        let err = read_episode(dir.path(), &manifest, CameraKind::Static, 0).unwrap_err();
+        let err = read_episode(dir.path(), &manifest, Camera::Static, 0).unwrap_err();
         let message = err.to_string();
         assert!(
             message.contains("episode_000000.npz") && message.contains(field),

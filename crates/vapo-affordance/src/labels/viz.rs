@@ -1,9 +1,9 @@
 //! Pictures like the paper's Figure 2: the frame with its centres, the label mask, the
 //! direction field in colour-wheel colours, and the wheel itself as a legend.
 
-use super::recording::CameraKind;
 use super::store::{read_episode, read_manifest};
 use super::LabelError;
+use crate::camera::Camera;
 use crate::field::directions_from_centres;
 use crate::sample::LabelledFrame;
 use image::{Rgb, RgbImage};
@@ -114,7 +114,7 @@ pub fn write_visualisations(
         picks_per_episode[slot * episodes.len() / per_camera] += 1;
     }
     let mut written = Vec::new();
-    for kind in CameraKind::BOTH {
+    for kind in Camera::BOTH {
         let radius = manifest.camera(kind).radius_px;
         for (&episode, &picks) in episodes.iter().zip(&picks_per_episode) {
             if picks == 0 {

@@ -64,7 +64,7 @@ fn library_holds_the_papers_thirty_objects_in_their_classes() {
             .collect();
         assert_eq!(members, expected.into_iter().collect(), "{set:?} set");
     }
-    // Class sizes of the authors' scenes (vapo-code-facts.md section 5).
+    // Class sizes of the authors' scenes (from their object files).
     let mut classes: HashMap<(String, ObjectSet), usize> = HashMap::new();
     for o in &library {
         *classes

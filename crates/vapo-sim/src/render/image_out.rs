@@ -1,5 +1,5 @@
-//! PNG stills and GIF videos, written to a temporary name and renamed into place so a reader
-//! never sees a half-written file.
+//! PNG stills and GIF videos, encoded in memory and written with [`crate::io::write_atomic`],
+//! so a reader never sees a half-written file.
 
 use super::{check_len, RenderError};
 use image::codecs::gif::{GifEncoder, Repeat};
@@ -48,20 +48,20 @@ pub fn save_rgb_image(path: &Path, image: &RgbImage) -> Result<(), RenderError> 
 /// Writes an RGB image as PNG, atomically.
 pub fn save_png(path: &Path, rgb: &[u8], width: usize, height: usize) -> Result<(), RenderError> {
     let view = RgbView::new(rgb, width, height)?;
-    write_atomically(path, |tmp| {
-        image::save_buffer_with_format(
-            tmp,
-            view.rgb,
-            view.width as u32,
-            view.height as u32,
-            ExtendedColorType::Rgb8,
-            ImageFormat::Png,
-        )
-        .map_err(|source| RenderError::Image {
-            path: path.to_path_buf(),
-            source,
-        })
-    })
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::write_buffer_with_format(
+        &mut png,
+        view.rgb,
+        view.width as u32,
+        view.height as u32,
+        ExtendedColorType::Rgb8,
+        ImageFormat::Png,
+    )
+    .map_err(|source| RenderError::Image {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    write_atomically(path, &png.into_inner())
 }
 
 /// Panels scaled (nearest neighbour, aspect kept) to `panel_height` and placed left to right,
@@ -190,12 +190,7 @@ impl GifWriter {
         // Dropping the encoder writes the GIF trailer into the in-memory buffer.
         drop(self.encoder);
         let bytes = std::mem::take(&mut *self.buffer.0.lock().expect("buffer lock poisoned"));
-        write_atomically(&self.path, |tmp| {
-            std::fs::write(tmp, &bytes).map_err(|source| RenderError::Io {
-                path: tmp.to_path_buf(),
-                source,
-            })
-        })?;
+        write_atomically(&self.path, &bytes)?;
         Ok(self.path)
     }
 }
@@ -219,30 +214,9 @@ impl Write for SharedBuffer {
     }
 }
 
-/// Runs `write` on a temporary sibling of `path`, then renames it over `path`; the temporary
-/// file is removed on failure.
-fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), RenderError>,
-) -> Result<(), RenderError> {
-    let name = path.file_name().ok_or_else(|| {
-        RenderError::config(
-            "output path",
-            format!("{} has no file name", path.display()),
-        )
-    })?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(".tmp{}", std::process::id()));
-    let tmp = path.with_file_name(tmp_name);
-    let result = write(&tmp).and_then(|()| {
-        std::fs::rename(&tmp, path).map_err(|source| RenderError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RenderError> {
+    crate::io::write_atomic(path, bytes).map_err(|source| RenderError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }

@@ -1,3 +1,8 @@
 //! `vapo-agent`: SAC, the replay buffer, networks, the model-based approach, VAPO and the
-//! local-SAC baseline. Empty until the policy issues are taken up; the crate exists so the
-//! workspace shows the whole pipeline and its dependency order.
+//! local-SAC baseline.
+//!
+//! [`approach`]: static-camera centres to a target point and the scripted motion above it;
+//! [`reward`]: the local policy's reward and the gripper camera's target refinement.
+
+pub mod approach;
+pub mod reward;

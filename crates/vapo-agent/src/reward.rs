@@ -1,0 +1,159 @@
+//! The local policy's reward and the target it is measured against.
+//!
+//! r = lambda1 R_succ + lambda2 R_aff + lambda3 R_out (the paper's equation): R_succ on the
+//! simulator's success test, R_aff rising from 0 at the neighbourhood's edge to 1 at the
+//! detected affordance centre, R_out when the TCP leaves the neighbourhood (which also ends
+//! the episode). local-SAC keeps R_succ only.
+
+use nalgebra::Point3;
+use serde::{Deserialize, Serialize};
+use vapo_affordance::inference::DetectedCentre;
+
+/// How R_aff grows as the TCP nears the centre.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AffordanceShaping {
+    /// 1 - d / r: the paper's normalised distance.
+    Linear,
+    /// sqrt(1 - d / r), as the authors' code computes it: steeper near the edge.
+    Sqrt,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    /// R_succ, paid on success (the paper's 200).
+    pub success: f64,
+    /// R_out, paid when the TCP leaves the neighbourhood (the paper's -1; the authors' code
+    /// pays nothing there).
+    pub outside: f64,
+    pub lambda_success: f64,
+    pub lambda_affordance: f64,
+    pub lambda_outside: f64,
+    pub shaping: AffordanceShaping,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            success: 200.0,
+            outside: -1.0,
+            lambda_success: 1.0,
+            lambda_affordance: 1.0,
+            lambda_outside: 1.0,
+            shaping: AffordanceShaping::Linear,
+        }
+    }
+}
+
+impl RewardConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        for (field, value) in [
+            ("success", self.success),
+            ("outside", self.outside),
+            ("lambda_success", self.lambda_success),
+            ("lambda_affordance", self.lambda_affordance),
+            ("lambda_outside", self.lambda_outside),
+        ] {
+            if !value.is_finite() {
+                return Err(format!("reward.{field} must be finite, got {value}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// R_aff at distance `distance` from the centre in a neighbourhood of `radius`.
+    pub fn affordance(&self, distance: f64, radius: f64) -> f64 {
+        let closeness = 1.0 - (distance / radius).clamp(0.0, 1.0);
+        match self.shaping {
+            AffordanceShaping::Linear => closeness,
+            AffordanceShaping::Sqrt => closeness.sqrt(),
+        }
+    }
+
+    /// The step reward. `affordance_distance` is None for local-SAC (no R_aff, no R_out:
+    /// the sparse baseline).
+    pub fn step(&self, success: bool, left: bool, affordance_distance: Option<(f64, f64)>) -> f64 {
+        let succ = if success { self.success } else { 0.0 };
+        let Some((distance, radius)) = affordance_distance else {
+            return self.lambda_success * succ;
+        };
+        let out = if left { self.outside } else { 0.0 };
+        self.lambda_success * succ
+            + self.lambda_affordance * self.affordance(distance, radius)
+            + self.lambda_outside * out
+    }
+}
+
+/// The gripper camera's refinement of the target: the most robust detected centre within
+/// `max_shift` of the current target replaces it; otherwise the target stays.
+pub fn refine_target(
+    target: Point3<f64>,
+    detections: &[DetectedCentre],
+    max_shift: f64,
+) -> Point3<f64> {
+    detections
+        .iter()
+        .filter_map(|c| c.world.map(|p| (p, c.robustness)))
+        .filter(|(p, _)| (p - target).norm() <= max_shift)
+        .fold(None::<(Point3<f64>, f32)>, |best, (p, r)| match best {
+            Some((_, best_r)) if best_r >= r => best,
+            _ => Some((p, r)),
+        })
+        .map_or(target, |(p, _)| p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn centre(world: [f64; 3], robustness: f32) -> DetectedCentre {
+        DetectedCentre {
+            pixel: [0.0, 0.0],
+            score: 0.5,
+            robustness,
+            n_pixels: 10,
+            world: Some(Point3::new(world[0], world[1], world[2])),
+        }
+    }
+
+    #[test]
+    fn the_affordance_reward_rises_from_the_edge_to_the_centre() {
+        let config = RewardConfig::default();
+        assert_eq!(config.affordance(0.1, 0.1), 0.0);
+        assert_eq!(config.affordance(0.2, 0.1), 0.0);
+        assert_eq!(config.affordance(0.0, 0.1), 1.0);
+        assert!((config.affordance(0.05, 0.1) - 0.5).abs() < 1e-12);
+        let sqrt = RewardConfig {
+            shaping: AffordanceShaping::Sqrt,
+            ..config
+        };
+        assert!((sqrt.affordance(0.075, 0.1) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn vapo_pays_success_shaping_and_leaving_while_local_sac_pays_success_only() {
+        let config = RewardConfig::default();
+        assert!((config.step(false, false, Some((0.05, 0.1))) - 0.5).abs() < 1e-12);
+        assert!((config.step(true, false, Some((0.0, 0.1))) - 201.0).abs() < 1e-12);
+        assert!((config.step(false, true, Some((0.12, 0.1))) + 1.0).abs() < 1e-12);
+        assert_eq!(config.step(false, true, None), 0.0);
+        assert_eq!(config.step(true, false, None), 200.0);
+    }
+
+    #[test]
+    fn a_detection_near_the_target_replaces_it_and_the_most_robust_wins() {
+        let target = Point3::new(0.5, 0.0, 0.02);
+        let detections = [
+            centre([0.52, 0.0, 0.02], 0.6),
+            centre([0.49, 0.01, 0.02], 0.9),
+            centre([0.7, 0.0, 0.02], 1.0),
+        ];
+        assert_eq!(
+            refine_target(target, &detections, 0.05),
+            Point3::new(0.49, 0.01, 0.02)
+        );
+        assert_eq!(refine_target(target, &detections[2..], 0.05), target);
+        assert_eq!(refine_target(target, &[], 0.05), target);
+    }
+}

@@ -152,7 +152,11 @@ impl std::fmt::Display for ApproachFailure {
         match self {
             Self::NoCentre => write!(f, "no affordance centre with a depth under it"),
             Self::Unreachable { error } => {
-                write!(f, "the arm stopped {:.1} cm from the hover point", error * 100.0)
+                write!(
+                    f,
+                    "the arm stopped {:.1} cm from the hover point",
+                    error * 100.0
+                )
             }
             Self::EpisodeEnded => write!(f, "the episode ended during the approach"),
         }
@@ -169,7 +173,11 @@ pub struct Approached {
 }
 
 /// The three waypoints of the approach from `start` to `target` (up, across, down).
-pub fn waypoints(start: &Point3<f64>, target: &Point3<f64>, config: &ApproachConfig) -> [Point3<f64>; 3] {
+pub fn waypoints(
+    start: &Point3<f64>,
+    target: &Point3<f64>,
+    config: &ApproachConfig,
+) -> [Point3<f64>; 3] {
     let travel_z = (target.z + config.travel_clearance)
         .max(config.travel_height)
         .max(start.z);
@@ -345,7 +353,10 @@ mod tests {
         let failure = approach(&mut env, obs, &far, orientation, &config)
             .unwrap()
             .unwrap_err();
-        assert!(matches!(failure, ApproachFailure::Unreachable { .. }), "{failure}");
+        assert!(
+            matches!(failure, ApproachFailure::Unreachable { .. }),
+            "{failure}"
+        );
         assert!(env.steps() <= config.max_steps());
     }
 }

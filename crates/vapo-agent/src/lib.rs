@@ -2,7 +2,10 @@
 //! local-SAC baseline.
 //!
 //! [`approach`]: static-camera centres to a target point and the scripted motion above it;
-//! [`reward`]: the local policy's reward and the gripper camera's target refinement.
+//! [`reward`]: the local policy's reward and the gripper camera's target refinement;
+//! [`task`]: one episode of the local task (approach, hand-over, neighbourhood), for VAPO and
+//! local-SAC alike.
 
 pub mod approach;
 pub mod reward;
+pub mod task;

@@ -7,5 +7,6 @@
 //! local-SAC alike.
 
 pub mod approach;
+pub mod eval;
 pub mod reward;
 pub mod task;

@@ -391,7 +391,7 @@ fn tcp_position(obs: &Obs) -> Point3<f64> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
@@ -418,9 +418,12 @@ mod tests {
         Env::new(env_config).unwrap()
     }
 
-    fn task(method: Method) -> LocalTask {
+    /// Short local episodes for tests.
+    pub(crate) const FAST: usize = 5;
+
+    pub(crate) fn local_task(method: Method, max_policy_steps: usize) -> LocalTask {
         let config = TaskConfig {
-            max_policy_steps: 5,
+            max_policy_steps,
             ..TaskConfig::default()
         };
         LocalTask::new(
@@ -436,7 +439,7 @@ mod tests {
     #[test]
     fn vapo_sees_the_mask_and_the_distance_and_local_sac_does_not() {
         for method in [Method::Vapo, Method::LocalSac] {
-            let mut task = task(method);
+            let mut task = local_task(method, FAST);
             let mut rng = ChaCha8Rng::seed_from_u64(0);
             let mut ready = 0;
             for seed in 0..4 {

@@ -1,0 +1,225 @@
+//! Deterministic evaluation of a local policy on the lift task: every object of a set is the
+//! target in turn, `episodes_per_object` times, each in a scene of its own.
+//!
+//! Evaluation may read ground truth, and does so in two places, both as the protocol needs:
+//! it names the object that must be lifted (the env's lift target), and among the static
+//! camera's centres it approaches the one nearest to that object. The policy itself sees only
+//! what [`LocalTask`] gives it.
+
+use nalgebra::Point3;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use vapo_sim::objects::ObjectSpec;
+
+use crate::approach::TargetChoice;
+use crate::task::{LocalObs, LocalTask, Start, TaskError};
+
+/// How one object fared.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ObjectResult {
+    pub name: String,
+    pub episodes: usize,
+    pub successes: usize,
+    /// Episodes whose approach failed (no centre, out of reach).
+    pub approach_failures: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EvalReport {
+    pub episodes: usize,
+    pub successes: usize,
+    pub success_rate: f64,
+    pub approach_failures: usize,
+    /// Objects lifted in at least one of their episodes (the paper's count).
+    pub objects_lifted: usize,
+    pub per_object: Vec<ObjectResult>,
+}
+
+/// The objects of one evaluation scene: `target` first, then up to `n_objects - 1` others of
+/// `pool`, shuffled by `seed`.
+pub fn scene_for_target(
+    pool: &[ObjectSpec],
+    target: &ObjectSpec,
+    n_objects: usize,
+    seed: u64,
+) -> Vec<ObjectSpec> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut others: Vec<ObjectSpec> = pool
+        .iter()
+        .filter(|o| o.name != target.name)
+        .cloned()
+        .collect();
+    others.shuffle(&mut rng);
+    others.truncate(n_objects.saturating_sub(1));
+    let mut objects = vec![target.clone()];
+    objects.extend(others);
+    objects
+}
+
+/// A policy of the local task. It is given the task for its target (the affordance's, never
+/// ground truth) and must act deterministically for a deterministic evaluation.
+pub trait LocalPolicy {
+    /// Called before the first action of each episode.
+    fn begin_episode(&mut self) {}
+    /// The pickup action (dx, dy, dz, dyaw, gripper; in [-1, 1]; gripper > 0 open).
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> [f64; 5];
+}
+
+/// Evaluates `policy` on every object of `objects`. `progress` is
+/// called after each episode with (done, total).
+pub fn evaluate(
+    task: &mut LocalTask,
+    objects: &[ObjectSpec],
+    episodes_per_object: usize,
+    seed: u64,
+    policy: &mut dyn LocalPolicy,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, TaskError> {
+    let n_objects = task.env().config().scene.n_objects;
+    let total = objects.len() * episodes_per_object;
+    let mut per_object = Vec::with_capacity(objects.len());
+    // Evaluation choices draw nothing at random, but the task's interface takes an rng.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut done = 0;
+    for (i, target) in objects.iter().enumerate() {
+        let mut result = ObjectResult {
+            name: target.name.clone(),
+            episodes: episodes_per_object,
+            successes: 0,
+            approach_failures: 0,
+        };
+        for k in 0..episodes_per_object {
+            let episode_seed = seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add((i * episodes_per_object + k) as u64);
+            let scene = scene_for_target(objects, target, n_objects, episode_seed);
+            let env = task.env_mut();
+            let obs = env.reset_with_objects(episode_seed, Some(&scene))?;
+            env.set_lift_target(Some(target.name.clone()));
+            let world = env.world().expect("the env was just reset");
+            let object_position = Point3::from(world.object_pose(0).translation.vector);
+            let choice = TargetChoice::NearestTo(object_position);
+            match task.start(obs, choice, &mut rng)? {
+                Start::Failed(_) => result.approach_failures += 1,
+                Start::Ready { mut obs, .. } => {
+                    policy.begin_episode();
+                    loop {
+                        let step = task.step(policy.act(task, &obs))?;
+                        if step.terminated || step.truncated {
+                            result.successes += usize::from(step.success);
+                            break;
+                        }
+                        obs = step.obs;
+                    }
+                }
+            }
+            done += 1;
+            progress(done, total);
+        }
+        per_object.push(result);
+    }
+    task.env_mut().set_lift_target(None);
+    let successes = per_object.iter().map(|r| r.successes).sum();
+    Ok(EvalReport {
+        episodes: total,
+        successes,
+        success_rate: if total == 0 {
+            0.0
+        } else {
+            successes as f64 / total as f64
+        },
+        approach_failures: per_object.iter().map(|r| r.approach_failures).sum(),
+        objects_lifted: per_object.iter().filter(|r| r.successes > 0).count(),
+        per_object,
+    })
+}
+
+/// The scripted row: no learning, the affordance alone. From the hover point straight down
+/// until the TCP is `depth` below the target point (a surface point, so the fingers reach
+/// around it) or stops moving down, then close.
+#[derive(Clone, Debug)]
+pub struct ScriptedGrasp {
+    pub depth: f64,
+    last_z: Option<f64>,
+}
+
+impl ScriptedGrasp {
+    /// Moves of less than this per step count as stopped.
+    const STALL: f64 = 0.002;
+
+    pub fn new(depth: f64) -> Self {
+        Self {
+            depth,
+            last_z: None,
+        }
+    }
+}
+
+impl Default for ScriptedGrasp {
+    fn default() -> Self {
+        Self::new(0.015)
+    }
+}
+
+impl LocalPolicy for ScriptedGrasp {
+    fn begin_episode(&mut self) {
+        self.last_z = None;
+    }
+
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> [f64; 5] {
+        const DOWN: [f64; 5] = [0.0, 0.0, -1.0, 0.0, 1.0];
+        const CLOSE: [f64; 5] = [0.0, 0.0, 0.0, 0.0, -1.0];
+        let z = f64::from(obs.state[2]);
+        let stalled = self.last_z.is_some_and(|last| last - z < Self::STALL);
+        self.last_z = Some(z);
+        match task.target() {
+            Some(target) if z > target.z - self.depth && !stalled => DOWN,
+            _ => CLOSE,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::tests::{local_task, FAST};
+    use crate::task::Method;
+    use vapo_sim::objects;
+
+    #[test]
+    fn an_evaluation_visits_every_object_and_repeats_exactly() {
+        let pool = objects::select("seen").unwrap();
+        let run = || {
+            let mut task = local_task(Method::Vapo, FAST);
+            evaluate(
+                &mut task,
+                &pool[..2],
+                1,
+                5,
+                &mut ScriptedGrasp::default(),
+                &mut |_, _| {},
+            )
+            .unwrap()
+        };
+        let report = run();
+        assert_eq!(report.episodes, 2);
+        let names: Vec<_> = report.per_object.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(names, [pool[0].name.as_str(), pool[1].name.as_str()]);
+        assert!(report.successes + report.approach_failures <= 2);
+        assert_eq!(report.success_rate, report.successes as f64 / 2.0);
+        assert_eq!(report, run());
+    }
+
+    #[test]
+    fn an_evaluation_scene_puts_the_target_first_among_distinct_others() {
+        let pool = objects::select("seen").unwrap();
+        let scene = scene_for_target(&pool, &pool[3], 5, 7);
+        assert_eq!(scene.len(), 5);
+        assert_eq!(scene[0].name, pool[3].name);
+        assert!(scene[1..].iter().all(|o| o.name != pool[3].name));
+        assert_eq!(scene, scene_for_target(&pool, &pool[3], 5, 7));
+        assert_ne!(scene, scene_for_target(&pool, &pool[3], 5, 8));
+    }
+}

@@ -57,18 +57,120 @@ pub fn write_training_curves(
     losses: &[Curve],
     metrics: &[Curve],
 ) -> Result<(), String> {
-    ensure_font()?;
-    let (width, height) = SIZE;
-    let mut pixels = vec![255u8; (width * height * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
-        let (left, right) = root.split_horizontally(width / 2);
+    write_png(path, SIZE, |root| {
+        let (left, right) = root.split_horizontally(SIZE.0 / 2);
         let loss_top = losses
             .iter()
             .flat_map(|c| c.values.iter().flatten())
             .fold(0.0f64, |top, &v| top.max(v));
         draw_panel(&left, "loss", losses, loss_top * 1.05 + 1e-9)?;
-        draw_panel(&right, "validation", metrics, 1.0)?;
+        draw_panel(&right, "validation", metrics, 1.0)
+    })
+}
+
+/// One method's curve over several seeds: each seed's (x, y) points.
+pub struct SeedCurves<'a> {
+    pub name: &'a str,
+    pub seeds: Vec<Vec<(f64, f64)>>,
+}
+
+/// Writes a PNG of each method's mean over seeds at every x that any seed has, with the band
+/// between the lowest and the highest seed shaded, through a temporary file. `y_range` is the
+/// vertical axis.
+pub fn write_seed_curves(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    y_range: (f64, f64),
+    methods: &[SeedCurves],
+) -> Result<(), String> {
+    write_png(path, (800, 480), |root| {
+        let x_end = methods
+            .iter()
+            .flat_map(|m| m.seeds.iter().flatten())
+            .fold(1.0f64, |end, &(x, _)| end.max(x));
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT_FAMILY, 22))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0.0..x_end, y_range.0..y_range.1)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .label_style((FONT_FAMILY, 14))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (index, method) in methods.iter().enumerate() {
+            let colour = Palette99::pick(index).to_rgba();
+            let summary = seed_summary(&method.seeds);
+            let band: Vec<(f64, f64)> = summary
+                .iter()
+                .map(|&(x, _, low, _)| (x, low))
+                .chain(summary.iter().rev().map(|&(x, _, _, high)| (x, high)))
+                .collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    band,
+                    colour.mix(0.2).filled(),
+                )))
+                .map_err(|e| e.to_string())?;
+            let mean: Vec<(f64, f64)> = summary.iter().map(|&(x, m, _, _)| (x, m)).collect();
+            let label = format!("{} ({} seeds)", method.name, method.seeds.len());
+            chart
+                .draw_series(LineSeries::new(mean, colour.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font((FONT_FAMILY, 14))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())
+    })
+}
+
+/// (x, mean, lowest, highest) over the seeds that have a point at x, in x order.
+fn seed_summary(seeds: &[Vec<(f64, f64)>]) -> Vec<(f64, f64, f64, f64)> {
+    let mut by_x: Vec<(f64, Vec<f64>)> = Vec::new();
+    for &(x, y) in seeds.iter().flatten() {
+        match by_x.iter_mut().find(|(at, _)| *at == x) {
+            Some((_, ys)) => ys.push(y),
+            None => by_x.push((x, vec![y])),
+        }
+    }
+    by_x.sort_by(|a, b| a.0.total_cmp(&b.0));
+    by_x.into_iter()
+        .map(|(x, ys)| {
+            let mean = ys.iter().sum::<f64>() / ys.len() as f64;
+            let low = ys.iter().copied().fold(f64::INFINITY, f64::min);
+            let high = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (x, mean, low, high)
+        })
+        .collect()
+}
+
+/// Draws into a white bitmap of `size` and writes it as a PNG, atomically.
+fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Result<(), String>,
+) -> Result<(), String> {
+    ensure_font()?;
+    let (width, height) = size;
+    let mut pixels = vec![255u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
+        draw(&root)?;
         root.present().map_err(|e| e.to_string())?;
     }
     let image = image::RgbImage::from_raw(width, height, pixels)
@@ -159,5 +261,41 @@ mod tests {
         assert!(drawn(0..SIZE.0 / 2) > 1000);
         assert!(drawn(SIZE.0 / 2..SIZE.0) > 1000);
         std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn the_seed_summary_gives_the_mean_and_the_range_at_every_step() {
+        let seeds = vec![
+            vec![(0.0, 0.0), (10.0, 0.2), (20.0, 0.6)],
+            vec![(0.0, 0.0), (10.0, 0.4)],
+        ];
+        let summary = seed_summary(&seeds);
+        assert_eq!(summary.len(), 3);
+        assert_eq!(summary[0], (0.0, 0.0, 0.0, 0.0));
+        let (x, mean, low, high) = summary[1];
+        assert_eq!((x, low, high), (10.0, 0.2, 0.4));
+        assert!((mean - 0.3).abs() < 1e-12);
+        assert_eq!(summary[2], (20.0, 0.6, 0.6, 0.6));
+    }
+
+    #[test]
+    fn seed_curves_are_drawn() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("curves.png");
+        let methods = [SeedCurves {
+            name: "vapo",
+            seeds: vec![
+                vec![(0.0, 0.1), (100.0, 0.5)],
+                vec![(0.0, 0.2), (100.0, 0.7)],
+            ],
+        }];
+        write_seed_curves(&path, "lift", "env steps", "success", (0.0, 1.0), &methods).unwrap();
+        let image = image::open(&path).unwrap().to_rgb8();
+        assert_eq!(image.dimensions(), (800, 480));
+        let coloured = image
+            .pixels()
+            .filter(|p| p.0[0] != p.0[1] || p.0[1] != p.0[2])
+            .count();
+        assert!(coloured > 500, "{coloured} coloured pixels");
     }
 }

@@ -1,3 +1,42 @@
-//! `vapo-agent`: SAC, the replay buffer, networks, the model-based approach, VAPO and the
-//! local-SAC baseline. Empty until the policy issues are taken up; the crate exists so the
-//! workspace shows the whole pipeline and its dependency order.
+//! `vapo-agent`: the policy half of VAPO. Here: Soft Actor-Critic for image observations with
+//! the paper's networks and hybrid action ([`sac`], [`nets`]), the replay buffer
+//! ([`buffer`]), observations and actions ([`obs`]), a generic training loop with exact
+//! checkpoints ([`run`]) over any [`env::Environment`], and two learning tasks: Gymnasium's
+//! Pendulum-v1 ([`pendulum`]) and a 64 x 64 image reaching task ([`reach`]).
+
+pub mod bench;
+pub mod buffer;
+pub mod env;
+pub mod nets;
+pub mod obs;
+pub mod pendulum;
+pub mod reach;
+mod rng;
+pub mod run;
+pub mod sac;
+
+use std::path::PathBuf;
+
+pub use buffer::{Batch, ReplayBuffer};
+pub use env::{EnvStep, Environment};
+pub use obs::{ActionSpec, Gripper, HybridAction, ObsSpec, ObsTensors, Observation};
+pub use run::{evaluate, EpisodeRecord, Trainer};
+pub use sac::{EncoderLayout, Losses, Sac, SacConfig};
+
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    #[error("invalid setting `{field}`: {reason}")]
+    Config { field: &'static str, reason: String },
+    #[error("{0}")]
+    Shape(String),
+    #[error(transparent)]
+    Device(#[from] vapo_affordance::model::ModelError),
+    #[error("torch: {0}")]
+    Torch(#[from] tch::TchError),
+    #[error(transparent)]
+    Optim(#[from] vapo_nn::optim::OptimError),
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint { path: PathBuf, reason: String },
+    #[error("environment: {0}")]
+    Env(Box<dyn std::error::Error + Send + Sync>),
+}

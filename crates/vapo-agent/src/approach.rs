@@ -210,7 +210,7 @@ pub fn approach(
             if (position - waypoint).norm() < config.tolerance {
                 break;
             }
-            let step = env.step(&command)?;
+            let step = env.step_scripted(&command)?;
             steps += 1;
             if step.terminated || step.truncated {
                 return Ok(Err(ApproachFailure::EpisodeEnded));

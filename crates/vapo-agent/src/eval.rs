@@ -14,7 +14,17 @@ use serde::Serialize;
 use vapo_sim::objects::ObjectSpec;
 
 use crate::approach::TargetChoice;
-use crate::task::{LocalObs, LocalTask, Start, TaskError};
+use crate::sac::Sac;
+use crate::task::{pickup_action, LocalObs, LocalTask, Start, TaskError};
+use crate::AgentError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Task(#[from] TaskError),
+    #[error("the policy: {0}")]
+    Policy(AgentError),
+}
 
 /// How one object fared.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -64,7 +74,7 @@ pub trait LocalPolicy {
     /// Called before the first action of each episode.
     fn begin_episode(&mut self) {}
     /// The pickup action (dx, dy, dz, dyaw, gripper; in [-1, 1]; gripper > 0 open).
-    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> [f64; 5];
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<[f64; 5], AgentError>;
 }
 
 /// Evaluates `policy` on every object of `objects`. `progress` is
@@ -76,7 +86,7 @@ pub fn evaluate(
     seed: u64,
     policy: &mut dyn LocalPolicy,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<EvalReport, TaskError> {
+) -> Result<EvalReport, EvalError> {
     let n_objects = task.env().config().scene.n_objects;
     let total = objects.len() * episodes_per_object;
     let mut per_object = Vec::with_capacity(objects.len());
@@ -96,7 +106,9 @@ pub fn evaluate(
                 .wrapping_add((i * episodes_per_object + k) as u64);
             let scene = scene_for_target(objects, target, n_objects, episode_seed);
             let env = task.env_mut();
-            let obs = env.reset_with_objects(episode_seed, Some(&scene))?;
+            let obs = env
+                .reset_with_objects(episode_seed, Some(&scene))
+                .map_err(TaskError::from)?;
             env.set_lift_target(Some(target.name.clone()));
             let world = env.world().expect("the env was just reset");
             let object_position = Point3::from(world.object_pose(0).translation.vector);
@@ -106,7 +118,8 @@ pub fn evaluate(
                 Start::Ready { mut obs, .. } => {
                     policy.begin_episode();
                     loop {
-                        let step = task.step(policy.act(task, &obs))?;
+                        let action = policy.act(task, &obs).map_err(EvalError::Policy)?;
+                        let step = task.step(action)?;
                         if step.terminated || step.truncated {
                             result.successes += usize::from(step.success);
                             break;
@@ -168,16 +181,26 @@ impl LocalPolicy for ScriptedGrasp {
         self.last_z = None;
     }
 
-    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> [f64; 5] {
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<[f64; 5], AgentError> {
         const DOWN: [f64; 5] = [0.0, 0.0, -1.0, 0.0, 1.0];
         const CLOSE: [f64; 5] = [0.0, 0.0, 0.0, 0.0, -1.0];
         let z = f64::from(obs.state[2]);
         let stalled = self.last_z.is_some_and(|last| last - z < Self::STALL);
         self.last_z = Some(z);
-        match task.target() {
+        Ok(match task.target() {
             Some(target) if z > target.z - self.depth && !stalled => DOWN,
             _ => CLOSE,
-        }
+        })
+    }
+}
+
+/// A trained SAC agent acting deterministically.
+pub struct SacPolicy<'a>(pub &'a mut Sac);
+
+impl LocalPolicy for SacPolicy<'_> {
+    fn act(&mut self, _task: &LocalTask, obs: &LocalObs) -> Result<[f64; 5], AgentError> {
+        let observation = obs.to_observation()?;
+        pickup_action(&self.0.act(&observation, true)?)
     }
 }
 

@@ -17,6 +17,7 @@ pub mod eval;
 pub mod nets;
 pub mod obs;
 pub mod pendulum;
+pub mod policy_run;
 pub mod reach;
 pub mod reward;
 mod rng;

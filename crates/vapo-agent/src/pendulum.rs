@@ -108,6 +108,7 @@ impl Environment for Pendulum {
             reward: reward as f32,
             terminated: false,
             truncated: self.steps >= MAX_EPISODE_STEPS,
+            success: false,
         })
     }
 }

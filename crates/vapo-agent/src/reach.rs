@@ -123,6 +123,7 @@ impl Environment for ReachTarget {
             reward,
             terminated: self.succeeded,
             truncated: !self.succeeded && self.steps >= MAX_EPISODE_STEPS,
+            success: self.succeeded,
         })
     }
 }

@@ -33,6 +33,13 @@ pub struct EpisodeRecord {
     pub episode_return: f64,
     /// Whether it ended in a terminal state (not a time limit).
     pub terminated: bool,
+    /// Whether the task's success test passed.
+    #[serde(default)]
+    pub success: bool,
+    /// Attempts that failed before this episode's policy could act (see
+    /// [`Environment::take_failed_starts`]).
+    #[serde(default)]
+    pub failed_starts: u32,
     /// The losses of the last update in it, if any.
     pub losses: Option<Losses>,
 }
@@ -103,6 +110,7 @@ impl Trainer {
         let index = self.episodes.len() as u64;
         let mut obs = env.reset(episode_seed(self.seed, TRAIN_RESETS, index))?;
         let (mut length, mut episode_return, mut losses) = (0u32, 0.0, None);
+        let mut success = false;
         let terminated = loop {
             let action = if self.step < config.learning_starts {
                 self.sac.random_action()
@@ -121,6 +129,7 @@ impl Trainer {
             self.step += 1;
             length += 1;
             episode_return += f64::from(out.reward);
+            success |= out.success;
             if self.step >= config.learning_starts {
                 for _ in 0..config.gradient_steps {
                     let batch = self.buffer.sample(config.batch_size, self.sac.device())?;
@@ -138,6 +147,8 @@ impl Trainer {
             length,
             episode_return,
             terminated,
+            success,
+            failed_starts: env.take_failed_starts(),
             losses,
         };
         self.episodes.push(record);

@@ -9,16 +9,20 @@
 //! simulator's own test.
 
 use nalgebra::Point3;
-use rand::Rng;
+use rand::{Rng, RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use vapo_affordance::inference::{AffordanceDetector, Detection, InferenceError};
+use vapo_affordance::inference::{AffordanceDetector, DetectedCentre, Detection, InferenceError};
 use vapo_affordance::labels::labeller::rgb_to_gray;
 use vapo_sim::control::{tcp_yaw, Action};
 use vapo_sim::env::{Env, EnvError, Obs};
 use vapo_sim::render::Frame;
 
 use crate::approach::{approach, choose_target, ApproachConfig, ApproachFailure, TargetChoice};
+use crate::env::{EnvStep, Environment};
+use crate::obs::{quantise_depth, ActionSpec, HybridAction, ObsSpec, Observation, IMAGE_SIZE};
 use crate::reward::{refine_target, RewardConfig};
+use crate::AgentError;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -42,12 +46,24 @@ impl std::str::FromStr for Method {
     }
 }
 
+/// Where the approach's target comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TargetSource {
+    /// The static camera's affordance centres: the method.
+    Affordance,
+    /// Ablation only, reading ground truth: the first grasp region of a placed object (the
+    /// authors' released default). No reported VAPO figure uses it.
+    GroundTruthAblation,
+}
+
 /// Settings of the local task around the env.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TaskConfig {
     pub approach: ApproachConfig,
     pub reward: RewardConfig,
+    pub target_source: TargetSource,
     /// Radius of the sphere around the target the local policy acts in (the authors' 0.10 m).
     pub neighbourhood_radius: f64,
     /// Local-policy steps per episode (the paper's 100).
@@ -59,6 +75,7 @@ impl Default for TaskConfig {
         Self {
             approach: ApproachConfig::default(),
             reward: RewardConfig::default(),
+            target_source: TargetSource::Affordance,
             neighbourhood_radius: 0.1,
             max_policy_steps: 100,
         }
@@ -266,9 +283,14 @@ impl LocalTask {
             .static_cam
             .as_ref()
             .ok_or(TaskError::MissingCamera("static"))?;
-        let camera = self.env.camera_rig().static_camera.clone();
-        let detection = detect(&self.static_detector, frame, &camera)?;
-        let Some(target) = choose_target(&detection.centres, choice, rng) else {
+        let centres = match self.config.target_source {
+            TargetSource::Affordance => {
+                let camera = self.env.camera_rig().static_camera.clone();
+                detect(&self.static_detector, frame, &camera)?.centres
+            }
+            TargetSource::GroundTruthAblation => ground_truth_centres(&self.env),
+        };
+        let Some(target) = choose_target(&centres, choice, rng) else {
             return Ok(Start::Failed(ApproachFailure::NoCentre));
         };
         let orientation = obs.robot.tcp_pose().rotation;
@@ -307,7 +329,8 @@ impl LocalTask {
         let distance = (tcp - episode.target).norm();
         let radius = self.config.neighbourhood_radius;
         let success = step.info.success;
-        let left = !success && distance > radius;
+        // The lift ends the episode on its own, raising the TCP far out: not a departure.
+        let left = !step.terminated && distance > radius;
         let shaping = (self.method == Method::Vapo).then_some((distance, radius));
         let reward = self.config.reward.step(success, left, shaping);
         let terminated = step.terminated || left;
@@ -376,6 +399,135 @@ impl LocalTask {
     }
 }
 
+/// Depth beyond this (metres) is stored as the top level of the quantised depth channel: the
+/// local policy works within a few centimetres of the objects.
+pub const DEPTH_RANGE_M: f32 = 0.5;
+
+impl LocalObs {
+    /// The SAC observation: channel-major RGB, depth quantised over [0, DEPTH_RANGE_M] and,
+    /// for VAPO, the mask (0 or 255); the state as it is. The camera must be
+    /// [`IMAGE_SIZE`] square.
+    pub fn to_observation(&self) -> Result<Observation, AgentError> {
+        if self.height != IMAGE_SIZE || self.width != IMAGE_SIZE {
+            return Err(AgentError::Shape(format!(
+                "the gripper camera renders {}x{} images; the policy takes {IMAGE_SIZE}x{IMAGE_SIZE}",
+                self.height, self.width
+            )));
+        }
+        let pixels = self.height * self.width;
+        let mut images = Vec::with_capacity(pixels * (4 + usize::from(self.mask.is_some())));
+        for channel in 0..3 {
+            images.extend(self.rgb.iter().skip(channel).step_by(3));
+        }
+        images.extend(
+            self.depth
+                .iter()
+                .map(|&d| quantise_depth(d, 0.0, DEPTH_RANGE_M)),
+        );
+        if let Some(mask) = &self.mask {
+            images.extend(mask.iter().map(|&m| if m > 0 { 255 } else { 0 }));
+        }
+        Ok(Observation {
+            images,
+            state: self.state.clone(),
+        })
+    }
+}
+
+/// The pickup action of a hybrid action (dx, dy, dz, dyaw, gripper).
+pub fn pickup_action(action: &HybridAction) -> Result<[f64; 5], AgentError> {
+    let [dx, dy, dz, dyaw] = action.continuous[..] else {
+        return Err(AgentError::Shape(format!(
+            "the pickup action has 4 continuous values, got {}",
+            action.continuous.len()
+        )));
+    };
+    let gripper = action
+        .gripper
+        .ok_or_else(|| AgentError::Shape("the pickup action needs a gripper command".into()))?;
+    Ok([
+        f64::from(dx),
+        f64::from(dy),
+        f64::from(dz),
+        f64::from(dyaw),
+        f64::from(gripper.signed()),
+    ])
+}
+
+/// The local task as the training loop's [`Environment`]: a reset draws scenes until an
+/// approach succeeds (each failed one counted), targets picked at random among the static
+/// camera's centres.
+pub struct TrainingTask {
+    pub task: LocalTask,
+    failed_starts: u32,
+}
+
+impl TrainingTask {
+    /// Scenes a reset tries before giving up.
+    const MAX_ATTEMPTS: u64 = 20;
+
+    pub fn new(task: LocalTask) -> Self {
+        Self {
+            task,
+            failed_starts: 0,
+        }
+    }
+}
+
+fn env_error(error: TaskError) -> AgentError {
+    AgentError::Env(Box::new(error))
+}
+
+impl Environment for TrainingTask {
+    fn obs_spec(&self) -> ObsSpec {
+        ObsSpec {
+            image_channels: self.task.image_channels(),
+            state_dim: self.task.state_dim(),
+        }
+    }
+
+    fn action_spec(&self) -> ActionSpec {
+        ActionSpec {
+            continuous: 4,
+            gripper: true,
+        }
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<Observation, AgentError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..Self::MAX_ATTEMPTS {
+            let scene_seed = rng.next_u64();
+            match self
+                .task
+                .reset(scene_seed, TargetChoice::Random, &mut rng)
+                .map_err(env_error)?
+            {
+                Start::Ready { obs, .. } => return obs.to_observation(),
+                Start::Failed(_) => self.failed_starts += 1,
+            }
+        }
+        Err(env_error(TaskError::Config(format!(
+            "no approach succeeded in {} scenes: check the static affordance model",
+            Self::MAX_ATTEMPTS
+        ))))
+    }
+
+    fn step(&mut self, action: &HybridAction) -> Result<EnvStep, AgentError> {
+        let step = self.task.step(pickup_action(action)?).map_err(env_error)?;
+        Ok(EnvStep {
+            obs: step.obs.to_observation()?,
+            reward: step.reward as f32,
+            terminated: step.terminated,
+            truncated: step.truncated,
+            success: step.success,
+        })
+    }
+
+    fn take_failed_starts(&mut self) -> u32 {
+        std::mem::take(&mut self.failed_starts)
+    }
+}
+
 fn detect(
     detector: &AffordanceDetector,
     frame: &Frame,
@@ -383,6 +535,23 @@ fn detect(
 ) -> Result<Detection, InferenceError> {
     let gray: Vec<u8> = rgb_to_gray(&frame.rgb).collect();
     detector.detect(&gray, &frame.depth, camera)
+}
+
+/// Ablation only: each placed object's first grasp region, as if detected.
+fn ground_truth_centres(env: &Env) -> Vec<DetectedCentre> {
+    let world = env.world().expect("the env was just reset");
+    world
+        .objects()
+        .iter()
+        .enumerate()
+        .map(|(i, object)| DetectedCentre {
+            pixel: [0.0, 0.0],
+            score: 1.0,
+            robustness: 1.0,
+            n_pixels: 0,
+            world: Some(object.spec.grasp_pose_topdown(0, &world.object_pose(i)).0),
+        })
+        .collect()
 }
 
 fn tcp_position(obs: &Obs) -> Point3<f64> {
@@ -393,8 +562,6 @@ fn tcp_position(obs: &Obs) -> Point3<f64> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
     use tch::Device;
     use vapo_affordance::hough::HoughConfig;
     use vapo_affordance::model::{AffordanceModel, Camera, ModelConfig};

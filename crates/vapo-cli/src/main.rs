@@ -10,6 +10,7 @@ mod demo;
 mod label;
 mod output;
 mod play;
+mod policy;
 mod render;
 mod sim;
 mod torch;
@@ -51,6 +52,10 @@ enum Command {
     Import(play::ImportArgs),
     /// Self-supervised affordance labels from play data.
     Label(label::LabelArgs),
+    /// Train the VAPO policy or the local-SAC baseline on the lift task (or resume a run).
+    TrainPolicy(policy::TrainPolicyArgs),
+    /// Evaluate a trained policy: every object of a set as the target in turn.
+    Eval(policy::EvalArgs),
 }
 
 fn main() {
@@ -74,6 +79,8 @@ fn main() {
         Command::Play(args) => play::run_play(args),
         Command::Import(args) => play::run_import(args),
         Command::Label(args) => label::run(args),
+        Command::TrainPolicy(args) => policy::train(args),
+        Command::Eval(args) => policy::eval(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

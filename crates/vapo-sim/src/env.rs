@@ -448,6 +448,13 @@ impl Env {
                 got: action.mode(),
             });
         }
+        self.step_scripted(action)
+    }
+
+    /// One control step of an action of any mode, for a scripted controller that hands the
+    /// episode over to a policy acting in the env's mode (VAPO's model-based approach drives
+    /// absolute poses before its local policy takes pickup actions). Steps count alike.
+    pub fn step_scripted(&mut self, action: &Action) -> Result<Step, EnvError> {
         action.validate()?;
         if self.done {
             return Err(EnvError::EpisodeOver);

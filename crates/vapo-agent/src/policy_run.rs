@@ -1,0 +1,435 @@
+//! A VAPO or local-SAC training run on the simulator's lift task: its directory, periodic
+//! deterministic evaluation, metrics.csv and the learning-curve PNG, and exact resume.
+//!
+//! `RUN/run.json` holds the configuration and the affordance model runs; `RUN/checkpoint`
+//! `.safetensors` the whole trainer (agent, optimisers, replay, counters, episode records);
+//! `RUN/evals.json` the evaluation points. Both are rewritten every
+//! `checkpoint_every_episodes` episodes and at the end, evaluations first, so that a run
+//! stopped anywhere resumes from its last checkpoint and then repeats the uninterrupted run
+//! step for step: the metrics it writes are byte-identical. A run trains whole episodes: it
+//! stops at the first episode end at or after the requested step count.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vapo_affordance::inference::AffordanceDetector;
+use vapo_affordance::plot::{write_seed_curves, SeedCurves};
+use vapo_sim::env::{Env, EnvConfig, TaskKind};
+use vapo_sim::objects;
+
+use crate::env::Environment;
+use crate::eval::{evaluate, EvalReport, SacPolicy};
+use crate::run::{episode_seed, Trainer};
+use crate::sac::SacConfig;
+use crate::task::{LocalTask, Method, TaskConfig, TrainingTask};
+use crate::AgentError;
+
+/// The seed stream of the periodic evaluations.
+const EVAL_STREAM: u64 = 5;
+
+/// Everything a run is made of besides its models.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    pub method: Method,
+    pub seed: u64,
+    /// The objects of the training scenes and of the periodic evaluation (`seen`, `unseen`,
+    /// names, OBJ paths).
+    pub objects: String,
+    pub env: EnvConfig,
+    pub task: TaskConfig,
+    pub sac: SacConfig,
+    /// A deterministic evaluation (every object once) after the first episode to end at or
+    /// past each multiple of this many env steps, and at step 0.
+    pub eval_every_steps: u64,
+    pub eval_episodes_per_object: usize,
+    pub checkpoint_every_episodes: u64,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        let task = TaskConfig::default();
+        let mut env = EnvConfig {
+            task: TaskKind::Lift,
+            max_steps: task.env_max_steps(),
+            ..EnvConfig::default()
+        };
+        env.render.static_camera = true;
+        env.render.gripper_camera = true;
+        Self {
+            method: Method::Vapo,
+            seed: 0,
+            objects: "seen".into(),
+            env,
+            task,
+            sac: SacConfig::default(),
+            eval_every_steps: 2000,
+            eval_episodes_per_object: 1,
+            checkpoint_every_episodes: 10,
+        }
+    }
+}
+
+impl PolicyConfig {
+    pub fn validate(&self) -> Result<(), AgentError> {
+        let bad = |field: &'static str, reason: String| Err(AgentError::Config { field, reason });
+        self.sac.validate()?;
+        if let Err(reason) = self.task.validate() {
+            return bad("task", reason);
+        }
+        if self.env.task != TaskKind::Lift {
+            return bad("env.task", "a policy run trains the lift task".into());
+        }
+        if self.eval_every_steps == 0 {
+            return bad("eval_every_steps", "must be at least 1".into());
+        }
+        if self.eval_episodes_per_object == 0 {
+            return bad("eval_episodes_per_object", "must be at least 1".into());
+        }
+        if self.checkpoint_every_episodes == 0 {
+            return bad("checkpoint_every_episodes", "must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// The affordance models a run uses (training-run directories of `vapo train-affordance`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Models {
+    pub static_model: PathBuf,
+    /// VAPO only.
+    pub gripper_model: Option<PathBuf>,
+}
+
+/// `RUN/run.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunFile {
+    config: PolicyConfig,
+    models: Models,
+}
+
+/// One periodic evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalPoint {
+    pub step: u64,
+    pub episode: u64,
+    pub success_rate: f64,
+    pub approach_failures: usize,
+}
+
+/// Where a run stands, for progress reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Progress {
+    pub step: u64,
+    pub episodes: u64,
+    /// Success over the last 50 attempts (approach failures count as failed attempts).
+    pub train_success_rate: f64,
+    pub last_eval: Option<EvalPoint>,
+}
+
+/// What a finished `train` call reports.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    pub steps: u64,
+    pub episodes: u64,
+    pub train_success_rate: f64,
+    pub eval_success_rate: Option<f64>,
+    pub approach_failures: u64,
+}
+
+pub struct PolicyRun {
+    dir: PathBuf,
+    file: RunFile,
+    trainer: Trainer,
+    env: TrainingTask,
+    evals: Vec<EvalPoint>,
+}
+
+impl PolicyRun {
+    /// A new run in `dir`, which must not hold a run already.
+    pub fn create(dir: &Path, config: PolicyConfig, models: Models) -> Result<Self, AgentError> {
+        config.validate()?;
+        if dir.join("run.json").exists() {
+            return Err(run_error(
+                dir,
+                "holds a run already: resume it, or choose another directory".into(),
+            ));
+        }
+        std::fs::create_dir_all(dir).map_err(|e| run_error(dir, e.to_string()))?;
+        let file = RunFile { config, models };
+        let env = build_env(&file)?;
+        let trainer = Trainer::new(
+            file.config.sac.clone(),
+            env.obs_spec(),
+            env.action_spec(),
+            file.config.seed,
+        )?;
+        let json = serde_json::to_vec_pretty(&file).expect("a run file serialises");
+        write(&dir.join("run.json"), &json)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            file,
+            trainer,
+            env,
+            evals: Vec::new(),
+        })
+    }
+
+    /// The run in `dir` at its last checkpoint (or at its start when it has none yet).
+    pub fn open(dir: &Path) -> Result<Self, AgentError> {
+        let path = dir.join("run.json");
+        let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
+        let file: RunFile =
+            serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
+        file.config.validate()?;
+        let env = build_env(&file)?;
+        let checkpoint = dir.join("checkpoint.safetensors");
+        let (trainer, evals) = if checkpoint.exists() {
+            let trainer = Trainer::load(
+                &checkpoint,
+                file.config.sac.clone(),
+                env.obs_spec(),
+                env.action_spec(),
+            )?;
+            let evals_path = dir.join("evals.json");
+            let text =
+                std::fs::read(&evals_path).map_err(|e| run_error(&evals_path, e.to_string()))?;
+            let mut evals: Vec<EvalPoint> =
+                serde_json::from_slice(&text).map_err(|e| run_error(&evals_path, e.to_string()))?;
+            // Evaluations are written before the checkpoint: drop any taken after it.
+            evals.retain(|e| e.step <= trainer.step());
+            (trainer, evals)
+        } else {
+            let trainer = Trainer::new(
+                file.config.sac.clone(),
+                env.obs_spec(),
+                env.action_spec(),
+                file.config.seed,
+            )?;
+            (trainer, Vec::new())
+        };
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            file,
+            trainer,
+            env,
+            evals,
+        })
+    }
+
+    pub fn config(&self) -> &PolicyConfig {
+        &self.file.config
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.trainer.step()
+    }
+
+    pub fn evals(&self) -> &[EvalPoint] {
+        &self.evals
+    }
+
+    /// Trains until the first episode end at or after `total_steps` env steps, evaluating and
+    /// checkpointing as configured; `progress` is called after every episode.
+    pub fn train(
+        &mut self,
+        total_steps: u64,
+        progress: &mut dyn FnMut(&Progress),
+    ) -> Result<Summary, AgentError> {
+        let every = self.file.config.checkpoint_every_episodes;
+        if self.evals.is_empty() {
+            self.evaluate_now()?;
+        }
+        while self.trainer.step() < total_steps {
+            self.trainer.run_episode(&mut self.env, u64::MAX)?;
+            let due = self.trainer.step() / self.file.config.eval_every_steps;
+            let last = self
+                .evals
+                .last()
+                .map_or(0, |e| e.step / self.file.config.eval_every_steps);
+            if due > last {
+                self.evaluate_now()?;
+            }
+            let episodes = self.trainer.episodes().len() as u64;
+            if episodes % every == 0 || self.trainer.step() >= total_steps {
+                self.checkpoint()?;
+            }
+            progress(&self.progress());
+        }
+        self.checkpoint()?;
+        let progress = self.progress();
+        Ok(Summary {
+            steps: progress.step,
+            episodes: progress.episodes,
+            train_success_rate: progress.train_success_rate,
+            eval_success_rate: self.evals.last().map(|e| e.success_rate),
+            approach_failures: self
+                .trainer
+                .episodes()
+                .iter()
+                .map(|e| u64::from(e.failed_starts))
+                .sum(),
+        })
+    }
+
+    fn progress(&self) -> Progress {
+        // The last 50 attempts: each episode and the failed approaches before it.
+        let mut attempts = 0;
+        let mut successes = 0;
+        for record in self.trainer.episodes().iter().rev() {
+            if attempts >= 50 {
+                break;
+            }
+            attempts += 1 + record.failed_starts as usize;
+            successes += usize::from(record.success);
+        }
+        Progress {
+            step: self.trainer.step(),
+            episodes: self.trainer.episodes().len() as u64,
+            train_success_rate: if attempts == 0 {
+                0.0
+            } else {
+                successes as f64 / attempts as f64
+            },
+            last_eval: self.evals.last().cloned(),
+        }
+    }
+
+    /// Evaluates the deterministic policy on every object of the run's set.
+    pub fn evaluate_objects(
+        &mut self,
+        selection: &str,
+        episodes_per_object: usize,
+        seed: u64,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<EvalReport, AgentError> {
+        let pool = objects::select(selection).map_err(|e| AgentError::Env(Box::new(e)))?;
+        evaluate(
+            &mut self.env.task,
+            &pool,
+            episodes_per_object,
+            seed,
+            &mut SacPolicy(&mut self.trainer.sac),
+            progress,
+        )
+        .map_err(|e| AgentError::Env(Box::new(e)))
+    }
+
+    fn evaluate_now(&mut self) -> Result<(), AgentError> {
+        let index = self.evals.len() as u64;
+        let seed = episode_seed(self.file.config.seed, EVAL_STREAM, index);
+        let selection = self.file.config.objects.clone();
+        let episodes = self.file.config.eval_episodes_per_object;
+        let report = self.evaluate_objects(&selection, episodes, seed, &mut |_, _| {})?;
+        self.evals.push(EvalPoint {
+            step: self.trainer.step(),
+            episode: self.trainer.episodes().len() as u64,
+            success_rate: report.success_rate,
+            approach_failures: report.approach_failures,
+        });
+        Ok(())
+    }
+
+    /// Evaluations, then the trainer, then metrics.csv and the curve.
+    fn checkpoint(&self) -> Result<(), AgentError> {
+        let evals = serde_json::to_vec_pretty(&self.evals).expect("evaluations serialise");
+        write(&self.dir.join("evals.json"), &evals)?;
+        self.trainer
+            .save(&self.dir.join("checkpoint.safetensors"))?;
+        write(&self.dir.join("metrics.csv"), self.metrics_csv().as_bytes())?;
+        let curve = self.dir.join("learning_curve.png");
+        let name = match self.file.config.method {
+            Method::Vapo => "VAPO",
+            Method::LocalSac => "local-SAC",
+        };
+        let seeds = vec![self
+            .evals
+            .iter()
+            .map(|e| (e.step as f64, e.success_rate))
+            .collect()];
+        write_seed_curves(
+            &curve,
+            "evaluation success",
+            "env steps",
+            "success rate",
+            (0.0, 1.0),
+            &[SeedCurves { name, seeds }],
+        )
+        .map_err(|reason| run_error(&curve, reason))
+    }
+
+    /// One row per episode; the evaluation columns are filled on the episode after which an
+    /// evaluation ran.
+    fn metrics_csv(&self) -> String {
+        let mut csv = String::from(
+            "step,episode,length,return,success,approach_failures,eval_success_rate\n",
+        );
+        let mut evals = self.evals.iter().filter(|e| e.episode > 0).peekable();
+        for record in self.trainer.episodes() {
+            let eval = match evals.peek() {
+                Some(e) if e.episode == record.episode + 1 => {
+                    evals.next().map(|e| e.success_rate.to_string())
+                }
+                _ => None,
+            };
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{}\n",
+                record.step,
+                record.episode,
+                record.length,
+                record.episode_return,
+                u8::from(record.success),
+                record.failed_starts,
+                eval.unwrap_or_default()
+            ));
+        }
+        csv
+    }
+}
+
+fn build_env(file: &RunFile) -> Result<TrainingTask, AgentError> {
+    let config = &file.config;
+    let mut env_config = config.env.clone();
+    env_config.scene.objects = config.objects.clone();
+    let env = Env::new(env_config).map_err(|e| AgentError::Env(Box::new(e)))?;
+    let device = config.sac.device.resolve()?;
+    let load = |dir: &Path| {
+        AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Checkpoint {
+            path: dir.to_path_buf(),
+            reason: e.to_string(),
+        })
+    };
+    let static_detector = load(&file.models.static_model)?;
+    let gripper_detector = match (config.method, &file.models.gripper_model) {
+        (Method::Vapo, Some(dir)) => Some(load(dir)?),
+        (Method::Vapo, None) => {
+            return Err(AgentError::Config {
+                field: "gripper_model",
+                reason: "VAPO needs a gripper-camera affordance model".into(),
+            })
+        }
+        (Method::LocalSac, _) => None,
+    };
+    let task = LocalTask::new(
+        env,
+        config.method,
+        config.task.clone(),
+        static_detector,
+        gripper_detector,
+    )
+    .map_err(|e| AgentError::Env(Box::new(e)))?;
+    Ok(TrainingTask::new(task))
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), AgentError> {
+    vapo_sim::io::write_atomic(path, bytes).map_err(|e| run_error(path, e.to_string()))
+}
+
+fn run_error(path: &Path, reason: String) -> AgentError {
+    AgentError::Checkpoint {
+        path: path.to_path_buf(),
+        reason,
+    }
+}

@@ -1,0 +1,158 @@
+//! `vapo train-policy` and `vapo eval`: the VAPO policy and the local-SAC baseline.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde_json::json;
+use vapo_affordance::model::DeviceChoice;
+use vapo_agent::policy_run::{Models, PolicyConfig, PolicyRun};
+use vapo_agent::task::Method;
+
+use crate::config::ConfigArgs;
+use crate::output::{progress, report};
+
+#[derive(Args, Debug)]
+pub struct TrainPolicyArgs {
+    /// vapo or local-sac.
+    #[arg(long, default_value = "vapo")]
+    agent: Method,
+    /// The task (lift; the drawer task is not trained by this command yet).
+    #[arg(long, default_value = "lift")]
+    task: String,
+    /// Objects of the training scenes and the periodic evaluation.
+    #[arg(long, default_value = "seen")]
+    objects: String,
+    /// The static-camera affordance run (`vapo train-affordance --camera static`).
+    #[arg(long, required_unless_present = "resume")]
+    static_model: Option<PathBuf>,
+    /// The gripper-camera affordance run (VAPO only).
+    #[arg(long)]
+    gripper_model: Option<PathBuf>,
+    /// Train until the first episode end at or after this many env steps in total.
+    #[arg(long)]
+    steps: u64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A new run directory.
+    #[arg(long, conflicts_with = "resume", required_unless_present = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its last checkpoint.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Where the networks run: cpu, cuda, or auto.
+    #[arg(long, default_value = "auto")]
+    device: DeviceChoice,
+    /// libtorch CPU threads.
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+pub fn train(args: TrainPolicyArgs) -> Result<()> {
+    crate::torch::configure(args.threads)?;
+    if args.task != "lift" {
+        bail!(
+            "--task {}: only the lift task is trained by train-policy",
+            args.task
+        );
+    }
+    let mut run = match (&args.out, &args.resume) {
+        (Some(dir), None) => {
+            let mut config: PolicyConfig = args.config.load()?;
+            config.method = args.agent;
+            config.seed = args.seed;
+            config.objects = args.objects.clone();
+            config.sac.device = args.device;
+            let models = Models {
+                static_model: args
+                    .static_model
+                    .clone()
+                    .context("--static-model is required for a new run")?,
+                gripper_model: args.gripper_model.clone(),
+            };
+            PolicyRun::create(dir, config, models)?
+        }
+        (None, Some(dir)) => {
+            if args.config.is_set() {
+                bail!(
+                    "--resume continues a run with its own configuration: drop --config and --set"
+                );
+            }
+            PolicyRun::open(dir)?
+        }
+        _ => bail!("give either --out for a new run or --resume RUN"),
+    };
+    let bar = progress(args.steps, "train-policy");
+    bar.set_position(run.steps().min(args.steps));
+    let started = std::time::Instant::now();
+    let summary = run.train(args.steps, &mut |p| {
+        bar.set_position(p.step.min(args.steps));
+        let eval = p
+            .last_eval
+            .as_ref()
+            .map_or(String::new(), |e| format!(", eval {:.2}", e.success_rate));
+        bar.set_message(format!("success {:.2}{eval}", p.train_success_rate));
+    })?;
+    bar.finish_and_clear();
+    let mut value = serde_json::to_value(&summary)?;
+    value["wall_s"] = json!(started.elapsed().as_secs_f64());
+    report(args.json, &value);
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// A run of `vapo train-policy`.
+    #[arg(long)]
+    run: PathBuf,
+    #[arg(long, default_value = "seen")]
+    objects: String,
+    #[arg(long, default_value_t = 3)]
+    episodes_per_object: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn eval(args: EvalArgs) -> Result<()> {
+    crate::torch::configure(args.threads)?;
+    let mut run = PolicyRun::open(&args.run)?;
+    let pool_size = vapo_sim::objects::select(&args.objects)?.len();
+    let bar = progress((pool_size * args.episodes_per_object) as u64, "eval");
+    let report_value = run.evaluate_objects(
+        &args.objects,
+        args.episodes_per_object,
+        args.seed,
+        &mut |done, _| bar.set_position(done as u64),
+    )?;
+    bar.finish_and_clear();
+    let per_object: serde_json::Map<String, serde_json::Value> = report_value
+        .per_object
+        .iter()
+        .map(|r| {
+            (
+                r.name.clone(),
+                json!({ "successes": r.successes, "episodes": r.episodes, "approach_failures": r.approach_failures }),
+            )
+        })
+        .collect();
+    report(
+        args.json,
+        &json!({
+            "steps": run.steps(),
+            "episodes": report_value.episodes,
+            "success_rate": report_value.success_rate,
+            "objects_lifted": report_value.objects_lifted,
+            "approach_failures": report_value.approach_failures,
+            "per_object": per_object,
+        }),
+    );
+    Ok(())
+}

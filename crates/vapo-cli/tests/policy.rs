@@ -1,0 +1,158 @@
+//! `vapo train-policy` and `vapo eval` on tiny affordance models: run files, the summary, an
+//! interrupted run resumed to the same metrics byte for byte, evaluation, refusals.
+//!
+//! The tiny static model finds no reliable centres, so these runs take their targets from
+//! the ground-truth ablation; the affordance path is covered by vapo-agent's task tests.
+
+mod common;
+
+use std::path::Path;
+
+use common::{collect_small, last_json, path, run, vapo};
+
+/// Labels and one-epoch static and gripper models in `dir`.
+fn tiny_models(dir: &Path) {
+    let (play, labels) = (dir.join("play"), dir.join("labels"));
+    collect_small(&play);
+    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+    for camera in ["static", "gripper"] {
+        vapo(&[
+            "train-affordance",
+            "--data",
+            path(&labels),
+            "--camera",
+            camera,
+            "--out",
+            path(&dir.join(camera)),
+            "--epochs",
+            "1",
+            "--set",
+            "max_validation_frames=8",
+            "--device",
+            "cpu",
+        ]);
+    }
+}
+
+const SMALL: [&str; 12] = [
+    "--set",
+    "sac.learning_starts=30",
+    "--set",
+    "sac.batch_size=16",
+    "--set",
+    "eval_every_steps=60",
+    "--set",
+    "checkpoint_every_episodes=2",
+    "--set",
+    "task.target_source=ground-truth-ablation",
+    "--objects",
+    "hammer_1,marker",
+];
+
+fn train(dir: &Path, out: &str, steps: &str) -> serde_json::Value {
+    let mut args = vec![
+        "train-policy",
+        "--agent",
+        "vapo",
+        "--static-model",
+        path(&dir.join("static")),
+        "--gripper-model",
+        path(&dir.join("gripper")),
+        "--steps",
+        steps,
+        "--seed",
+        "4",
+        "--device",
+        "cpu",
+        "--json",
+    ];
+    let out = dir.join(out);
+    args.extend_from_slice(&["--out", path(&out)]);
+    args.extend_from_slice(&SMALL);
+    last_json(&vapo(&args))
+}
+
+#[test]
+fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    tiny_models(dir.path());
+
+    let whole = train(dir.path(), "whole", "120");
+    for key in [
+        "steps",
+        "episodes",
+        "train_success_rate",
+        "eval_success_rate",
+        "wall_s",
+    ] {
+        assert!(whole.get(key).is_some(), "{key} missing: {whole}");
+    }
+    assert!(whole["steps"].as_u64().unwrap() >= 120);
+    let run_dir = dir.path().join("whole");
+    for file in [
+        "run.json",
+        "checkpoint.safetensors",
+        "evals.json",
+        "metrics.csv",
+        "learning_curve.png",
+    ] {
+        assert!(run_dir.join(file).exists(), "{file}");
+    }
+
+    let half = train(dir.path(), "half", "60");
+    assert!(half["steps"].as_u64().unwrap() < whole["steps"].as_u64().unwrap());
+    let half_dir = dir.path().join("half");
+    let resumed = last_json(&vapo(&[
+        "train-policy",
+        "--resume",
+        path(&half_dir),
+        "--steps",
+        "120",
+        "--json",
+    ]));
+    assert_eq!(resumed["steps"], whole["steps"]);
+    for file in ["metrics.csv", "evals.json", "checkpoint.safetensors"] {
+        assert_eq!(
+            std::fs::read(run_dir.join(file)).unwrap(),
+            std::fs::read(half_dir.join(file)).unwrap(),
+            "{file} differs after the resume"
+        );
+    }
+
+    let evaluated = last_json(&vapo(&[
+        "eval",
+        "--run",
+        path(&run_dir),
+        "--objects",
+        "hammer_1,marker",
+        "--episodes-per-object",
+        "1",
+        "--json",
+    ]));
+    assert_eq!(evaluated["episodes"], 2);
+    let per_object = evaluated["per_object"].as_object().unwrap();
+    assert_eq!(per_object.len(), 2);
+    assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
+
+    // A second run into the same directory and a resume of nothing are refused by name.
+    let again = run(&[
+        "train-policy",
+        "--static-model",
+        path(&dir.path().join("static")),
+        "--steps",
+        "10",
+        "--out",
+        path(&run_dir),
+    ]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("holds a run already"));
+    let missing = run(&[
+        "train-policy",
+        "--resume",
+        path(&dir.path().join("nothing")),
+        "--steps",
+        "10",
+    ]);
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("run.json"));
+}

@@ -50,14 +50,15 @@ const SMALL: [&str; 12] = [
 ];
 
 fn train(dir: &Path, out: &str, steps: &str) -> serde_json::Value {
+    let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
     let mut args = vec![
         "train-policy",
         "--agent",
         "vapo",
         "--static-model",
-        path(&dir.join("static")),
+        path(&static_model),
         "--gripper-model",
-        path(&dir.join("gripper")),
+        path(&gripper_model),
         "--steps",
         steps,
         "--seed",

@@ -12,8 +12,7 @@ use nalgebra::Point3;
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use vapo_affordance::inference::{AffordanceDetector, DetectedCentre, Detection, InferenceError};
-use vapo_affordance::labels::labeller::rgb_to_gray;
+use vapo_affordance::inference::{AffordanceDetector, DetectedCentre, InferenceError};
 use vapo_sim::control::{tcp_yaw, Action};
 use vapo_sim::env::{Env, EnvError, Obs};
 use vapo_sim::render::Frame;
@@ -285,8 +284,8 @@ impl LocalTask {
             .ok_or(TaskError::MissingCamera("static"))?;
         let centres = match self.config.target_source {
             TargetSource::Affordance => {
-                let camera = self.env.camera_rig().static_camera.clone();
-                detect(&self.static_detector, frame, &camera)?.centres
+                let camera = &self.env.camera_rig().static_camera;
+                self.static_detector.detect_frame(frame, camera)?.centres
             }
             TargetSource::GroundTruthAblation => ground_truth_centres(&self.env),
         };
@@ -370,7 +369,483 @@ impl LocalTask {
         let mask = match &self.gripper_detector {
             Some(detector) => {
                 let camera = self.env.camera_rig().gripper_camera(&robot.tcp_pose());
-                let detection = detect(detector, frame, &camera)?;
+                let detection = detector.detect_frame(frame, &camera)?;
+                episode.target = refine_target(
+                    episode.target,
+                    &detection.centres,
+                    self.config.neighbourhood_radius / 2.0,
+                );
+                state.push((tcp_position(obs) - episode.target).norm() as f32);
+                Some(
+                    detection
+                        .prediction
+                        .foreground
+                        .iter()
+                        .map(|&f| u8::from(f))
+                        .collect(),
+                )
+            }
+            None => None,
+        };
+        Ok(LocalObs {
+            rgb: frame.rgb.clone(),
+            depth: frame.depth.clone(),
+            mask,
+            height: frame.height,
+            width: frame.width,
+            state,
+        })
+    }
+}
+
+/// Depth beyond this (metres) is stored as the top level of the quantised depth channel: the
+/// local policy works within a few centimetres of the objects.
+pub const DEPTH_RANGE_M: f32 = 0.5;
+
+impl LocalObs {
+    /// The SAC observation: channel-major RGB, depth quantised over [0, DEPTH_RANGE_M] and,
+    /// for VAPO, the mask (0 or 255); the state as it is. The camera must be
+    /// [`IMAGE_SIZE`] square.
+    pub fn to_observation(&self) -> Result<Observation, AgentError> {
+        if self.height != IMAGE_SIZE || self.width != IMAGE_SIZE {
+            return Err(AgentError::Shape(format!(
+                "the gripper camera renders {}x{} images; the policy takes {IMAGE_SIZE}x{IMAGE_SIZE}",
+                self.height, self.width
+            )));
+        }
+        let pixels = self.height * self.width;
+        let mut images = Vec::with_capacity(pixels * (4 + usize::from(self.mask.is_some())));
+        for channel in 0..3 {
+            images.extend(self.rgb.iter().skip(channel).step_by(3));
+        }
+        images.extend(
+            self.depth
+                .iter()
+                .map(|&d| quantise_depth(d, 0.0, DEPTH_RANGE_M)),
+        );
+        if let Some(mask) = &self.mask {
+            images.extend(mask.iter().map(|&m| if m > 0 { 255 } else { 0 }));
+        }
+        Ok(Observation {
+            images,
+            state: self.state.clone(),
+        })
+    }
+}
+
+/// The pickup action of a hybrid action (dx, dy, dz, dyaw, gripper).
+pub fn pickup_action(action: &HybridAction) -> Result<[f64; 5], AgentError> {
+    let [dx, dy, dz, dyaw] = action.continuous[..] else {
+        return Err(AgentError::Shape(format!(
+            "the pickup action has 4 continuous values, got {}",
+            action.continuous.len()
+        )));
+    };
+    let gripper = action
+        .gripper
+        .ok_or_else(|| AgentError::Shape("the pickup action needs a gripper command".into()))?;
+    Ok([
+        f64::from(dx),
+        f64::from(dy),
+        f64::from(dz),
+        f64::from(dyaw),
+        f64::from(gripper.signed()),
+    ])
+}
+
+/// The local task as the training loop's [`Environment`]: a reset draws scenes until an
+/// approach succeeds (each failed one counted), targets picked at random among the static
+/// camera's centres.
+pub struct TrainingTask {
+    pub task: LocalTask,
+    failed_starts: u32,
+}
+
+impl TrainingTask {
+    /// Scenes a reset tries before giving up.
+    const MAX_ATTEMPTS: u64 = 20;
+
+    pub fn new(task: LocalTask) -> Self {
+        Self {
+            task,
+            failed_starts: 0,
+        }
+    }
+}
+
+fn env_error(error: TaskError) -> AgentError {
+    AgentError::Env(Box::new(error))
+}
+
+impl Environment for TrainingTask {
+    fn obs_spec(&self) -> ObsSpec {
+        ObsSpec {
+            image_channels: self.task.image_channels(),
+            state_dim: self.task.state_dim(),
+        }
+    }
+
+    fn action_spec(&self) -> ActionSpec {
+        ActionSpec {
+            continuous: 4,
+            gripper: true,
+        }
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<Observation, AgentError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..Self::MAX_ATTEMPTS {
+            let scene_seed = rng.next_u64();
+            match self
+                .task
+                .reset(scene_seed, TargetChoice::Random, &mut rng)
+                .map_err(env_error)?
+            {
+                Start::Ready { obs, .. } => return obs.to_observation(),
+                Start::Failed(_) => self.failed_starts += 1,
+            }
+        }
+        Err(env_error(TaskError::Config(format!(
+            "no approach succeeded in {} scenes: check the static affordance model",
+            Self::MAX_ATTEMPTS
+        ))))
+    }
+
+    fn step(&mut self, action: &HybridAction) -> Result<EnvStep, AgentError> {
+        let step = self.task.step(pickup_action(action)?).map_err(env_error)?;
+        Ok(EnvStep {
+            obs: step.obs.to_observation()?,
+            reward: step.reward as f32,
+            terminated: step.terminated,
+            truncated: step.truncated,
+            success: step.success,
+        })
+    }
+
+    fn take_failed_starts(&mut self) -> u32 {
+        std::mem::take(&mut self.failed_starts)
+    }
+}
+
+/// Ablation only, reading ground truth: the first grasp region of a placed object (the
+    /// authors' released default). No reported VAPO figure uses it.
+    GroundTruthAblation,
+}
+
+/// Settings of the local task around the env.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    pub approach: ApproachConfig,
+    pub reward: RewardConfig,
+    pub target_source: TargetSource,
+    /// Radius of the sphere around the target the local policy acts in (the authors' 0.10 m).
+    pub neighbourhood_radius: f64,
+    /// Local-policy steps per episode (the paper's 100).
+    pub max_policy_steps: usize,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            approach: ApproachConfig::default(),
+            reward: RewardConfig::default(),
+            target_source: TargetSource::Affordance,
+            neighbourhood_radius: 0.1,
+            max_policy_steps: 100,
+        }
+    }
+}
+
+impl TaskConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        self.approach.validate()?;
+        self.reward.validate()?;
+        if !(self.neighbourhood_radius.is_finite() && self.neighbourhood_radius > 0.0) {
+            return Err(format!(
+                "neighbourhood_radius must be finite and positive, got {}",
+                self.neighbourhood_radius
+            ));
+        }
+        if self.max_policy_steps == 0 {
+            return Err("max_policy_steps must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The env step limit that leaves room for the approach and the local episode.
+    pub fn env_max_steps(&self) -> usize {
+        self.approach.max_steps() + self.max_policy_steps
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TaskError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error("affordance detection: {0}")]
+    Inference(#[from] InferenceError),
+    #[error("the env renders no {0} camera, which the local task needs")]
+    MissingCamera(&'static str),
+    #[error("invalid task setting: {0}")]
+    Config(String),
+    #[error(
+        "step() called outside an episode: call reset() and check that the approach succeeded"
+    )]
+    NotInEpisode,
+}
+
+/// What the local policy observes (all of it available on a real robot).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LocalObs {
+    /// Gripper-camera RGB, row-major H x W x 3.
+    pub rgb: Vec<u8>,
+    /// Gripper-camera depth, metres, row-major H x W.
+    pub depth: Vec<f32>,
+    /// VAPO only: the gripper affordance model's foreground mask (0 or 1), H x W.
+    pub mask: Option<Vec<u8>>,
+    pub height: usize,
+    pub width: usize,
+    /// TCP x, y, z, yaw, gripper width, last gripper action (+1 open, -1 close), and for
+    /// VAPO the distance to the target.
+    pub state: Vec<f32>,
+}
+
+/// One local-policy step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TaskStep {
+    pub obs: LocalObs,
+    pub reward: f64,
+    /// Success, or the TCP left the neighbourhood.
+    pub terminated: bool,
+    /// Out of local-policy steps.
+    pub truncated: bool,
+    pub success: bool,
+    pub left_neighbourhood: bool,
+}
+
+/// How an episode started.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Start {
+    /// The local policy takes over with this observation.
+    Ready {
+        obs: LocalObs,
+        approach_steps: usize,
+    },
+    /// The approach failed; the episode is over and counts as a failure.
+    Failed(ApproachFailure),
+}
+
+/// The local task around an env. The env must render both cameras; its step limit is raised
+/// to leave room for the approach.
+pub struct LocalTask {
+    env: Env,
+    method: Method,
+    config: TaskConfig,
+    static_detector: AffordanceDetector,
+    /// VAPO only.
+    gripper_detector: Option<AffordanceDetector>,
+    episode: Option<Episode>,
+}
+
+struct Episode {
+    target: Point3<f64>,
+    steps: usize,
+    last_gripper: f32,
+}
+
+impl LocalTask {
+    /// `gripper_detector` is required for VAPO and ignored by local-SAC.
+    pub fn new(
+        env: Env,
+        method: Method,
+        config: TaskConfig,
+        static_detector: AffordanceDetector,
+        gripper_detector: Option<AffordanceDetector>,
+    ) -> Result<Self, TaskError> {
+        config.validate().map_err(TaskError::Config)?;
+        let render = &env.config().render;
+        if !render.static_camera {
+            return Err(TaskError::MissingCamera("static"));
+        }
+        if !render.gripper_camera {
+            return Err(TaskError::MissingCamera("gripper"));
+        }
+        if env.config().max_steps < config.env_max_steps() {
+            return Err(TaskError::Config(format!(
+                "the env's max_steps ({}) leaves no room for the approach ({} steps) and {} \
+                 policy steps: set max_steps to at least {}",
+                env.config().max_steps,
+                config.approach.max_steps(),
+                config.max_policy_steps,
+                config.env_max_steps()
+            )));
+        }
+        let gripper_detector = match method {
+            Method::Vapo => Some(gripper_detector.ok_or_else(|| {
+                TaskError::Config("VAPO needs a gripper-camera affordance model".into())
+            })?),
+            Method::LocalSac => None,
+        };
+        Ok(Self {
+            env,
+            method,
+            config,
+            static_detector,
+            gripper_detector,
+            episode: None,
+        })
+    }
+
+    pub fn env(&self) -> &Env {
+        &self.env
+    }
+
+    /// For evaluation: restricting success to one object, videos.
+    pub fn env_mut(&mut self) -> &mut Env {
+        &mut self.env
+    }
+
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// The target the local policy is measured against, during an episode.
+    pub fn target(&self) -> Option<Point3<f64>> {
+        self.episode.as_ref().map(|e| e.target)
+    }
+
+    /// Length of the state vector the policy sees.
+    pub fn state_dim(&self) -> usize {
+        match self.method {
+            Method::Vapo => 7,
+            Method::LocalSac => 6,
+        }
+    }
+
+    /// Image channels the policy sees: RGB and depth, plus the mask for VAPO.
+    pub fn image_channels(&self) -> usize {
+        match self.method {
+            Method::Vapo => 5,
+            Method::LocalSac => 4,
+        }
+    }
+
+    /// A fresh scene from `seed`, the static camera's detection, the choice of a target and
+    /// the approach to it.
+    pub fn reset(
+        &mut self,
+        seed: u64,
+        choice: TargetChoice,
+        rng: &mut impl Rng,
+    ) -> Result<Start, TaskError> {
+        self.episode = None;
+        let obs = self.env.reset(seed)?;
+        self.start(obs, choice, rng)
+    }
+
+    /// Like [`reset`](Self::reset) from an observation of an env the caller has just reset
+    /// (evaluation resets with chosen objects).
+    pub fn start(
+        &mut self,
+        obs: Obs,
+        choice: TargetChoice,
+        rng: &mut impl Rng,
+    ) -> Result<Start, TaskError> {
+        self.episode = None;
+        let frame = obs
+            .images
+            .static_cam
+            .as_ref()
+            .ok_or(TaskError::MissingCamera("static"))?;
+        let centres = match self.config.target_source {
+            TargetSource::Affordance => {
+                let camera = &self.env.camera_rig().static_camera;
+                self.static_detector.detect_frame(frame, camera)?.centres
+            }
+            TargetSource::GroundTruthAblation => ground_truth_centres(&self.env),
+        };
+        let Some(target) = choose_target(&centres, choice, rng) else {
+            return Ok(Start::Failed(ApproachFailure::NoCentre));
+        };
+        let orientation = obs.robot.tcp_pose().rotation;
+        let approached = match approach(
+            &mut self.env,
+            obs,
+            &target,
+            orientation,
+            &self.config.approach,
+        )? {
+            Ok(approached) => approached,
+            Err(failure) => return Ok(Start::Failed(failure)),
+        };
+        let mut episode = Episode {
+            target,
+            steps: 0,
+            last_gripper: 1.0,
+        };
+        let obs = self.observe(&approached.obs, &mut episode)?;
+        self.episode = Some(episode);
+        Ok(Start::Ready {
+            obs,
+            approach_steps: approached.steps,
+        })
+    }
+
+    /// One local-policy step with the pickup action (dx, dy, dz, dyaw, gripper; all in
+    /// [-1, 1]; gripper > 0 open).
+    pub fn step(&mut self, action: [f64; 5]) -> Result<TaskStep, TaskError> {
+        let mut episode = self.episode.take().ok_or(TaskError::NotInEpisode)?;
+        let step = self.env.step(&Action::Pickup(action))?;
+        episode.steps += 1;
+        episode.last_gripper = if action[4] > 0.0 { 1.0 } else { -1.0 };
+        let obs = self.observe(&step.obs, &mut episode)?;
+        let tcp = tcp_position(&step.obs);
+        let distance = (tcp - episode.target).norm();
+        let radius = self.config.neighbourhood_radius;
+        let success = step.info.success;
+        // The lift ends the episode on its own, raising the TCP far out: not a departure.
+        let left = !step.terminated && distance > radius;
+        let shaping = (self.method == Method::Vapo).then_some((distance, radius));
+        let reward = self.config.reward.step(success, left, shaping);
+        let terminated = step.terminated || left;
+        let truncated =
+            !terminated && (step.truncated || episode.steps >= self.config.max_policy_steps);
+        if !(terminated || truncated) {
+            self.episode = Some(episode);
+        }
+        Ok(TaskStep {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            success,
+            left_neighbourhood: left,
+        })
+    }
+
+    /// The policy's view of `obs`; for VAPO also the gripper camera's refinement of the
+    /// target.
+    fn observe(&self, obs: &Obs, episode: &mut Episode) -> Result<LocalObs, TaskError> {
+        let frame = obs
+            .images
+            .gripper_cam
+            .as_ref()
+            .ok_or(TaskError::MissingCamera("gripper"))?;
+        let robot = &obs.robot;
+        let yaw = tcp_yaw(&robot.tcp_pose().rotation);
+        let mut state = vec![
+            robot.tcp_pos[0] as f32,
+            robot.tcp_pos[1] as f32,
+            robot.tcp_pos[2] as f32,
+            yaw as f32,
+            robot.gripper_width as f32,
+            episode.last_gripper,
+        ];
+        let mask = match &self.gripper_detector {
+            Some(detector) => {
+                let camera = self.env.camera_rig().gripper_camera(&robot.tcp_pose());
+                let detection = detector.detect_frame(frame, &camera)?;
                 episode.target = refine_target(
                     episode.target,
                     &detection.centres,
@@ -564,7 +1039,8 @@ pub(crate) mod tests {
     use super::*;
     use tch::Device;
     use vapo_affordance::hough::HoughConfig;
-    use vapo_affordance::model::{AffordanceModel, Camera, ModelConfig};
+    use vapo_affordance::camera::Camera;
+    use vapo_affordance::model::{AffordanceModel, ModelConfig};
     use vapo_sim::env::EnvConfig;
 
     /// An untrained detector: its centres are arbitrary, which is all the loop's invariants

@@ -172,3 +172,30 @@ fn the_state_path_learns_pendulum() {
         "eval return {eval_return}: {returns:?}"
     );
 }
+
+/// The reaching task (random policy: about -26): the image path must find the disc that only
+/// the image shows within 2000 steps.
+#[test]
+fn the_image_path_learns_to_reach_a_target_it_only_sees() {
+    let config = SacConfig {
+        batch_size: 32,
+        hidden_dim: 64,
+        layers: 2,
+        learning_starts: 200,
+        actor_learning_rate: 1e-3,
+        critic_learning_rate: 1e-3,
+        device: DeviceChoice::Cpu,
+        ..SacConfig::default()
+    };
+    let mut env = ReachTarget::new();
+    let mut run = Trainer::new(config.clone(), env.obs_spec(), env.action_spec(), 0).unwrap();
+    let (untrained, _) = evaluate(&mut run.sac, &mut env, 10, 0).unwrap();
+    while run.step() < 2000 {
+        run.run_episode(&mut env, 2000).unwrap();
+    }
+    let (trained, returns) = evaluate(&mut run.sac, &mut env, 10, 0).unwrap();
+    assert!(
+        trained > -16.0 && trained > untrained + 6.0,
+        "eval return {untrained} -> {trained}: {returns:?}"
+    );
+}

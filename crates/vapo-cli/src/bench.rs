@@ -8,8 +8,11 @@ use rand_chacha::rand_core::SeedableRng;
 use serde_json::{json, Map, Value};
 use std::time::Instant;
 use vapo_affordance::inference::bench_detection;
+use vapo_affordance::model::DeviceChoice;
 use vapo_affordance::model::{Camera, ModelConfig};
 use vapo_affordance::train::bench_unet_step;
+use vapo_agent::bench::{bench_update, PAPER_ACTION, PAPER_OBS};
+use vapo_agent::SacConfig;
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::{objects, scene};
@@ -32,7 +35,8 @@ pub struct BenchArgs {
 #[derive(Clone, Copy, ValueEnum)]
 enum BenchTarget {
     Sim,
-    /// The affordance model: a training step, detections (model + Hough) on one image.
+    /// The affordance model (a training step, detections on one image) and SAC (an update in
+    /// the paper's and the CPU layout, one action).
     Nn,
     /// Play-data collection: recording, and encoding at deflate levels 0, 1 and 6.
     Play,
@@ -139,7 +143,10 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
 /// The figures the affordance issue asks for, all on the CPU: `unet_step_ms` (the default
 /// static model, batch 32 of 1x200x200, forward + backward + Adam; compare with
 /// `python bench/pytorch_reference.py unet`), and per camera the detection of one image
-/// (`affordance_*_ms` = model + Hough voting, with both parts).
+/// (`affordance_*_ms` = model + Hough voting, with both parts); then SAC on 5 x 64 x 64 images
+/// and a 7-value state (`sac_update_ms`: one full critic, actor and temperature update in the
+/// paper's layout at batch 256; `sac_update_ms_cpu`: the CPU default layout and batch; `act_ms`:
+/// one deterministic action; compare with `python bench/pytorch_reference.py sac`).
 fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()> {
     crate::torch::configure(threads)?;
     let n = |base: f64| ((base * scale).ceil() as usize).max(1);
@@ -158,5 +165,19 @@ fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()
         );
         out.insert(format!("hough_{camera}_ms"), json!(timing.hough_ms));
     }
+    let paper = SacConfig {
+        device: DeviceChoice::Cpu,
+        ..SacConfig::paper()
+    };
+    let (update_ms, act_ms) = bench_update(&paper, PAPER_OBS, PAPER_ACTION, n(3.0))?;
+    out.insert("sac_update_ms".into(), json!(update_ms));
+    out.insert("act_ms".into(), json!(act_ms));
+    let cpu = SacConfig {
+        device: DeviceChoice::Cpu,
+        ..SacConfig::default()
+    };
+    let (cpu_update_ms, _) = bench_update(&cpu, PAPER_OBS, PAPER_ACTION, n(3.0))?;
+    out.insert("sac_update_ms_cpu".into(), json!(cpu_update_ms));
+    out.insert("sac_batch_cpu".into(), json!(cpu.batch_size));
     Ok(())
 }

@@ -603,18 +603,15 @@ impl Sac {
     }
 
     /// Restores a [`state`](Self::state) into this agent, taking its tensors out of `stored`.
-    /// A checkpoint of another architecture is refused with both described; nothing changes
-    /// unless every tensor fits.
+    /// A checkpoint of another architecture is refused with both described before anything
+    /// changes; after a later error (a missing optimiser tensor) the agent is partly restored
+    /// and should be dropped, as `Trainer::load` does.
     pub fn restore(
         &mut self,
         stored: &mut BTreeMap<String, Tensor>,
         prefix: &str,
     ) -> Result<(), String> {
-        let mut take = |name: &str| {
-            stored
-                .remove(&format!("{prefix}{name}"))
-                .ok_or_else(|| format!("tensor `{prefix}{name}` is missing"))
-        };
+        let mut take = |name: &str| crate::take_tensor(stored, &format!("{prefix}{name}"));
         let architecture = Vec::<u8>::try_from(take("architecture")?).map_err(|e| e.to_string())?;
         let stored_architecture: Architecture = serde_json::from_slice(&architecture)
             .map_err(|e| format!("`{prefix}architecture` is unreadable: {e}"))?;

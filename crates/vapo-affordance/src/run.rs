@@ -26,6 +26,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::Device;
+use vapo_sim::lock::DirLock;
 
 use crate::augment::Augmentation;
 use crate::hough::{HoughConfig, HoughVoter};
@@ -202,6 +203,8 @@ pub struct EpochOutcome {
 
 /// A run being trained: its directory, model, optimiser and history.
 pub struct TrainingRun {
+    /// Held for the run's lifetime: one writer per run directory.
+    _lock: DirLock,
     dir: PathBuf,
     config: RunConfig,
     data: DataInfo,
@@ -221,6 +224,7 @@ impl TrainingRun {
         device: Device,
     ) -> Result<Self, TrainError> {
         config.validate()?;
+        let lock = DirLock::acquire(dir)?;
         let run_path = dir.join(RUN_FILE);
         if run_path.exists() {
             return Err(TrainError::Run {
@@ -228,10 +232,6 @@ impl TrainingRun {
                 reason: "already holds a run: resume it or choose another directory".into(),
             });
         }
-        std::fs::create_dir_all(dir).map_err(|source| TrainError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
         let run_file = RunFile {
             config: config.clone(),
             data: data.clone(),
@@ -240,6 +240,7 @@ impl TrainingRun {
         let model = AffordanceModel::new(config.model.clone(), device, config.seed)?;
         let trainer = Trainer::new(&model, config.optimizer)?;
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             voter: HoughVoter::new(config.hough.clone())?,
             config,
@@ -260,6 +261,13 @@ impl TrainingRun {
         device: Device,
     ) -> Result<Self, TrainError> {
         let run_path = dir.join(RUN_FILE);
+        if !run_path.is_file() {
+            return Err(TrainError::Run {
+                path: run_path,
+                reason: "no such file: not a training run (train one with --out)".into(),
+            });
+        }
+        let lock = DirLock::acquire(dir)?;
         let run_file: RunFile = read_json(&run_path)?;
         let config = run_file.config;
         config.validate().map_err(|e| TrainError::Run {
@@ -291,16 +299,15 @@ impl TrainingRun {
             });
         }
         let checkpoint_path = dir.join(CHECKPOINT_FILE);
-        let (model, trainer, history) = if checkpoint_path.exists() {
-            let checkpoint: CheckpointFile = read_json(&checkpoint_path)?;
+        let (model, trainer, history) = if let Some(checkpoint) = committed_checkpoint(dir)? {
             let model = AffordanceModel::load(&dir.join(&checkpoint.model), camera, device)?;
             if model.config() != &config.model {
                 return Err(TrainError::Run {
                     path: dir.join(&checkpoint.model),
                     reason: format!(
-                        "model config {:?} differs from the run's {:?}",
-                        model.config(),
-                        config.model
+                        "model config {} differs from the run's {}",
+                        serde_json::json!(model.config()),
+                        serde_json::json!(config.model)
                     ),
                 });
             }
@@ -323,6 +330,7 @@ impl TrainingRun {
             (model, trainer, Vec::new())
         };
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             voter: HoughVoter::new(config.hough.clone())?,
             config,
@@ -551,7 +559,7 @@ pub fn load_trained(
     device: Device,
 ) -> Result<(RunConfig, AffordanceModel), TrainError> {
     let config = run_config(dir)?;
-    let checkpoint = read_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
+    let checkpoint = committed_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
         path: dir.join(CHECKPOINT_FILE),
         reason: "missing: no epoch of this run has finished yet".into(),
     })?;
@@ -565,6 +573,51 @@ fn read_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
         return Ok(None);
     }
     read_json(&path).map(Some)
+}
+
+/// The checkpoint a resume or an evaluation starts from, its file names checked to stay inside
+/// the run; None only for a run with no epoch files at all (stopped before its first epoch).
+fn committed_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let Some(checkpoint) = read_checkpoint(dir)? else {
+        let entries = std::fs::read_dir(dir).map_err(|source| TrainError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let mut weights: Vec<String> = entries
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with("epoch_") && n.ends_with(".safetensors"))
+            .collect();
+        weights.sort();
+        return match weights.last() {
+            None => Ok(None),
+            Some(latest) => Err(TrainError::Run {
+                path,
+                reason: format!(
+                    "is missing, yet epoch files ({latest} and {} more) are present: the run's \
+                     record of which epoch is current was deleted; restore it, or train a new \
+                     run in another directory",
+                    weights.len() - 1
+                ),
+            }),
+        };
+    };
+    for (field, name) in [
+        ("model", &checkpoint.model),
+        ("optimizer", &checkpoint.optimizer),
+    ] {
+        if !vapo_sim::io::stays_inside(name) || name.contains('/') || name.contains('\\') {
+            return Err(TrainError::Run {
+                path,
+                reason: format!(
+                    "field `{field}` is {name:?}: checkpoint files must be plain names inside \
+                     the run directory"
+                ),
+            });
+        }
+    }
+    Ok(Some(checkpoint))
 }
 
 fn one() -> usize {

@@ -70,6 +70,8 @@ pub enum TrainError {
     Run { path: PathBuf, reason: String },
     #[error("writing the metrics plot {path}: {reason}")]
     Plot { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Lock(#[from] vapo_sim::lock::LockError),
 }
 
 /// Optimiser and loss settings.

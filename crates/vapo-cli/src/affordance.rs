@@ -216,6 +216,13 @@ pub fn train(args: TrainArgs) -> Result<()> {
     } else {
         TrainingRun::create(dir, config, data, device)?
     };
+    let epochs_before = run.epochs_done();
+    if args.resume.is_some() && epochs_before == 0 {
+        eprintln!(
+            "warning: {} has no finished epoch yet: training starts at epoch 1",
+            dir.display()
+        );
+    }
     let batches_per_epoch = run.batches_per_epoch(training.len());
     let missing = args.epochs.saturating_sub(run.epochs_done());
     let bar = progress((missing * batches_per_epoch) as u64, "train");
@@ -264,10 +271,15 @@ pub fn train(args: TrainArgs) -> Result<()> {
         "epochs": run.epochs_done(),
         "training_frames": run.data().training_frames,
         "validation_frames": run.data().validation_frames,
+        "epochs_before": epochs_before,
         "seconds": started.elapsed().as_secs_f64(),
-        "metrics_csv": dir.join(METRICS_CSV).display().to_string(),
-        "metrics_plot": dir.join(METRICS_PLOT).display().to_string(),
     });
+    for (key, name) in [("metrics_csv", METRICS_CSV), ("metrics_plot", METRICS_PLOT)] {
+        let path = dir.join(name);
+        if path.is_file() {
+            summary = merge(summary, json!({ key: path.display().to_string() }));
+        }
+    }
     if let Some(last) = run.history().last() {
         summary = merge(summary, evaluation_json(&last.validation));
         summary = merge(

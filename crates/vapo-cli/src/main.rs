@@ -76,7 +76,7 @@ fn main() {
         Command::Label(args) => label::run(args),
     };
     if let Err(err) = result {
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", output::error_chain(&err));
         std::process::exit(1);
     }
 }

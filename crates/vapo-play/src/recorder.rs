@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, EnvError, Obs, TaskKind};
+use vapo_sim::lock::{DirLock, LockError};
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::render::Frame;
 use vapo_sim::scene::{SceneError, SceneKind};
@@ -94,6 +95,8 @@ pub enum CollectError {
     Config(String),
     #[error("{path}: {reason}")]
     Mismatch { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Lock(#[from] LockError),
 }
 
 /// Progress after each episode.
@@ -476,9 +479,11 @@ fn check_resumable(dir: &Path, fresh: &Manifest, requested: usize) -> Result<(),
         reason,
     };
     if existing.seed != fresh.seed {
+        let seed = |s: Option<u64>| s.map_or("no seed (imported data)".into(), |s| s.to_string());
         return Err(mismatch(format!(
-            "was collected with seed {:?}, not {:?}: use another --out",
-            existing.seed, fresh.seed
+            "was collected with seed {}, not {}: use another --out",
+            seed(existing.seed),
+            seed(fresh.seed)
         )));
     }
     if existing.config != fresh.config || existing.scene != fresh.scene {
@@ -509,6 +514,7 @@ pub fn collect(
     progress: &mut dyn FnMut(&CollectProgress),
 ) -> Result<CollectSummary, CollectError> {
     cfg.validate()?;
+    let _lock = DirLock::acquire(out)?;
     let mut envs = Envs {
         cfg: cfg.clone(),
         tabletop: None,

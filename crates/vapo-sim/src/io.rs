@@ -39,3 +39,27 @@ pub fn write_atomic_with(
     }
     result
 }
+
+/// Whether `name`, a path recorded inside a folder's own index file (a manifest, a
+/// checkpoint record), stays inside that folder: relative, with no `..` and no root or drive.
+pub fn stays_inside(name: &str) -> bool {
+    let path = Path::new(name);
+    !name.is_empty()
+        && path
+            .components()
+            .all(|c| matches!(c, std::path::Component::Normal(_)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stays_inside;
+
+    #[test]
+    fn only_relative_paths_without_parent_steps_stay_inside() {
+        assert!(stays_inside("episodes/episode_000000.npz"));
+        assert!(stays_inside("epoch_0001.safetensors"));
+        for outside in ["", "../x.npz", "/etc/passwd", "episodes/../../x", "./"] {
+            assert!(!stays_inside(outside), "{outside}");
+        }
+    }
+}

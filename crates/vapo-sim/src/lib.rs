@@ -14,6 +14,7 @@ pub mod control;
 pub mod drawer;
 pub mod env;
 pub mod io;
+pub mod lock;
 pub mod math;
 pub mod objects;
 pub mod oracle;

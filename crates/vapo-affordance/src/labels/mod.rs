@@ -85,6 +85,8 @@ pub enum LabelError {
     Field(#[from] crate::field::FieldError),
     #[error(transparent)]
     Render(#[from] vapo_sim::render::RenderError),
+    #[error(transparent)]
+    Lock(#[from] vapo_sim::lock::LockError),
 }
 
 /// Figures of one labelling run (`vapo label --json`).
@@ -143,6 +145,7 @@ where
 {
     cfg.validate()?;
     let start = Instant::now();
+    let _lock = vapo_sim::lock::DirLock::acquire(out_dir)?;
     store::begin_dataset(out_dir)?;
     let mut entries = Vec::new();
     let mut seen = BTreeSet::new();

@@ -223,6 +223,32 @@ pub fn read_manifest(dir: &Path) -> Result<LabelManifest, LabelError> {
             ));
         }
     }
+    if let Some(shared) = manifest
+        .validation
+        .iter()
+        .find(|e| manifest.training.contains(e))
+    {
+        return Err(format_error(
+            "validation",
+            format!(
+                "episode {shared} is also a training episode: validation would score the \
+                 model on frames it trained on"
+            ),
+        ));
+    }
+    for split in [Split::Training, Split::Validation] {
+        let episodes = manifest.split(split);
+        if let Some(twice) = episodes
+            .iter()
+            .enumerate()
+            .find(|(i, e)| episodes[..*i].contains(e))
+        {
+            return Err(format_error(
+                &format!("{split:?}").to_lowercase(),
+                format!("episode {} is listed twice", twice.1),
+            ));
+        }
+    }
     Ok(manifest)
 }
 
@@ -253,7 +279,7 @@ pub struct EpisodeFile {
     pub frames: Vec<LabelledFrame>,
 }
 
-/// Reads and checks one camera's file of one episode against the manifest.
+/// Reads and checks one camera's file of one episode against `split.json`.
 pub fn read_episode(
     dir: &Path,
     manifest: &LabelManifest,
@@ -302,7 +328,7 @@ pub fn read_episode(
         return Err(format_error(
             "gray",
             format!(
-                "shape ({n}, {height}, {width}) but the manifest says {}x{} images",
+                "shape ({n}, {height}, {width}) but {MANIFEST_FILE} says {}x{} images",
                 info.height, info.width
             ),
         ));
@@ -314,7 +340,7 @@ pub fn read_episode(
     if expected_frames != n {
         return Err(format_error(
             "gray",
-            format!("{n} frames but the manifest lists {expected_frames}"),
+            format!("{n} frames but {MANIFEST_FILE} lists {expected_frames}"),
         ));
     }
     if frame_index.len() != n {

@@ -363,6 +363,7 @@ pub fn predict(args: PredictArgs) -> Result<()> {
     cfg.render.static_camera = camera == Camera::Static;
     cfg.render.gripper_camera = camera == Camera::Gripper;
     let mut env = Env::new(cfg)?;
+    crate::output::check_outside_data(&args.out.join("detections.json"))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let bar = progress(args.scenes, "predict");

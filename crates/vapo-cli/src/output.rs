@@ -1,6 +1,8 @@
 //! Reporting: human-readable lines, or one JSON object as the last line of stdout.
 
+use anyhow::{bail, Context, Result};
 use serde_json::Value;
+use std::path::Path;
 
 /// Prints a summary: with `json`, one compact JSON line; otherwise `key: value` lines.
 pub fn report(json: bool, summary: &Value) {
@@ -31,6 +33,47 @@ pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     );
     bar.set_message(what.to_string());
     bar
+}
+
+/// Files that mark a folder as a dataset or run (play data, labels, a training run): a command's
+/// output never goes inside one, where it could replace or pollute what a later reader trusts.
+const DATA_MARKERS: [&str; 4] = ["manifest.json", "split.json", "run.json", "checkpoint.json"];
+
+/// Refuses an output path inside a dataset or run folder (at any depth).
+pub fn check_outside_data(out: &Path) -> Result<()> {
+    let absolute = std::path::absolute(out).with_context(|| format!("resolving {}", out.display()))?;
+    let mut folder = absolute.parent();
+    while let Some(dir) = folder {
+        let resolved = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+        if let Some(marker) = DATA_MARKERS.iter().find(|m| resolved.join(m).is_file()) {
+            bail!(
+                "{}: refusing to write inside {}, which holds {marker} (a dataset or run): \
+                 choose an output outside it",
+                out.display(),
+                dir.display()
+            );
+        }
+        folder = dir.parent();
+    }
+    Ok(())
+}
+
+/// The lower-case extension of `out`, which must be one of `allowed` (the formats a command
+/// writes there), or an error saying which are.
+pub fn output_extension(out: &Path, allowed: &[&str]) -> Result<String> {
+    let ext = out
+        .extension()
+        .map(|e| e.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
+    if !allowed.contains(&ext.as_str()) {
+        let names: Vec<String> = allowed.iter().map(|a| format!(".{a}")).collect();
+        bail!(
+            "{}: the extension decides the format; expected {}",
+            out.display(),
+            names.join(" or ")
+        );
+    }
+    Ok(ext)
 }
 
 /// An error and its causes joined by ": ", leaving out a cause whose text an outer message

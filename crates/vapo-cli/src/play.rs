@@ -2,8 +2,8 @@
 //! or from a real robot.
 
 use crate::config;
-use crate::output::{progress, report};
-use anyhow::{Context, Result};
+use crate::output::{check_outside_data, output_extension, progress, report};
+use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use vapo_play::format::Compression;
@@ -93,6 +93,16 @@ pub fn run_play(args: PlayArgs) -> Result<()> {
             fps,
             json,
         } => {
+            let wanted = if frame.is_some() { "png" } else { "gif" };
+            if output_extension(&out, &["gif", "png"])? != wanted {
+                bail!(
+                    "{}: {} writes a {}; name the output FILE.{wanted}",
+                    out.display(),
+                    if frame.is_some() { "--frame" } else { "a whole episode" },
+                    wanted.to_uppercase()
+                );
+            }
+            check_outside_data(&out)?;
             let dataset = Dataset::open(&dir)?;
             let recorded = dataset.episode(episode)?;
             match frame {

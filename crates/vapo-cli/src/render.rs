@@ -86,6 +86,7 @@ fn write_frame(dir: &Path, name: &str, frame: &Frame) -> Result<Vec<String>> {
 }
 
 fn snapshot(cfg: EnvConfig, args: &RenderArgs) -> Result<()> {
+    crate::output::check_outside_data(&args.out.join("cameras.json"))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let mut env = Env::new(cfg)?;
@@ -141,6 +142,8 @@ fn push_views(
 }
 
 fn oracle_video(mut cfg: EnvConfig, args: &RenderArgs, video: &Path) -> Result<()> {
+    crate::output::output_extension(video, &["gif"])?;
+    crate::output::check_outside_data(video)?;
     // Images are rendered by the observer, at every control step, scripted ones included.
     cfg.render.static_camera = false;
     cfg.render.gripper_camera = false;

@@ -366,6 +366,11 @@ impl Default for Compression {
 }
 
 impl Compression {
+    /// Whether the level is one deflate knows (0 ..= 9).
+    pub fn check(self) -> Result<(), String> {
+        self.file_options().map(|_| ())
+    }
+
     fn file_options(self) -> Result<SimpleFileOptions, String> {
         let fixed_time = SimpleFileOptions::default().last_modified_time(DateTime::default());
         match self.level {

@@ -19,6 +19,7 @@
 
 use std::path::{Path, PathBuf};
 
+use image::GenericImageView;
 use nalgebra::Quaternion;
 use serde::{Deserialize, Serialize};
 use vapo_sim::math::{Iso, Translation3, UnitQuaternion};
@@ -28,8 +29,10 @@ use crate::episode::{
 };
 use crate::format::{
     create_dataset_dirs, depth_from_mm, write_episode_files, write_manifest, Cameras, Compression,
-    FormatError, Manifest, FORMAT_NAME, FORMAT_VERSION,
+    FormatError, Manifest, FORMAT_NAME, FORMAT_VERSION, MANIFEST_FILE,
 };
+use crate::reader::read_manifest;
+use vapo_sim::lock::{DirLock, LockError, LOCK_FILE};
 
 pub const CALIBRATION_FILE: &str = "calibration.json";
 const ROBOT_CSV: &str = "robot.csv";
@@ -54,6 +57,8 @@ pub enum ImportError {
         row: usize,
         reason: String,
     },
+    #[error(transparent)]
+    Lock(#[from] LockError),
 }
 
 fn layout(path: &Path, reason: impl Into<String>) -> ImportError {
@@ -148,22 +153,26 @@ pub struct ImportSummary {
 
 /// Converts the plain layout under `input` into a dataset in `out`; `progress(done, total)` is
 /// called after each episode.
+///
+/// Everything that can be checked without decoding pixels (the compression level, the
+/// calibration, the layout, every robot row, frame counts and image sizes) is checked before
+/// anything is written. `out` must be empty or hold this same import (same episodes,
+/// calibration and compression), which is then rewritten; an import that fails removes the
+/// folder it created.
 pub fn import(
     input: &Path,
     out: &Path,
     compression: Compression,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ImportSummary, ImportError> {
+    compression
+        .check()
+        .map_err(|reason| layout(out, format!("compression: {reason}")))?;
     let cameras = read_calibration(&input.join(CALIBRATION_FILE))?;
     let episode_dirs = episode_dirs(input)?;
-    create_dataset_dirs(out)?;
-    let mut entries = Vec::with_capacity(episode_dirs.len());
-    for (index, dir) in episode_dirs.iter().enumerate() {
-        let episode = read_plain_episode(dir, &cameras, index)?;
-        entries.push(write_episode_files(out, &episode, None, compression)?);
-        progress(index + 1, episode_dirs.len());
+    for dir in &episode_dirs {
+        check_plain_episode(dir, &cameras)?;
     }
-    let frames = entries.iter().map(|e| e.frames).sum();
     let names: Vec<String> = episode_dirs
         .iter()
         .map(|d| {
@@ -171,7 +180,7 @@ pub fn import(
                 .map_or(".".into(), |n| n.to_string_lossy().into())
         })
         .collect();
-    let manifest = Manifest {
+    let mut manifest = Manifest {
         format: FORMAT_NAME.into(),
         format_version: FORMAT_VERSION,
         fps: FPS,
@@ -180,13 +189,57 @@ pub fn import(
         scene: serde_json::json!({ "kind": "real" }),
         seed: None,
         config: serde_json::json!({ "imported_episodes": names, "compression": compression }),
-        episodes: entries,
+        episodes: Vec::new(),
     };
-    write_manifest(out, &manifest)?;
+    let created = !out.exists();
+    let lock = DirLock::acquire(out)?;
+    let result = check_output(out, &manifest).and_then(|()| {
+        create_dataset_dirs(out)?;
+        for (index, dir) in episode_dirs.iter().enumerate() {
+            let episode = read_plain_episode(dir, &manifest.cameras, index)?;
+            let entry = write_episode_files(out, &episode, None, compression)?;
+            manifest.episodes.push(entry);
+            progress(index + 1, episode_dirs.len());
+        }
+        write_manifest(out, &manifest)?;
+        Ok(())
+    });
+    drop(lock);
+    if let Err(e) = result {
+        if created {
+            let _ = std::fs::remove_dir_all(out);
+        }
+        return Err(e);
+    }
     Ok(ImportSummary {
         episodes: manifest.episodes.len(),
-        frames,
+        frames: manifest.episodes.iter().map(|e| e.frames).sum(),
     })
+}
+
+/// `out` may be empty (its lock file aside) or hold an earlier run of this same import.
+fn check_output(out: &Path, fresh: &Manifest) -> Result<(), ImportError> {
+    let others: Vec<PathBuf> = sorted_entries(out)?
+        .into_iter()
+        .filter(|p| p.file_name().is_none_or(|n| n != LOCK_FILE))
+        .collect();
+    if others.is_empty() {
+        return Ok(());
+    }
+    let manifest_path = out.join(MANIFEST_FILE);
+    let same_import = manifest_path.is_file()
+        && read_manifest(&manifest_path).is_ok_and(|existing| {
+            existing.source == fresh.source
+                && existing.cameras == fresh.cameras
+                && existing.config == fresh.config
+        });
+    if same_import {
+        return Ok(());
+    }
+    Err(layout(
+        out,
+        "is not empty and does not hold this same import: import into a new folder",
+    ))
 }
 
 fn read_calibration(path: &Path) -> Result<Cameras, ImportError> {
@@ -205,42 +258,84 @@ fn read_calibration(path: &Path) -> Result<Cameras, ImportError> {
     Ok(cameras)
 }
 
-fn has_robot_file(dir: &Path) -> bool {
-    dir.join(ROBOT_CSV).is_file() || dir.join(ROBOT_JSONL).is_file()
+/// The robot file of an episode folder: None if it has neither, an error if it has both.
+fn robot_file(dir: &Path) -> Result<Option<PathBuf>, ImportError> {
+    match (dir.join(ROBOT_CSV), dir.join(ROBOT_JSONL)) {
+        (csv, jsonl) if csv.is_file() && jsonl.is_file() => Err(layout(
+            dir,
+            format!("holds both {ROBOT_CSV} and {ROBOT_JSONL}: keep the one to import"),
+        )),
+        (csv, _) if csv.is_file() => Ok(Some(csv)),
+        (_, jsonl) if jsonl.is_file() => Ok(Some(jsonl)),
+        _ => Ok(None),
+    }
 }
 
-/// `input` itself when it holds a robot file, otherwise its subfolders that do, by name.
+/// `input` itself when it holds a robot file, otherwise its subfolders, in natural name
+/// order (`ep2` before `ep10`); each must hold a robot file. Hidden folders are skipped.
 fn episode_dirs(input: &Path) -> Result<Vec<PathBuf>, ImportError> {
-    if has_robot_file(input) {
+    if robot_file(input)?.is_some() {
         return Ok(vec![input.to_path_buf()]);
     }
-    let mut dirs = sorted_entries(input)?
+    let dirs = sorted_entries(input)?
         .into_iter()
-        .filter(|p| p.is_dir() && has_robot_file(p))
+        .filter(|p| p.is_dir() && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
         .collect::<Vec<_>>();
-    dirs.sort();
     if dirs.is_empty() {
         return Err(layout(
             input,
             format!("holds no {ROBOT_CSV} or {ROBOT_JSONL}, nor episode folders with one"),
         ));
     }
+    for dir in &dirs {
+        if robot_file(dir)?.is_none() {
+            return Err(layout(
+                dir,
+                format!("episode folder without {ROBOT_CSV} or {ROBOT_JSONL}"),
+            ));
+        }
+    }
     Ok(dirs)
 }
 
+/// The entries of `dir` in natural order: runs of digits compare as numbers, so frames named
+/// `0.png, 1.png, ..., 10.png` come in recording order, as do zero-padded names.
 fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, ImportError> {
     let mut paths = std::fs::read_dir(dir)
         .map_err(|e| FormatError::io(dir, e))?
         .map(|e| e.map(|e| e.path()))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| FormatError::io(dir, e))?;
-    paths.sort();
+    paths.sort_by_cached_key(|p| natural_key(&p.file_name().unwrap_or_default().to_string_lossy()));
     Ok(paths)
 }
 
+/// A sort key for natural order: text runs as they are, digit runs as numbers (then by
+/// length, so `01` and `1` keep a fixed order).
+fn natural_key(name: &str) -> Vec<(String, u128, usize)> {
+    let mut key = Vec::new();
+    let mut rest = name;
+    while !rest.is_empty() {
+        let digits = rest.find(|c: char| !c.is_ascii_digit()).unwrap_or(rest.len());
+        if digits > 0 {
+            let (run, tail) = rest.split_at(digits);
+            key.push((String::new(), run.parse().unwrap_or(u128::MAX), run.len()));
+            rest = tail;
+        } else {
+            let text = rest.find(|c: char| c.is_ascii_digit()).unwrap_or(rest.len());
+            let (run, tail) = rest.split_at(text);
+            key.push((run.to_string(), 0, 0));
+            rest = tail;
+        }
+    }
+    key
+}
+
 fn read_robot_rows(dir: &Path) -> Result<(PathBuf, Vec<RobotRow>), ImportError> {
+    let robot = robot_file(dir)?
+        .ok_or_else(|| layout(dir, format!("holds no {ROBOT_CSV} or {ROBOT_JSONL}")))?;
     let csv_path = dir.join(ROBOT_CSV);
-    if csv_path.is_file() {
+    if robot == csv_path {
         let mut reader =
             csv::Reader::from_path(&csv_path).map_err(|e| layout(&csv_path, e.to_string()))?;
         let rows = reader
@@ -297,20 +392,13 @@ fn open_image(path: &Path) -> Result<image::DynamicImage, ImportError> {
     })
 }
 
-fn check_size(
-    path: &Path,
-    img: &image::DynamicImage,
-    w: usize,
-    h: usize,
-) -> Result<(), ImportError> {
-    if (img.width() as usize, img.height() as usize) != (w, h) {
+fn check_size(path: &Path, (width, height): (u32, u32), w: usize, h: usize) -> Result<(), ImportError> {
+    if (width as usize, height as usize) != (w, h) {
         return Err(layout(
             path,
             format!(
-                "image is {}x{}, the calibration says {w}x{h} (crop/resize the frames and \
-                 adjust the intrinsics before importing)",
-                img.width(),
-                img.height()
+                "image is {width}x{height}, the calibration says {w}x{h} (crop/resize the \
+                 frames and adjust the intrinsics before importing)"
             ),
         ));
     }
@@ -341,7 +429,7 @@ fn read_camera(
     camera.rgb.reserve(frames * width * height * 3);
     for path in &rgb_files {
         let img = open_image(path)?;
-        check_size(path, &img, width, height)?;
+        check_size(path, img.dimensions(), width, height)?;
         camera.rgb.extend_from_slice(img.to_rgb8().as_raw());
     }
     match frame_files(dir, &depth_dir, false)? {
@@ -352,7 +440,7 @@ fn read_camera(
             camera.depth.reserve(frames * width * height);
             for path in &files {
                 let img = open_image(path)?;
-                check_size(path, &img, width, height)?;
+                check_size(path, img.dimensions(), width, height)?;
                 let image::DynamicImage::ImageLuma16(depth) = img else {
                     return Err(layout(
                         path,
@@ -369,12 +457,9 @@ fn read_camera(
     Ok(camera)
 }
 
-/// Reads one plain-layout episode folder.
-pub fn read_plain_episode(
-    dir: &Path,
-    cameras: &Cameras,
-    index: usize,
-) -> Result<Episode, ImportError> {
+/// The robot rows of an episode folder with each row's pose and gripper command.
+#[allow(clippy::type_complexity)]
+fn validated_rows(dir: &Path) -> Result<(Vec<RobotRow>, Vec<(Iso, bool)>), ImportError> {
     let (robot_path, rows) = read_robot_rows(dir)?;
     if rows.is_empty() {
         return Err(layout(&robot_path, "has no frames"));
@@ -390,6 +475,43 @@ pub fn read_plain_episode(
             })
         })
         .collect::<Result<Vec<(Iso, bool)>, _>>()?;
+    Ok((rows, states))
+}
+
+/// Checks an episode folder without decoding its pixels: robot rows, frame counts and every
+/// image's size.
+fn check_plain_episode(dir: &Path, cameras: &Cameras) -> Result<(), ImportError> {
+    let (rows, _) = validated_rows(dir)?;
+    for (cam, calibration) in [("static", &cameras.static_camera), ("gripper", &cameras.gripper)] {
+        for (sub, required) in [(format!("{cam}_rgb"), true), (format!("{cam}_depth"), false)] {
+            let Some(files) = frame_files(dir, &sub, required)? else {
+                continue;
+            };
+            if files.len() != rows.len() {
+                return Err(layout(
+                    &dir.join(&sub),
+                    format!("holds {} PNG frames, the robot file has {} rows", files.len(), rows.len()),
+                ));
+            }
+            for path in &files {
+                let (w, h) = image::image_dimensions(path).map_err(|source| ImportError::Image {
+                    path: path.clone(),
+                    source,
+                })?;
+                check_size(path, (w, h), calibration.width, calibration.height)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Reads one plain-layout episode folder.
+pub fn read_plain_episode(
+    dir: &Path,
+    cameras: &Cameras,
+    index: usize,
+) -> Result<Episode, ImportError> {
+    let (rows, states) = validated_rows(dir)?;
     let frames = (0..rows.len())
         .map(|t| {
             let (pose, _) = &states[t];

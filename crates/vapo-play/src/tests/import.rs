@@ -159,3 +159,108 @@ fn frame_count_mismatch_names_the_folder() {
         "{error}"
     );
 }
+
+fn import_error(input: &Path, out: &Path, level: u32) -> String {
+    import(input, out, Compression { level }, &mut |_, _| {})
+        .unwrap_err()
+        .to_string()
+}
+
+#[test]
+fn an_episode_folder_without_a_robot_file_is_an_error_not_skipped() {
+    let input = scratch_dir("import-no-robot");
+    let out = scratch_dir("import-no-robot-out");
+    write_plain_layout(&input, &small_cameras());
+    std::fs::remove_file(input.join("run_b/robot.jsonl")).unwrap();
+    let message = import_error(&input, &out.join("data"), 1);
+    assert!(
+        message.contains("run_b") && message.contains("without robot.csv or robot.jsonl"),
+        "{message}"
+    );
+    assert!(!out.join("data").exists(), "a failed import leaves nothing");
+}
+
+#[test]
+fn both_robot_files_in_one_episode_are_an_error() {
+    let input = scratch_dir("import-two-robots");
+    let out = scratch_dir("import-two-robots-out");
+    write_plain_layout(&input, &small_cameras());
+    std::fs::copy(input.join("run_b/robot.jsonl"), input.join("run_a/robot.jsonl")).unwrap();
+    let message = import_error(&input, &out.join("data"), 1);
+    assert!(message.contains("run_a") && message.contains("both"), "{message}");
+}
+
+#[test]
+fn frames_named_without_zero_padding_are_read_in_numeric_order() {
+    let input = scratch_dir("import-unpadded");
+    let out = scratch_dir("import-unpadded-out");
+    let cameras = small_cameras();
+    write_plain_layout(&input, &cameras);
+    let padded = import(&input, &out.join("padded"), Compression::default(), &mut |_, _| {})
+        .map(|_| Dataset::open(out.join("padded")).unwrap().episode(0).unwrap())
+        .unwrap();
+    // 12 frames named 0.png .. 11.png: text order would put 10 and 11 before 2.
+    let episode = input.join("run_a");
+    let rows: Vec<RobotRow> = (0..12).map(|t| row(t % FRAMES)).collect();
+    for cam in ["static", "gripper"] {
+        for sub in ["rgb", "depth"] {
+            let folder = episode.join(format!("{cam}_{sub}"));
+            let first: Vec<_> = (0..FRAMES)
+                .map(|t| std::fs::read(folder.join(format!("{t:04}.png"))).unwrap())
+                .collect();
+            std::fs::remove_dir_all(&folder).unwrap();
+            std::fs::create_dir_all(&folder).unwrap();
+            for t in 0..12 {
+                std::fs::write(folder.join(format!("{t}.png")), &first[t % FRAMES]).unwrap();
+            }
+        }
+    }
+    let mut csv = csv::Writer::from_path(episode.join("robot.csv")).unwrap();
+    for r in &rows {
+        csv.serialize(r).unwrap();
+    }
+    csv.flush().unwrap();
+    std::fs::remove_dir_all(input.join("run_b")).unwrap();
+    import(&input, &out.join("unpadded"), Compression::default(), &mut |_, _| {}).unwrap();
+    let read = Dataset::open(out.join("unpadded")).unwrap().episode(0).unwrap();
+    for t in 0..12 {
+        assert_eq!(
+            read.static_cam.rgb_frame(t),
+            padded.static_cam.rgb_frame(t % FRAMES),
+            "frame {t}"
+        );
+    }
+}
+
+#[test]
+fn a_bad_compression_level_is_refused_before_anything_is_written() {
+    let input = scratch_dir("import-level");
+    let out = scratch_dir("import-level-out");
+    write_plain_layout(&input, &small_cameras());
+    let message = import_error(&input, &out.join("data"), 10);
+    assert!(message.contains("0..=9"), "{message}");
+    assert!(!out.join("data").exists());
+}
+
+#[test]
+fn import_refuses_a_folder_holding_other_data_and_rewrites_its_own_import() {
+    let input = scratch_dir("import-over");
+    let out = scratch_dir("import-over-out");
+    write_plain_layout(&input, &small_cameras());
+    let data = out.join("data");
+    import(&input, &data, Compression::default(), &mut |_, _| {}).unwrap();
+    let manifest = std::fs::read(data.join("manifest.json")).unwrap();
+    import(&input, &data, Compression::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(std::fs::read(data.join("manifest.json")).unwrap(), manifest);
+
+    let message = import_error(&input, &data, 0);
+    assert!(message.contains("does not hold this same import"), "{message}");
+    let other = out.join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    let message = import_error(&input, &other, 1);
+    assert!(message.contains("not empty"), "{message}");
+    assert_eq!(std::fs::read(other.join("notes.txt")).unwrap(), b"mine");
+    assert!(!other.join("episodes").exists());
+    assert_eq!(std::fs::read(data.join("manifest.json")).unwrap(), manifest);
+}

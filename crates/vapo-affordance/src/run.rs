@@ -587,7 +587,9 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError
         let mut weights: Vec<String> = entries
             .filter_map(|e| e.ok())
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with("epoch_") && n.ends_with(".safetensors"))
+            .filter(|n| {
+                n.starts_with("epoch_") && n.ends_with(".safetensors") && !n.contains(".adam.")
+            })
             .collect();
         weights.sort();
         return match weights.last() {
@@ -595,10 +597,10 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError
             Some(latest) => Err(TrainError::Run {
                 path,
                 reason: format!(
-                    "is missing, yet epoch files ({latest} and {} more) are present: the run's \
-                     record of which epoch is current was deleted; restore it, or train a new \
-                     run in another directory",
-                    weights.len() - 1
+                    "missing, yet {} epoch weights are present (the latest {latest}): the \
+                     run's record of which epoch is current was deleted; restore it, or train \
+                     a new run in another directory",
+                    weights.len()
                 ),
             }),
         };

@@ -93,6 +93,7 @@ pub fn run_play(args: PlayArgs) -> Result<()> {
             fps,
             json,
         } => {
+            check_outside_data(&out)?;
             let wanted = if frame.is_some() { "png" } else { "gif" };
             if output_extension(&out, &["gif", "png"])? != wanted {
                 bail!(
@@ -102,7 +103,6 @@ pub fn run_play(args: PlayArgs) -> Result<()> {
                     wanted.to_uppercase()
                 );
             }
-            check_outside_data(&out)?;
             let dataset = Dataset::open(&dir)?;
             let recorded = dataset.episode(episode)?;
             match frame {

@@ -1,0 +1,182 @@
+//! Nothing lost, nothing silently wrong: one writer per dataset, outputs that cannot replace
+//! data, refused indexes that point elsewhere, and messages that say what happened once.
+
+mod common;
+
+use common::{collect_small, path, run, vapo};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn stderr(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn collect_args<'a>(out: &'a Path, seed: &'a str, frames: &'a str) -> Vec<&'a str> {
+    vec![
+        "collect", "--scene", "tabletop", "--episodes", "2", "--frames", frames, "--seed", seed,
+        "--out", path(out),
+    ]
+}
+
+#[test]
+fn a_second_collect_into_a_folder_being_written_is_refused_with_the_holder_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("play");
+    let mut first = Command::new(env!("CARGO_BIN_EXE_vapo"))
+        .args(collect_args(&data, "1", "300"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let lock = data.join(".vapo.lock");
+    let began = Instant::now();
+    while !std::fs::read(&lock).is_ok_and(|b| !b.is_empty()) {
+        assert!(began.elapsed() < Duration::from_secs(60), "no lock appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second = run(&collect_args(&data, "2", "300"));
+    let message = stderr(&second);
+    assert!(!second.status.success());
+    assert!(
+        message.contains(&format!("pid {}", first.id())) && message.contains("collect"),
+        "{message}"
+    );
+    let status = first.wait().unwrap();
+    assert!(status.success());
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(data.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["seed"], 1);
+    assert!(!lock.exists(), "the lock goes with its writer");
+}
+
+#[test]
+fn play_view_writes_the_format_its_extension_names_and_never_inside_a_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("play");
+    vapo(&collect_args(&data, "3", "20"));
+    let manifest = std::fs::read(data.join("manifest.json")).unwrap();
+    let view = |out: &Path, frame: Option<&str>| {
+        let mut args = vec!["play", "view", path(&data), "--out", path(out)];
+        if let Some(t) = frame {
+            args.extend(["--frame", t]);
+        }
+        run(&args)
+    };
+    let inside = view(&data.join("manifest.json"), None);
+    assert!(!inside.status.success());
+    assert!(stderr(&inside).contains("dataset or run"), "{}", stderr(&inside));
+    assert!(!view(&data.join("episodes/x.gif"), None).status.success());
+    assert_eq!(std::fs::read(data.join("manifest.json")).unwrap(), manifest);
+
+    let txt = view(&dir.path().join("a.txt"), None);
+    assert!(stderr(&txt).contains(".gif or .png"), "{}", stderr(&txt));
+    let gif_for_frame = view(&dir.path().join("a.gif"), Some("5"));
+    assert!(stderr(&gif_for_frame).contains("FILE.png"), "{}", stderr(&gif_for_frame));
+    for name in ["a.txt", "a.gif"] {
+        assert!(!dir.path().join(name).exists(), "{name}");
+    }
+    vapo(&["play", "view", path(&data), "--out", path(&dir.path().join("v.gif"))]);
+    let png = dir.path().join("f.png");
+    vapo(&["play", "view", path(&data), "--frame", "5", "--out", path(&png)]);
+    assert_eq!(image::ImageFormat::from_path(&png).unwrap(), image::ImageFormat::Png);
+    let bytes = std::fs::read(dir.path().join("v.gif")).unwrap();
+    assert_eq!(&bytes[..3], b"GIF");
+}
+
+#[test]
+fn collect_messages_name_seeds_plainly_and_missing_files_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("play");
+    vapo(&collect_args(&data, "7", "10"));
+    let other_seed = run(&collect_args(&data, "8", "10"));
+    let message = stderr(&other_seed);
+    assert!(message.contains("seed 7, not 8"), "{message}");
+    assert!(!message.contains("Some("), "{message}");
+
+    let missing = run(&["play", "view", "/nonexistent/play", "--out", path(&dir.path().join("a.gif"))]);
+    let message = stderr(&missing);
+    assert!(message.contains("/nonexistent/play"), "{message}");
+    assert_eq!(message.matches("os error 2").count(), 1, "{message}");
+}
+
+#[test]
+fn a_manifest_pointing_outside_its_dataset_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("play");
+    vapo(&collect_args(&data, "4", "10"));
+    let manifest_path = data.join("manifest.json");
+    let text = std::fs::read_to_string(&manifest_path).unwrap();
+    for outside in ["../elsewhere.npz", "/etc/passwd"] {
+        let edited = text.replacen("episodes/episode_000000.npz", outside, 1);
+        std::fs::write(&manifest_path, &edited).unwrap();
+        let out = run(&["play", "view", path(&data), "--out", path(&dir.path().join("a.gif"))]);
+        let message = stderr(&out);
+        assert!(
+            message.contains("episodes[0].file") && message.contains("outside the dataset"),
+            "{message}"
+        );
+    }
+}
+
+fn train(labels: &Path, out: &[&str], epochs: &str) -> std::process::Output {
+    let mut args = vec![
+        "train-affordance", "--data", path(labels), "--camera", "gripper", "--device", "cpu",
+        "--epochs", epochs, "--json",
+    ];
+    args.extend_from_slice(out);
+    run(&args)
+}
+
+#[test]
+fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
+    let dir = tempfile::tempdir().unwrap();
+    let (play, labels, model) = (
+        dir.path().join("play"),
+        dir.path().join("labels"),
+        dir.path().join("run"),
+    );
+    collect_small(&play);
+    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+
+    // --epochs 0 trains nothing and reports no metrics files.
+    let none = train(&labels, &["--out", path(&dir.path().join("empty"))], "0");
+    assert!(none.status.success(), "{}", stderr(&none));
+    let summary = common::last_json(&none);
+    assert!(summary.get("metrics_csv").is_none(), "{summary}");
+    let resumed_empty = train(&labels, &["--resume", path(&dir.path().join("empty"))], "0");
+    assert!(stderr(&resumed_empty).contains("no finished epoch"), "{}", stderr(&resumed_empty));
+
+    let first = train(&labels, &["--out", path(&model)], "1");
+    assert!(first.status.success(), "{}", stderr(&first));
+    let checkpoint = model.join("checkpoint.json");
+    let saved = std::fs::read_to_string(&checkpoint).unwrap();
+
+    std::fs::write(&checkpoint, saved.replace("\"epoch_0001.safetensors\"", "\"../epoch_0001.safetensors\"")).unwrap();
+    for attempt in [
+        train(&labels, &["--resume", path(&model)], "2"),
+        run(&["eval-affordance", "--model", path(&model), "--data", path(&labels), "--device", "cpu"]),
+    ] {
+        let message = stderr(&attempt);
+        assert!(!attempt.status.success());
+        assert!(message.contains("checkpoint.json") && message.contains("plain names"), "{message}");
+    }
+
+    std::fs::remove_file(&checkpoint).unwrap();
+    let lost = train(&labels, &["--resume", path(&model)], "2");
+    let message = stderr(&lost);
+    assert!(!lost.status.success(), "a lost checkpoint.json must not restart the run");
+    assert!(message.contains("checkpoint.json: missing") && message.contains("epoch_0001"), "{message}");
+    std::fs::write(&checkpoint, &saved).unwrap();
+
+    let split = labels.join("split.json");
+    let mut manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&split).unwrap()).unwrap();
+    let training = manifest["training"].clone();
+    manifest["validation"] = training;
+    std::fs::write(&split, serde_json::to_vec(&manifest).unwrap()).unwrap();
+    let overlap = train(&labels, &["--out", path(&dir.path().join("overlap"))], "1");
+    let message = stderr(&overlap);
+    assert!(!overlap.status.success());
+    assert!(message.contains("split.json") && message.contains("also a training episode"), "{message}");
+}

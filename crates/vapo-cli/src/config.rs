@@ -115,3 +115,173 @@ fn set(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
     current.insert(last.to_string(), value);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    //! Random extreme values through every numeric key of every command's config: each run
+    //! ends in a clean error or a working env, never a panic or a hang.
+
+    use super::load_onto;
+    use proptest::prelude::*;
+    use serde::Serialize;
+    use vapo_affordance::labels::LabelConfig;
+    use vapo_affordance::model::Camera;
+    use vapo_affordance::run::RunConfig;
+    use vapo_play::recorder::{record_episode, CollectConfig};
+    use vapo_sim::control::Action;
+    use vapo_sim::env::{Env, EnvConfig};
+    use vapo_sim::math::Iso;
+    use vapo_sim::scene::SceneKind;
+
+    /// A numeric leaf of a config: its dotted key and, for an array, its length.
+    fn numeric_keys(prefix: &str, table: &toml::Table, out: &mut Vec<(String, Option<usize>)>) {
+        for (name, value) in table {
+            let key = if prefix.is_empty() {
+                name.clone()
+            } else {
+                format!("{prefix}.{name}")
+            };
+            match value {
+                toml::Value::Table(t) => numeric_keys(&key, t, out),
+                toml::Value::Integer(_) | toml::Value::Float(_) => out.push((key, None)),
+                toml::Value::Array(items)
+                    if items.iter().all(|v| v.is_integer() || v.is_float()) =>
+                {
+                    out.push((key, Some(items.len())))
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn keys_of<T: Serialize>(defaults: &T) -> Vec<(String, Option<usize>)> {
+        let mut keys = Vec::new();
+        numeric_keys("", &toml::Table::try_from(defaults).unwrap(), &mut keys);
+        assert!(keys.len() > 5, "found only {keys:?}");
+        keys
+    }
+
+    const EXTREMES: [&str; 10] = [
+        "nan",
+        "inf",
+        "-inf",
+        "-1",
+        "0",
+        "-9.81",
+        "1e300",
+        "18446744073709551615",
+        "9223372036854775807",
+        "2400000",
+    ];
+
+    /// The `--set` text of one mutation: a scalar to an extreme, or an array with one element
+    /// changed or reversed (min > max).
+    fn override_for(key: &str, len: Option<usize>, pick: usize, slot: usize, defaults: &toml::Table) -> String {
+        let extreme = EXTREMES[pick % EXTREMES.len()];
+        let Some(len) = len else {
+            return format!("{key}={extreme}");
+        };
+        let mut items: Vec<String> = lookup(defaults, key)
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.to_string())
+            .collect();
+        if slot % 3 == 0 {
+            items.reverse();
+        } else {
+            items[slot % len] = extreme.to_string();
+        }
+        format!("{key}=[{}]", items.join(","))
+    }
+
+    fn lookup<'a>(table: &'a toml::Table, key: &str) -> &'a toml::Value {
+        let mut parts = key.split('.');
+        let mut value = &table[parts.next().unwrap()];
+        for part in parts {
+            value = &value[part];
+        }
+        value
+    }
+
+    /// Builds, resets and steps an env that validated (the cheap path every command takes).
+    fn exercise_env(cfg: EnvConfig) {
+        let Ok(mut env) = Env::new(cfg) else { return };
+        if env.reset(3).is_err() {
+            return;
+        }
+        for _ in 0..2 {
+            let step = env.step(&Action::Absolute {
+                tcp: Iso::translation(0.5, 0.0, 0.3),
+                close_gripper: true,
+            });
+            if step.is_err() {
+                return;
+            }
+        }
+    }
+
+    fn mutated<T: serde::de::DeserializeOwned + Serialize + Clone>(
+        defaults: &T,
+        keys: &[(String, Option<usize>)],
+        (key_pick, pick, slot): (usize, usize, usize),
+    ) -> (String, anyhow::Result<T>) {
+        let (key, len) = &keys[key_pick % keys.len()];
+        let table = toml::Table::try_from(defaults).unwrap();
+        let item = override_for(key, *len, pick, slot, &table);
+        let loaded = load_onto(defaults.clone(), None, std::slice::from_ref(&item));
+        (item, loaded)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, failure_persistence: None, ..ProptestConfig::default() })]
+
+        #[test]
+        fn extreme_env_and_collect_settings_give_a_clean_error_or_a_working_run(
+            choice in (0usize..1000, 0usize..1000, 0usize..1000)
+        ) {
+            let defaults = CollectConfig { frames_per_episode: 2, ..CollectConfig::default() };
+            let keys = keys_of(&defaults);
+            let (item, loaded) = mutated(&defaults, &keys, choice);
+            let Ok(cfg) = loaded else { return Ok(()) };
+            if cfg.validate().is_err() {
+                exercise_env(cfg.env.clone());
+                return Ok(());
+            }
+            // Collection validates the whole config, then records; an env command builds
+            // the env alone.
+            let env_cfg = cfg.env_config(SceneKind::Tabletop);
+            exercise_env(cfg.env.clone());
+            if let Ok(mut env) = Env::new(env_cfg) {
+                let _ = record_episode(&mut env, &cfg.teleop, cfg.frames_per_episode.min(2), 0, 1);
+            }
+            prop_assert!(!item.is_empty());
+        }
+
+        #[test]
+        fn extreme_label_and_training_settings_give_a_clean_error_naming_the_field(
+            choice in (0usize..1000, 0usize..1000, 0usize..1000)
+        ) {
+            let label = LabelConfig::default();
+            let (item, loaded) = mutated(&label, &keys_of(&label), choice);
+            if let Ok(cfg) = loaded {
+                if let Err(e) = cfg.validate() {
+                    let key = item.split('=').next().unwrap();
+                    let field = key.rsplit('.').next().unwrap();
+                    prop_assert!(e.to_string().contains(field), "{item}: {e}");
+                }
+            }
+            for camera in [Camera::Static, Camera::Gripper] {
+                let run = RunConfig::for_camera(camera);
+                let (item, loaded) = mutated(&run, &keys_of(&run), choice);
+                if let Ok(cfg) = loaded {
+                    if let Err(e) = cfg.validate() {
+                        let key = item.split('=').next().unwrap();
+                        let field = key.rsplit('.').next().unwrap();
+                        prop_assert!(e.to_string().contains(field), "{item}: {e}");
+                    }
+                }
+            }
+        }
+    }
+}

@@ -180,3 +180,41 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
     assert!(!overlap.status.success());
     assert!(message.contains("split.json") && message.contains("also a training episode"), "{message}");
 }
+
+#[test]
+fn settings_that_crashed_or_made_nonsense_are_refused_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    for (set, field) in [
+        ("physics.finger_speed=nan", "physics.finger_speed"),
+        ("physics.finger_speed=-1", "physics.finger_speed"),
+        ("physics.finger_speed=0", "physics.finger_speed"),
+        ("scene.region=[0.5,0.4,0.3,-0.3]", "scene.region"),
+        ("physics.gravity=nan", "physics.gravity"),
+        ("physics.gravity=inf", "physics.gravity"),
+        ("physics.gravity=-9.81", "physics.gravity"),
+        ("physics.grip_force=-70", "physics.grip_force"),
+        ("physics.solver_iterations=0", "physics.solver_iterations"),
+        ("physics.table_friction=nan", "physics.table_friction"),
+        ("physics.finger_friction=-1", "physics.finger_friction"),
+        ("physics.physics_hz=2400000", "physics.physics_hz"),
+        ("max_steps=0", "max_steps"),
+    ] {
+        let out = run(&["sim", "oracle", "--objects", "marker", "--set", set]);
+        let message = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{set}: {message}");
+        assert!(message.contains(field), "{set}: {message}");
+        let data = dir.path().join("never");
+        let env_set = format!("env.{set}");
+        let collect = run(&["collect", "--episodes", "1", "--frames", "5", "--out", path(&data), "--set", &env_set]);
+        assert_eq!(collect.status.code(), Some(1), "{env_set}: {}", stderr(&collect));
+        assert!(!data.exists(), "{env_set}: a refused collect writes nothing");
+    }
+    for frames in ["18446744073709551615", "10000000"] {
+        let data = dir.path().join("huge");
+        let out = run(&["collect", "--episodes", "1", "--frames", frames, "--out", path(&data)]);
+        let message = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{frames}: {message}");
+        assert!(message.contains("frames_per_episode") && message.contains("memory"), "{message}");
+        assert!(!data.exists());
+    }
+}

@@ -99,6 +99,9 @@ pub enum CollectError {
     Lock(#[from] LockError),
 }
 
+/// The most memory one episode's images may take while it is recorded.
+const MAX_EPISODE_BYTES: usize = 8 << 30;
+
 /// Progress after each episode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CollectProgress {
@@ -154,14 +157,33 @@ fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
 }
 
 impl CollectConfig {
-    fn validate(&self) -> Result<(), CollectError> {
+    /// Checks every setting, the env's included, before anything is written.
+    pub fn validate(&self) -> Result<(), CollectError> {
         self.teleop
             .validate()
             .map_err(|e| CollectError::Config(e.to_string()))?;
-        if self.frames_per_episode == 0 {
-            return Err(CollectError::Config(
-                "frames_per_episode must be > 0".into(),
-            ));
+        self.env_config(SceneKind::Tabletop).validate()?;
+        let rig = self
+            .env
+            .cameras
+            .rig()
+            .map_err(|e| CollectError::Config(e.to_string()))?;
+        // An episode is held in memory until it is written: RGB, f32 depth and u32
+        // segmentation of both cameras.
+        let pixels = [rig.static_camera.intrinsics, rig.gripper.intrinsics]
+            .iter()
+            .map(|i| i.width * i.height)
+            .sum::<usize>();
+        let bytes_per_frame = pixels * (3 + 4 + 4);
+        let max_frames = MAX_EPISODE_BYTES / bytes_per_frame;
+        if !(1..=max_frames).contains(&self.frames_per_episode) {
+            return Err(CollectError::Config(format!(
+                "frames_per_episode must be in 1..={max_frames} (an episode is held in memory \
+                 until written: {} MiB per frame with these cameras, at most {} GiB), got {}",
+                bytes_per_frame as f64 / (1 << 20) as f64,
+                MAX_EPISODE_BYTES >> 30,
+                self.frames_per_episode
+            )));
         }
         if !(0.0..=1.0).contains(&self.drawer_fraction) {
             return Err(CollectError::Config(format!(
@@ -532,6 +554,13 @@ pub fn collect(
         gripper: Calibration::of_gripper_mount(&rig.gripper),
     };
     let config = serde_json::to_value(cfg).map_err(|e| CollectError::Config(e.to_string()))?;
+    // The manifest must say exactly what ran (JSON turns a non-finite number into null).
+    if serde_json::from_value::<CollectConfig>(config.clone()).ok().as_ref() != Some(cfg) {
+        return Err(CollectError::Config(
+            "the configuration does not survive its JSON record exactly (a non-finite number?)"
+                .into(),
+        ));
+    }
     let mut manifest = Manifest {
         format: FORMAT_NAME.into(),
         format_version: FORMAT_VERSION,

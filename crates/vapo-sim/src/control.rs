@@ -116,6 +116,19 @@ impl Default for ControlConfig {
     }
 }
 
+impl ControlConfig {
+    /// Checks every setting's range (`control.` prefixed field names).
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::range::{above, interval};
+        let w = &self.workspace;
+        interval("control.workspace (min, max)", &w.min, &w.max, 5.0)?;
+        above("control.max_rel_pos", self.max_rel_pos, 0.0, 1.0)?;
+        above("control.max_rel_rot", self.max_rel_rot, 0.0, PI)?;
+        above("control.max_abs_pos", self.max_abs_pos, 0.0, 1.0)?;
+        above("control.max_abs_rot", self.max_abs_rot, 0.0, PI)
+    }
+}
+
 /// What happened to a command on its way to the joints.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MotionReport {

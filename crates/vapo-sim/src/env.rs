@@ -109,6 +109,39 @@ impl Default for EnvConfig {
     }
 }
 
+impl LiftConfig {
+    /// Checks every setting's range (`lift.` prefixed field names).
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::range::{above, closed, count};
+        count("lift.close_steps", self.close_steps, 1, 1000)?;
+        above("lift.lift_height", self.lift_height, 0.0, 1.0)?;
+        closed("lift.hold_seconds", self.hold_seconds, 0.0, 60.0)?;
+        closed("lift.min_clearance", self.min_clearance, 0.0, 1.0)
+    }
+}
+
+impl EnvConfig {
+    /// Checks the range of every numeric setting, naming the field; [`Env::new`] calls it.
+    pub fn validate(&self) -> Result<(), EnvError> {
+        use crate::range::{above, count};
+        let config = EnvError::Config;
+        self.physics.validate().map_err(config)?;
+        self.scene.validate().map_err(config)?;
+        self.control.validate().map_err(config)?;
+        self.lift.validate().map_err(config)?;
+        above(
+            "drawer_success_opening",
+            self.drawer_success_opening,
+            0.0,
+            1.0,
+        )
+        .map_err(config)?;
+        count("max_steps", self.max_steps, 1, 10_000_000).map_err(config)?;
+        self.render.randomization.validate()?;
+        Ok(())
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
     #[error("bad action: {0}")]
@@ -218,9 +251,7 @@ pub struct Env {
 
 impl Env {
     pub fn new(cfg: EnvConfig) -> Result<Self, EnvError> {
-        cfg.physics
-            .substeps()
-            .map_err(|e| EnvError::Config(e.to_string()))?;
+        cfg.validate()?;
         let pool = objects::select(&cfg.scene.objects)?;
         let rig = cfg.cameras.rig()?;
         let renderer = Renderer::new(cfg.render.renderer.clone())?;

@@ -17,6 +17,7 @@ pub mod io;
 pub mod lock;
 pub mod math;
 pub mod objects;
+pub mod range;
 pub mod oracle;
 pub mod render;
 pub mod robot;

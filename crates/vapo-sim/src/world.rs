@@ -74,6 +74,28 @@ impl Default for PhysicsConfig {
 }
 
 impl PhysicsConfig {
+    /// Checks every setting's range (`physics.` prefixed field names).
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::range::{above, closed, count};
+        above("physics.control_hz", self.control_hz, 0.0, 1000.0)?;
+        // Above 20 kHz a control step costs minutes and a run looks hung.
+        above("physics.physics_hz", self.physics_hz, 0.0, 20_000.0)?;
+        self.substeps().map_err(|e| e.to_string())?;
+        count("physics.solver_iterations", self.solver_iterations, 1, 100)?;
+        above(
+            "physics.contact_natural_frequency",
+            self.contact_natural_frequency,
+            0.0,
+            1e5,
+        )?;
+        // A magnitude: gravity pulls towards -z, so a negative value would lift everything.
+        closed("physics.gravity", self.gravity, 0.0, 100.0)?;
+        above("physics.grip_force", self.grip_force, 0.0, 10_000.0)?;
+        closed("physics.table_friction", self.table_friction, 0.0, 10.0)?;
+        closed("physics.finger_friction", self.finger_friction, 0.0, 10.0)?;
+        above("physics.finger_speed", self.finger_speed, 0.0, 10.0)
+    }
+
     /// Physics steps per control step (8 at 240/30 Hz).
     pub fn substeps(&self) -> Result<usize, WorldError> {
         let ratio = self.physics_hz / self.control_hz;

@@ -56,7 +56,7 @@ impl Randomization {
         })
     }
 
-    fn validate(&self) -> Result<(), RenderError> {
+    pub fn validate(&self) -> Result<(), RenderError> {
         let bounds = [
             ("object_color_jitter", self.object_color_jitter, 255.0),
             ("table_color_jitter", self.table_color_jitter, 255.0),

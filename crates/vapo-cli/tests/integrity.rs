@@ -203,6 +203,9 @@ fn settings_that_crashed_or_made_nonsense_are_refused_naming_the_field() {
         let message = stderr(&out);
         assert_eq!(out.status.code(), Some(1), "{set}: {message}");
         assert!(message.contains(field), "{set}: {message}");
+        if field == "max_steps" {
+            continue; // collection sets the episode length from --frames
+        }
         let data = dir.path().join("never");
         let env_set = format!("env.{set}");
         let collect = run(&["collect", "--episodes", "1", "--frames", "5", "--out", path(&data), "--set", &env_set]);

@@ -162,7 +162,6 @@ impl CollectConfig {
         self.teleop
             .validate()
             .map_err(|e| CollectError::Config(e.to_string()))?;
-        self.env_config(SceneKind::Tabletop).validate()?;
         let rig = self
             .env
             .cameras
@@ -185,6 +184,7 @@ impl CollectConfig {
                 self.frames_per_episode
             )));
         }
+        self.env_config(SceneKind::Tabletop).validate()?;
         if !(0.0..=1.0).contains(&self.drawer_fraction) {
             return Err(CollectError::Config(format!(
                 "drawer_fraction must be in [0, 1], got {}",

@@ -176,7 +176,13 @@ mod tests {
 
     /// The `--set` text of one mutation: a scalar to an extreme, or an array with one element
     /// changed or reversed (min > max).
-    fn override_for(key: &str, len: Option<usize>, pick: usize, slot: usize, defaults: &toml::Table) -> String {
+    fn override_for(
+        key: &str,
+        len: Option<usize>,
+        pick: usize,
+        slot: usize,
+        defaults: &toml::Table,
+    ) -> String {
         let extreme = EXTREMES[pick % EXTREMES.len()];
         let Some(len) = len else {
             return format!("{key}={extreme}");

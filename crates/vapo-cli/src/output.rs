@@ -41,7 +41,8 @@ const DATA_MARKERS: [&str; 4] = ["manifest.json", "split.json", "run.json", "che
 
 /// Refuses an output path inside a dataset or run folder (at any depth).
 pub fn check_outside_data(out: &Path) -> Result<()> {
-    let absolute = std::path::absolute(out).with_context(|| format!("resolving {}", out.display()))?;
+    let absolute =
+        std::path::absolute(out).with_context(|| format!("resolving {}", out.display()))?;
     let mut folder = absolute.parent();
     while let Some(dir) = folder {
         let resolved = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
@@ -100,7 +101,9 @@ mod tests {
     #[test]
     fn a_cause_an_outer_message_already_quotes_is_said_once() {
         let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
-        let err = anyhow::Error::new(io).context("x.npz: No such file").context("reading");
+        let err = anyhow::Error::new(io)
+            .context("x.npz: No such file")
+            .context("reading");
         assert_eq!(error_chain(&err), "reading: x.npz: No such file");
     }
 }

@@ -99,7 +99,11 @@ pub fn run_play(args: PlayArgs) -> Result<()> {
                 bail!(
                     "{}: {} writes a {}; name the output FILE.{wanted}",
                     out.display(),
-                    if frame.is_some() { "--frame" } else { "a whole episode" },
+                    if frame.is_some() {
+                        "--frame"
+                    } else {
+                        "a whole episode"
+                    },
                     wanted.to_uppercase()
                 );
             }

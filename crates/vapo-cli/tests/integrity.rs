@@ -14,8 +14,17 @@ fn stderr(out: &std::process::Output) -> String {
 
 fn collect_args<'a>(out: &'a Path, seed: &'a str, frames: &'a str) -> Vec<&'a str> {
     vec![
-        "collect", "--scene", "tabletop", "--episodes", "2", "--frames", frames, "--seed", seed,
-        "--out", path(out),
+        "collect",
+        "--scene",
+        "tabletop",
+        "--episodes",
+        "2",
+        "--frames",
+        frames,
+        "--seed",
+        seed,
+        "--out",
+        path(out),
     ]
 }
 
@@ -32,7 +41,10 @@ fn a_second_collect_into_a_folder_being_written_is_refused_with_the_holder_named
     let lock = data.join(".vapo.lock");
     let began = Instant::now();
     while !std::fs::read(&lock).is_ok_and(|b| !b.is_empty()) {
-        assert!(began.elapsed() < Duration::from_secs(60), "no lock appeared");
+        assert!(
+            began.elapsed() < Duration::from_secs(60),
+            "no lock appeared"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     let second = run(&collect_args(&data, "2", "300"));
@@ -65,21 +77,46 @@ fn play_view_writes_the_format_its_extension_names_and_never_inside_a_dataset() 
     };
     let inside = view(&data.join("manifest.json"), None);
     assert!(!inside.status.success());
-    assert!(stderr(&inside).contains("dataset or run"), "{}", stderr(&inside));
+    assert!(
+        stderr(&inside).contains("dataset or run"),
+        "{}",
+        stderr(&inside)
+    );
     assert!(!view(&data.join("episodes/x.gif"), None).status.success());
     assert_eq!(std::fs::read(data.join("manifest.json")).unwrap(), manifest);
 
     let txt = view(&dir.path().join("a.txt"), None);
     assert!(stderr(&txt).contains(".gif or .png"), "{}", stderr(&txt));
     let gif_for_frame = view(&dir.path().join("a.gif"), Some("5"));
-    assert!(stderr(&gif_for_frame).contains("FILE.png"), "{}", stderr(&gif_for_frame));
+    assert!(
+        stderr(&gif_for_frame).contains("FILE.png"),
+        "{}",
+        stderr(&gif_for_frame)
+    );
     for name in ["a.txt", "a.gif"] {
         assert!(!dir.path().join(name).exists(), "{name}");
     }
-    vapo(&["play", "view", path(&data), "--out", path(&dir.path().join("v.gif"))]);
+    vapo(&[
+        "play",
+        "view",
+        path(&data),
+        "--out",
+        path(&dir.path().join("v.gif")),
+    ]);
     let png = dir.path().join("f.png");
-    vapo(&["play", "view", path(&data), "--frame", "5", "--out", path(&png)]);
-    assert_eq!(image::ImageFormat::from_path(&png).unwrap(), image::ImageFormat::Png);
+    vapo(&[
+        "play",
+        "view",
+        path(&data),
+        "--frame",
+        "5",
+        "--out",
+        path(&png),
+    ]);
+    assert_eq!(
+        image::ImageFormat::from_path(&png).unwrap(),
+        image::ImageFormat::Png
+    );
     let bytes = std::fs::read(dir.path().join("v.gif")).unwrap();
     assert_eq!(&bytes[..3], b"GIF");
 }
@@ -94,7 +131,13 @@ fn collect_messages_name_seeds_plainly_and_missing_files_once() {
     assert!(message.contains("seed 7, not 8"), "{message}");
     assert!(!message.contains("Some("), "{message}");
 
-    let missing = run(&["play", "view", "/nonexistent/play", "--out", path(&dir.path().join("a.gif"))]);
+    let missing = run(&[
+        "play",
+        "view",
+        "/nonexistent/play",
+        "--out",
+        path(&dir.path().join("a.gif")),
+    ]);
     let message = stderr(&missing);
     assert!(message.contains("/nonexistent/play"), "{message}");
     assert_eq!(message.matches("os error 2").count(), 1, "{message}");
@@ -110,7 +153,13 @@ fn a_manifest_pointing_outside_its_dataset_is_refused() {
     for outside in ["../elsewhere.npz", "/etc/passwd"] {
         let edited = text.replacen("episodes/episode_000000.npz", outside, 1);
         std::fs::write(&manifest_path, &edited).unwrap();
-        let out = run(&["play", "view", path(&data), "--out", path(&dir.path().join("a.gif"))]);
+        let out = run(&[
+            "play",
+            "view",
+            path(&data),
+            "--out",
+            path(&dir.path().join("a.gif")),
+        ]);
         let message = stderr(&out);
         assert!(
             message.contains("episodes[0].file") && message.contains("outside the dataset"),
@@ -121,8 +170,16 @@ fn a_manifest_pointing_outside_its_dataset_is_refused() {
 
 fn train(labels: &Path, out: &[&str], epochs: &str) -> std::process::Output {
     let mut args = vec![
-        "train-affordance", "--data", path(labels), "--camera", "gripper", "--device", "cpu",
-        "--epochs", epochs, "--json",
+        "train-affordance",
+        "--data",
+        path(labels),
+        "--camera",
+        "gripper",
+        "--device",
+        "cpu",
+        "--epochs",
+        epochs,
+        "--json",
     ];
     args.extend_from_slice(out);
     run(&args)
@@ -145,28 +202,56 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
     let summary = common::last_json(&none);
     assert!(summary.get("metrics_csv").is_none(), "{summary}");
     let resumed_empty = train(&labels, &["--resume", path(&dir.path().join("empty"))], "0");
-    assert!(stderr(&resumed_empty).contains("no finished epoch"), "{}", stderr(&resumed_empty));
+    assert!(
+        stderr(&resumed_empty).contains("no finished epoch"),
+        "{}",
+        stderr(&resumed_empty)
+    );
 
     let first = train(&labels, &["--out", path(&model)], "1");
     assert!(first.status.success(), "{}", stderr(&first));
     let checkpoint = model.join("checkpoint.json");
     let saved = std::fs::read_to_string(&checkpoint).unwrap();
 
-    std::fs::write(&checkpoint, saved.replace("\"epoch_0001.safetensors\"", "\"../epoch_0001.safetensors\"")).unwrap();
+    std::fs::write(
+        &checkpoint,
+        saved.replace(
+            "\"epoch_0001.safetensors\"",
+            "\"../epoch_0001.safetensors\"",
+        ),
+    )
+    .unwrap();
     for attempt in [
         train(&labels, &["--resume", path(&model)], "2"),
-        run(&["eval-affordance", "--model", path(&model), "--data", path(&labels), "--device", "cpu"]),
+        run(&[
+            "eval-affordance",
+            "--model",
+            path(&model),
+            "--data",
+            path(&labels),
+            "--device",
+            "cpu",
+        ]),
     ] {
         let message = stderr(&attempt);
         assert!(!attempt.status.success());
-        assert!(message.contains("checkpoint.json") && message.contains("plain names"), "{message}");
+        assert!(
+            message.contains("checkpoint.json") && message.contains("plain names"),
+            "{message}"
+        );
     }
 
     std::fs::remove_file(&checkpoint).unwrap();
     let lost = train(&labels, &["--resume", path(&model)], "2");
     let message = stderr(&lost);
-    assert!(!lost.status.success(), "a lost checkpoint.json must not restart the run");
-    assert!(message.contains("checkpoint.json: missing") && message.contains("epoch_0001"), "{message}");
+    assert!(
+        !lost.status.success(),
+        "a lost checkpoint.json must not restart the run"
+    );
+    assert!(
+        message.contains("checkpoint.json: missing") && message.contains("epoch_0001"),
+        "{message}"
+    );
     std::fs::write(&checkpoint, &saved).unwrap();
 
     let split = labels.join("split.json");
@@ -178,7 +263,10 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
     let overlap = train(&labels, &["--out", path(&dir.path().join("overlap"))], "1");
     let message = stderr(&overlap);
     assert!(!overlap.status.success());
-    assert!(message.contains("split.json") && message.contains("also a training episode"), "{message}");
+    assert!(
+        message.contains("split.json") && message.contains("also a training episode"),
+        "{message}"
+    );
 }
 
 #[test]
@@ -208,16 +296,45 @@ fn settings_that_crashed_or_made_nonsense_are_refused_naming_the_field() {
         }
         let data = dir.path().join("never");
         let env_set = format!("env.{set}");
-        let collect = run(&["collect", "--episodes", "1", "--frames", "5", "--out", path(&data), "--set", &env_set]);
-        assert_eq!(collect.status.code(), Some(1), "{env_set}: {}", stderr(&collect));
-        assert!(!data.exists(), "{env_set}: a refused collect writes nothing");
+        let collect = run(&[
+            "collect",
+            "--episodes",
+            "1",
+            "--frames",
+            "5",
+            "--out",
+            path(&data),
+            "--set",
+            &env_set,
+        ]);
+        assert_eq!(
+            collect.status.code(),
+            Some(1),
+            "{env_set}: {}",
+            stderr(&collect)
+        );
+        assert!(
+            !data.exists(),
+            "{env_set}: a refused collect writes nothing"
+        );
     }
     for frames in ["18446744073709551615", "10000000"] {
         let data = dir.path().join("huge");
-        let out = run(&["collect", "--episodes", "1", "--frames", frames, "--out", path(&data)]);
+        let out = run(&[
+            "collect",
+            "--episodes",
+            "1",
+            "--frames",
+            frames,
+            "--out",
+            path(&data),
+        ]);
         let message = stderr(&out);
         assert_eq!(out.status.code(), Some(1), "{frames}: {message}");
-        assert!(message.contains("frames_per_episode") && message.contains("memory"), "{message}");
+        assert!(
+            message.contains("frames_per_episode") && message.contains("memory"),
+            "{message}"
+        );
         assert!(!data.exists());
     }
 }

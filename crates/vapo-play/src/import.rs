@@ -279,7 +279,12 @@ fn episode_dirs(input: &Path) -> Result<Vec<PathBuf>, ImportError> {
     }
     let dirs = sorted_entries(input)?
         .into_iter()
-        .filter(|p| p.is_dir() && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+        .filter(|p| {
+            p.is_dir()
+                && !p
+                    .file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+        })
         .collect::<Vec<_>>();
     if dirs.is_empty() {
         return Err(layout(
@@ -316,13 +321,17 @@ fn natural_key(name: &str) -> Vec<(String, u128, usize)> {
     let mut key = Vec::new();
     let mut rest = name;
     while !rest.is_empty() {
-        let digits = rest.find(|c: char| !c.is_ascii_digit()).unwrap_or(rest.len());
+        let digits = rest
+            .find(|c: char| !c.is_ascii_digit())
+            .unwrap_or(rest.len());
         if digits > 0 {
             let (run, tail) = rest.split_at(digits);
             key.push((String::new(), run.parse().unwrap_or(u128::MAX), run.len()));
             rest = tail;
         } else {
-            let text = rest.find(|c: char| c.is_ascii_digit()).unwrap_or(rest.len());
+            let text = rest
+                .find(|c: char| c.is_ascii_digit())
+                .unwrap_or(rest.len());
             let (run, tail) = rest.split_at(text);
             key.push((run.to_string(), 0, 0));
             rest = tail;
@@ -392,7 +401,12 @@ fn open_image(path: &Path) -> Result<image::DynamicImage, ImportError> {
     })
 }
 
-fn check_size(path: &Path, (width, height): (u32, u32), w: usize, h: usize) -> Result<(), ImportError> {
+fn check_size(
+    path: &Path,
+    (width, height): (u32, u32),
+    w: usize,
+    h: usize,
+) -> Result<(), ImportError> {
     if (width as usize, height as usize) != (w, h) {
         return Err(layout(
             path,
@@ -482,22 +496,33 @@ fn validated_rows(dir: &Path) -> Result<(Vec<RobotRow>, Vec<(Iso, bool)>), Impor
 /// image's size.
 fn check_plain_episode(dir: &Path, cameras: &Cameras) -> Result<(), ImportError> {
     let (rows, _) = validated_rows(dir)?;
-    for (cam, calibration) in [("static", &cameras.static_camera), ("gripper", &cameras.gripper)] {
-        for (sub, required) in [(format!("{cam}_rgb"), true), (format!("{cam}_depth"), false)] {
+    for (cam, calibration) in [
+        ("static", &cameras.static_camera),
+        ("gripper", &cameras.gripper),
+    ] {
+        for (sub, required) in [
+            (format!("{cam}_rgb"), true),
+            (format!("{cam}_depth"), false),
+        ] {
             let Some(files) = frame_files(dir, &sub, required)? else {
                 continue;
             };
             if files.len() != rows.len() {
                 return Err(layout(
                     &dir.join(&sub),
-                    format!("holds {} PNG frames, the robot file has {} rows", files.len(), rows.len()),
+                    format!(
+                        "holds {} PNG frames, the robot file has {} rows",
+                        files.len(),
+                        rows.len()
+                    ),
                 ));
             }
             for path in &files {
-                let (w, h) = image::image_dimensions(path).map_err(|source| ImportError::Image {
-                    path: path.clone(),
-                    source,
-                })?;
+                let (w, h) =
+                    image::image_dimensions(path).map_err(|source| ImportError::Image {
+                        path: path.clone(),
+                        source,
+                    })?;
                 check_size(path, (w, h), calibration.width, calibration.height)?;
             }
         }

@@ -156,7 +156,10 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, FormatError> {
                 format!("expected {position}, got {}", entry.index),
             ));
         }
-        let files = [("file", Some(&entry.file)), ("ground_truth", entry.ground_truth.as_ref())];
+        let files = [
+            ("file", Some(&entry.file)),
+            ("ground_truth", entry.ground_truth.as_ref()),
+        ];
         for (field, name) in files {
             if let Some(name) = name.filter(|n| !vapo_sim::io::stays_inside(n)) {
                 return Err(FormatError::invalid(

@@ -555,7 +555,11 @@ pub fn collect(
     };
     let config = serde_json::to_value(cfg).map_err(|e| CollectError::Config(e.to_string()))?;
     // The manifest must say exactly what ran (JSON turns a non-finite number into null).
-    if serde_json::from_value::<CollectConfig>(config.clone()).ok().as_ref() != Some(cfg) {
+    if serde_json::from_value::<CollectConfig>(config.clone())
+        .ok()
+        .as_ref()
+        != Some(cfg)
+    {
         return Err(CollectError::Config(
             "the configuration does not survive its JSON record exactly (a non-finite number?)"
                 .into(),

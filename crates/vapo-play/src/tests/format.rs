@@ -286,3 +286,64 @@ fn manifest_with_a_foreign_format_is_rejected() {
         "{error}"
     );
 }
+
+mod fuzz {
+    //! Byte mutations of every file a reader opens (episode npz, ground-truth npz and JSON,
+    //! manifest): each read ends in the data or an error naming the damaged file, never a
+    //! panic.
+
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Flips, overwrites with 0xff, or truncates bytes of `bytes`.
+    fn mutate(mut bytes: Vec<u8>, edits: &[(usize, u8, u8)]) -> Vec<u8> {
+        for &(at, kind, value) in edits {
+            if bytes.is_empty() {
+                break;
+            }
+            let at = at % bytes.len();
+            match kind % 4 {
+                0 => bytes[at] ^= value.max(1),
+                1 => bytes[at] = 0xff,
+                2 => bytes.truncate(at),
+                _ => bytes[at] = value,
+            }
+        }
+        bytes
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, failure_persistence: None, ..ProptestConfig::default() })]
+
+        #[test]
+        fn mutated_play_data_files_give_the_data_or_an_error_naming_the_file(
+            file in 0usize..4,
+            level in 0u32..2,
+            edits in proptest::collection::vec((0usize..1 << 20, 0u8..4, any::<u8>()), 1..6),
+        ) {
+            let dir = scratch_dir("fuzz");
+            crate::format::create_dataset_dirs(&dir).unwrap();
+            let episode = synthetic_episode(0, 3, 5);
+            write_episode_files(&dir, &episode, Some(7), Compression { level }).unwrap();
+            let mut manifest = write_dataset(&dir, std::slice::from_ref(&episode));
+            manifest.episodes.truncate(1);
+            let name = [
+                episode_file(0),
+                crate::format::ground_truth_file(0),
+                crate::format::ground_truth_info_file(0),
+                "manifest.json".to_string(),
+            ][file].clone();
+            let path = dir.join(&name);
+            let damaged = mutate(std::fs::read(&path).unwrap(), &edits);
+            std::fs::write(&path, damaged).unwrap();
+            let file_name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let result = Dataset::open(&dir).and_then(|d| {
+                d.episode(0)?;
+                d.ground_truth(0)
+            });
+            if let Err(e) = result {
+                prop_assert!(e.to_string().contains(&file_name), "{name}: {e}");
+            }
+        }
+    }
+}

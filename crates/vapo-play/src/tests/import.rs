@@ -185,9 +185,16 @@ fn both_robot_files_in_one_episode_are_an_error() {
     let input = scratch_dir("import-two-robots");
     let out = scratch_dir("import-two-robots-out");
     write_plain_layout(&input, &small_cameras());
-    std::fs::copy(input.join("run_b/robot.jsonl"), input.join("run_a/robot.jsonl")).unwrap();
+    std::fs::copy(
+        input.join("run_b/robot.jsonl"),
+        input.join("run_a/robot.jsonl"),
+    )
+    .unwrap();
     let message = import_error(&input, &out.join("data"), 1);
-    assert!(message.contains("run_a") && message.contains("both"), "{message}");
+    assert!(
+        message.contains("run_a") && message.contains("both"),
+        "{message}"
+    );
 }
 
 #[test]
@@ -196,9 +203,19 @@ fn frames_named_without_zero_padding_are_read_in_numeric_order() {
     let out = scratch_dir("import-unpadded-out");
     let cameras = small_cameras();
     write_plain_layout(&input, &cameras);
-    let padded = import(&input, &out.join("padded"), Compression::default(), &mut |_, _| {})
-        .map(|_| Dataset::open(out.join("padded")).unwrap().episode(0).unwrap())
-        .unwrap();
+    let padded = import(
+        &input,
+        &out.join("padded"),
+        Compression::default(),
+        &mut |_, _| {},
+    )
+    .map(|_| {
+        Dataset::open(out.join("padded"))
+            .unwrap()
+            .episode(0)
+            .unwrap()
+    })
+    .unwrap();
     // 12 frames named 0.png .. 11.png: text order would put 10 and 11 before 2.
     let episode = input.join("run_a");
     let rows: Vec<RobotRow> = (0..12).map(|t| row(t % FRAMES)).collect();
@@ -221,8 +238,17 @@ fn frames_named_without_zero_padding_are_read_in_numeric_order() {
     }
     csv.flush().unwrap();
     std::fs::remove_dir_all(input.join("run_b")).unwrap();
-    import(&input, &out.join("unpadded"), Compression::default(), &mut |_, _| {}).unwrap();
-    let read = Dataset::open(out.join("unpadded")).unwrap().episode(0).unwrap();
+    import(
+        &input,
+        &out.join("unpadded"),
+        Compression::default(),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let read = Dataset::open(out.join("unpadded"))
+        .unwrap()
+        .episode(0)
+        .unwrap();
     for t in 0..12 {
         assert_eq!(
             read.static_cam.rgb_frame(t),
@@ -254,7 +280,10 @@ fn import_refuses_a_folder_holding_other_data_and_rewrites_its_own_import() {
     assert_eq!(std::fs::read(data.join("manifest.json")).unwrap(), manifest);
 
     let message = import_error(&input, &data, 0);
-    assert!(message.contains("does not hold this same import"), "{message}");
+    assert!(
+        message.contains("does not hold this same import"),
+        "{message}"
+    );
     let other = out.join("other");
     std::fs::create_dir_all(&other).unwrap();
     std::fs::write(other.join("notes.txt"), "mine").unwrap();

@@ -193,7 +193,7 @@ mod tests {
             .iter()
             .map(|v| v.to_string())
             .collect();
-        if slot % 3 == 0 {
+        if slot.is_multiple_of(3) {
             items.reverse();
         } else {
             items[slot % len] = extreme.to_string();

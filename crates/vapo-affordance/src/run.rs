@@ -904,10 +904,12 @@ mod tests {
         for ((name, a), (_, b)) in weights(&straight).iter().zip(weights(&resumed).iter()) {
             assert!(a.equal(b), "{name} differs after resuming");
         }
-        // Only the latest epoch's files remain, with the table and the plot.
+        // Only the latest epoch's files remain, with the table and the plot (and the lock
+        // of the run, still open).
         let mut names: Vec<String> = std::fs::read_dir(&resumed_dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n != vapo_sim::lock::LOCK_FILE)
             .collect();
         names.sort();
         assert_eq!(
@@ -942,6 +944,14 @@ mod tests {
         let dir = test_dir("refuse");
         let mut run = TrainingRun::create(&dir, test_config(), info.clone(), Device::Cpu).unwrap();
         run.train_epoch(&training, &validation, |_| {}).unwrap();
+        let error = TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(
+            error.to_string().contains("in use by another writer"),
+            "{error}"
+        );
+        drop(run);
 
         let error = TrainingRun::create(&dir, test_config(), info.clone(), Device::Cpu)
             .err()

@@ -239,6 +239,13 @@ mod tests {
         (item, loaded)
     }
 
+    /// Whether a validation error, if there is one, names the last part of the key set.
+    fn names_field(item: &str, problem: Option<&str>) -> bool {
+        let key = item.split('=').next().unwrap_or(item);
+        let field = key.rsplit('.').next().unwrap_or(key);
+        problem.is_none_or(|p| p.contains(field))
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 48, failure_persistence: None, ..ProptestConfig::default() })]
 
@@ -270,23 +277,13 @@ mod tests {
         ) {
             let label = LabelConfig::default();
             let (item, loaded) = mutated(&label, &keys_of(&label), choice);
-            if let Ok(cfg) = loaded {
-                if let Err(e) = cfg.validate() {
-                    let key = item.split('=').next().unwrap();
-                    let field = key.rsplit('.').next().unwrap();
-                    prop_assert!(e.to_string().contains(field), "{item}: {e}");
-                }
-            }
+            let problem = loaded.ok().and_then(|cfg| cfg.validate().err()).map(|e| e.to_string());
+            prop_assert!(names_field(&item, problem.as_deref()), "{item}: {problem:?}");
             for camera in [Camera::Static, Camera::Gripper] {
                 let run = RunConfig::for_camera(camera);
                 let (item, loaded) = mutated(&run, &keys_of(&run), choice);
-                if let Ok(cfg) = loaded {
-                    if let Err(e) = cfg.validate() {
-                        let key = item.split('=').next().unwrap();
-                        let field = key.rsplit('.').next().unwrap();
-                        prop_assert!(e.to_string().contains(field), "{item}: {e}");
-                    }
-                }
+                let problem = loaded.ok().and_then(|cfg| cfg.validate().err()).map(|e| e.to_string());
+                prop_assert!(names_field(&item, problem.as_deref()), "{item}: {problem:?}");
             }
         }
     }

@@ -994,6 +994,55 @@ mod tests {
         std::fs::remove_dir_all(dir).unwrap();
     }
 
+    /// Byte mutations of the files a trained model is loaded from (checkpoint JSON, the
+    /// weights' safetensors header, the model JSON): loading gives a model or an error naming
+    /// the damaged file, never a panic.
+    #[test]
+    fn mutated_checkpoint_files_load_or_fail_naming_the_file() {
+        let training = synthetic_frames(4, 0, 5);
+        let validation = synthetic_frames(2, 1, 6);
+        let dir = test_dir("fuzz");
+        let mut run = TrainingRun::create(
+            &dir,
+            test_config(),
+            data_info(&training, &validation),
+            Device::Cpu,
+        )
+        .unwrap();
+        run.train_epoch(&training, &validation, |_| {}).unwrap();
+        drop(run);
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        for name in [CHECKPOINT_FILE, "epoch_0001.json", "epoch_0001.safetensors"] {
+            let path = dir.run.join(name);
+            let pristine = std::fs::read(&path).unwrap();
+            // The safetensors header: its 8-byte length and the JSON after it.
+            let span = if name.ends_with(".safetensors") {
+                8 + u64::from_le_bytes(pristine[..8].try_into().unwrap()) as usize
+            } else {
+                pristine.len()
+            };
+            for case in 0..24 {
+                let mut bytes = pristine.clone();
+                for _ in 0..rng.random_range(1..4) {
+                    let at = rng.random_range(0..span.min(bytes.len()).max(1));
+                    match case % 3 {
+                        0 => bytes[at] ^= rng.random_range(1..=255u8),
+                        1 => bytes.truncate(at),
+                        _ => bytes[at] = rng.random(),
+                    }
+                    if bytes.is_empty() {
+                        break;
+                    }
+                }
+                std::fs::write(&path, &bytes).unwrap();
+                if let Err(e) = load_trained(&dir.run, Device::Cpu) {
+                    assert!(e.to_string().contains(name), "{name} case {case}: {e}");
+                }
+            }
+            std::fs::write(&path, &pristine).unwrap();
+        }
+    }
+
     #[test]
     fn cosine_decay_falls_from_one_to_one_percent() {
         assert_eq!(cosine_decay(0, 100), 1.0);

@@ -136,7 +136,7 @@ impl EnvConfig {
             1.0,
         )
         .map_err(config)?;
-        count("max_steps", self.max_steps, 1, 10_000_000).map_err(config)?;
+        count("max_steps", self.max_steps, 1, usize::MAX).map_err(config)?;
         self.render.randomization.validate()?;
         Ok(())
     }

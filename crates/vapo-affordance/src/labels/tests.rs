@@ -1092,3 +1092,46 @@ fn figure_shows_frame_mask_directions_and_centres() {
     let d = 0.5f32.hypot(28.5);
     assert_eq!(wheel, viz::direction_colour([0.5 / d, 28.5 / d]));
 }
+
+mod fuzz {
+    //! Byte mutations of a label directory's files (`split.json`, a camera's npz): reading a
+    //! split gives frames or an error naming the damaged file, never a panic.
+
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 16, failure_persistence: None, ..ProptestConfig::default() })]
+
+        #[test]
+        fn mutated_label_files_give_frames_or_an_error_naming_the_file(
+            file in 0usize..3,
+            edits in proptest::collection::vec((0usize..1 << 20, 0u8..3, any::<u8>()), 1..5),
+        ) {
+            let dir = tempfile::tempdir().unwrap();
+            let script = pick_and_place_twice();
+            label(&[script.episode(0), script.episode(1)], dir.path(), &authors_window());
+            let name = ["split.json", "static/episode_000000.npz", "gripper/episode_000001.npz"][file];
+            let path = dir.path().join(name);
+            let mut bytes = std::fs::read(&path).unwrap();
+            for &(at, kind, value) in &edits {
+                if bytes.is_empty() {
+                    break;
+                }
+                let at = at % bytes.len();
+                match kind {
+                    0 => bytes[at] ^= value.max(1),
+                    1 => bytes.truncate(at),
+                    _ => bytes[at] = value,
+                }
+            }
+            std::fs::write(&path, bytes).unwrap();
+            let file_name = path.file_name().unwrap().to_string_lossy().into_owned();
+            for (kind, split) in [(CameraKind::Static, Split::Training), (CameraKind::Gripper, Split::Validation), (CameraKind::Static, Split::Validation), (CameraKind::Gripper, Split::Training)] {
+                if let Err(e) = read_split(dir.path(), kind, split, 1) {
+                    prop_assert!(e.to_string().contains(&file_name), "{name}: {e}");
+                }
+            }
+        }
+    }
+}

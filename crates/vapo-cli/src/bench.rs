@@ -7,10 +7,11 @@ use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use serde_json::{json, Map, Value};
 use std::time::Instant;
+use vapo_affordance::camera::Camera;
 use vapo_affordance::inference::bench_detection;
-use vapo_affordance::model::{Camera, ModelConfig};
+use vapo_affordance::model::ModelConfig;
 use vapo_affordance::train::bench_unet_step;
-use vapo_sim::control::Action;
+use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::{objects, scene};
 
@@ -72,11 +73,15 @@ fn rate(n: usize, mut f: impl FnMut()) -> f64 {
 
 fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
     let n = |base: f64| ((base * scale).ceil() as usize).max(1);
-    let cfg = EnvConfig {
+    // The lift task's pickup actions in a play env, which never terminates; segmentation on
+    // for the robot's pixel count below.
+    let mut cfg = EnvConfig {
         task: TaskKind::Play,
+        action_mode: Some(ActionMode::Pickup),
         max_steps: usize::MAX,
         ..Default::default()
     };
+    cfg.render.renderer.outputs.seg = true;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let pool = objects::select(&cfg.scene.objects)?;
     let drawn = scene::draw_objects(&cfg.scene, &pool, &mut rng);
@@ -136,7 +141,7 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
     Ok(())
 }
 
-/// The figures the affordance issue asks for, all on the CPU: `unet_step_ms` (the default
+/// The neural-network figures, all on the CPU: `unet_step_ms` (the default
 /// static model, batch 32 of 1x200x200, forward + backward + Adam; compare with
 /// `python bench/pytorch_reference.py unet`), and per camera the detection of one image
 /// (`affordance_*_ms` = model + Hough voting, with both parts).

@@ -124,8 +124,8 @@ mod tests {
     use super::load_onto;
     use proptest::prelude::*;
     use serde::Serialize;
+    use vapo_affordance::camera::Camera;
     use vapo_affordance::labels::LabelConfig;
-    use vapo_affordance::model::Camera;
     use vapo_affordance::run::RunConfig;
     use vapo_play::recorder::{record_episode, CollectConfig};
     use vapo_sim::control::Action;

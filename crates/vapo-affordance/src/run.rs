@@ -26,6 +26,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::Device;
+use vapo_sim::lock::DirLock;
 
 use crate::augment::Augmentation;
 use crate::camera::Camera;
@@ -205,6 +206,8 @@ pub struct EpochOutcome {
 
 /// A run being trained: its directory, model, optimiser and history.
 pub struct TrainingRun {
+    /// Held for the run's lifetime: one writer per run directory.
+    _lock: DirLock,
     dir: PathBuf,
     config: RunConfig,
     data: DataInfo,
@@ -224,6 +227,7 @@ impl TrainingRun {
         device: Device,
     ) -> Result<Self, TrainError> {
         config.validate()?;
+        let lock = DirLock::acquire(dir)?;
         let run_path = dir.join(RUN_FILE);
         if run_path.exists() {
             return Err(TrainError::Run {
@@ -231,10 +235,6 @@ impl TrainingRun {
                 reason: "already holds a run: resume it or choose another directory".into(),
             });
         }
-        std::fs::create_dir_all(dir).map_err(|source| TrainError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
         let run_file = RunFile {
             config: config.clone(),
             data: data.clone(),
@@ -243,6 +243,7 @@ impl TrainingRun {
         let model = AffordanceModel::new(config.model.clone(), device, config.seed)?;
         let trainer = Trainer::new(&model, config.optimizer)?;
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             voter: HoughVoter::new(config.hough.clone())?,
             config,
@@ -263,6 +264,13 @@ impl TrainingRun {
         device: Device,
     ) -> Result<Self, TrainError> {
         let run_path = dir.join(RUN_FILE);
+        if !run_path.is_file() {
+            return Err(TrainError::Run {
+                path: run_path,
+                reason: "no such file: not a training run (train one with --out)".into(),
+            });
+        }
+        let lock = DirLock::acquire(dir)?;
         let run_file: RunFile = read_json(&run_path)?;
         let config = run_file.config;
         config.validate().map_err(|e| TrainError::Run {
@@ -294,16 +302,15 @@ impl TrainingRun {
             });
         }
         let checkpoint_path = dir.join(CHECKPOINT_FILE);
-        let (model, trainer, history) = if checkpoint_path.exists() {
-            let checkpoint: CheckpointFile = read_json(&checkpoint_path)?;
+        let (model, trainer, history) = if let Some(checkpoint) = committed_checkpoint(dir)? {
             let model = AffordanceModel::load(&dir.join(&checkpoint.model), camera, device)?;
             if model.config() != &config.model {
                 return Err(TrainError::Run {
                     path: dir.join(&checkpoint.model),
                     reason: format!(
-                        "model config {:?} differs from the run's {:?}",
-                        model.config(),
-                        config.model
+                        "model config {} differs from the run's {}",
+                        serde_json::json!(model.config()),
+                        serde_json::json!(config.model)
                     ),
                 });
             }
@@ -326,6 +333,7 @@ impl TrainingRun {
             (model, trainer, Vec::new())
         };
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             voter: HoughVoter::new(config.hough.clone())?,
             config,
@@ -580,7 +588,7 @@ pub fn load_trained(
     device: Device,
 ) -> Result<(RunConfig, AffordanceModel), TrainError> {
     let config = run_config(dir)?;
-    let checkpoint = read_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
+    let checkpoint = committed_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
         path: dir.join(CHECKPOINT_FILE),
         reason: "missing: no epoch of this run has finished yet".into(),
     })?;
@@ -605,6 +613,53 @@ fn read_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
         return Ok(None);
     }
     read_json(&path).map(Some)
+}
+
+/// The checkpoint a resume or an evaluation starts from, its file names checked to stay inside
+/// the run; None only for a run with no epoch files at all (stopped before its first epoch).
+fn committed_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let Some(checkpoint) = read_checkpoint(dir)? else {
+        let entries = std::fs::read_dir(dir).map_err(|source| TrainError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let mut weights: Vec<String> = entries
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| {
+                n.starts_with("epoch_") && n.ends_with(".safetensors") && !n.contains(".adam.")
+            })
+            .collect();
+        weights.sort();
+        return match weights.last() {
+            None => Ok(None),
+            Some(latest) => Err(TrainError::Run {
+                path,
+                reason: format!(
+                    "missing, yet {} epoch weights are present (the latest {latest}): the \
+                     run's record of which epoch is current was deleted; restore it, or train \
+                     a new run in another directory",
+                    weights.len()
+                ),
+            }),
+        };
+    };
+    for (field, name) in [
+        ("model", &checkpoint.model),
+        ("optimizer", &checkpoint.optimizer),
+    ] {
+        if !vapo_sim::io::stays_inside(name) || name.contains('/') || name.contains('\\') {
+            return Err(TrainError::Run {
+                path,
+                reason: format!(
+                    "field `{field}` is {name:?}: checkpoint files must be plain names inside \
+                     the run directory"
+                ),
+            });
+        }
+    }
+    Ok(Some(checkpoint))
 }
 
 fn one() -> usize {
@@ -889,10 +944,12 @@ mod tests {
         for ((name, a), (_, b)) in weights(&straight).iter().zip(weights(&resumed).iter()) {
             assert!(a.equal(b), "{name} differs after resuming");
         }
-        // Only the latest epoch's files remain, with the table and the plot.
+        // Only the latest epoch's files remain, with the table and the plot (and the lock
+        // of the run, still open).
         let mut names: Vec<String> = std::fs::read_dir(&resumed_dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n != vapo_sim::lock::LOCK_FILE)
             .collect();
         names.sort();
         assert_eq!(
@@ -927,6 +984,14 @@ mod tests {
         let dir = test_dir("refuse");
         let mut run = TrainingRun::create(&dir, test_config(), info.clone(), Device::Cpu).unwrap();
         run.train_epoch(&training, &validation, |_| {}).unwrap();
+        let error = TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(
+            error.to_string().contains("in use by another writer"),
+            "{error}"
+        );
+        drop(run);
 
         let error = TrainingRun::create(&dir, test_config(), info.clone(), Device::Cpu)
             .err()
@@ -967,6 +1032,55 @@ mod tests {
             "{error}"
         );
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    /// Byte mutations of the files a trained model is loaded from (checkpoint JSON, the
+    /// weights' safetensors header, the model JSON): loading gives a model or an error naming
+    /// the damaged file, never a panic.
+    #[test]
+    fn mutated_checkpoint_files_load_or_fail_naming_the_file() {
+        let training = synthetic_frames(4, 0, 5);
+        let validation = synthetic_frames(2, 1, 6);
+        let dir = test_dir("fuzz");
+        let mut run = TrainingRun::create(
+            &dir,
+            test_config(),
+            data_info(&training, &validation),
+            Device::Cpu,
+        )
+        .unwrap();
+        run.train_epoch(&training, &validation, |_| {}).unwrap();
+        drop(run);
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        for name in [CHECKPOINT_FILE, "epoch_0001.json", "epoch_0001.safetensors"] {
+            let path = dir.run.join(name);
+            let pristine = std::fs::read(&path).unwrap();
+            // The safetensors header: its 8-byte length and the JSON after it.
+            let span = if name.ends_with(".safetensors") {
+                8 + u64::from_le_bytes(pristine[..8].try_into().unwrap()) as usize
+            } else {
+                pristine.len()
+            };
+            for case in 0..24 {
+                let mut bytes = pristine.clone();
+                for _ in 0..rng.random_range(1..4) {
+                    let at = rng.random_range(0..span.min(bytes.len()).max(1));
+                    match case % 3 {
+                        0 => bytes[at] ^= rng.random_range(1..=255u8),
+                        1 => bytes.truncate(at),
+                        _ => bytes[at] = rng.random(),
+                    }
+                    if bytes.is_empty() {
+                        break;
+                    }
+                }
+                std::fs::write(&path, &bytes).unwrap();
+                if let Err(e) = load_trained(&dir.run, Device::Cpu) {
+                    assert!(e.to_string().contains(name), "{name} case {case}: {e}");
+                }
+            }
+            std::fs::write(&path, &pristine).unwrap();
+        }
     }
 
     #[test]

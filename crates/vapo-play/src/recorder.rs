@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, EnvError, Obs, TaskKind};
+use vapo_sim::lock::{DirLock, LockError};
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::render::Frame;
 use vapo_sim::scene::SceneKind;
@@ -98,7 +99,12 @@ pub enum CollectError {
     Config(String),
     #[error("{path}: {reason}")]
     Mismatch { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Lock(#[from] LockError),
 }
+
+/// The most memory one episode's images may take while it is recorded.
+const MAX_EPISODE_BYTES: usize = 8 << 30;
 
 /// Progress after each episode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -154,15 +160,34 @@ fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
 }
 
 impl CollectConfig {
-    fn validate(&self) -> Result<(), CollectError> {
+    /// Checks every setting, the env's included, before anything is written.
+    pub fn validate(&self) -> Result<(), CollectError> {
         self.teleop
             .validate()
             .map_err(|e| CollectError::Config(e.to_string()))?;
-        if self.frames_per_episode == 0 {
-            return Err(CollectError::Config(
-                "frames_per_episode must be > 0".into(),
-            ));
+        let rig = self
+            .env
+            .cameras
+            .rig()
+            .map_err(|e| CollectError::Config(e.to_string()))?;
+        // An episode is held in memory until it is written: RGB, f32 depth and u32
+        // segmentation of both cameras.
+        let pixels = [rig.static_camera.intrinsics, rig.gripper.intrinsics]
+            .iter()
+            .map(|i| i.width * i.height)
+            .sum::<usize>();
+        let bytes_per_frame = pixels * (3 + 4 + 4);
+        let max_frames = MAX_EPISODE_BYTES / bytes_per_frame;
+        if !(1..=max_frames).contains(&self.frames_per_episode) {
+            return Err(CollectError::Config(format!(
+                "frames_per_episode must be in 1..={max_frames} (an episode is held in memory \
+                 until written: {} MiB per frame with these cameras, at most {} GiB), got {}",
+                bytes_per_frame as f64 / (1 << 20) as f64,
+                MAX_EPISODE_BYTES >> 30,
+                self.frames_per_episode
+            )));
         }
+        self.env_config(SceneKind::Tabletop).validate()?;
         if !(0.0..=1.0).contains(&self.drawer_fraction) {
             return Err(CollectError::Config(format!(
                 "drawer_fraction must be in [0, 1], got {}",
@@ -456,9 +481,11 @@ fn check_resumable(dir: &Path, fresh: &Manifest, requested: usize) -> Result<(),
         reason,
     };
     if existing.seed != fresh.seed {
+        let seed = |s: Option<u64>| s.map_or("no seed (imported data)".into(), |s| s.to_string());
         return Err(mismatch(format!(
-            "was collected with seed {:?}, not {:?}: use another --out",
-            existing.seed, fresh.seed
+            "was collected with seed {}, not {}: use another --out",
+            seed(existing.seed),
+            seed(fresh.seed)
         )));
     }
     if existing.config != fresh.config || existing.scene != fresh.scene {
@@ -489,6 +516,7 @@ pub fn collect(
     progress: &mut dyn FnMut(&CollectProgress),
 ) -> Result<CollectSummary, CollectError> {
     cfg.validate()?;
+    let _lock = DirLock::acquire(out)?;
     let mut envs = Envs {
         cfg: cfg.clone(),
         tabletop: None,
@@ -506,6 +534,17 @@ pub fn collect(
         gripper: Calibration::of_gripper_mount(&rig.gripper),
     };
     let config = serde_json::to_value(cfg).map_err(|e| CollectError::Config(e.to_string()))?;
+    // The manifest must say exactly what ran (JSON turns a non-finite number into null).
+    if serde_json::from_value::<CollectConfig>(config.clone())
+        .ok()
+        .as_ref()
+        != Some(cfg)
+    {
+        return Err(CollectError::Config(
+            "the configuration does not survive its JSON record exactly (a non-finite number?)"
+                .into(),
+        ));
+    }
     let mut manifest = Manifest {
         format: FORMAT_NAME.into(),
         format_version: FORMAT_VERSION,

@@ -109,6 +109,17 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
         env.step(&Action::Pickup(a)).expect("bench step");
     });
     out.insert("env_steps_per_s".into(), json!(rate_env));
+    // The RL env: the lift task rendering the gripper camera (what `python -m vapo.bench`
+    // compares its Python path with).
+    let mut lift = EnvConfig {
+        task: TaskKind::Lift,
+        ..Default::default()
+    };
+    lift.render.gripper_camera = true;
+    out.insert(
+        "env_steps_per_s_lift_gripper_camera".into(),
+        json!(vapo_sim::bench::env_steps_per_s(lift, n(600.0), 0)?),
+    );
     // Rendering of the settled tabletop scene with the robot in view.
     let rig = env.camera_rig().clone();
     let renderer = env.renderer().clone();

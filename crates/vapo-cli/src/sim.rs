@@ -2,12 +2,14 @@
 
 use crate::config;
 use crate::output::{progress, report};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use serde_json::json;
-use vapo_sim::control::ActionMode;
+use sha2::{Digest, Sha256};
+use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::math::quat_xyzw;
+use vapo_sim::observation;
 use vapo_sim::oracle;
 use vapo_sim::robot::kinematics;
 use vapo_sim::scene::SceneKind;
@@ -30,6 +32,23 @@ enum SimCommand {
     },
     /// A ground-truth oracle: lift every selected object once, or open the drawer.
     Oracle(OracleArgs),
+    /// Steps an env through recorded actions from one seed and hashes what it observed (the
+    /// Python binding's observations hash the same; `vapo.rollout_digest`).
+    Rollout(RolloutArgs),
+}
+
+#[derive(Args)]
+pub struct RolloutArgs {
+    /// The episode's seed (as `reset(seed=...)` in Python).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Actions, a float64 .npy of shape (steps, action_dim), applied until the episode ends.
+    #[arg(long)]
+    actions: std::path::PathBuf,
+    #[command(flatten)]
+    config: config::ConfigArgs,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -55,6 +74,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     match args.command {
         SimCommand::Fk { joints, json } => fk(&joints, json),
         SimCommand::Oracle(args) => run_oracle(args),
+        SimCommand::Rollout(args) => rollout(args),
     }
 }
 
@@ -78,6 +98,52 @@ fn fk(joints: &[f64], json: bool) -> Result<()> {
             "tcp_pos": t(&kin.tcp),
             "tcp_quat_xyzw": quat_xyzw(&kin.tcp.rotation),
             "within_limits": kinematics::within_limits(&q),
+        }),
+    );
+    Ok(())
+}
+
+/// `obs_sha256`: SHA-256 over the observations of the reset and of every step, each as its
+/// arrays in name order (`vapo_sim::observation::obs_arrays`), little-endian bytes.
+fn rollout(args: RolloutArgs) -> Result<()> {
+    let cfg: EnvConfig = args.config.load()?;
+    let actions: ndarray::Array2<f64> = ndarray_npy::read_npy(&args.actions)
+        .with_context(|| format!("reading actions {}", args.actions.display()))?;
+    let mut env = Env::new(cfg)?;
+    let mode = env.config().action_mode();
+    let mut hasher = Sha256::new();
+    let mut hash = |obs: &vapo_sim::env::Obs| {
+        let state = observation::robot_state_vector(&obs.robot);
+        for array in observation::obs_arrays(obs, &state) {
+            hasher.update(array.le_bytes());
+        }
+    };
+    hash(&env.reset(args.seed)?);
+    let (mut rewards, mut terminated, mut truncated) = (Vec::new(), false, false);
+    for (t, row) in actions.outer_iter().enumerate() {
+        let action = Action::from_values(mode, row.as_slice().expect("rows of a standard array"))
+            .with_context(|| format!("{}: action {t}", args.actions.display()))?;
+        let step = env.step(&action)?;
+        hash(&step.obs);
+        rewards.push(step.reward);
+        (terminated, truncated) = (step.terminated, step.truncated);
+        if terminated || truncated {
+            break;
+        }
+    }
+    let digest: String = hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    report(
+        args.json,
+        &json!({
+            "steps": rewards.len(),
+            "obs_sha256": digest,
+            "rewards": rewards,
+            "terminated": terminated,
+            "truncated": truncated,
         }),
     );
     Ok(())

@@ -9,13 +9,16 @@
 //! library), [`render`] (cameras and the rasterizer), [`world`] (the rapier world), [`scene`],
 //! [`task`], [`env`] (the Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
 
+pub mod bench;
 pub mod check;
+pub mod config;
 pub mod control;
 pub mod drawer;
 pub mod env;
 pub mod io;
 pub mod math;
 pub mod objects;
+pub mod observation;
 pub mod oracle;
 pub mod render;
 pub mod robot;

@@ -1,0 +1,42 @@
+"""vapo from Python: the simulator as Gymnasium envs, play data and labels as numpy arrays,
+and the affordance detector of a training run.
+
+    import vapo
+    env = vapo.make("lift", cameras=("gripper",), seed=0)
+    envs = vapo.make_vec(8, "lift")
+    episode = vapo.read_episode("out/play/episodes/episode_000000.npz")
+
+The environments are registered with Gymnasium as ``vapo/Lift-v0``, ``vapo/Drawer-v0`` and
+``vapo/Play-v0`` (``gymnasium.make("vapo/Lift-v0")``). See docs/python.md.
+"""
+
+import gymnasium as _gym
+
+from . import _core
+from .data import AffordanceDetector, read_episode, read_labels
+from .env import VapoEnv, env_config, make, rollout_digest
+from .vector import VapoVectorEnv, make_vec
+
+__version__ = _core.__version__
+
+__all__ = [
+    "AffordanceDetector",
+    "VapoEnv",
+    "VapoVectorEnv",
+    "env_config",
+    "make",
+    "make_vec",
+    "read_episode",
+    "read_labels",
+    "rollout_digest",
+]
+
+for _task in ("lift", "drawer", "play"):
+    _id = f"vapo/{_task.capitalize()}-v0"
+    if _id not in _gym.registry:
+        _gym.register(
+            _id,
+            entry_point="vapo.env:VapoEnv",
+            kwargs={"task": _task},
+            vector_entry_point="vapo.vector:VapoVectorEnv",
+        )

@@ -1,0 +1,154 @@
+"""The single env: a ``gymnasium.Env`` over ``vapo._core.Env``."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any, Iterable
+
+import gymnasium as gym
+import numpy as np
+
+from . import _core
+
+
+def spaces_of(core) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
+    """The observation and action spaces the Rust env describes."""
+    described = core.spaces()
+    observation = gym.spaces.Dict(
+        {
+            name: gym.spaces.Box(
+                np.broadcast_to(np.asarray(low, dtype=dtype), shape),
+                np.broadcast_to(np.asarray(high, dtype=dtype), shape),
+                dtype=np.dtype(dtype),
+            )
+            for name, shape, dtype, low, high in described["observation"]
+        }
+    )
+    action = gym.spaces.Box(
+        np.asarray(described["action_low"], dtype=np.float32),
+        np.asarray(described["action_high"], dtype=np.float32),
+        dtype=np.float32,
+    )
+    return observation, action
+
+
+class VapoEnv(gym.Env):
+    """A vapo task as a Gymnasium env.
+
+    Observations are a Dict: ``rgb_<camera>`` (H, W, 3) uint8 and ``depth_<camera>`` (H, W)
+    float32 metres for each camera in ``cameras`` ("gripper", "static"), and ``robot_state``
+    (16,) float32: tcp_pos (3), tcp_quat_xyzw (4), gripper_width, gripper_closed, joints (7).
+    The action is a Box of the env's action mode: pickup (5-D, the lift task's default),
+    relative (7-D, drawer) or absolute (play); ``action_mode="relative"`` picks another.
+    Reward is 1 on success, else 0; ``info["success"]`` (and ``info["is_success"]``, which
+    Stable-Baselines3 logs) says so. ``reset(seed=s)`` builds the scene ``vapo`` commands
+    build with ``--seed s``; later unseeded resets draw their seeds from ``s``. ``seed`` here
+    is used by the first reset that is given none. Any further keyword is an env config key,
+    as ``--set`` takes it: ``max_steps=50``, ``scene={"n_objects": 3}`` or
+    ``**{"physics.solver_iterations": 8}``; ``config_file`` is a TOML file read first.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        task: str = "lift",
+        objects: str = "seen",
+        cameras: Iterable[str] = ("gripper",),
+        seed: int | None = None,
+        render_mode: str | None = None,
+        config_file: str | None = None,
+        **config: Any,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if isinstance(cameras, str):
+            cameras = (cameras,)
+        self._core = _core.Env(task, objects, list(cameras), config_file, config)
+        self.observation_space, self.action_space = spaces_of(self._core)
+        self.render_mode = render_mode
+        self._first_seed = seed
+        self.task = task
+
+    @property
+    def config_toml(self) -> str:
+        """The resolved env config as TOML (``vapo ... --config FILE`` reads it)."""
+        return self._core.config_toml()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is None:
+            seed, self._first_seed = self._first_seed, None
+        super().reset(seed=seed)
+        return self._core.reset(seed)
+
+    def step(self, action):
+        return self._core.step(np.asarray(action, dtype=np.float64))
+
+    def render(self):
+        """The static camera's RGB image (H, W, 3) uint8 with ``render_mode="rgb_array"``."""
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array'")
+            return None
+        return self._core.render_static()
+
+    def camera_calibration(self, camera: str = "static") -> dict:
+        """``cameras.json``-style calibration (K, world_T_cam, near, far, width, height); the
+        gripper camera's is at the current TCP pose."""
+        import json
+
+        return json.loads(self._core.calibration_json(camera))
+
+
+def make(
+    task: str = "lift",
+    objects: str = "seen",
+    cameras: Iterable[str] = ("gripper",),
+    seed: int | None = None,
+    **config: Any,
+) -> gym.Env:
+    """A vapo env (see :class:`VapoEnv`) wrapped like ``gymnasium.make`` would not: it is
+    returned as is, so ``env.unwrapped is env``; episodes end at ``max_steps`` inside the env."""
+    return VapoEnv(task, objects, cameras, seed, **config)
+
+
+def env_config(
+    task: str = "lift",
+    objects: str = "seen",
+    cameras: Iterable[str] = ("gripper",),
+    config_file: str | None = None,
+    **config: Any,
+) -> str:
+    """The env config ``make`` would build from these arguments, as TOML."""
+    if isinstance(cameras, str):
+        cameras = (cameras,)
+    return _core.env_config(task, objects, list(cameras), config_file, config)
+
+
+def obs_digest_update(hasher, obs: dict) -> None:
+    """Feeds one observation to a hash: its arrays in name order, as little-endian bytes."""
+    for name in sorted(obs):
+        array = np.ascontiguousarray(obs[name])
+        hasher.update(array.astype(array.dtype.newbyteorder("<"), copy=False).tobytes())
+
+
+def rollout_digest(env: gym.Env, seed: int, actions) -> dict:
+    """Resets ``env`` with ``seed``, steps through ``actions`` (steps, action_dim) until they
+    run out or the episode ends, and hashes every observation: the figures
+    ``vapo sim rollout --seed SEED --actions A.npy --json`` prints for the same env config."""
+    hasher = hashlib.sha256()
+    obs, _ = env.reset(seed=seed)
+    obs_digest_update(hasher, obs)
+    rewards, terminated, truncated = [], False, False
+    for action in np.asarray(actions):
+        obs, reward, terminated, truncated, _ = env.step(action)
+        obs_digest_update(hasher, obs)
+        rewards.append(float(reward))
+        if terminated or truncated:
+            break
+    return {
+        "steps": len(rewards),
+        "obs_sha256": hasher.hexdigest(),
+        "rewards": rewards,
+        "terminated": bool(terminated),
+        "truncated": bool(truncated),
+    }

@@ -1,0 +1,104 @@
+"""The vector env: n vapo envs stepped in Rust threads with the GIL released."""
+
+from __future__ import annotations
+
+from typing import Any, Iterable
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from . import _core
+from .env import spaces_of
+
+
+class VapoVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` envs of one config (see :class:`vapo.VapoEnv`), stepped in parallel by
+    ``threads`` Rust threads (default: one per env, at most the machine's cores).
+
+    It behaves as ``gymnasium.vector.SyncVectorEnv`` over the same envs does: ``reset(seed=s)``
+    seeds env i with ``s + i``, and an env whose episode ended is reset by the next ``step``,
+    whose action for it is ignored (``AutoresetMode.NEXT_STEP``). Infos hold ``success``,
+    ``is_success``, ``clipped``, ``unreachable``, ``blocked`` of the envs that stepped and
+    ``episode_seed`` of those that reset, each with its ``_key`` mask.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 30,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int,
+        task: str = "lift",
+        objects: str = "seen",
+        cameras: Iterable[str] = ("gripper",),
+        seed: int | None = None,
+        render_mode: str | None = None,
+        threads: int | None = None,
+        config_file: str | None = None,
+        **config: Any,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if isinstance(cameras, str):
+            cameras = (cameras,)
+        self._core = _core.VecEnv(
+            num_envs, task, objects, list(cameras), config_file, config, threads
+        )
+        self.num_envs = num_envs
+        self.single_observation_space, self.single_action_space = spaces_of(self._core)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.render_mode = render_mode
+        self._first_seed = seed
+        self.task = task
+
+    @property
+    def threads(self) -> int:
+        return self._core.threads
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if seed is None:
+            seed, self._first_seed = self._first_seed, None
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = [None if s is None else int(s) for s in seed]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        super().reset(seed=seeds[0])
+        return self._core.reset(seeds)
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.ndim != 2:
+            raise ValueError(
+                f"bad action: expected shape ({self.num_envs}, action_dim), got {actions.shape}"
+            )
+        return self._core.step(actions)
+
+    def render(self):
+        """The static camera's RGB image of each env, a tuple of (H, W, 3) uint8 arrays."""
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array'")
+            return None
+        return tuple(self._core.render_static())
+
+
+def make_vec(
+    num_envs: int,
+    task: str = "lift",
+    objects: str = "seen",
+    cameras: Iterable[str] = ("gripper",),
+    seed: int | None = None,
+    threads: int | None = None,
+    **config: Any,
+) -> VapoVectorEnv:
+    """``num_envs`` vapo envs as one Gymnasium VectorEnv (see :class:`VapoVectorEnv`)."""
+    return VapoVectorEnv(num_envs, task, objects, cameras, seed, threads=threads, **config)

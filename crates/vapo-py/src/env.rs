@@ -233,6 +233,9 @@ impl<T> Exclusive<T> {
     }
 }
 
+/// Gymnasium's `(obs, reward, terminated, truncated, info)`.
+type StepTuple<'py> = (Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>);
+
 /// One env, stepped with the GIL released.
 #[pyclass(module = "vapo._core", name = "Env")]
 pub struct PyEnv {
@@ -285,7 +288,7 @@ impl PyEnv {
         &mut self,
         py: Python<'py>,
         action: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>)> {
+    ) -> PyResult<StepTuple<'py>> {
         let inner = self.inner.get();
         let action = inner.action(&action_values(&action)?)?;
         let step = py.detach(|| inner.step(&action)).map_err(env_err)?;

@@ -34,6 +34,18 @@ impl Outcome {
     }
 }
 
+/// One boolean info entry of a step.
+type StepFlag = fn(&Step) -> bool;
+
+/// `(obs, rewards, terminated, truncated, info)`, each batched.
+type VecStepTuple<'py> = (
+    Bound<'py, PyDict>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyDict>,
+);
+
 #[pyclass(module = "vapo._core", name = "VecEnv")]
 pub struct PyVecEnv {
     envs: Exclusive<Vec<SeededEnv>>,
@@ -151,18 +163,11 @@ impl PyVecEnv {
     /// action is checked before any env moves. Info holds `success`, `is_success`, `clipped`,
     /// `unreachable`, `blocked` of the envs that stepped and `episode_seed` of those that
     /// reset, each with its `_key` mask.
-    #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(
-        Bound<'py, PyDict>,
-        Bound<'py, PyAny>,
-        Bound<'py, PyAny>,
-        Bound<'py, PyAny>,
-        Bound<'py, PyDict>,
-    )> {
+    ) -> PyResult<VecStepTuple<'py>> {
         let n = self.envs.get().len();
         if actions.shape()[0] != n {
             return Err(PyValueError::new_err(format!(
@@ -195,15 +200,15 @@ impl PyVecEnv {
         let info = PyDict::new(py);
         let stepped: Vec<bool> = steps.iter().map(Option::is_some).collect();
         let reset: Vec<bool> = stepped.iter().map(|s| !s).collect();
-        let flags: [(&str, &dyn Fn(&Step) -> bool); 5] = [
-            ("success", &|s| s.info.success),
-            ("is_success", &|s| s.info.success),
-            ("clipped", &|s| s.info.motion.clipped),
-            ("unreachable", &|s| s.info.motion.unreachable),
-            ("blocked", &|s| s.info.motion.blocked),
+        let flags: [(&str, StepFlag); 5] = [
+            ("success", |s| s.info.success),
+            ("is_success", |s| s.info.success),
+            ("clipped", |s| s.info.motion.clipped),
+            ("unreachable", |s| s.info.motion.unreachable),
+            ("blocked", |s| s.info.motion.blocked),
         ];
         for (key, f) in flags {
-            info.set_item(key, numpy_array(py, &field(f), &[n])?)?;
+            info.set_item(key, numpy_array(py, &field(&f), &[n])?)?;
             info.set_item(format!("_{key}"), numpy_array(py, &stepped, &[n])?)?;
         }
         if reset.iter().any(|&r| r) {

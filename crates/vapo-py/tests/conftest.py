@@ -8,6 +8,10 @@ import subprocess
 from pathlib import Path
 
 import pytest
+import torch
+
+# One thread: reproducible torch arithmetic, and no oversubscription beside the env threads.
+torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[3]
 

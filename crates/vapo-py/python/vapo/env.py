@@ -11,6 +11,13 @@ import numpy as np
 from . import _core
 
 
+def checked_arguments(render_mode: str | None, cameras: Iterable[str]) -> list[str]:
+    """Refuses an unknown render mode; the camera names as a list (one name alone too)."""
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+    return [cameras] if isinstance(cameras, str) else list(cameras)
+
+
 def spaces_of(core) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
     """The observation and action spaces the Rust env describes."""
     described = core.spaces()
@@ -60,11 +67,8 @@ class VapoEnv(gym.Env):
         config_file: str | None = None,
         **config: Any,
     ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if isinstance(cameras, str):
-            cameras = (cameras,)
-        self._core = _core.Env(task, objects, list(cameras), config_file, config)
+        cameras = checked_arguments(render_mode, cameras)
+        self._core = _core.Env(task, objects, cameras, config_file, config)
         self.observation_space, self.action_space = spaces_of(self._core)
         self.render_mode = render_mode
         self._first_seed = seed
@@ -106,8 +110,8 @@ def make(
     seed: int | None = None,
     **config: Any,
 ) -> gym.Env:
-    """A vapo env (see :class:`VapoEnv`) wrapped like ``gymnasium.make`` would not: it is
-    returned as is, so ``env.unwrapped is env``; episodes end at ``max_steps`` inside the env."""
+    """A vapo env (see :class:`VapoEnv`), unwrapped: episodes end at ``max_steps`` inside the
+    env (``gymnasium.make("vapo/Lift-v0")`` gives the same env in Gymnasium's wrappers)."""
     return VapoEnv(task, objects, cameras, seed, **config)
 
 
@@ -119,9 +123,7 @@ def env_config(
     **config: Any,
 ) -> str:
     """The env config ``make`` would build from these arguments, as TOML."""
-    if isinstance(cameras, str):
-        cameras = (cameras,)
-    return _core.env_config(task, objects, list(cameras), config_file, config)
+    return _core.env_config(task, objects, checked_arguments(None, cameras), config_file, config)
 
 
 def obs_digest_update(hasher, obs: dict) -> None:

@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .env import spaces_of
+from .env import checked_arguments, spaces_of
 
 
 class VapoVectorEnv(gym.vector.VectorEnv):
@@ -42,12 +42,9 @@ class VapoVectorEnv(gym.vector.VectorEnv):
         config_file: str | None = None,
         **config: Any,
     ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if isinstance(cameras, str):
-            cameras = (cameras,)
+        cameras = checked_arguments(render_mode, cameras)
         self._core = _core.VecEnv(
-            num_envs, task, objects, list(cameras), config_file, config, threads
+            num_envs, task, objects, cameras, config_file, config, threads
         )
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = spaces_of(self._core)

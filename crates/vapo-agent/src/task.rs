@@ -552,8 +552,8 @@ fn tcp_position(obs: &Obs) -> Point3<f64> {
 pub(crate) mod tests {
     use super::*;
     use tch::Device;
-    use vapo_affordance::hough::HoughConfig;
     use vapo_affordance::camera::Camera;
+    use vapo_affordance::hough::HoughConfig;
     use vapo_affordance::model::{AffordanceModel, ModelConfig};
     use vapo_sim::env::EnvConfig;
 

@@ -9,7 +9,9 @@
 //! library), [`render`] (cameras and the rasterizer), [`world`] (the rapier world), [`scene`],
 //! [`task`], [`env`] (the Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
 
+pub mod bench;
 pub mod check;
+pub mod config;
 pub mod control;
 pub mod drawer;
 pub mod env;
@@ -17,6 +19,7 @@ pub mod io;
 pub mod lock;
 pub mod math;
 pub mod objects;
+pub mod observation;
 pub mod oracle;
 pub mod range;
 pub mod render;

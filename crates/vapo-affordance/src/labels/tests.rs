@@ -1127,7 +1127,7 @@ mod fuzz {
             }
             std::fs::write(&path, bytes).unwrap();
             let file_name = path.file_name().unwrap().to_string_lossy().into_owned();
-            for (kind, split) in [(CameraKind::Static, Split::Training), (CameraKind::Gripper, Split::Validation), (CameraKind::Static, Split::Validation), (CameraKind::Gripper, Split::Training)] {
+            for (kind, split) in [(Camera::Static, Split::Training), (Camera::Gripper, Split::Validation), (Camera::Static, Split::Validation), (Camera::Gripper, Split::Training)] {
                 if let Err(e) = read_split(dir.path(), kind, split, 1) {
                     prop_assert!(e.to_string().contains(&file_name), "{name}: {e}");
                 }

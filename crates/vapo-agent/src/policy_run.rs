@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use vapo_affordance::inference::AffordanceDetector;
 use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
+use vapo_sim::lock::DirLock;
 use vapo_sim::objects;
 
 use crate::env::Environment;
@@ -140,6 +141,8 @@ pub struct Summary {
 }
 
 pub struct PolicyRun {
+    /// Held while the run is open: a second writer of the directory is refused.
+    _lock: DirLock,
     dir: PathBuf,
     file: RunFile,
     trainer: Trainer,
@@ -158,6 +161,7 @@ impl PolicyRun {
             ));
         }
         std::fs::create_dir_all(dir).map_err(|e| run_error(dir, e.to_string()))?;
+        let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
         let file = RunFile { config, models };
         let env = build_env(&file)?;
         let trainer = Trainer::new(
@@ -169,6 +173,7 @@ impl PolicyRun {
         let json = serde_json::to_vec_pretty(&file).expect("a run file serialises");
         write(&dir.join("run.json"), &json)?;
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             file,
             trainer,
@@ -181,6 +186,7 @@ impl PolicyRun {
     pub fn open(dir: &Path) -> Result<Self, AgentError> {
         let path = dir.join("run.json");
         let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
+        let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
         let file: RunFile =
             serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
         file.config.validate()?;
@@ -211,6 +217,7 @@ impl PolicyRun {
             (trainer, Vec::new())
         };
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             file,
             trainer,

@@ -164,12 +164,7 @@ impl PolicyRun {
         let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
         let file = RunFile { config, models };
         let env = build_env(&file)?;
-        let trainer = Trainer::new(
-            file.config.sac.clone(),
-            env.obs_spec(),
-            env.action_spec(),
-            file.config.seed,
-        )?;
+        let trainer = fresh_trainer(&file, &env)?;
         let json = serde_json::to_vec_pretty(&file).expect("a run file serialises");
         write(&dir.join("run.json"), &json)?;
         Ok(Self {
@@ -208,13 +203,7 @@ impl PolicyRun {
             evals.retain(|e| e.step <= trainer.step());
             (trainer, evals)
         } else {
-            let trainer = Trainer::new(
-                file.config.sac.clone(),
-                env.obs_spec(),
-                env.action_spec(),
-                file.config.seed,
-            )?;
-            (trainer, Vec::new())
+            (fresh_trainer(&file, &env)?, Vec::new())
         };
         Ok(Self {
             _lock: lock,
@@ -260,7 +249,7 @@ impl PolicyRun {
                 self.evaluate_now()?;
             }
             let episodes = self.trainer.episodes().len() as u64;
-            if episodes % every == 0 || self.trainer.step() >= total_steps {
+            if episodes.is_multiple_of(every) {
                 self.checkpoint()?;
             }
             progress(&self.progress());
@@ -394,6 +383,15 @@ impl PolicyRun {
         }
         csv
     }
+}
+
+fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentError> {
+    Trainer::new(
+        file.config.sac.clone(),
+        env.obs_spec(),
+        env.action_spec(),
+        file.config.seed,
+    )
 }
 
 fn build_env(file: &RunFile) -> Result<TrainingTask, AgentError> {

@@ -1,5 +1,5 @@
 //! Runs the Python test suite (`tests/test_*.py`, through `scripts/pytest`) against the
-//! extension `cargo build --release --workspace` built, so that the README's test command covers the
+//! extension `cargo build --release --workspace --all-targets` built, so that the README's test command covers the
 //! bindings too; pytest's report is shown when it fails.
 
 use std::path::Path;

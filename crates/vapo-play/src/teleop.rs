@@ -122,6 +122,10 @@ pub struct TeleopConfigError {
     pub reason: String,
 }
 
+/// The longest pause, hold or idle a teleoperator phase may last (an hour of frames at 30 Hz):
+/// each is laid out frame by frame in memory.
+const MAX_PHASE_FRAMES: usize = 108_000;
+
 impl TeleopConfig {
     /// Checks probabilities in [0, 1], ranges ordered, lengths and speeds positive.
     pub fn validate(&self) -> Result<(), TeleopConfigError> {
@@ -178,10 +182,10 @@ impl TeleopConfig {
             ("open_frames", self.open_frames, 1),
             ("idle_frames", self.idle_frames, 1),
         ] {
-            if lo > hi || lo < least {
+            if lo > hi || lo < least || hi > MAX_PHASE_FRAMES {
                 return fail(
                     key,
-                    format!("needs {least} <= min <= max, got [{lo}, {hi}]"),
+                    format!("needs {least} <= min <= max <= {MAX_PHASE_FRAMES}, got [{lo}, {hi}]"),
                 );
             }
         }

@@ -19,7 +19,7 @@ use vapo_sim::lock::DirLock;
 use vapo_sim::objects;
 
 use crate::env::Environment;
-use crate::eval::{evaluate, EvalReport, SacPolicy};
+use crate::eval::{evaluate, EvalReport, SacPolicy, ScriptedGrasp};
 use crate::run::{episode_seed, Trainer};
 use crate::sac::SacConfig;
 use crate::task::{LocalTask, Method, TaskConfig, TrainingTask};
@@ -385,6 +385,35 @@ impl PolicyRun {
     }
 }
 
+/// The scripted row: no learning, the affordance alone. The episodes of [`evaluate`] with
+/// [`ScriptedGrasp`] acting after the approach: VAPO's gripper-camera refinement of the target
+/// when `config.method` is VAPO, the static camera's target alone for local-SAC.
+pub fn evaluate_scripted(
+    config: &PolicyConfig,
+    models: &Models,
+    selection: &str,
+    episodes_per_object: usize,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, AgentError> {
+    config.validate()?;
+    let file = RunFile {
+        config: config.clone(),
+        models: models.clone(),
+    };
+    let mut env = build_env(&file)?;
+    let pool = objects::select(selection).map_err(|e| AgentError::Env(Box::new(e)))?;
+    evaluate(
+        &mut env.task,
+        &pool,
+        episodes_per_object,
+        seed,
+        &mut ScriptedGrasp::default(),
+        progress,
+    )
+    .map_err(|e| AgentError::Env(Box::new(e)))
+}
+
 fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentError> {
     Trainer::new(
         file.config.sac.clone(),
@@ -396,9 +425,6 @@ fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentErr
 
 fn build_env(file: &RunFile) -> Result<TrainingTask, AgentError> {
     let config = &file.config;
-    let mut env_config = config.env.clone();
-    env_config.scene.objects = config.objects.clone();
-    let env = Env::new(env_config).map_err(|e| AgentError::Env(Box::new(e)))?;
     let device = config.sac.device.resolve()?;
     let load = |dir: &Path| {
         AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Checkpoint {
@@ -417,6 +443,18 @@ fn build_env(file: &RunFile) -> Result<TrainingTask, AgentError> {
         }
         (Method::LocalSac, _) => None,
     };
+    build_task(config, static_detector, gripper_detector)
+}
+
+/// The training env of `config` around loaded detectors (`gripper_detector` for VAPO).
+pub fn build_task(
+    config: &PolicyConfig,
+    static_detector: AffordanceDetector,
+    gripper_detector: Option<AffordanceDetector>,
+) -> Result<TrainingTask, AgentError> {
+    let mut env_config = config.env.clone();
+    env_config.scene.objects = config.objects.clone();
+    let env = Env::new(env_config).map_err(|e| AgentError::Env(Box::new(e)))?;
     let task = LocalTask::new(
         env,
         config.method,

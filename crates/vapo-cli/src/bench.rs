@@ -11,7 +11,8 @@ use vapo_affordance::camera::Camera;
 use vapo_affordance::inference::bench_detection;
 use vapo_affordance::model::{DeviceChoice, ModelConfig};
 use vapo_affordance::train::bench_unet_step;
-use vapo_agent::bench::{bench_update, PAPER_ACTION, PAPER_OBS};
+use vapo_agent::bench::{bench_agent_step, bench_update, PAPER_ACTION, PAPER_OBS};
+use vapo_agent::task::Method;
 use vapo_agent::SacConfig;
 use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
@@ -161,7 +162,11 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
 /// (`affordance_*_ms` = model + Hough voting, with both parts); then SAC on 5 x 64 x 64 images
 /// and a 7-value state (`sac_update_ms`: one full critic, actor and temperature update in the
 /// paper's layout at batch 256; `sac_update_ms_cpu`: the CPU default layout and batch; `act_ms`:
-/// one deterministic action; compare with `python bench/pytorch_reference.py sac`).
+/// one deterministic action; compare with `python bench/pytorch_reference.py sac`); and the
+/// policy's training loop on the lift task in the CPU layout (`agent_env_step_ms`: one VAPO
+/// step with both cameras rendered, the gripper model, acting and one update;
+/// `agent_episode_start_ms`: a reset, the static detection and the approach; the same for
+/// local-SAC with `_local_sac`).
 fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()> {
     crate::torch::configure(threads)?;
     let n = |base: f64| ((base * scale).ceil() as usize).max(1);
@@ -194,5 +199,13 @@ fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()
     let (cpu_update_ms, _) = bench_update(&cpu, PAPER_OBS, PAPER_ACTION, n(3.0))?;
     out.insert("sac_update_ms_cpu".into(), json!(cpu_update_ms));
     out.insert("sac_batch_cpu".into(), json!(cpu.batch_size));
+    for (method, suffix) in [(Method::Vapo, ""), (Method::LocalSac, "_local_sac")] {
+        let timing = bench_agent_step(&cpu, method, n(30.0) as u64)?;
+        out.insert(format!("agent_env_step_ms{suffix}"), json!(timing.step_ms));
+        out.insert(
+            format!("agent_episode_start_ms{suffix}"),
+            json!(timing.start_ms),
+        );
+    }
     Ok(())
 }

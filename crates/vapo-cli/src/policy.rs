@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
-use vapo_agent::policy_run::{Models, PolicyConfig, PolicyRun};
+use vapo_agent::policy_run::{evaluate_scripted, Models, PolicyConfig, PolicyRun};
 use vapo_agent::task::Method;
 
 use crate::config::ConfigArgs;
@@ -107,31 +107,82 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// A run of `vapo train-policy`.
-    #[arg(long)]
-    run: PathBuf,
+    #[arg(long, required_unless_present = "scripted")]
+    run: Option<PathBuf>,
+    /// The scripted row instead of a trained policy: the approach, then straight down onto the
+    /// target and close (no learning; the affordance models alone).
+    #[arg(long, conflicts_with = "run", requires = "static_model")]
+    scripted: bool,
+    /// Scripted row: the static-camera affordance run.
+    #[arg(long, requires = "scripted")]
+    static_model: Option<PathBuf>,
+    /// Scripted row: the gripper-camera affordance run; with it the target is refined as VAPO
+    /// refines it, without it the static camera's target is used alone.
+    #[arg(long, requires = "scripted")]
+    gripper_model: Option<PathBuf>,
     #[arg(long, default_value = "seen")]
     objects: String,
     #[arg(long, default_value_t = 3)]
     episodes_per_object: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Scripted row: where the affordance models run (cpu, cuda, or auto).
+    #[arg(long, default_value = "auto", requires = "scripted")]
+    device: DeviceChoice,
     #[arg(long, default_value_t = 1)]
     threads: i32,
     #[arg(long)]
     json: bool,
+    /// Scripted row: the env and task settings (a run's own are used otherwise).
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
-    let mut run = PolicyRun::open(&args.run)?;
     let pool_size = vapo_sim::objects::select(&args.objects)?.len();
     let bar = progress((pool_size * args.episodes_per_object) as u64, "eval");
-    let report_value = run.evaluate_objects(
-        &args.objects,
-        args.episodes_per_object,
-        args.seed,
-        &mut |done, _| bar.set_position(done as u64),
-    )?;
+    let mut on_progress = |done: usize, _| bar.set_position(done as u64);
+    let (steps, report_value) = match &args.run {
+        Some(dir) => {
+            if args.config.is_set() {
+                bail!("a run is evaluated with its own configuration: drop --config and --set");
+            }
+            let mut run = PolicyRun::open(dir)?;
+            let report_value = run.evaluate_objects(
+                &args.objects,
+                args.episodes_per_object,
+                args.seed,
+                &mut on_progress,
+            )?;
+            (Some(run.steps()), report_value)
+        }
+        None => {
+            let mut config: PolicyConfig = args.config.load()?;
+            config.method = if args.gripper_model.is_some() {
+                Method::Vapo
+            } else {
+                Method::LocalSac
+            };
+            config.sac.device = args.device;
+            let models = Models {
+                static_model: args
+                    .static_model
+                    .clone()
+                    .context("--scripted needs --static-model")?,
+                gripper_model: args.gripper_model.clone(),
+            };
+            let report_value = evaluate_scripted(
+                &config,
+                &models,
+                &args.objects,
+                args.episodes_per_object,
+                args.seed,
+                &mut on_progress,
+            )?;
+            (None, report_value)
+        }
+    };
     bar.finish_and_clear();
     let per_object: serde_json::Map<String, serde_json::Value> = report_value
         .per_object
@@ -146,7 +197,8 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     report(
         args.json,
         &json!({
-            "steps": run.steps(),
+            "policy": if args.scripted { "scripted" } else { "trained" },
+            "steps": steps,
             "episodes": report_value.episodes,
             "success_rate": report_value.success_rate,
             "objects_lifted": report_value.objects_lifted,

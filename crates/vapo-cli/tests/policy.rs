@@ -1,5 +1,6 @@
 //! `vapo train-policy` and `vapo eval` on tiny affordance models: run files, the summary, an
-//! interrupted run resumed to the same metrics byte for byte, evaluation, refusals.
+//! interrupted run resumed to the same metrics byte for byte, evaluation, the scripted row,
+//! refusals.
 //!
 //! The tiny static model finds no reliable centres, so these runs take their targets from
 //! the ground-truth ablation; the affordance path is covered by vapo-agent's task tests.
@@ -134,6 +135,35 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let per_object = evaluated["per_object"].as_object().unwrap();
     assert_eq!(per_object.len(), 2);
     assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
+
+    // The scripted row evaluates the affordance models alone, repeatably.
+    let scripted = || {
+        last_json(&vapo(&[
+            "eval",
+            "--scripted",
+            "--static-model",
+            path(&dir.path().join("static")),
+            "--gripper-model",
+            path(&dir.path().join("gripper")),
+            "--objects",
+            "hammer_1,marker",
+            "--episodes-per-object",
+            "1",
+            "--set",
+            "task.target_source=ground-truth-ablation",
+            "--device",
+            "cpu",
+            "--json",
+        ]))
+    };
+    let row = scripted();
+    assert_eq!(row["policy"], "scripted");
+    assert_eq!(row["episodes"], 2);
+    assert!(row["steps"].is_null());
+    assert_eq!(row, scripted());
+    let no_model = run(&["eval", "--scripted", "--objects", "marker"]);
+    assert!(!no_model.status.success());
+    assert!(String::from_utf8_lossy(&no_model.stderr).contains("--static-model"));
 
     // A second run into the same directory and a resume of nothing are refused by name.
     let again = run(&[

@@ -3,8 +3,9 @@
 //!
 //! `RUN/run.json` holds the configuration and the affordance model runs; `RUN/checkpoint`
 //! `.safetensors` the whole trainer (agent, optimisers, replay, counters, episode records);
-//! `RUN/evals.json` the evaluation points. Both are rewritten every
-//! `checkpoint_every_episodes` episodes and at the end, evaluations first, so that a run
+//! `RUN/evals.json` the evaluation points. Both are rewritten after the first episode to end
+//! past each multiple of `checkpoint_every_steps` env steps and at the end, evaluations
+//! first, so that a run
 //! stopped anywhere resumes from its last checkpoint and then repeats the uninterrupted run
 //! step for step: the metrics it writes are byte-identical. A run trains whole episodes: it
 //! stops at the first episode end at or after the requested step count.
@@ -44,7 +45,10 @@ pub struct PolicyConfig {
     /// past each multiple of this many env steps, and at step 0.
     pub eval_every_steps: u64,
     pub eval_episodes_per_object: usize,
-    pub checkpoint_every_episodes: u64,
+    /// A checkpoint after the first episode to end at or past each multiple of this many env
+    /// steps (counted in steps, not episodes: early episodes last a step or two, and a
+    /// checkpoint holds the replay buffer).
+    pub checkpoint_every_steps: u64,
 }
 
 impl Default for PolicyConfig {
@@ -66,7 +70,7 @@ impl Default for PolicyConfig {
             sac: SacConfig::default(),
             eval_every_steps: 2000,
             eval_episodes_per_object: 1,
-            checkpoint_every_episodes: 10,
+            checkpoint_every_steps: 1000,
         }
     }
 }
@@ -87,8 +91,8 @@ impl PolicyConfig {
         if self.eval_episodes_per_object == 0 {
             return bad("eval_episodes_per_object", "must be at least 1".into());
         }
-        if self.checkpoint_every_episodes == 0 {
-            return bad("checkpoint_every_episodes", "must be at least 1".into());
+        if self.checkpoint_every_steps == 0 {
+            return bad("checkpoint_every_steps", "must be at least 1".into());
         }
         Ok(())
     }
@@ -234,22 +238,21 @@ impl PolicyRun {
         total_steps: u64,
         progress: &mut dyn FnMut(&Progress),
     ) -> Result<Summary, AgentError> {
-        let every = self.file.config.checkpoint_every_episodes;
+        let config = &self.file.config;
+        let (eval_every, checkpoint_every) =
+            (config.eval_every_steps, config.checkpoint_every_steps);
         if self.evals.is_empty() {
             self.evaluate_now()?;
         }
         while self.trainer.step() < total_steps {
+            let before = self.trainer.step();
             self.trainer.run_episode(&mut self.env, u64::MAX)?;
-            let due = self.trainer.step() / self.file.config.eval_every_steps;
-            let last = self
-                .evals
-                .last()
-                .map_or(0, |e| e.step / self.file.config.eval_every_steps);
-            if due > last {
+            let after = self.trainer.step();
+            let last_eval = self.evals.last().map_or(0, |e| e.step / eval_every);
+            if after / eval_every > last_eval {
                 self.evaluate_now()?;
             }
-            let episodes = self.trainer.episodes().len() as u64;
-            if episodes.is_multiple_of(every) {
+            if after / checkpoint_every > before / checkpoint_every {
                 self.checkpoint()?;
             }
             progress(&self.progress());

@@ -43,7 +43,7 @@ const SMALL: [&str; 12] = [
     "--set",
     "eval_every_steps=60",
     "--set",
-    "checkpoint_every_episodes=2",
+    "checkpoint_every_steps=25",
     "--set",
     "task.target_source=ground-truth-ablation",
     "--objects",

@@ -7,11 +7,11 @@
 //! what [`LocalTask`] gives it.
 
 use nalgebra::Point3;
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use vapo_sim::objects::ObjectSpec;
+use vapo_sim::oracle::scene_for_target;
 
 use crate::approach::TargetChoice;
 use crate::sac::Sac;
@@ -45,27 +45,6 @@ pub struct EvalReport {
     /// Objects lifted in at least one of their episodes (the paper's count).
     pub objects_lifted: usize,
     pub per_object: Vec<ObjectResult>,
-}
-
-/// The objects of one evaluation scene: `target` first, then up to `n_objects - 1` others of
-/// `pool`, shuffled by `seed`.
-pub fn scene_for_target(
-    pool: &[ObjectSpec],
-    target: &ObjectSpec,
-    n_objects: usize,
-    seed: u64,
-) -> Vec<ObjectSpec> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut others: Vec<ObjectSpec> = pool
-        .iter()
-        .filter(|o| o.name != target.name)
-        .cloned()
-        .collect();
-    others.shuffle(&mut rng);
-    others.truncate(n_objects.saturating_sub(1));
-    let mut objects = vec![target.clone()];
-    objects.extend(others);
-    objects
 }
 
 /// A policy of the local task. It is given the task for its target (the affordance's, never
@@ -233,16 +212,5 @@ mod tests {
         assert!(report.successes + report.approach_failures <= 2);
         assert_eq!(report.success_rate, report.successes as f64 / 2.0);
         assert_eq!(report, run());
-    }
-
-    #[test]
-    fn an_evaluation_scene_puts_the_target_first_among_distinct_others() {
-        let pool = objects::select("seen").unwrap();
-        let scene = scene_for_target(&pool, &pool[3], 5, 7);
-        assert_eq!(scene.len(), 5);
-        assert_eq!(scene[0].name, pool[3].name);
-        assert!(scene[1..].iter().all(|o| o.name != pool[3].name));
-        assert_eq!(scene, scene_for_target(&pool, &pool[3], 5, 7));
-        assert_ne!(scene, scene_for_target(&pool, &pool[3], 5, 8));
     }
 }

@@ -526,13 +526,15 @@ impl Environment for TrainingTask {
     }
 }
 
-/// Ablation only: each placed object's first grasp region, as if detected.
+/// Ablation only: each placed object's first grasp region (of those that have one), as if
+/// detected.
 fn ground_truth_centres(env: &Env) -> Vec<DetectedCentre> {
     let world = env.world().expect("the env was just reset");
     world
         .objects()
         .iter()
         .enumerate()
+        .filter(|(_, object)| !object.spec.grasp_regions.is_empty())
         .map(|(i, object)| DetectedCentre {
             pixel: [0.0, 0.0],
             score: 1.0,

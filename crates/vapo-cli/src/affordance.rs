@@ -107,7 +107,8 @@ pub struct PredictArgs {
     model: PathBuf,
     #[arg(long, default_value = "tabletop")]
     scene: SceneKind,
-    /// Object selection: seen, unseen, all, names, or OBJ paths.
+    /// Object selection: seen, unseen, all, names, or OBJ paths
+    /// (PATH.obj[@SCALE][@grasp=X:Y:Z], docs/objects.md).
     #[arg(long, default_value = "unseen")]
     objects: String,
     /// Seed of the first scene; scene i uses seed + i.

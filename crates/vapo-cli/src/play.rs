@@ -15,7 +15,8 @@ pub struct CollectArgs {
     /// tabletop, drawer, or mixed (drawer scenes with probability `drawer_fraction`).
     #[arg(long)]
     scene: Option<Scenes>,
-    /// Object selection: seen, unseen, all, names, or OBJ paths.
+    /// Object selection: seen, unseen, all, names, or OBJ paths
+    /// (PATH.obj[@SCALE][@grasp=X:Y:Z], docs/objects.md).
     #[arg(long)]
     objects: Option<String>,
     #[arg(long)]

@@ -56,7 +56,8 @@ pub struct OracleArgs {
     /// lift (one attempt per object) or drawer.
     #[arg(long, default_value = "lift")]
     task: TaskKind,
-    /// Object selection: seen, unseen, all, names, or OBJ paths.
+    /// Object selection: seen, unseen, all, names, or OBJ paths
+    /// (PATH.obj[@SCALE][@grasp=X:Y:Z], docs/objects.md).
     #[arg(long, default_value = "all")]
     objects: String,
     /// Drawer episodes.

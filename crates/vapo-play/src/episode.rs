@@ -5,6 +5,7 @@
 //! docs/data-format.md.
 
 use serde::{Deserialize, Serialize};
+use vapo_sim::env::RobotState;
 use vapo_sim::math::Iso;
 use vapo_sim::render::{iso_from_rows, iso_to_rows, Camera, GripperCameraMount, Intrinsics};
 
@@ -175,25 +176,18 @@ impl CameraFrames {
     }
 }
 
-/// Robot state and commands at one 30 Hz frame. The state (TCP, width, joints, `gripper_closed`)
-/// is what the robot reported when the frame's images were taken; the actions are what the
-/// teleoperator then sent.
+/// Robot state and commands at one 30 Hz frame. The state is what the robot reported when the
+/// frame's images were taken (its `gripper_closed` is the command in force then, i.e. the one
+/// sent with the previous frame's action, open at frame 0: the authors' `robot_obs[14]`; its
+/// joints are NaN where an imported recording has none); the actions are what the teleoperator
+/// then sent.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameState {
     pub frame_index: usize,
     /// Seconds since the episode start (`frame_index / FPS`).
     pub time: f64,
-    pub tcp_pos: [f64; 3],
-    pub tcp_quat_xyzw: [f64; 4],
-    /// Extrinsic xyz (roll, pitch, yaw), radians.
-    pub tcp_euler: [f64; 3],
-    /// Measured distance between the finger pads, metres.
-    pub gripper_width: f64,
-    /// The gripper command in force while this frame was taken, i.e. the one sent with the
-    /// previous frame's action (open at frame 0): true = closed. The authors' `robot_obs[14]`.
-    pub gripper_closed: bool,
-    /// Arm joint angles, radians (NaN where an imported recording has none).
-    pub joints: [f64; 7],
+    #[serde(flatten)]
+    pub robot: RobotState,
     /// The absolute action sent at this frame: the TCP target (position, Euler) and the
     /// gripper command (+1 open, -1 closed).
     pub action_abs: [f64; 7],

@@ -475,21 +475,24 @@ pub fn encode_episode(
     let indices: Vec<i64> = frames.iter().map(|f| f.frame_index as i64).collect();
     npz.add(column("frame_index"), &indices)?;
     npz.add(column("time"), &per_frame(frames, |f| [f.time]))?;
-    npz.add(column("tcp_pos"), &per_frame(frames, |f| f.tcp_pos))?;
+    npz.add(column("tcp_pos"), &per_frame(frames, |f| f.robot.tcp_pos))?;
     npz.add(
         column("tcp_quat_xyzw"),
-        &per_frame(frames, |f| f.tcp_quat_xyzw),
+        &per_frame(frames, |f| f.robot.tcp_quat_xyzw),
     )?;
-    npz.add(column("tcp_euler"), &per_frame(frames, |f| f.tcp_euler))?;
+    npz.add(
+        column("tcp_euler"),
+        &per_frame(frames, |f| f.robot.tcp_euler),
+    )?;
     npz.add(
         column("gripper_width"),
-        &per_frame(frames, |f| [f.gripper_width]),
+        &per_frame(frames, |f| [f.robot.gripper_width]),
     )?;
     npz.add(
         column("gripper_closed"),
-        &per_frame(frames, |f| [f.gripper_closed]),
+        &per_frame(frames, |f| [f.robot.gripper_closed]),
     )?;
-    npz.add(column("joints"), &per_frame(frames, |f| f.joints))?;
+    npz.add(column("joints"), &per_frame(frames, |f| f.robot.joints))?;
     npz.add(column("actions"), &per_frame(frames, |f| f.action_abs))?;
     npz.add(column("rel_actions"), &per_frame(frames, |f| f.action_rel))?;
     let to_mm = |depth: &[f32]| depth.iter().map(|&d| depth_to_mm(d)).collect::<Vec<u16>>();

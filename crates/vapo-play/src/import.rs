@@ -22,6 +22,7 @@ use std::path::{Path, PathBuf};
 use image::GenericImageView;
 use nalgebra::Quaternion;
 use serde::{Deserialize, Serialize};
+use vapo_sim::env::RobotState;
 use vapo_sim::math::{Iso, Translation3, UnitQuaternion};
 
 use crate::episode::{
@@ -551,12 +552,14 @@ pub fn read_plain_episode(
             FrameState {
                 frame_index: t,
                 time: frame_time(t),
-                tcp_pos,
-                tcp_quat_xyzw: [q.i, q.j, q.k, q.w],
-                tcp_euler,
-                gripper_width: rows[t].gripper_width,
-                gripper_closed: previous_command,
-                joints: rows[t].joints(),
+                robot: RobotState {
+                    tcp_pos,
+                    tcp_quat_xyzw: [q.i, q.j, q.k, q.w],
+                    tcp_euler,
+                    gripper_width: rows[t].gripper_width,
+                    joints: rows[t].joints(),
+                    gripper_closed: previous_command,
+                },
                 action_abs,
                 action_rel: relative_action(&tcp_pos, &tcp_euler, &action_abs),
             }

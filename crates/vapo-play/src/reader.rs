@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use ndarray::{ArrayD, IxDyn, OwnedRepr};
 use ndarray_npy::{NpzReader, ReadNpyError, ReadNpzError, ReadableElement};
+use vapo_sim::env::RobotState;
 
 use crate::episode::{CameraFrames, Episode, FrameState, GroundTruth};
 use crate::format::{
@@ -355,12 +356,14 @@ pub fn read_episode(
         .map(|t| FrameState {
             frame_index: t,
             time: time[t],
-            tcp_pos: row(&tcp_pos, t, 3).try_into().expect("3 values"),
-            tcp_quat_xyzw: row(&tcp_quat, t, 4).try_into().expect("4 values"),
-            tcp_euler: row(&tcp_euler, t, 3).try_into().expect("3 values"),
-            gripper_width: width[t],
-            gripper_closed: closed[t],
-            joints: row(&joints, t, 7).try_into().expect("7 values"),
+            robot: RobotState {
+                tcp_pos: row(&tcp_pos, t, 3).try_into().expect("3 values"),
+                tcp_quat_xyzw: row(&tcp_quat, t, 4).try_into().expect("4 values"),
+                tcp_euler: row(&tcp_euler, t, 3).try_into().expect("3 values"),
+                gripper_width: width[t],
+                joints: row(&joints, t, 7).try_into().expect("7 values"),
+                gripper_closed: closed[t],
+            },
             action_abs: row(&actions, t, 7).try_into().expect("7 values"),
             action_rel: row(&rel_actions, t, 7).try_into().expect("7 values"),
         })

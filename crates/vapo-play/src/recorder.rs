@@ -138,6 +138,9 @@ pub struct CollectSummary {
     pub free_space_closes: usize,
     /// Grasp attempts per object of the selection (and "drawer"), zero included.
     pub interactions: BTreeMap<String, usize>,
+    /// Objects of the selection the teleoperator never grasps, with the reason: meshes without
+    /// a grasp region (they are still placed in the scenes).
+    pub skipped_objects: BTreeMap<String, String>,
 }
 
 /// The seed of episode `episode` in a collection seeded with `seed`: a function of the two
@@ -351,12 +354,7 @@ fn record_frame(
     episode.frames.push(FrameState {
         frame_index: t,
         time: frame_time(t),
-        tcp_pos: robot.tcp_pos,
-        tcp_quat_xyzw: robot.tcp_quat_xyzw,
-        tcp_euler: robot.tcp_euler,
-        gripper_width: robot.gripper_width,
-        gripper_closed: robot.gripper_closed,
-        joints: robot.joints,
+        robot: robot.clone(),
         action_abs,
         action_rel: relative_action(&robot.tcp_pos, &robot.tcp_euler, &action_abs),
     });
@@ -529,6 +527,11 @@ pub fn collect(
     let probe = envs.get(first_kind)?;
     let rig = probe.camera_rig().clone();
     let pool: Vec<String> = probe.object_pool().iter().map(|o| o.name.clone()).collect();
+    let skipped_objects: BTreeMap<String, String> = probe
+        .object_pool()
+        .iter()
+        .filter_map(|o| o.ungraspable_reason().map(|r| (o.name.clone(), r)))
+        .collect();
     let cameras = Cameras {
         static_camera: Calibration::of_static_camera(&rig.static_camera),
         gripper: Calibration::of_gripper_mount(&rig.gripper),
@@ -629,6 +632,7 @@ pub fn collect(
         drops: tally.drops,
         free_space_closes: tally.free_space_closes,
         interactions: tally.interactions,
+        skipped_objects,
     })
 }
 

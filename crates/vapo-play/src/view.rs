@@ -56,7 +56,7 @@ fn panels<'a>(
 
 fn frame_strip(episode: &Episode, t: usize) -> Vec<u8> {
     let state = &episode.frames[t];
-    gripper_strip(state.action_abs[6] < 0.0, state.gripper_width)
+    gripper_strip(state.action_abs[6] < 0.0, state.robot.gripper_width)
 }
 
 /// Writes `episode` as a GIF at `fps` frames per second (at most 100); returns its path.

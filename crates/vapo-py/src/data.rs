@@ -50,13 +50,19 @@ pub fn read_episode<'py>(
     let index: Vec<i64> = data.frames.iter().map(|f| f.frame_index as i64).collect();
     out.set_item("frame_index", numpy_array(py, &index, &[t])?)?;
     out.set_item("time", column(&|f| vec![f.time], 1)?)?;
-    out.set_item("tcp_pos", column(&|f| f.tcp_pos.to_vec(), 3)?)?;
-    out.set_item("tcp_quat_xyzw", column(&|f| f.tcp_quat_xyzw.to_vec(), 4)?)?;
-    out.set_item("tcp_euler", column(&|f| f.tcp_euler.to_vec(), 3)?)?;
-    out.set_item("gripper_width", column(&|f| vec![f.gripper_width], 1)?)?;
-    let closed: Vec<bool> = data.frames.iter().map(|f| f.gripper_closed).collect();
+    out.set_item("tcp_pos", column(&|f| f.robot.tcp_pos.to_vec(), 3)?)?;
+    out.set_item(
+        "tcp_quat_xyzw",
+        column(&|f| f.robot.tcp_quat_xyzw.to_vec(), 4)?,
+    )?;
+    out.set_item("tcp_euler", column(&|f| f.robot.tcp_euler.to_vec(), 3)?)?;
+    out.set_item(
+        "gripper_width",
+        column(&|f| vec![f.robot.gripper_width], 1)?,
+    )?;
+    let closed: Vec<bool> = data.frames.iter().map(|f| f.robot.gripper_closed).collect();
     out.set_item("gripper_closed", numpy_array(py, &closed, &[t])?)?;
-    out.set_item("joints", column(&|f| f.joints.to_vec(), 7)?)?;
+    out.set_item("joints", column(&|f| f.robot.joints.to_vec(), 7)?)?;
     out.set_item("actions", column(&|f| f.action_abs.to_vec(), 7)?)?;
     out.set_item("rel_actions", column(&|f| f.action_rel.to_vec(), 7)?)?;
     for (name, cam) in [("static", &data.static_cam), ("gripper", &data.gripper_cam)] {

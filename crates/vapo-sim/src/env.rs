@@ -214,10 +214,13 @@ pub enum EnvError {
 pub struct RobotState {
     pub tcp_pos: [f64; 3],
     pub tcp_quat_xyzw: [f64; 4],
-    /// Extrinsic xyz Euler angles of the TCP.
+    /// Extrinsic xyz Euler angles of the TCP (roll, pitch, yaw), radians.
     pub tcp_euler: [f64; 3],
+    /// Measured distance between the finger pads, metres.
     pub gripper_width: f64,
+    /// Arm joint angles, radians.
     pub joints: [f64; 7],
+    /// The gripper command in force: true = closed.
     pub gripper_closed: bool,
 }
 

@@ -17,8 +17,10 @@ use std::f64::consts::PI;
 /// Height above the grasp point from which the oracle descends.
 const APPROACH_HEIGHT: f64 = 0.12;
 /// How far below a grasp region's centre the TCP (the fingertips) goes, so the pads close
-/// over most of the region's height; clipped to 6 mm above the table.
-const GRASP_DEPTH: f64 = 0.02;
+/// over most of the region's height; clipped to [`LOWEST_FINGERTIP`].
+pub(crate) const GRASP_DEPTH: f64 = 0.02;
+/// The lowest the fingertips go above the table.
+pub(crate) const LOWEST_FINGERTIP: f64 = 0.006;
 /// Position tolerance for reaching a waypoint.
 const WAYPOINT_TOLERANCE: f64 = 0.004;
 /// Control steps allowed per waypoint.
@@ -75,13 +77,20 @@ fn pose(p: Vector3<f64>, yaw: f64) -> Iso {
 }
 
 /// Tries to lift `target` (placed with `others` in a fresh scene from `seed`) by its first
-/// grasp region with a top-down grasp. The env's task must be `lift`.
+/// grasp region with a top-down grasp. The env's task must be `lift`; an object without a
+/// grasp region is an error.
 pub fn lift(
     env: &mut Env,
     seed: u64,
     target: &ObjectSpec,
     others: &[ObjectSpec],
 ) -> Result<OracleOutcome, EnvError> {
+    if let Some(reason) = target.ungraspable_reason() {
+        return Err(EnvError::Config(format!(
+            "the oracle cannot lift {:?}: {reason}",
+            target.name
+        )));
+    }
     let mut objects = vec![target.clone()];
     objects.extend_from_slice(others);
     let obs = env.reset_with_objects(seed, Some(&objects))?;
@@ -92,7 +101,7 @@ pub fn lift(
     let grasp = Vector3::new(
         grasp_point.x,
         grasp_point.y,
-        (grasp_point.z - GRASP_DEPTH).max(0.006),
+        (grasp_point.z - GRASP_DEPTH).max(LOWEST_FINGERTIP),
     );
     let above = grasp + Vector3::new(0.0, 0.0, APPROACH_HEIGHT);
     go_to(env, &pose(above, yaw), false)?;
@@ -109,6 +118,28 @@ pub fn lift(
     })
 }
 
+/// The objects of one lift scene: `target` first, then up to `n_objects - 1` others of `pool`
+/// (every object but the target), shuffled by `seed`. The oracle protocol and the policy
+/// evaluation draw their scenes with it.
+pub fn scene_for_target(
+    pool: &[ObjectSpec],
+    target: &ObjectSpec,
+    n_objects: usize,
+    seed: u64,
+) -> Vec<ObjectSpec> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut others: Vec<ObjectSpec> = pool
+        .iter()
+        .filter(|o| o.name != target.name)
+        .cloned()
+        .collect();
+    others.shuffle(&mut rng);
+    others.truncate(n_objects.saturating_sub(1));
+    let mut objects = vec![target.clone()];
+    objects.extend(others);
+    objects
+}
+
 /// The figures of [`lift_every_object`].
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LiftReport {
@@ -117,13 +148,17 @@ pub struct LiftReport {
     pub successes: usize,
     /// Per attempted object, whether the lift held it.
     pub per_object: BTreeMap<String, bool>,
+    /// Objects of the selection not attempted, with the reason: meshes without a grasp region
+    /// (they still appear in the other objects' scenes).
+    pub skipped: BTreeMap<String, String>,
 }
 
-/// The oracle protocol behind the README's lift figure: every object of `selection` is lifted
-/// once, object `i` in a tabletop scene seeded `seed * 1_000_003 + i` together with
-/// `scene.n_objects - 1` other objects of the selection drawn from that seed. `cfg` gives
-/// everything else (physics, control, lift); its task, scene kind, objects and action mode
-/// are set here. `progress` is called after every object with (done, total).
+/// The oracle protocol behind the README's lift figure: every object of `selection` that has a
+/// grasp region is lifted once, object `i` (its index in the selection) in a tabletop scene
+/// seeded `seed * 1_000_003 + i` together with `scene.n_objects - 1` other objects of the
+/// selection drawn from that seed ([`scene_for_target`]). `cfg` gives everything else
+/// (physics, control, lift); its task, scene kind, objects and action mode are set here.
+/// `progress` is called after every object with (done, total).
 pub fn lift_every_object(
     cfg: &EnvConfig,
     selection: &str,
@@ -137,22 +172,24 @@ pub fn lift_every_object(
     cfg.scene.objects = selection.to_string();
     let pool = objects::select(selection)?;
     let mut env = Env::new(cfg.clone())?;
+    let skipped: BTreeMap<String, String> = pool
+        .iter()
+        .filter_map(|o| o.ungraspable_reason().map(|r| (o.name.clone(), r)))
+        .collect();
     let mut report = LiftReport {
-        objects: pool.len(),
+        objects: pool.len() - skipped.len(),
         successes: 0,
         per_object: BTreeMap::new(),
+        skipped,
     };
     for (i, target) in pool.iter().enumerate() {
+        if report.skipped.contains_key(&target.name) {
+            progress(i + 1, pool.len());
+            continue;
+        }
         let seed = seed.wrapping_mul(1_000_003).wrapping_add(i as u64);
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut others: Vec<_> = pool
-            .iter()
-            .filter(|o| o.name != target.name)
-            .cloned()
-            .collect();
-        others.shuffle(&mut rng);
-        others.truncate(cfg.scene.n_objects.saturating_sub(1));
-        let outcome = lift(&mut env, seed, target, &others)?;
+        let scene = scene_for_target(&pool, target, cfg.scene.n_objects, seed);
+        let outcome = lift(&mut env, seed, target, &scene[1..])?;
         report.successes += usize::from(outcome.success);
         report
             .per_object

@@ -5,6 +5,7 @@ use vapo_sim::check::check_env;
 use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{layout_seed, Env, EnvConfig, EnvError, TaskKind};
 use vapo_sim::math::Iso;
+use vapo_sim::objects;
 use vapo_sim::oracle;
 use vapo_sim::scene::SceneKind;
 
@@ -87,6 +88,22 @@ fn oracle_lifts_at_least_27_of_30_objects() {
     );
     let failed: Vec<_> = lifted.per_object.iter().filter(|(_, ok)| !**ok).collect();
     assert!(lifted.successes >= 27, "oracle failed on {failed:?}");
+    assert!(lifted.skipped.is_empty(), "{:?}", lifted.skipped);
+}
+
+#[test]
+fn a_lift_scene_puts_the_target_first_among_distinct_others() {
+    let pool = objects::select("seen").unwrap();
+    let scene = oracle::scene_for_target(&pool, &pool[3], 5, 7);
+    assert_eq!(scene.len(), 5);
+    assert_eq!(scene[0].name, pool[3].name);
+    assert!(scene[1..].iter().all(|o| o.name != pool[3].name));
+    assert_eq!(scene, oracle::scene_for_target(&pool, &pool[3], 5, 7));
+    assert_ne!(scene, oracle::scene_for_target(&pool, &pool[3], 5, 8));
+    assert_eq!(
+        oracle::scene_for_target(&pool[..2], &pool[0], 5, 7).len(),
+        2
+    );
 }
 
 #[test]

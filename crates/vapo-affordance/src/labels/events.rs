@@ -80,7 +80,10 @@ pub fn detect_events(recording: &Recording, check: &GraspCheck) -> Events {
     let mut holding = false;
     let mut slipped = false;
     for t in 1..frames.len() {
-        let (was_closed, closed) = (frames[t - 1].gripper_closed, frames[t].gripper_closed);
+        let (was_closed, closed) = (
+            frames[t - 1].robot.gripper_closed,
+            frames[t].robot.gripper_closed,
+        );
         if closed && !was_closed {
             let verdict = check_grasp(recording, t, check);
             if verdict == Verdict::Accepted {
@@ -108,7 +111,7 @@ pub fn detect_events(recording: &Recording, check: &GraspCheck) -> Events {
             });
             holding = false;
         } else if closed && holding && check.enabled {
-            slipped |= frames[t].gripper_width <= check.closed_width_m;
+            slipped |= frames[t].robot.gripper_width <= check.closed_width_m;
         }
     }
     events
@@ -123,7 +126,10 @@ fn check_grasp(recording: &Recording, close: usize, check: &GraspCheck) -> Verdi
     let window = close + check.settle_frames..close + check.settle_frames + check.hold_frames;
     // The command must stay closed from the close through the window.
     let until_window_end = &frames[close..window.end.min(frames.len())];
-    if let Some(open) = until_window_end.iter().position(|f| !f.gripper_closed) {
+    if let Some(open) = until_window_end
+        .iter()
+        .position(|f| !f.robot.gripper_closed)
+    {
         return Verdict::ReopenedEarly {
             frame: close + open,
         };
@@ -132,7 +138,7 @@ fn check_grasp(recording: &Recording, close: usize, check: &GraspCheck) -> Verdi
         return Verdict::EpisodeEnded;
     }
     for t in window {
-        let width = frames[t].gripper_width;
+        let width = frames[t].robot.gripper_width;
         if width <= check.closed_width_m {
             return Verdict::FullyClosed { frame: t, width };
         }

@@ -63,11 +63,12 @@ impl<'a> Recording<'a> {
         }
         for (t, frame) in frames.iter().enumerate() {
             let finite = frame
+                .robot
                 .tcp_pos
                 .iter()
-                .chain(&frame.tcp_quat_xyzw)
+                .chain(&frame.robot.tcp_quat_xyzw)
                 .all(|x| x.is_finite())
-                && frame.gripper_width.is_finite();
+                && frame.robot.gripper_width.is_finite();
             if !finite {
                 return Err(bad(
                     format!("frames[{t}]"),
@@ -75,6 +76,7 @@ impl<'a> Recording<'a> {
                 ));
             }
             let norm = frame
+                .robot
                 .tcp_quat_xyzw
                 .iter()
                 .map(|x| x * x)
@@ -114,13 +116,13 @@ impl<'a> Recording<'a> {
 
     /// TCP position at frame `t`.
     pub fn tcp_position(&self, t: usize) -> Point3<f64> {
-        Point3::from(self.frames[t].tcp_pos)
+        Point3::from(self.frames[t].robot.tcp_pos)
     }
 
     fn world_t_tcp(&self, t: usize) -> Iso {
-        let [x, y, z, w] = self.frames[t].tcp_quat_xyzw;
+        let [x, y, z, w] = self.frames[t].robot.tcp_quat_xyzw;
         Iso::from_parts(
-            Translation3::from(self.frames[t].tcp_pos),
+            Translation3::from(self.frames[t].robot.tcp_pos),
             UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
         )
     }

@@ -154,9 +154,9 @@ impl Script {
             .frames
             .iter()
             .flat_map(|f| {
-                let [x, y, z, w] = f.tcp_quat_xyzw;
+                let [x, y, z, w] = f.robot.tcp_quat_xyzw;
                 let world_t_tcp = Iso::from_parts(
-                    f.tcp_pos.into(),
+                    f.robot.tcp_pos.into(),
                     UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
                 );
                 floor_depth(&mount.camera(&world_t_tcp))
@@ -329,9 +329,9 @@ fn gripper_frames_of_the_approach_label_the_grasp_point() {
     let mut in_view = 0;
     for (i, &t) in g.frame_index.iter().enumerate() {
         let f = &episode.frames[t];
-        let [x, y, z, w] = f.tcp_quat_xyzw;
+        let [x, y, z, w] = f.robot.tcp_quat_xyzw;
         let world_t_tcp = Iso::from_parts(
-            f.tcp_pos.into(),
+            f.robot.tcp_pos.into(),
             UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
         );
         let camera = mount.camera(&world_t_tcp);
@@ -691,7 +691,7 @@ fn three_episodes() -> Vec<Episode> {
     ];
     // Episode 2 starts with the gripper closed: its first open is no release.
     for f in &mut episodes[2].frames[..5] {
-        f.gripper_closed = true;
+        f.robot.gripper_closed = true;
     }
     episodes
 }

@@ -9,6 +9,8 @@ use super::design::hull_part;
 use super::geometry::{self, any_contains, place_at_rest, solids, Solid};
 use super::{GraspRegion, ObjectError, ObjectSpec, MAX_GRASP_WIDTH};
 use crate::math::{Point3, Vector3};
+use crate::oracle::{GRASP_DEPTH, LOWEST_FINGERTIP};
+use crate::robot::geometry::{FINGER_PAD_HALF_EXTENTS, MAX_OPENING_WIDTH};
 use crate::shape::{Part, Primitive};
 
 /// Density used for the default mass: an average over wooden and (partly hollow) plastic tools.
@@ -25,21 +27,47 @@ const MAX_DEFAULT_HALF_LENGTH: f64 = 0.05;
 const SCAN_STEP: f64 = 5e-4;
 /// Longest scan: no graspable object is this large.
 const SCAN_REACH: f64 = 0.5;
+/// Horizontal directions tried for the cross-section through a point (over half a turn).
+const CROSS_SECTION_DIRECTIONS: usize = 12;
+/// The grasp search's grid over the mesh's footprint: at most this many points a side, at
+/// least this far apart.
+const SEARCH_GRID_POINTS: usize = 60;
+const SEARCH_GRID_MIN_STEP: f64 = 0.004;
+/// How far the material's sides under the pads may lean from facing the fingers, radians
+/// (25°: the Coulomb friction cone of the 0.9 friction is 42°).
+const MAX_SIDE_LEAN: f64 = 0.436;
+/// Vertical step of the check that a finger's path down is clear.
+const FINGER_PATH_STEP: f64 = 0.002;
+
+/// Where to grasp an imported mesh (ground truth for the teleoperator and the oracles).
+#[derive(Clone, Debug, PartialEq)]
+pub enum GraspHint {
+    /// A grasp region in the object frame (the mesh at rest).
+    Region(GraspRegion),
+    /// A point of the part to grasp, in the OBJ file's own coordinates (before `scale`): the
+    /// region spans the narrowest horizontal cross-section through it, once at rest.
+    Point(Point3<f64>),
+}
 
 /// Imports an OBJ mesh (Z up, in metres after multiplying by `scale`) as an object called after
 /// the file's stem. The mesh is decomposed into at most 16 convex hulls (VHACD, concavity 0.05),
 /// rotated onto its stable face closest to facing down and recentred to the object-frame
 /// convention.
 ///
-/// `mass` defaults to the volume times 500 kg/m³, clamped to [0.02, 0.5] kg. `grasp_hint` is a
-/// grasp region in the resulting object frame; without one the region lies over the centre of
-/// mass, along the mesh's longest horizontal principal axis, and spans the cross-section there
-/// (an error if that is wider than the gripper).
+/// `mass` defaults to the volume times 500 kg/m³, clamped to [0.02, 0.5] kg. The grasp region
+/// comes from `grasp_hint` (an error if the hint gives none the gripper can close on); without
+/// one it lies over the centre of mass, along the mesh's longest horizontal principal axis,
+/// spanning the cross-section there; where that cross-section is wider than the gripper or the
+/// centre of mass lies outside the mesh (a C or L shape), it is the graspable part nearest the
+/// centre of mass: a horizontal cross-section narrower than [`MAX_GRASP_WIDTH`] with room
+/// either side for the open fingers to come down. A mesh with no such part loads with no grasp
+/// region: the teleoperator and the oracles skip it
+/// ([`ObjectSpec::ungraspable_reason`](super::ObjectSpec::ungraspable_reason)).
 pub fn from_obj(
     path: impl AsRef<Path>,
     scale: f64,
     mass: Option<f64>,
-    grasp_hint: Option<GraspRegion>,
+    grasp_hint: Option<GraspHint>,
 ) -> Result<ObjectSpec, ObjectError> {
     let path = path.as_ref();
     let bad = |problem: String| ObjectError::BadMesh {
@@ -57,7 +85,8 @@ pub fn from_obj(
     }
     let (vertices, triangles) = read_triangles(path, scale).map_err(bad)?;
     let mut parts = decompose(&vertices, &triangles).map_err(bad)?;
-    place_at_rest(&mut parts).ok_or_else(|| bad("degenerate mesh: it has no volume".into()))?;
+    let object_t_file =
+        place_at_rest(&mut parts).ok_or_else(|| bad("degenerate mesh: it has no volume".into()))?;
     let volume: f64 = parts
         .iter()
         .map(|p| geometry::part_volume_centroid(p).0)
@@ -66,8 +95,25 @@ pub fn from_obj(
         (volume * DEFAULT_DENSITY).clamp(DEFAULT_MASS_RANGE.0, DEFAULT_MASS_RANGE.1)
     });
     let region = match grasp_hint {
-        Some(hint) => hint,
-        None => default_grasp_region(&parts).map_err(bad)?,
+        Some(GraspHint::Region(region)) => Some(region),
+        Some(GraspHint::Point(point)) => {
+            let at = object_t_file * (point * scale);
+            let hint = || format!("grasp hint ({}, {}, {})", point.x, point.y, point.z);
+            Some(
+                cross_sections(&solids(&parts), &at)
+                    .map_err(|problem| bad(format!("{}: {problem}", hint())))?
+                    .into_iter()
+                    .next()
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "{}: every horizontal cross-section through it is wider than the \
+                             gripper closes on ({MAX_GRASP_WIDTH} m)",
+                            hint()
+                        ))
+                    })?,
+            )
+        }
+        None => default_grasp_region(&parts).or_else(|| nearest_graspable_part(&parts)),
     };
     let spec = ObjectSpec {
         name: path
@@ -79,7 +125,7 @@ pub fn from_obj(
         parts,
         mass,
         friction: DEFAULT_FRICTION,
-        grasp_regions: vec![region],
+        grasp_regions: region.into_iter().collect(),
     };
     spec.validate()?;
     Ok(spec)
@@ -214,18 +260,19 @@ fn longest_horizontal_axis(parts: &[Part]) -> Vector3<f64> {
 }
 
 /// The extent of material along `direction` through `from`: (distance back, distance forward)
-/// to where the solids end, or `None` when `from` is not inside them.
+/// to where the solids end, together at most `reach`, or `None` when `from` is not inside them.
 fn material_extent(
     solids: &[Solid],
     from: &Point3<f64>,
     direction: &Vector3<f64>,
+    reach: f64,
 ) -> Option<(f64, f64)> {
     if !any_contains(solids, from) {
         return None;
     }
-    let reach = |sign: f64| {
+    let scan = |sign: f64, reach: f64| {
         let mut distance = 0.0;
-        while distance < SCAN_REACH
+        while distance < reach
             && any_contains(
                 solids,
                 &(from + direction * (sign * (distance + SCAN_STEP))),
@@ -235,38 +282,131 @@ fn material_extent(
         }
         distance
     };
-    Some((reach(-1.0), reach(1.0)))
+    let back = scan(-1.0, reach);
+    Some((back, scan(1.0, reach - back)))
 }
 
 /// A grasp region over the centre of mass: centred on the cross-section there (across the
-/// longest horizontal axis and vertically), spanning that cross-section's width.
-fn default_grasp_region(parts: &[Part]) -> Result<GraspRegion, String> {
+/// longest horizontal axis and vertically), spanning that cross-section's width; `None` when the
+/// centre of mass is outside the mesh or that cross-section is wider than the gripper closes on.
+fn default_grasp_region(parts: &[Part]) -> Option<GraspRegion> {
     let solids = solids(parts);
     let com = geometry::centre_of_mass(parts);
     let axis = longest_horizontal_axis(parts);
     let across = Vector3::z().cross(&axis);
-    let off_material = || {
-        "the centre of mass is not inside the mesh, so there is no default grasp region; pass a \
-         grasp hint"
-            .to_string()
-    };
-    let (left, right) = material_extent(&solids, &com, &across).ok_or_else(off_material)?;
-    let width = left + right;
-    if width >= MAX_GRASP_WIDTH {
-        return Err(format!(
-            "the cross-section under the centre of mass is {width:.3} m wide, more than the \
-             gripper closes on ({MAX_GRASP_WIDTH} m); pass a grasp hint"
-        ));
+    let (left, right) = material_extent(&solids, &com, &across, SCAN_REACH)?;
+    if left + right >= MAX_GRASP_WIDTH {
+        return None;
     }
-    let mut centre = com + across * (0.5 * (right - left));
-    let (below, above) =
-        material_extent(&solids, &centre, &Vector3::z()).ok_or_else(off_material)?;
+    region_across(&solids, &com, &axis, left, right)
+}
+
+/// The region whose cross-section runs `left` and `right` of `at` across `axis`: centred on the
+/// cross-section and on the material's height there.
+fn region_across(
+    solids: &[Solid],
+    at: &Point3<f64>,
+    axis: &Vector3<f64>,
+    left: f64,
+    right: f64,
+) -> Option<GraspRegion> {
+    let across = Vector3::z().cross(axis);
+    let mut centre = at + across * (0.5 * (right - left));
+    let (below, above) = material_extent(solids, &centre, &Vector3::z(), SCAN_REACH)?;
     centre.z += 0.5 * (above - below);
-    let (back, forward) = material_extent(&solids, &centre, &axis).ok_or_else(off_material)?;
-    Ok(GraspRegion {
+    let (back, forward) = material_extent(solids, &centre, axis, SCAN_REACH)?;
+    Some(GraspRegion {
         centre,
-        axis,
+        axis: *axis,
         half_length: back.min(forward).min(MAX_DEFAULT_HALF_LENGTH),
-        width: width.max(SCAN_STEP),
+        width: (left + right).max(SCAN_STEP),
+    })
+}
+
+/// The regions through `at` whose horizontal cross-section is narrower than the gripper closes
+/// on, narrowest first; an error when `at` is not inside the solids.
+fn cross_sections(solids: &[Solid], at: &Point3<f64>) -> Result<Vec<GraspRegion>, String> {
+    if !any_contains(solids, at) {
+        return Err("the point is not inside the mesh".into());
+    }
+    let mut sections: Vec<(f64, GraspRegion)> = (0..CROSS_SECTION_DIRECTIONS)
+        .filter_map(|k| {
+            let angle = std::f64::consts::PI * k as f64 / CROSS_SECTION_DIRECTIONS as f64;
+            let axis = Vector3::new(angle.cos(), angle.sin(), 0.0);
+            let across = Vector3::z().cross(&axis);
+            let (left, right) = material_extent(solids, at, &across, MAX_GRASP_WIDTH)?;
+            let width = left + right;
+            if width >= MAX_GRASP_WIDTH {
+                return None;
+            }
+            Some((width, region_across(solids, at, &axis, left, right)?))
+        })
+        .collect();
+    sections.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(sections.into_iter().map(|(_, region)| region).collect())
+}
+
+/// Whether the gripper can pinch `region`: the material's sides under the pads face the
+/// fingers (the cross-section a pad's length along the axis either way is about as wide, which
+/// rules out a corner, where the pads would squeeze the object out), and the open fingers can
+/// come down on either side without meeting the object (each pad's path, from the top of the
+/// object down to its final height, is clear of material).
+fn pinchable(solids: &[Solid], region: &GraspRegion, top: f64) -> bool {
+    let across = Vector3::z().cross(&region.axis);
+    let [pad_along, pad_half_thickness, _] = FINGER_PAD_HALF_EXTENTS;
+    let lean = 2.0 * pad_along * MAX_SIDE_LEAN.tan();
+    let sides_face_the_pads = [-pad_along, pad_along].iter().all(|s| {
+        let at = region.centre + region.axis * *s;
+        material_extent(solids, &at, &across, MAX_GRASP_WIDTH + lean)
+            .is_none_or(|(left, right)| (left + right - region.width).abs() <= lean)
+    });
+    let inner = 0.5 * MAX_OPENING_WIDTH;
+    let lowest = (region.centre.z - GRASP_DEPTH).max(LOWEST_FINGERTIP);
+    let heights = ((top - lowest) / FINGER_PATH_STEP).ceil().max(0.0) as usize;
+    let offsets = [-1.0, -0.5, 0.0, 0.5, 1.0];
+    let depths = [0.0, 1.0, 2.0].map(|k| inner + k * pad_half_thickness);
+    sides_face_the_pads
+        && [-1.0, 1.0].iter().all(|side| {
+            offsets.iter().all(|s| {
+                depths.iter().all(|t| {
+                    (0..=heights).all(|h| {
+                        let mut p =
+                            region.centre + region.axis * (s * pad_along) + across * (side * t);
+                        p.z = (lowest + h as f64 * FINGER_PATH_STEP).min(top);
+                        !any_contains(solids, &p)
+                    })
+                })
+            })
+        })
+}
+
+/// The graspable part nearest the centre of mass: over a grid on the footprint, nearest the
+/// centre of mass first, the first point of the top surface with a cross-section the gripper
+/// closes on and room for the fingers; `None` when the mesh has none.
+fn nearest_graspable_part(parts: &[Part]) -> Option<GraspRegion> {
+    let solids = solids(parts);
+    let com = geometry::centre_of_mass(parts);
+    let aabb = geometry::parts_aabb(parts)?;
+    let extents = aabb.extents();
+    let step = (extents.x.max(extents.y) / SEARCH_GRID_POINTS as f64).max(SEARCH_GRID_MIN_STEP);
+    let cells = |extent: f64| (extent / step).floor() as usize;
+    let mut grid: Vec<(f64, f64)> = (0..=cells(extents.x))
+        .flat_map(|i| {
+            (0..=cells(extents.y))
+                .map(move |j| (aabb.mins.x + i as f64 * step, aabb.mins.y + j as f64 * step))
+        })
+        .collect();
+    let distance = |&(x, y): &(f64, f64)| (x - com.x).hypot(y - com.y);
+    grid.sort_by(|a, b| distance(a).total_cmp(&distance(b)));
+    let top = aabb.maxs.z;
+    grid.into_iter().find_map(|(x, y)| {
+        // The first material a top-down gripper meets.
+        let depth = (1..=(extents.z / SCAN_STEP) as usize)
+            .map(|k| top - k as f64 * SCAN_STEP)
+            .find(|&z| any_contains(&solids, &Point3::new(x, y, z)))?;
+        cross_sections(&solids, &Point3::new(x, y, depth))
+            .ok()?
+            .into_iter()
+            .find(|region| pinchable(&solids, region, top))
     })
 }

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 pub use geometry::Aabb;
 pub use library::library;
-pub use mesh::from_obj;
+pub use mesh::{from_obj, GraspHint};
 
 use crate::math::{Iso, Point3, Vector3};
 use crate::shape::{Part, Primitive};
@@ -143,6 +143,18 @@ impl ObjectSpec {
         (world_t_object * region.centre, yaw)
     }
 
+    /// Why the teleoperator and the oracles cannot grasp the object (they skip it), or `None`
+    /// when it has a grasp region: an imported mesh may have none.
+    pub fn ungraspable_reason(&self) -> Option<String> {
+        self.grasp_regions.is_empty().then(|| {
+            format!(
+                "no grasp region: no part of the mesh has a horizontal cross-section narrower \
+                 than the gripper closes on ({MAX_GRASP_WIDTH} m) with room for the fingers; \
+                 give one with a grasp hint (PATH.obj@grasp=X:Y:Z)"
+            )
+        })
+    }
+
     /// Checks that the spec describes a physical object: at least one part, finite poses,
     /// positive sizes, hulls with volume, a positive mass, a non-negative friction and
     /// well-formed grasp regions.
@@ -259,6 +271,16 @@ pub enum ObjectError {
     BadSelection { spec: String, problem: String },
     #[error("{}: bad scale {scale}: expected a finite number > 0", .path.display())]
     BadScale { path: PathBuf, scale: String },
+    #[error(
+        "{}: bad option {option:?}: {problem} (expected a scale such as @0.5 or a grasp hint \
+         such as @grasp=0.1:0:0.02, a point of the part to grasp in the file's coordinates)",
+        .path.display()
+    )]
+    BadMeshOption {
+        path: PathBuf,
+        option: String,
+        problem: String,
+    },
     #[error("{}: {problem}", .path.display())]
     BadMesh { path: PathBuf, problem: String },
     #[error("object {name:?}: {problem}")]
@@ -299,9 +321,11 @@ pub fn by_name(name: &str) -> Result<ObjectSpec, ObjectError> {
 }
 
 /// Objects named by a selection string: "seen", "unseen", "all", or a comma-separated list of
-/// library names and OBJ file paths (ending in `.obj`, with an optional `@scale` suffix such as
-/// `meshes/a.obj@0.5`; imported with a default mass and grasp region). Keywords may appear in a
-/// list too; an object may be selected once.
+/// library names and OBJ file paths. A path ends in `.obj`, followed by optional `@` options: a
+/// scale (`meshes/a.obj@0.5`) and a grasp hint, a point of the part to grasp in the file's own
+/// coordinates (`meshes/a.obj@grasp=0.1:0:0.02`, see [`GraspHint::Point`]); it is imported with
+/// a default mass, and without a hint the default grasp region ([`from_obj`]). Keywords may
+/// appear in a list too; an object may be selected once.
 pub fn select(spec: &str) -> Result<Vec<ObjectSpec>, ObjectError> {
     let bad = |problem: &str| ObjectError::BadSelection {
         spec: spec.to_string(),
@@ -320,7 +344,7 @@ pub fn select(spec: &str) -> Result<Vec<ObjectSpec>, ObjectError> {
             "seen" => objects_in(ObjectSet::Seen),
             "unseen" => objects_in(ObjectSet::Unseen),
             _ => match obj_entry(item)? {
-                Some((path, scale)) => vec![from_obj(&path, scale, None, None)?],
+                Some(entry) => vec![from_obj(&entry.path, entry.scale, None, entry.grasp_hint)?],
                 None => vec![by_name(item)?],
             },
         };
@@ -341,30 +365,74 @@ fn objects_in(set: ObjectSet) -> Vec<ObjectSpec> {
         .collect()
 }
 
-fn is_obj_path(s: &str) -> bool {
-    s.to_ascii_lowercase().ends_with(".obj")
+/// An OBJ entry of a selection.
+#[derive(Debug, PartialEq)]
+struct ObjEntry {
+    path: PathBuf,
+    scale: f64,
+    grasp_hint: Option<GraspHint>,
 }
 
-/// Parses `path.obj` or `path.obj@scale`; `None` when the entry is not an OBJ path.
-fn obj_entry(item: &str) -> Result<Option<(PathBuf, f64)>, ObjectError> {
-    let (path, scale) = match item.rsplit_once('@') {
-        Some((path, scale)) if is_obj_path(path) => (path, Some(scale)),
-        _ => (item, None),
-    };
-    if !is_obj_path(path) {
+/// Parses `path.obj` followed by `@` options (`@0.5`, `@grasp=x:y:z`); `None` when the entry is
+/// not an OBJ path.
+fn obj_entry(item: &str) -> Result<Option<ObjEntry>, ObjectError> {
+    // The path ends at its last ".obj" followed by the end or an option.
+    let lower = item.to_ascii_lowercase();
+    let Some(end) = lower
+        .match_indices(".obj")
+        .map(|(i, _)| i + 4)
+        .filter(|&end| end == item.len() || item[end..].starts_with('@'))
+        .last()
+    else {
         return Ok(None);
-    }
-    let scale = match scale {
-        None => 1.0,
-        Some(text) => text
-            .trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|s| s.is_finite() && *s > 0.0)
-            .ok_or_else(|| ObjectError::BadScale {
-                path: PathBuf::from(path),
-                scale: text.to_string(),
-            })?,
     };
-    Ok(Some((PathBuf::from(path), scale)))
+    let path = PathBuf::from(&item[..end]);
+    let mut entry = ObjEntry {
+        path: path.clone(),
+        scale: 1.0,
+        grasp_hint: None,
+    };
+    if end == item.len() {
+        return Ok(Some(entry));
+    }
+    let mut scale_given = false;
+    for option in item[end + 1..].split('@') {
+        let bad = |problem: &str| ObjectError::BadMeshOption {
+            path: path.clone(),
+            option: option.to_string(),
+            problem: problem.to_string(),
+        };
+        match option.split_once('=') {
+            None => {
+                if std::mem::replace(&mut scale_given, true) {
+                    return Err(bad("the scale is given twice"));
+                }
+                entry.scale = option
+                    .trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|s| s.is_finite() && *s > 0.0)
+                    .ok_or_else(|| ObjectError::BadScale {
+                        path: path.clone(),
+                        scale: option.to_string(),
+                    })?;
+            }
+            Some(("grasp", point)) => {
+                if entry.grasp_hint.is_some() {
+                    return Err(bad("the grasp hint is given twice"));
+                }
+                let coordinates: Vec<f64> = point
+                    .split(':')
+                    .map(|v| v.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+                    .collect::<Option<_>>()
+                    .ok_or_else(|| bad("a coordinate is not a finite number"))?;
+                let [x, y, z] = coordinates[..] else {
+                    return Err(bad("a grasp hint has three coordinates x:y:z"));
+                };
+                entry.grasp_hint = Some(GraspHint::Point(Point3::new(x, y, z)));
+            }
+            Some((key, _)) => return Err(bad(&format!("unknown option {key:?}"))),
+        }
+    }
+    Ok(Some(entry))
 }

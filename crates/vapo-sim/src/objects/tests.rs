@@ -591,11 +591,11 @@ fn obj_import_uses_the_given_mass_and_grasp_hint() {
         half_length: 0.01,
         width: 0.03,
     };
-    let o = from_obj(&path, 1.0, Some(0.3), Some(hint.clone())).unwrap();
+    let o = from_obj(&path, 1.0, Some(0.3), Some(GraspHint::Region(hint.clone()))).unwrap();
     assert_eq!(o.mass, 0.3);
     assert_eq!(o.grasp_regions, vec![hint.clone()]);
     let bad_hint = GraspRegion { width: 0.2, ..hint };
-    let message = from_obj(&path, 1.0, None, Some(bad_hint))
+    let message = from_obj(&path, 1.0, None, Some(GraspHint::Region(bad_hint)))
         .unwrap_err()
         .to_string();
     assert!(
@@ -658,17 +658,182 @@ fn bad_obj_files_give_errors_naming_the_file_and_problem() {
     }
 }
 
+/// Writes closed axis-aligned boxes (min and max corners, metres) as one OBJ mesh.
+fn write_boxes_obj(dir: &Path, name: &str, boxes: &[([f64; 3], [f64; 3])]) -> PathBuf {
+    let mut text = format!("# {name}: {} boxes\n", boxes.len());
+    // The corners of a box, bit k of the index choosing the max along axis k.
+    let faces = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    for (b, (lo, hi)) in boxes.iter().enumerate() {
+        for corner in 0..8 {
+            let c = |k: usize| if corner >> k & 1 == 1 { hi[k] } else { lo[k] };
+            text += &format!("v {} {} {}\n", c(0), c(1), c(2));
+        }
+        for [p, q, r, t] in faces.map(|f| f.map(|i| 8 * b + i + 1)) {
+            text += &format!("f {p} {q} {r}\nf {p} {r} {t}\n");
+        }
+    }
+    let path = dir.join(format!("{name}.obj"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// A C (a bar with two arms) and an L, 12 cm across, 2.5 cm bars, 3 cm high: their centres
+/// of mass lie outside the material. And a 20 cm cube, wider than the gripper everywhere.
+fn write_concave_and_block_objs(dir: &Path) -> [PathBuf; 3] {
+    let h = 0.03;
+    [
+        write_boxes_obj(
+            dir,
+            "c_shape",
+            &[
+                ([0.0, 0.0, 0.0], [0.025, 0.12, h]),
+                ([0.025, 0.0, 0.0], [0.12, 0.025, h]),
+                ([0.025, 0.095, 0.0], [0.12, 0.12, h]),
+            ],
+        ),
+        write_boxes_obj(
+            dir,
+            "l_shape",
+            &[
+                ([0.0, 0.0, 0.0], [0.12, 0.025, h]),
+                ([0.0, 0.025, 0.0], [0.025, 0.12, h]),
+            ],
+        ),
+        write_boxes_obj(dir, "block", &[([0.0; 3], [0.2, 0.2, 0.2])]),
+    ]
+}
+
 #[test]
-fn obj_import_refuses_a_default_grasp_on_a_wide_body() {
+fn meshes_with_the_centre_of_mass_outside_get_the_nearest_graspable_part() {
     let dir = tempfile::tempdir().unwrap();
-    let path = write_hammer_obj(dir.path(), 4.0);
-    let message = from_obj(&path, 1.0, None, None).unwrap_err().to_string();
+    let [c, l, _] = write_concave_and_block_objs(dir.path());
+    for path in [c, l] {
+        let o = from_obj(&path, 1.0, None, None).unwrap();
+        let solids = solids(&o.parts);
+        let com = o.centre_of_mass();
+        assert!(
+            !any_contains(&solids, &com),
+            "{}: the centre of mass",
+            o.name
+        );
+        assert_eq!(o.grasp_regions.len(), 1, "{}", o.name);
+        assert!(o.ungraspable_reason().is_none());
+        let region = &o.grasp_regions[0];
+        // Across a 2.5 cm bar, at mid height, on the material, near the centre of mass.
+        assert!(
+            (0.024..0.03).contains(&region.width),
+            "{}: {region:?}",
+            o.name,
+        );
+        assert!((region.centre.z - 0.015).abs() < 0.002, "{}", o.name);
+        assert!(any_contains(&solids, &region.centre), "{}", o.name);
+        let off = (region.centre - com).xy().norm();
+        assert!(off < 0.05, "{}: {off} m from the centre of mass", o.name);
+        assert!(region.axis.z.abs() < 1e-9 && region.half_length > 0.0);
+    }
+}
+
+#[test]
+fn a_mesh_wider_than_the_gripper_everywhere_loads_without_a_grasp_region() {
+    let dir = tempfile::tempdir().unwrap();
+    let [_, _, block] = write_concave_and_block_objs(dir.path());
+    let wide_hammer = write_hammer_obj(dir.path(), 4.0);
+    for path in [block, wide_hammer] {
+        let o = from_obj(&path, 1.0, None, None).unwrap();
+        assert!(
+            o.grasp_regions.is_empty(),
+            "{}: {:?}",
+            o.name,
+            o.grasp_regions
+        );
+        let reason = o.ungraspable_reason().unwrap();
+        assert!(reason.contains("grasp hint"), "{reason}");
+    }
+}
+
+#[test]
+fn the_oracle_lifts_concave_meshes_and_skips_an_ungraspable_one_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let paths = write_concave_and_block_objs(dir.path());
+    let selection: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    let cfg = crate::env::EnvConfig::default();
+    let report =
+        crate::oracle::lift_every_object(&cfg, &selection.join(","), 0, &mut |_, _| {}).unwrap();
+    assert_eq!(report.objects, 2);
+    assert_eq!(
+        report.skipped.keys().collect::<Vec<_>>(),
+        ["block"],
+        "{report:?}"
+    );
+    assert!(report.per_object.contains_key("c_shape") && report.per_object.contains_key("l_shape"));
+    assert!(report.successes >= 1, "{report:?}");
+}
+
+#[test]
+fn a_grasp_hint_in_the_selection_places_the_region_on_the_hinted_part() {
+    let dir = tempfile::tempdir().unwrap();
+    let [_, l, block] = write_concave_and_block_objs(dir.path());
+    // A point on the L's long arm, 9 cm from the corner (the search would take the corner's).
+    let hinted = select(&format!("{}@grasp=0.09:0.0125:0.015", l.display())).unwrap();
+    let searched = from_obj(&l, 1.0, None, None).unwrap();
+    let region = &hinted[0].grasp_regions[0];
+    assert_ne!(region, &searched.grasp_regions[0]);
     assert!(
-        message.contains("wide") && message.contains("grasp hint"),
+        (region.width - 0.025).abs() < 0.002,
+        "width {}",
+        region.width
+    );
+    // The same arm point after the mesh is put at rest: 9 cm from the corner's outer face.
+    let aabb = hinted[0].aabb();
+    let from_corner = [region.centre.x - aabb.mins.x, aabb.maxs.x - region.centre.x]
+        .into_iter()
+        .chain([region.centre.y - aabb.mins.y, aabb.maxs.y - region.centre.y])
+        .any(|d| (d - 0.09).abs() < 0.003);
+    assert!(from_corner, "{region:?} in {aabb:?}");
+    // A scale applies to the hint too.
+    let scaled = select(&format!("{}@2@grasp=0.09:0.0125:0.015", l.display())).unwrap();
+    assert!((scaled[0].grasp_regions[0].width - 0.05).abs() < 0.003);
+    // A hint on the block finds no cross-section the gripper closes on.
+    let message = select(&format!("{}@grasp=0.1:0.1:0.1", block.display()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains(&block.display().to_string()) && message.contains("wider"),
         "{message}"
     );
 }
 
+#[test]
+fn bad_grasp_hints_get_errors_naming_the_object() {
+    let dir = tempfile::tempdir().unwrap();
+    let [_, l, _] = write_concave_and_block_objs(dir.path());
+    let l = l.display().to_string();
+    let cases = [
+        ("@grasp=0.1:0", "three coordinates"),
+        ("@grasp=0.1:0:zero", "not a finite number"),
+        ("@grasp=0.1:0:nan", "not a finite number"),
+        ("@grasp=", "not a finite number"),
+        ("@grip=0.1:0:0", "unknown option \"grip\""),
+        ("@grasp=0.1:0:0@grasp=0.1:0:0", "twice"),
+        ("@2@3", "twice"),
+        // Off the material: in the L's empty corner.
+        ("@grasp=0.08:0.08:0.015", "not inside the mesh"),
+    ];
+    for (suffix, needle) in cases {
+        let message = select(&format!("{l}{suffix}")).unwrap_err().to_string();
+        assert!(
+            message.contains(&l) && message.contains(needle),
+            "{suffix}: {message}"
+        );
+    }
+}
 fn docs_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/objects.md")
 }

@@ -5,6 +5,7 @@ use super::*;
 use crate::field::directions_from_centres;
 use nalgebra::Quaternion;
 use vapo_play::episode::{Calibration, CameraFrames, FrameState, GroundTruth};
+use vapo_sim::env::RobotState;
 use vapo_sim::math::{Iso, Point3, UnitQuaternion, Vector3};
 use vapo_sim::render::{iso_to_rows, Camera as PinholeCamera, GripperCameraConfig};
 
@@ -78,12 +79,14 @@ impl Script {
         self.frames.push(FrameState {
             frame_index: t,
             time: t as f64 / 30.0,
-            tcp_pos: self.tcp.coords.into(),
-            tcp_quat_xyzw: [q.i, q.j, q.k, q.w],
-            tcp_euler: [std::f64::consts::PI, 0.0, 0.0],
-            gripper_width: self.width,
-            gripper_closed: closed,
-            joints: [0.0; 7],
+            robot: RobotState {
+                tcp_pos: self.tcp.coords.into(),
+                tcp_quat_xyzw: [q.i, q.j, q.k, q.w],
+                tcp_euler: [std::f64::consts::PI, 0.0, 0.0],
+                gripper_width: self.width,
+                gripper_closed: closed,
+                joints: [0.0; 7],
+            },
             action_abs: [0.0; 7],
             action_rel: [0.0; 7],
         });

@@ -121,19 +121,19 @@ fn plain_layout_round_trips_through_import() {
         let state = &with_depth.frames[t];
         let expected = row(t);
         assert_eq!(
-            state.tcp_pos,
+            state.robot.tcp_pos,
             [expected.tcp_x, expected.tcp_y, expected.tcp_z]
         );
-        assert!((state.gripper_width - expected.gripper_width).abs() < 1e-12);
+        assert!((state.robot.gripper_width - expected.gripper_width).abs() < 1e-12);
         // The state's gripper flag is the previous command; the action carries this frame's.
-        assert_eq!(state.gripper_closed, t >= 3);
+        assert_eq!(state.robot.gripper_closed, t >= 3);
         assert_eq!(state.action_abs[6], if t >= 2 { -1.0 } else { 1.0 });
         let next = row((t + 1).min(FRAMES - 1));
         assert!((state.action_abs[0] - next.tcp_x).abs() < 1e-12);
         assert!(
-            (state.tcp_euler[2] - 0.1 * t as f64).abs() < 1e-9,
+            (state.robot.tcp_euler[2] - 0.1 * t as f64).abs() < 1e-9,
             "{:?}",
-            state.tcp_euler
+            state.robot.tcp_euler
         );
     }
     // 1 cm steps at a 2 cm scale, 0.1 rad yaw steps clipped at 0.05 rad.
@@ -142,7 +142,10 @@ fn plain_layout_round_trips_through_import() {
 
     let without_depth = dataset.episode(1).unwrap();
     assert!(without_depth.gripper_cam.depth.iter().all(|&d| d == 0.0));
-    assert!(without_depth.frames.iter().all(|f| f.joints[6].is_nan()));
+    assert!(without_depth
+        .frames
+        .iter()
+        .all(|f| f.robot.joints[6].is_nan()));
     assert!(dataset.ground_truth(1).is_err());
 }
 

@@ -6,6 +6,7 @@ mod import;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use vapo_sim::env::RobotState;
 use vapo_sim::math::{quat_xyzw, Iso, UnitQuaternion, Vector3};
 
 use crate::episode::{
@@ -59,12 +60,14 @@ pub(crate) fn synthetic_episode(index: usize, frames: usize, seed: u64) -> Episo
             FrameState {
                 frame_index: t,
                 time: frame_time(t),
-                tcp_pos: [0.5, rng.random_range(-0.2..0.2), 0.1],
-                tcp_quat_xyzw: quat_xyzw(&rotation),
-                tcp_euler: [roll, pitch, yaw],
-                gripper_width: rng.random_range(0.0..0.08),
-                gripper_closed: closed,
-                joints: std::array::from_fn(|_| rng.random_range(-2.0..2.0)),
+                robot: RobotState {
+                    tcp_pos: [0.5, rng.random_range(-0.2..0.2), 0.1],
+                    tcp_quat_xyzw: quat_xyzw(&rotation),
+                    tcp_euler: [roll, pitch, yaw],
+                    gripper_width: rng.random_range(0.0..0.08),
+                    gripper_closed: closed,
+                    joints: std::array::from_fn(|_| rng.random_range(-2.0..2.0)),
+                },
                 action_abs: [0.5, 0.0, 0.1, roll, pitch, yaw, grip],
                 action_rel: std::array::from_fn(|j| {
                     if j == 6 {

@@ -21,7 +21,7 @@
 //! let first_rgb = episode.static_cam.rgb_frame(0); // 200 x 200 x 3
 //! let state = &episode.frames[0];
 //! println!("{} frames, TCP at {:?}, {} bytes of RGB, static fx {}", episode.len(),
-//!     state.tcp_pos, first_rgb.len(), cams.static_camera.fx);
+//!     state.robot.tcp_pos, first_rgb.len(), cams.static_camera.fx);
 //! let truth = dataset.ground_truth(0)?; // evaluation only
 //! # let _ = truth;
 //! # Ok::<(), vapo_play::format::FormatError>(())

@@ -5,6 +5,7 @@ use super::*;
 use crate::field::directions_from_centres;
 use nalgebra::Quaternion;
 use vapo_play::episode::{Calibration, CameraFrames, FrameState, GroundTruth};
+use vapo_sim::env::RobotState;
 use vapo_sim::math::{Iso, Point3, UnitQuaternion, Vector3};
 use vapo_sim::render::{iso_to_rows, Camera as PinholeCamera, GripperCameraConfig};
 
@@ -78,12 +79,14 @@ impl Script {
         self.frames.push(FrameState {
             frame_index: t,
             time: t as f64 / 30.0,
-            tcp_pos: self.tcp.coords.into(),
-            tcp_quat_xyzw: [q.i, q.j, q.k, q.w],
-            tcp_euler: [std::f64::consts::PI, 0.0, 0.0],
-            gripper_width: self.width,
-            gripper_closed: closed,
-            joints: [0.0; 7],
+            robot: RobotState {
+                tcp_pos: self.tcp.coords.into(),
+                tcp_quat_xyzw: [q.i, q.j, q.k, q.w],
+                tcp_euler: [std::f64::consts::PI, 0.0, 0.0],
+                gripper_width: self.width,
+                gripper_closed: closed,
+                joints: [0.0; 7],
+            },
             action_abs: [0.0; 7],
             action_rel: [0.0; 7],
         });
@@ -154,9 +157,9 @@ impl Script {
             .frames
             .iter()
             .flat_map(|f| {
-                let [x, y, z, w] = f.tcp_quat_xyzw;
+                let [x, y, z, w] = f.robot.tcp_quat_xyzw;
                 let world_t_tcp = Iso::from_parts(
-                    f.tcp_pos.into(),
+                    f.robot.tcp_pos.into(),
                     UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
                 );
                 floor_depth(&mount.camera(&world_t_tcp))
@@ -329,9 +332,9 @@ fn gripper_frames_of_the_approach_label_the_grasp_point() {
     let mut in_view = 0;
     for (i, &t) in g.frame_index.iter().enumerate() {
         let f = &episode.frames[t];
-        let [x, y, z, w] = f.tcp_quat_xyzw;
+        let [x, y, z, w] = f.robot.tcp_quat_xyzw;
         let world_t_tcp = Iso::from_parts(
-            f.tcp_pos.into(),
+            f.robot.tcp_pos.into(),
             UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
         );
         let camera = mount.camera(&world_t_tcp);
@@ -691,7 +694,7 @@ fn three_episodes() -> Vec<Episode> {
     ];
     // Episode 2 starts with the gripper closed: its first open is no release.
     for f in &mut episodes[2].frames[..5] {
-        f.gripper_closed = true;
+        f.robot.gripper_closed = true;
     }
     episodes
 }

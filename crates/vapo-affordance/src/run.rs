@@ -6,10 +6,10 @@
 //! - `epoch_NNNN.safetensors` + `epoch_NNNN.json`: the model after epoch NNNN (weights,
 //!   [`crate::model::ModelConfig`]);
 //! - `epoch_NNNN.adam.safetensors`: the optimiser's moments and step count then;
-//! - `checkpoint.json`: which epoch files are current and the metrics of every epoch so far.
-//!   It is written (atomically, like every file here) after the epoch files and is the commit
-//!   point: a crash leaves the previous checkpoint intact, and the files of older epochs are
-//!   removed only after it;
+//! - `checkpoint.json`: which epoch files are current, their SHA-256 (checked before they are
+//!   loaded) and the metrics of every epoch so far. It is written (atomically, like every file
+//!   here) after the epoch files and is the commit point: a crash leaves the previous
+//!   checkpoint intact, and the files of older epochs are removed only after it;
 //! - `metrics.csv`, `metrics.png`: the history as a table and as curves, rewritten each epoch.
 //!
 //! Every random draw of epoch `e` (the shuffle, then the augmentation of each batch in order)
@@ -17,6 +17,7 @@
 //! the optimiser state is checkpointed, so resuming after epoch `e` gives the same numbers as
 //! never stopping (on the same device and thread count).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -150,6 +151,50 @@ pub struct DataInfo {
     pub source: String,
     pub training_frames: usize,
     pub validation_frames: usize,
+    /// [`frames_sha256`] of the training and validation frames (absent in runs recorded
+    /// before it was, whose resumes check the frame counts only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sha256: Option<String>,
+}
+
+impl DataInfo {
+    /// The record of `training` and `validation`, read from `source`.
+    pub fn of(
+        source: impl Into<String>,
+        training: &[LabelledFrame],
+        validation: &[LabelledFrame],
+    ) -> Self {
+        Self {
+            source: source.into(),
+            training_frames: training.len(),
+            validation_frames: validation.len(),
+            sha256: Some(frames_sha256(&[training, validation])),
+        }
+    }
+}
+
+/// SHA-256 of labelled frames as read (so independent of how the label files were
+/// compressed): per split its frame count, then per frame its episode, height, width,
+/// pixels, centre count and centres, integers as u64 and centres as f32, little-endian.
+pub fn frames_sha256(splits: &[&[LabelledFrame]]) -> String {
+    let mut hasher = vapo_sim::io::Sha256::default();
+    let mut count = |n: usize, hasher: &mut vapo_sim::io::Sha256| {
+        hasher.update(&(n as u64).to_le_bytes());
+    };
+    for split in splits {
+        count(split.len(), &mut hasher);
+        for frame in *split {
+            for n in [frame.episode, frame.height, frame.width] {
+                count(n, &mut hasher);
+            }
+            hasher.update(&frame.gray);
+            count(frame.centres.len(), &mut hasher);
+            for value in frame.centres.iter().flatten() {
+                hasher.update(&value.to_le_bytes());
+            }
+        }
+    }
+    hasher.finish()
 }
 
 /// `run.json`.
@@ -183,7 +228,65 @@ struct CheckpointFile {
     /// File names inside the run directory.
     model: String,
     optimizer: String,
+    /// SHA-256 of the model's weights and config and of the optimiser state, by file name
+    /// (absent in checkpoints written before it was recorded: those load unchecked).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    sha256: BTreeMap<String, String>,
     history: Vec<EpochRecord>,
+}
+
+impl CheckpointFile {
+    /// The weights, the model config beside them, and the optimiser state.
+    fn files(&self) -> [String; 3] {
+        [
+            self.model.clone(),
+            model_config_name(&self.model),
+            self.optimizer.clone(),
+        ]
+    }
+
+    /// The path of `name`, one of [`files`](Self::files), in `dir`, once its contents match
+    /// the recorded checksum.
+    fn verified(&self, dir: &Path, name: &str) -> Result<PathBuf, TrainError> {
+        let path = dir.join(name);
+        if let Some(expected) = self.sha256.get(name) {
+            let bytes = std::fs::read(&path).map_err(|source| TrainError::Io {
+                path: path.clone(),
+                source,
+            })?;
+            let record = dir.join(CHECKPOINT_FILE);
+            vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy()).map_err(
+                |source| TrainError::Checksum {
+                    path: path.clone(),
+                    source,
+                },
+            )?;
+        }
+        Ok(path)
+    }
+
+    /// The model of this checkpoint, its files checked first.
+    fn load_model(
+        &self,
+        dir: &Path,
+        camera: Camera,
+        device: Device,
+    ) -> Result<AffordanceModel, TrainError> {
+        self.verified(dir, &model_config_name(&self.model))?;
+        Ok(AffordanceModel::load(
+            &self.verified(dir, &self.model)?,
+            camera,
+            device,
+        )?)
+    }
+}
+
+/// The model config file written beside weights `NAME.safetensors`: `NAME.json`.
+fn model_config_name(weights: &str) -> String {
+    Path::new(weights)
+        .with_extension("json")
+        .to_string_lossy()
+        .into_owned()
 }
 
 /// Progress inside an epoch, for a progress bar.
@@ -287,6 +390,19 @@ impl TrainingRun {
             });
         }
         let frame_counts = |d: &DataInfo| (d.training_frames, d.validation_frames);
+        if let (Some(recorded), Some(given)) = (&run_file.data.sha256, &data.sha256) {
+            if recorded != given && frame_counts(&run_file.data) == frame_counts(data) {
+                return Err(TrainError::Run {
+                    path: run_path,
+                    reason: format!(
+                        "the run was trained on other frames than those given, though as \
+                         many ({} training, {} validation): their SHA-256 was {recorded} \
+                         (from {}), the data given has {given}",
+                        data.training_frames, data.validation_frames, run_file.data.source
+                    ),
+                });
+            }
+        }
         if frame_counts(&run_file.data) != frame_counts(data) {
             return Err(TrainError::Run {
                 path: run_path,
@@ -303,7 +419,7 @@ impl TrainingRun {
         }
         let checkpoint_path = dir.join(CHECKPOINT_FILE);
         let (model, trainer, history) = if let Some(checkpoint) = committed_checkpoint(dir)? {
-            let model = AffordanceModel::load(&dir.join(&checkpoint.model), camera, device)?;
+            let model = checkpoint.load_model(dir, camera, device)?;
             if model.config() != &config.model {
                 return Err(TrainError::Run {
                     path: dir.join(&checkpoint.model),
@@ -315,7 +431,7 @@ impl TrainingRun {
                 });
             }
             let mut trainer = Trainer::new(&model, config.optimizer)?;
-            trainer.load_state(&dir.join(&checkpoint.optimizer))?;
+            trainer.load_state(&checkpoint.verified(dir, &checkpoint.optimizer)?)?;
             if checkpoint.history.len() != checkpoint.epochs_done {
                 return Err(TrainError::Run {
                     path: checkpoint_path,
@@ -497,19 +613,22 @@ impl TrainingRun {
         self.trainer.save_state(&self.dir.join(&optimizer_name))?;
         let previous = read_checkpoint(&self.dir)?;
         self.history.push(record);
-        let checkpoint = CheckpointFile {
+        let mut checkpoint = CheckpointFile {
             epochs_done: self.history.len(),
             model: model_name,
             optimizer: optimizer_name,
+            sha256: BTreeMap::new(),
             history: self.history.clone(),
         };
+        for name in checkpoint.files() {
+            let path = self.dir.join(&name);
+            let digest = vapo_sim::io::sha256_file(&path)
+                .map_err(|source| TrainError::Io { path, source })?;
+            checkpoint.sha256.insert(name, digest);
+        }
         write_json(&self.dir.join(CHECKPOINT_FILE), &checkpoint)?;
         if let Some(previous) = previous {
-            for name in [
-                previous.model.clone(),
-                previous.model.replace(".safetensors", ".json"),
-                previous.optimizer,
-            ] {
+            for name in previous.files() {
                 // Best effort: a leftover file of an older epoch harms nothing.
                 let _ = std::fs::remove_file(self.dir.join(name));
             }
@@ -592,8 +711,24 @@ pub fn load_trained(
         path: dir.join(CHECKPOINT_FILE),
         reason: "missing: no epoch of this run has finished yet".into(),
     })?;
-    let model = AffordanceModel::load(&dir.join(&checkpoint.model), config.model.camera, device)?;
+    let model = checkpoint.load_model(dir, config.model.camera, device)?;
     Ok((config, model))
+}
+
+/// The SHA-256 of the weights [`load_trained`] loads: what identifies a trained model to the
+/// runs that use it.
+pub fn trained_weights_sha256(dir: &Path) -> Result<String, TrainError> {
+    let checkpoint = committed_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
+        path: dir.join(CHECKPOINT_FILE),
+        reason: "missing: no epoch of this run has finished yet".into(),
+    })?;
+    match checkpoint.sha256.get(&checkpoint.model) {
+        Some(digest) => Ok(digest.clone()),
+        None => {
+            let path = dir.join(&checkpoint.model);
+            vapo_sim::io::sha256_file(&path).map_err(|source| TrainError::Io { path, source })
+        }
+    }
 }
 
 impl AffordanceDetector {
@@ -658,6 +793,18 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError
                 ),
             });
         }
+    }
+    let mut files = checkpoint.files().to_vec();
+    files.sort();
+    let recorded: Vec<&String> = checkpoint.sha256.keys().collect();
+    if !recorded.is_empty() && recorded != files.iter().collect::<Vec<_>>() {
+        return Err(TrainError::Run {
+            path,
+            reason: format!(
+                "field `sha256` records the checksums of {recorded:?}, not of the checkpoint's \
+                 files {files:?}"
+            ),
+        });
     }
     Ok(Some(checkpoint))
 }
@@ -843,11 +990,7 @@ mod tests {
     }
 
     fn data_info(training: &[LabelledFrame], validation: &[LabelledFrame]) -> DataInfo {
-        DataInfo {
-            source: "synthetic".into(),
-            training_frames: training.len(),
-            validation_frames: validation.len(),
-        }
+        DataInfo::of("synthetic", training, validation)
     }
 
     fn without_timings(history: &[EpochRecord]) -> Vec<EpochRecord> {
@@ -1034,53 +1177,153 @@ mod tests {
         std::fs::remove_dir_all(dir).unwrap();
     }
 
-    /// Byte mutations of the files a trained model is loaded from (checkpoint JSON, the
-    /// weights' safetensors header, the model JSON): loading gives a model or an error naming
-    /// the damaged file, never a panic.
-    #[test]
-    fn mutated_checkpoint_files_load_or_fail_naming_the_file() {
+    /// A run of one epoch in `test_dir(name)`, with its data record.
+    fn one_epoch_run(name: &str) -> (TestDir, DataInfo) {
         let training = synthetic_frames(4, 0, 5);
         let validation = synthetic_frames(2, 1, 6);
-        let dir = test_dir("fuzz");
-        let mut run = TrainingRun::create(
-            &dir,
-            test_config(),
-            data_info(&training, &validation),
-            Device::Cpu,
-        )
-        .unwrap();
+        let info = data_info(&training, &validation);
+        let dir = test_dir(name);
+        let mut run = TrainingRun::create(&dir, test_config(), info.clone(), Device::Cpu).unwrap();
         run.train_epoch(&training, &validation, |_| {}).unwrap();
-        drop(run);
+        (dir, info)
+    }
+
+    /// checkpoint.json as written before checksums were recorded.
+    fn without_checksums(dir: &Path) -> Vec<u8> {
+        let mut checkpoint: CheckpointFile = read_json(&dir.join(CHECKPOINT_FILE)).unwrap();
+        checkpoint.sha256.clear();
+        serde_json::to_vec_pretty(&checkpoint).unwrap()
+    }
+
+    /// Byte mutations of the files a trained model is loaded from (checkpoint JSON with its
+    /// checksums, the weights' safetensors header, the model JSON): loading gives a model or
+    /// an error naming the damaged file, never a panic. Half the cases strip the checksums
+    /// first (a checkpoint of a run recorded before them), so that the damage reaches the
+    /// parsers.
+    #[test]
+    fn mutated_checkpoint_files_load_or_fail_naming_the_file() {
+        let (dir, _) = one_epoch_run("fuzz");
+        let checkpoint_path = dir.run.join(CHECKPOINT_FILE);
+        let recorded = std::fs::read(&checkpoint_path).unwrap();
+        let unrecorded = without_checksums(&dir);
         let mut rng = ChaCha8Rng::seed_from_u64(17);
-        for name in [CHECKPOINT_FILE, "epoch_0001.json", "epoch_0001.safetensors"] {
-            let path = dir.run.join(name);
-            let pristine = std::fs::read(&path).unwrap();
-            // The safetensors header: its 8-byte length and the JSON after it.
-            let span = if name.ends_with(".safetensors") {
-                8 + u64::from_le_bytes(pristine[..8].try_into().unwrap()) as usize
-            } else {
-                pristine.len()
-            };
-            for case in 0..24 {
-                let mut bytes = pristine.clone();
-                for _ in 0..rng.random_range(1..4) {
-                    let at = rng.random_range(0..span.min(bytes.len()).max(1));
-                    match case % 3 {
-                        0 => bytes[at] ^= rng.random_range(1..=255u8),
-                        1 => bytes.truncate(at),
-                        _ => bytes[at] = rng.random(),
+        for checkpoint in [recorded, unrecorded] {
+            std::fs::write(&checkpoint_path, &checkpoint).unwrap();
+            for name in [CHECKPOINT_FILE, "epoch_0001.json", "epoch_0001.safetensors"] {
+                let path = dir.run.join(name);
+                let pristine = std::fs::read(&path).unwrap();
+                // The safetensors header: its 8-byte length and the JSON after it.
+                let span = if name.ends_with(".safetensors") {
+                    8 + u64::from_le_bytes(pristine[..8].try_into().unwrap()) as usize
+                } else {
+                    pristine.len()
+                };
+                for case in 0..24 {
+                    let mut bytes = pristine.clone();
+                    for _ in 0..rng.random_range(1..4) {
+                        let at = rng.random_range(0..span.min(bytes.len()).max(1));
+                        match case % 3 {
+                            0 => bytes[at] ^= rng.random_range(1..=255u8),
+                            1 => bytes.truncate(at),
+                            _ => bytes[at] = rng.random(),
+                        }
+                        if bytes.is_empty() {
+                            break;
+                        }
                     }
-                    if bytes.is_empty() {
-                        break;
+                    std::fs::write(&path, &bytes).unwrap();
+                    if let Err(e) = load_trained(&dir.run, Device::Cpu) {
+                        assert!(e.to_string().contains(name), "{name} case {case}: {e}");
                     }
                 }
-                std::fs::write(&path, &bytes).unwrap();
-                if let Err(e) = load_trained(&dir.run, Device::Cpu) {
-                    assert!(e.to_string().contains(name), "{name} case {case}: {e}");
-                }
+                std::fs::write(&path, &pristine).unwrap();
             }
-            std::fs::write(&path, &pristine).unwrap();
         }
+    }
+
+    /// The issue's case: 64 bytes flipped inside the weights went unnoticed by evaluation,
+    /// inference and resume.
+    #[test]
+    fn a_checkpoint_file_changed_after_writing_is_refused_naming_it() {
+        let (dir, info) = one_epoch_run("flipped");
+        let weights = dir.run.join("epoch_0001.safetensors");
+        let pristine = std::fs::read(&weights).unwrap();
+        let mut bytes = pristine.clone();
+        let header = 8 + u64::from_le_bytes(pristine[..8].try_into().unwrap()) as usize;
+        let at = header + (bytes.len() - header) / 2;
+        for b in &mut bytes[at..at + 64] {
+            *b ^= 0x5a;
+        }
+        std::fs::write(&weights, &bytes).unwrap();
+        let refused = |error: TrainError, file: &str| {
+            assert!(
+                matches!(&error, TrainError::Checksum { path, .. } if path.ends_with(file)),
+                "{error}"
+            );
+            assert!(error.to_string().contains("checkpoint.json"), "{error}");
+        };
+        refused(
+            load_trained(&dir, Device::Cpu).err().unwrap(),
+            "epoch_0001.safetensors",
+        );
+        refused(
+            TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu)
+                .err()
+                .unwrap(),
+            "epoch_0001.safetensors",
+        );
+        let detector = AffordanceDetector::from_run(&dir, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(
+            detector.to_string().contains("epoch_0001.safetensors"),
+            "{detector}"
+        );
+        std::fs::write(&weights, &pristine).unwrap();
+
+        // The optimiser state matters to a resume only.
+        let adam = dir.run.join("epoch_0001.adam.safetensors");
+        let mut state = std::fs::read(&adam).unwrap();
+        let last = state.len() - 1;
+        state[last] ^= 1;
+        std::fs::write(&adam, &state).unwrap();
+        assert!(load_trained(&dir, Device::Cpu).is_ok());
+        refused(
+            TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu)
+                .err()
+                .unwrap(),
+            "epoch_0001.adam.safetensors",
+        );
+
+        // A checkpoint recorded without checksums loads unchecked.
+        std::fs::write(dir.run.join(CHECKPOINT_FILE), without_checksums(&dir)).unwrap();
+        std::fs::write(&weights, &bytes).unwrap();
+        assert!(load_trained(&dir, Device::Cpu).is_ok());
+        assert!(TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu).is_ok());
+    }
+
+    #[test]
+    fn resume_refuses_other_frames_of_the_same_counts() {
+        let (dir, info) = one_epoch_run("other-data");
+        let other = data_info(&synthetic_frames(4, 0, 50), &synthetic_frames(2, 1, 60));
+        assert_eq!(
+            (other.training_frames, other.validation_frames),
+            (info.training_frames, info.validation_frames)
+        );
+        let error = TrainingRun::resume(&dir, Camera::Gripper, &other, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(
+            error.to_string().contains("other frames") && error.to_string().contains("run.json"),
+            "{error}"
+        );
+        assert!(TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu).is_ok());
+        // A run recorded without the hash resumes on frame counts alone.
+        let path = dir.run.join(RUN_FILE);
+        let mut run_file: RunFile = read_json(&path).unwrap();
+        run_file.data.sha256 = None;
+        write_json(&path, &run_file).unwrap();
+        assert!(TrainingRun::resume(&dir, Camera::Gripper, &other, Device::Cpu).is_ok());
     }
 
     #[test]

@@ -68,6 +68,11 @@ pub enum TrainError {
     Optimizer(#[from] OptimError),
     #[error("{path}: {reason}")]
     Run { path: PathBuf, reason: String },
+    #[error("{path}: {source}")]
+    Checksum {
+        path: PathBuf,
+        source: vapo_sim::io::ChecksumMismatch,
+    },
     #[error("writing the metrics plot {path}: {reason}")]
     Plot { path: PathBuf, reason: String },
     #[error(transparent)]

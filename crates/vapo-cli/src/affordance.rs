@@ -197,11 +197,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
             );
         }
     }
-    let data = DataInfo {
-        source: args.data.display().to_string(),
-        training_frames: training.len(),
-        validation_frames: validation.len(),
-    };
+    let data = DataInfo::of(args.data.display().to_string(), &training, &validation);
     let mut run = if args.resume.is_some() {
         TrainingRun::resume(dir, args.camera, &data, device)?
     } else {

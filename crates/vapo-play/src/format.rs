@@ -10,8 +10,10 @@
 //!
 //! Every file is written to a temporary name and renamed into place. The episode npz is written
 //! last: an episode whose npz exists is complete. Files are byte-reproducible: zip entries carry
-//! a fixed timestamp and the arrays are written in the fixed order of the schema below.
+//! a fixed timestamp and the arrays are written in the fixed order of the schema below. The
+//! manifest records each episode file's SHA-256, checked on read.
 
+use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
@@ -25,8 +27,11 @@ use crate::episode::{Calibration, Episode, FrameState, GroundTruth, TeleopEvent}
 
 /// `manifest.json`'s `format` value.
 pub const FORMAT_NAME: &str = "vapo-play";
-/// Bumped whenever a key, shape, dtype or unit changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// Bumped whenever a key, shape, dtype or unit changes. Version 2 added the episode
+/// checksums; version 1 datasets are read without them.
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest version the reader reads.
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 pub const MANIFEST_FILE: &str = "manifest.json";
 pub const EPISODES_DIR: &str = "episodes";
 pub const GROUND_TRUTH_DIR: &str = "ground_truth";
@@ -87,6 +92,11 @@ pub enum FormatError {
         path: PathBuf,
         field: String,
         reason: String,
+    },
+    #[error("{path}: {source}")]
+    Checksum {
+        path: PathBuf,
+        source: vapo_sim::io::ChecksumMismatch,
     },
 }
 
@@ -279,6 +289,32 @@ pub struct EpisodeEntry {
     pub ground_truth: Option<String>,
     /// The seed the episode was simulated with (simulated data only).
     pub seed: Option<u64>,
+    /// SHA-256 of each of the episode's files at write time (its npz, and for simulated data
+    /// its ground-truth npz and JSON), by path relative to the dataset folder. Absent in format
+    /// version 1.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub sha256: BTreeMap<String, String>,
+}
+
+impl EpisodeEntry {
+    /// The episode's files, relative to the dataset folder: its npz, then (simulated data)
+    /// the ground-truth npz and its JSON companion.
+    pub fn files(&self) -> Vec<String> {
+        let mut files = vec![self.file.clone()];
+        if let Some(npz) = &self.ground_truth {
+            files.push(npz.clone());
+            files.push(ground_truth_info_of(npz));
+        }
+        files
+    }
+}
+
+/// The ground-truth JSON beside a ground-truth npz (relative or absolute).
+pub fn ground_truth_info_of(npz: &str) -> String {
+    Path::new(npz)
+        .with_extension("json")
+        .to_string_lossy()
+        .into_owned()
 }
 
 /// `manifest.json`: everything that holds for the whole dataset.
@@ -640,34 +676,44 @@ pub fn create_dataset_dirs(dir: &Path) -> Result<(), FormatError> {
 }
 
 /// Writes an episode's files into the dataset folder `dir` (ground truth first, the episode npz
-/// last) and returns its manifest entry.
+/// last) and returns its manifest entry, with the files' checksums.
 pub fn write_episode_files(
     dir: &Path,
     episode: &Episode,
     seed: Option<u64>,
     compression: Compression,
 ) -> Result<EpisodeEntry, FormatError> {
+    let mut sha256 = BTreeMap::new();
+    let mut write = |name: String, bytes: Vec<u8>| -> Result<(), FormatError> {
+        write_atomic(&dir.join(&name), &bytes)?;
+        sha256.insert(name, vapo_sim::io::sha256_hex(&bytes));
+        Ok(())
+    };
     let file = episode_file(episode.index);
     let ground_truth = match &episode.ground_truth {
         Some(_) => {
             let npz_name = ground_truth_file(episode.index);
-            let npz_path = dir.join(&npz_name);
-            let (bytes, info) = encode_ground_truth(&npz_path, episode, seed, compression)?;
-            write_atomic(&npz_path, &bytes)?;
-            let info_path = dir.join(ground_truth_info_file(episode.index));
-            write_atomic(&info_path, &to_json_bytes(&info_path, &info)?)?;
+            let (bytes, info) =
+                encode_ground_truth(&dir.join(&npz_name), episode, seed, compression)?;
+            write(npz_name.clone(), bytes)?;
+            let info_name = ground_truth_info_file(episode.index);
+            let info_bytes = to_json_bytes(&dir.join(&info_name), &info)?;
+            write(info_name, info_bytes)?;
             Some(npz_name)
         }
         None => None,
     };
-    let path = dir.join(&file);
-    write_atomic(&path, &encode_episode(&path, episode, compression)?)?;
+    write(
+        file.clone(),
+        encode_episode(&dir.join(&file), episode, compression)?,
+    )?;
     Ok(EpisodeEntry {
         index: episode.index,
         frames: episode.len(),
         file,
         ground_truth,
         seed,
+        sha256,
     })
 }
 

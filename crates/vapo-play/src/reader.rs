@@ -1,9 +1,9 @@
 //! Reading play data back, checking every key, dtype, shape and value range against the schema in
-//! [`crate::format`]; every error names the file and the field.
+//! [`crate::format`] and each file against the checksum the manifest recorded; every error names
+//! the file and the field.
 
 use std::collections::BTreeSet;
-use std::fs::File;
-use std::io::BufReader;
+use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use ndarray::{ArrayD, IxDyn, OwnedRepr};
@@ -11,8 +11,9 @@ use ndarray_npy::{NpzReader, ReadNpyError, ReadNpzError, ReadableElement};
 
 use crate::episode::{CameraFrames, Episode, FrameState, GroundTruth};
 use crate::format::{
-    depth_from_mm, ground_truth_from_parts, Cameras, Extents, Field, FormatError, GroundTruthInfo,
-    Manifest, EPISODE_FIELDS, FORMAT_NAME, FORMAT_VERSION, GROUND_TRUTH_FIELDS, MANIFEST_FILE,
+    depth_from_mm, ground_truth_from_parts, ground_truth_info_of, Cameras, EpisodeEntry, Extents,
+    Field, FormatError, GroundTruthInfo, Manifest, EPISODE_FIELDS, FORMAT_NAME, FORMAT_VERSION,
+    GROUND_TRUTH_FIELDS, MANIFEST_FILE, OLDEST_FORMAT_VERSION,
 };
 
 /// Largest accepted deviation of a stored quaternion's norm from 1.
@@ -60,12 +61,36 @@ impl Dataset {
     /// Episode `index` (its recorded part, without ground truth), with both calibrations.
     pub fn episode(&self, index: usize) -> Result<Episode, FormatError> {
         let entry = self.entry(index)?;
-        read_episode(
-            &self.dir.join(&entry.file),
+        let path = self.dir.join(&entry.file);
+        decode_episode(
+            &path,
+            self.read_checked(entry, &entry.file)?,
             &self.manifest.cameras,
             Some(entry.frames),
             entry.index,
         )
+    }
+
+    /// Checks every file of episode `index` against the checksums the manifest recorded
+    /// (format version 2; a version 1 dataset has none to check).
+    pub fn verify_episode(&self, index: usize) -> Result<(), FormatError> {
+        let entry = self.entry(index)?;
+        for file in entry.files() {
+            self.read_checked(entry, &file)?;
+        }
+        Ok(())
+    }
+
+    /// The bytes of `file`, one of `entry`'s files, checked against its recorded checksum.
+    fn read_checked(&self, entry: &EpisodeEntry, file: &str) -> Result<Vec<u8>, FormatError> {
+        let path = self.dir.join(file);
+        let bytes = std::fs::read(&path).map_err(|e| FormatError::io(&path, e))?;
+        if let Some(expected) = entry.sha256.get(file) {
+            let record = self.dir.join(MANIFEST_FILE);
+            vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy())
+                .map_err(|source| FormatError::Checksum { path, source })?;
+        }
+        Ok(bytes)
     }
 
     /// The ground truth of episode `index` (evaluation only: never feed it to a learner).
@@ -79,11 +104,13 @@ impl Dataset {
                 "this dataset has no ground truth (imported data)",
             )
         })?;
-        let npz = self.dir.join(file);
-        let info = npz.with_extension("json");
-        read_ground_truth(
-            &npz,
-            &info,
+        let info_file = ground_truth_info_of(file);
+        decode_ground_truth(
+            (&self.dir.join(file), self.read_checked(entry, file)?),
+            (
+                &self.dir.join(&info_file),
+                self.read_checked(entry, &info_file)?,
+            ),
             &self.manifest.cameras,
             entry.frames,
             entry.index,
@@ -106,7 +133,11 @@ impl Dataset {
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, FormatError> {
     let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
-    serde_json::from_slice(&bytes).map_err(|source| FormatError::Json {
+    parse_json(path, &bytes)
+}
+
+fn parse_json<T: serde::de::DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, FormatError> {
+    serde_json::from_slice(bytes).map_err(|source| FormatError::Json {
         path: path.to_path_buf(),
         source,
     })
@@ -123,12 +154,13 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, FormatError> {
             format!("expected {FORMAT_NAME:?}, got {:?}", manifest.format),
         ));
     }
-    if manifest.format_version != FORMAT_VERSION {
+    if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&manifest.format_version) {
         return Err(FormatError::invalid(
             path,
             "format_version",
             format!(
-                "this reader reads version {FORMAT_VERSION}, the file is version {}",
+                "this reader reads versions {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION}, the \
+                 file is version {}",
                 manifest.format_version
             ),
         ));
@@ -169,25 +201,70 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, FormatError> {
                 ));
             }
         }
+        check_checksums(path, position, entry, manifest.format_version)?;
     }
     Ok(manifest)
 }
 
-/// An open npz whose key set has been checked against a schema.
+/// Version 2 records a SHA-256 (64 hex digits) for exactly the files of each episode;
+/// version 1 records none.
+fn check_checksums(
+    path: &Path,
+    position: usize,
+    entry: &EpisodeEntry,
+    version: u32,
+) -> Result<(), FormatError> {
+    let field = format!("episodes[{position}].sha256");
+    let recorded: Vec<&String> = entry.sha256.keys().collect();
+    let files = entry.files();
+    let expected: Vec<&String> = match version {
+        1 => Vec::new(),
+        _ => {
+            let mut sorted: Vec<&String> = files.iter().collect();
+            sorted.sort();
+            sorted
+        }
+    };
+    if recorded != expected {
+        return Err(FormatError::invalid(
+            path,
+            &field,
+            format!(
+                "format version {version} records the checksums of {expected:?}, this entry \
+                 of {recorded:?}"
+            ),
+        ));
+    }
+    match entry.sha256.iter().find(|(_, digest)| {
+        !(digest.len() == 64
+            && digest
+                .bytes()
+                .all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')))
+    }) {
+        Some((file, digest)) => Err(FormatError::invalid(
+            path,
+            &field,
+            format!("{file:?}: {digest:?} is not a SHA-256 (64 lowercase hex digits)"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// An npz in memory whose key set has been checked against a schema.
 struct CheckedNpz {
     path: PathBuf,
-    npz: NpzReader<BufReader<File>>,
+    npz: NpzReader<Cursor<Vec<u8>>>,
     names: BTreeSet<String>,
 }
 
 impl CheckedNpz {
-    fn open(path: &Path, schema: &[Field]) -> Result<CheckedNpz, FormatError> {
-        let file = File::open(path).map_err(|e| FormatError::io(path, e))?;
+    /// `bytes` are the contents of the file at `path` (named in errors).
+    fn open(path: &Path, bytes: Vec<u8>, schema: &[Field]) -> Result<CheckedNpz, FormatError> {
         let archive_error = |e: ReadNpzError| FormatError::Archive {
             path: path.to_path_buf(),
             reason: e.to_string(),
         };
-        let mut npz = NpzReader::new(BufReader::new(file)).map_err(archive_error)?;
+        let mut npz = NpzReader::new(Cursor::new(bytes)).map_err(archive_error)?;
         let names: BTreeSet<String> = npz.names().map_err(archive_error)?.into_iter().collect();
         if let Some(field) = schema
             .iter()
@@ -290,8 +367,20 @@ pub fn read_episode(
     expected_frames: Option<usize>,
     index: usize,
 ) -> Result<Episode, FormatError> {
+    let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
+    decode_episode(path, bytes, cameras, expected_frames, index)
+}
+
+/// [`read_episode`] on the file's contents `bytes`.
+fn decode_episode(
+    path: &Path,
+    bytes: Vec<u8>,
+    cameras: &Cameras,
+    expected_frames: Option<usize>,
+    index: usize,
+) -> Result<Episode, FormatError> {
     let schema = EPISODE_FIELDS;
-    let mut npz = CheckedNpz::open(path, schema)?;
+    let mut npz = CheckedNpz::open(path, bytes, schema)?;
     let index_field = schema_field(schema, "frame_index");
     let frame_index: Vec<i64> = {
         let array = npz.read_any_shape::<i64>(index_field)?;
@@ -388,7 +477,25 @@ pub fn read_ground_truth(
     frames: usize,
     episode: usize,
 ) -> Result<GroundTruth, FormatError> {
-    let info: GroundTruthInfo = read_json(info_path)?;
+    let read = |path: &Path| std::fs::read(path).map_err(|e| FormatError::io(path, e));
+    decode_ground_truth(
+        (npz_path, read(npz_path)?),
+        (info_path, read(info_path)?),
+        cameras,
+        frames,
+        episode,
+    )
+}
+
+/// [`read_ground_truth`] on the contents of the npz and the JSON, each with its path.
+fn decode_ground_truth(
+    (npz_path, npz_bytes): (&Path, Vec<u8>),
+    (info_path, info_bytes): (&Path, Vec<u8>),
+    cameras: &Cameras,
+    frames: usize,
+    episode: usize,
+) -> Result<GroundTruth, FormatError> {
+    let info: GroundTruthInfo = parse_json(info_path, &info_bytes)?;
     if info.episode != episode || info.frames != frames {
         return Err(FormatError::invalid(
             info_path,
@@ -401,7 +508,7 @@ pub fn read_ground_truth(
         ));
     }
     let schema = GROUND_TRUTH_FIELDS;
-    let mut npz = CheckedNpz::open(npz_path, schema)?;
+    let mut npz = CheckedNpz::open(npz_path, npz_bytes, schema)?;
     let extents = cameras.extents(frames, info.objects.len());
     let static_seg: Vec<u16> = npz.required("seg_static", schema, &extents)?;
     let gripper_seg: Vec<u16> = npz.required("seg_gripper", schema, &extents)?;

@@ -3,7 +3,9 @@
 //! written one by one, and an interrupted collection resumes where it stopped.
 //!
 //! Episode `e` of a collection with seed `s` depends on `(s, e)` and the configuration only,
-//! so a resumed or extended collection is byte-identical to an uninterrupted one.
+//! so a resumed or extended collection is byte-identical to an uninterrupted one, and an
+//! episode found damaged on disk (its files not those the manifest's checksums record) is
+//! collected again to the same bytes.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -25,12 +27,12 @@ use crate::episode::{
     GroundTruth, TeleopEvent, FPS,
 };
 use crate::format::{
-    create_dataset_dirs, episode_file, ground_truth_info_file, remove_stale_temporaries,
-    to_json_bytes, write_episode_files, write_manifest, Cameras, Compression, EpisodeEntry,
-    FormatError, GroundTruthInfo, Manifest, EPISODES_DIR, FORMAT_NAME, FORMAT_VERSION,
-    GROUND_TRUTH_DIR, MANIFEST_FILE,
+    create_dataset_dirs, episode_file, ground_truth_file, ground_truth_info_file,
+    remove_stale_temporaries, to_json_bytes, write_episode_files, write_manifest, Cameras,
+    Compression, EpisodeEntry, FormatError, GroundTruthInfo, Manifest, EPISODES_DIR, FORMAT_NAME,
+    FORMAT_VERSION, GROUND_TRUTH_DIR, MANIFEST_FILE,
 };
-use crate::reader::read_manifest;
+use crate::reader::{read_episode, read_ground_truth, read_manifest};
 use crate::teleop::{PlayArea, Teleop, TeleopConfig, DRAWER_TARGET};
 
 /// Which scenes a collection plays in.
@@ -107,13 +109,16 @@ pub enum CollectError {
 const MAX_EPISODE_BYTES: usize = 8 << 30;
 
 /// Progress after each episode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct CollectProgress {
     /// Episodes done (written or found complete), of `episodes`.
     pub done: usize,
     pub episodes: usize,
     /// Whether the last episode was found complete on disk rather than collected.
     pub skipped: bool,
+    /// Why the last episode, found on disk, was collected again (a file missing, truncated
+    /// or not matching its recorded checksum).
+    pub recollected: Option<String>,
     pub frames: usize,
 }
 
@@ -126,6 +131,8 @@ pub struct CollectSummary {
     pub frames: usize,
     pub collected_episodes: usize,
     pub collected_frames: usize,
+    /// Of the collected episodes, those found damaged on disk and collected again.
+    pub recollected_episodes: usize,
     pub seconds: f64,
     /// Frames per second of simulation, rendering, recording and writing; None when every
     /// episode was already on disk.
@@ -444,28 +451,91 @@ impl Tally {
     }
 }
 
-/// An episode already on disk: complete when its npz (written last) and its ground-truth JSON
-/// exist; the JSON gives its frame count and log.
-fn completed_episode(dir: &Path, index: usize) -> Result<Option<GroundTruthInfo>, CollectError> {
-    let info_path = dir.join(ground_truth_info_file(index));
-    if !(dir.join(episode_file(index)).is_file() && info_path.is_file()) {
-        return Ok(None);
+/// What a resumed collection finds of an episode.
+enum OnDisk {
+    /// Its files are those recorded (or, unrecorded, read back whole): its entry and log.
+    Complete(EpisodeEntry, GroundTruthInfo),
+    /// Never finished: its episode npz (written last) is absent and the manifest lacks it.
+    Absent,
+    /// Present but damaged: why.
+    Damaged(String),
+}
+
+/// Checks episode `index` in `dir` against `recorded`, its entry in the existing manifest. An
+/// entry with checksums is checked against them; an episode without (a format version 1
+/// dataset, or one written just before a crash, ahead of the manifest) is read back whole
+/// and its checksums computed.
+fn episode_on_disk(
+    dir: &Path,
+    index: usize,
+    recorded: Option<&EpisodeEntry>,
+    cameras: &Cameras,
+) -> OnDisk {
+    let mut entry = EpisodeEntry {
+        index,
+        frames: 0,
+        file: episode_file(index),
+        ground_truth: Some(ground_truth_file(index)),
+        seed: None,
+        sha256: BTreeMap::new(),
+    };
+    if recorded.is_none() && !dir.join(&entry.file).is_file() {
+        return OnDisk::Absent;
     }
-    let bytes = std::fs::read(&info_path).map_err(|e| FormatError::io(&info_path, e))?;
-    let info: GroundTruthInfo =
-        serde_json::from_slice(&bytes).map_err(|source| FormatError::Json {
-            path: info_path.clone(),
-            source,
-        })?;
-    Ok(Some(info))
+    let info_path = dir.join(ground_truth_info_file(index));
+    let recorded = recorded.map(|r| r.sha256.clone()).unwrap_or_default();
+    let check = |entry: &mut EpisodeEntry| -> Result<GroundTruthInfo, FormatError> {
+        let files = entry.files();
+        let mut contents = BTreeMap::new();
+        for file in &files {
+            let path = dir.join(file);
+            let bytes = std::fs::read(&path).map_err(|e| FormatError::io(&path, e))?;
+            if let Some(expected) = recorded.get(file) {
+                let record = dir.join(MANIFEST_FILE);
+                vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy())
+                    .map_err(|source| FormatError::Checksum { path, source })?;
+            }
+            contents.insert(file.clone(), bytes);
+        }
+        let info: GroundTruthInfo =
+            serde_json::from_slice(&contents[&files[2]]).map_err(|source| FormatError::Json {
+                path: info_path.clone(),
+                source,
+            })?;
+        if recorded.is_empty() {
+            read_episode(&dir.join(&files[0]), cameras, Some(info.frames), index)?;
+            read_ground_truth(
+                &dir.join(&files[1]),
+                &info_path,
+                cameras,
+                info.frames,
+                index,
+            )?;
+        }
+        entry.frames = info.frames;
+        entry.seed = info.seed;
+        entry.sha256 = contents
+            .iter()
+            .map(|(file, bytes)| (file.clone(), vapo_sim::io::sha256_hex(bytes)))
+            .collect();
+        Ok(info)
+    };
+    match check(&mut entry) {
+        Ok(info) => OnDisk::Complete(entry, info),
+        Err(error) => OnDisk::Damaged(error.to_string()),
+    }
 }
 
 /// Checks that an existing manifest in `dir` came from the same seed, config and cameras, and
-/// holds no more episodes than asked for.
-fn check_resumable(dir: &Path, fresh: &Manifest, requested: usize) -> Result<(), CollectError> {
+/// holds no more episodes than asked for; returns its episode entries.
+fn check_resumable(
+    dir: &Path,
+    fresh: &Manifest,
+    requested: usize,
+) -> Result<Vec<EpisodeEntry>, CollectError> {
     let path = dir.join(MANIFEST_FILE);
     if !path.is_file() {
-        return Ok(());
+        return Ok(Vec::new());
     }
     let existing = read_manifest(&path)?;
     // Compare as read back: JSON float parsing may differ from the value in the last bit.
@@ -502,7 +572,7 @@ fn check_resumable(dir: &Path, fresh: &Manifest, requested: usize) -> Result<(),
             existing.episodes.len(),
         )));
     }
-    Ok(())
+    Ok(existing.episodes)
 }
 
 /// Collects `episodes` episodes seeded by `seed` into `out`, skipping episodes already complete
@@ -561,7 +631,7 @@ pub fn collect(
         config,
         episodes: Vec::new(),
     };
-    check_resumable(out, &manifest, episodes)?;
+    let recorded = check_resumable(out, &manifest, episodes)?;
     create_dataset_dirs(out)?;
     for sub in [EPISODES_DIR, GROUND_TRUTH_DIR] {
         remove_stale_temporaries(&out.join(sub))?;
@@ -575,20 +645,20 @@ pub fn collect(
     if cfg.scenes != Scenes::Tabletop {
         tally.interactions.insert(DRAWER_TARGET.into(), 0);
     }
-    let (mut collected_episodes, mut collected_frames) = (0, 0);
+    let (mut collected_episodes, mut collected_frames, mut recollected_episodes) = (0, 0, 0);
     let mut busy_seconds = 0.0;
     for index in 0..episodes {
         let seed_e = episode_seed(seed, index);
-        let (entry, skipped) = match completed_episode(out, index)? {
-            Some(info) => {
+        let (complete, recollected) =
+            match episode_on_disk(out, index, recorded.get(index), &manifest.cameras) {
+                OnDisk::Complete(entry, info) => (Some((entry, info)), None),
+                OnDisk::Absent => (None, None),
+                OnDisk::Damaged(reason) => (None, Some(reason)),
+            };
+        recollected_episodes += usize::from(recollected.is_some());
+        let (entry, skipped) = match complete {
+            Some((entry, info)) => {
                 tally.add(&info.events);
-                let entry = EpisodeEntry {
-                    index,
-                    frames: info.frames,
-                    file: episode_file(index),
-                    ground_truth: Some(crate::format::ground_truth_file(index)),
-                    seed: info.seed,
-                };
                 (entry, true)
             }
             None => {
@@ -610,6 +680,7 @@ pub fn collect(
             done: index + 1,
             episodes,
             skipped,
+            recollected,
             frames: manifest.episodes.iter().map(|e| e.frames).sum(),
         });
     }
@@ -622,6 +693,7 @@ pub fn collect(
         frames: manifest.episodes.iter().map(|e| e.frames).sum(),
         collected_episodes,
         collected_frames,
+        recollected_episodes,
         seconds: busy_seconds,
         frames_per_s: (collected_frames > 0).then(|| collected_frames as f64 / busy_seconds),
         grasp_attempts: tally.grasp_attempts,

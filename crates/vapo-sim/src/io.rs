@@ -1,6 +1,8 @@
-//! Crash-safe file writing: a file appears complete or not at all.
+//! Crash-safe file writing (a file appears complete or not at all) and the SHA-256 checksums
+//! that datasets and checkpoints record of their files, so a file damaged after it was written
+//! is refused by name instead of read.
 
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The temporary name a file is written under before it is renamed into place.
@@ -48,6 +50,72 @@ pub fn stays_inside(name: &str) -> bool {
         && path
             .components()
             .all(|c| matches!(c, std::path::Component::Normal(_)))
+}
+
+/// SHA-256 fed piece by piece, finished as 64 lowercase hex digits.
+#[derive(Clone, Debug, Default)]
+pub struct Sha256(sha2::Sha256);
+
+impl Sha256 {
+    pub fn update(&mut self, bytes: &[u8]) {
+        sha2::Digest::update(&mut self.0, bytes);
+    }
+
+    pub fn finish(self) -> String {
+        sha2::Digest::finalize(self.0)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+}
+
+/// SHA-256 of `bytes` as 64 lowercase hex digits: what `sha256sum FILE` and Python's
+/// `hashlib.sha256(open(FILE, "rb").read()).hexdigest()` print for the file.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    let mut hasher = Sha256::default();
+    hasher.update(bytes);
+    hasher.finish()
+}
+
+/// SHA-256 of a file's contents, read in pieces.
+pub fn sha256_file(path: &Path) -> std::io::Result<String> {
+    let mut file = std::fs::File::open(path)?;
+    let mut hasher = Sha256::default();
+    let mut buffer = vec![0u8; 1 << 20];
+    loop {
+        match file.read(&mut buffer)? {
+            0 => break,
+            n => hasher.update(&buffer[..n]),
+        }
+    }
+    Ok(hasher.finish())
+}
+
+/// A file whose contents are not those recorded when it was written.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "its SHA-256 is {actual}, not the {expected} recorded in {record} when it was written: \
+     the file was damaged or changed since"
+)]
+pub struct ChecksumMismatch {
+    pub expected: String,
+    pub actual: String,
+    /// The file holding the record (`manifest.json`, `checkpoint.json`).
+    pub record: String,
+}
+
+/// Checks `bytes` (a file's contents) against the checksum `expected` that `record` holds.
+pub fn check_sha256(bytes: &[u8], expected: &str, record: &str) -> Result<(), ChecksumMismatch> {
+    let actual = sha256_hex(bytes);
+    if actual == expected {
+        Ok(())
+    } else {
+        Err(ChecksumMismatch {
+            expected: expected.to_string(),
+            actual,
+            record: record.to_string(),
+        })
+    }
 }
 
 #[cfg(test)]
@@ -104,6 +172,20 @@ mod tests {
         assert_eq!(error.to_string(), "disk full");
         assert_eq!(std::fs::read(&path).unwrap(), b"old");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn sha256_matches_the_standard_test_vector_for_bytes_and_files() {
+        let abc = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
+        assert_eq!(sha256_hex(b"abc"), abc);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("abc");
+        std::fs::write(&path, b"abc").unwrap();
+        assert_eq!(sha256_file(&path).unwrap(), abc);
+        assert!(check_sha256(b"abc", abc, "manifest.json").is_ok());
+        let error = check_sha256(b"abd", abc, "manifest.json").unwrap_err();
+        assert!(error.to_string().contains("manifest.json"), "{error}");
+        assert!(error.to_string().contains(abc), "{error}");
     }
 
     #[test]

@@ -78,6 +78,73 @@ fn same_seed_gives_identical_files_and_a_crashed_run_resumes_to_them() {
 }
 
 #[test]
+fn a_damaged_episode_is_collected_again_to_its_original_bytes() {
+    let cfg = small_config(30);
+    let dir = scratch_dir("collect-damaged");
+    collect(&dir, &cfg, 3, 8, &mut |_| {}).unwrap();
+    let reference = files(&dir);
+    let npz = dir.join(episode_file(1));
+    let bytes = std::fs::read(&npz).unwrap();
+    std::fs::write(&npz, &bytes[..bytes.len() - 100]).unwrap();
+    std::fs::remove_file(dir.join(ground_truth_file(2))).unwrap();
+    let mut reasons = Vec::new();
+    let resumed = collect(&dir, &cfg, 3, 8, &mut |p| {
+        reasons.push(p.recollected.clone())
+    })
+    .unwrap();
+    assert_eq!(
+        (resumed.collected_episodes, resumed.recollected_episodes),
+        (2, 2)
+    );
+    assert_eq!(reasons[0], None);
+    let why = |k: usize| reasons[k].clone().unwrap();
+    assert!(
+        why(1).contains("episode_000001.npz") && why(1).contains("SHA-256"),
+        "{}",
+        why(1)
+    );
+    assert!(
+        why(2).contains("ground_truth/episode_000002.npz") && why(2).contains("os error 2"),
+        "{}",
+        why(2)
+    );
+    assert!(reference == files(&dir), "the collected-again files differ");
+    let again = collect(&dir, &cfg, 3, 8, &mut |_| {}).unwrap();
+    assert_eq!(
+        (again.collected_episodes, again.recollected_episodes),
+        (0, 0)
+    );
+}
+
+#[test]
+fn a_version_1_dataset_resumes_to_the_checksummed_files_of_a_fresh_run() {
+    let cfg = small_config(30);
+    let (old, fresh) = (scratch_dir("collect-v1"), scratch_dir("collect-v2"));
+    collect(&old, &cfg, 2, 9, &mut |_| {}).unwrap();
+    collect(&fresh, &cfg, 3, 9, &mut |_| {}).unwrap();
+    // The manifest as format version 1 wrote it: no checksums.
+    let path = old.join(MANIFEST_FILE);
+    let mut manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    manifest["format_version"] = 1.into();
+    for entry in manifest["episodes"].as_array_mut().unwrap() {
+        entry.as_object_mut().unwrap().remove("sha256");
+    }
+    std::fs::write(&path, serde_json::to_vec_pretty(&manifest).unwrap()).unwrap();
+    assert_eq!(Dataset::open(&old).unwrap().len(), 2);
+    // Unrecorded episodes are read back whole: a truncated one is collected again.
+    let npz = old.join(episode_file(0));
+    let bytes = std::fs::read(&npz).unwrap();
+    std::fs::write(&npz, &bytes[..bytes.len() / 2]).unwrap();
+    let resumed = collect(&old, &cfg, 3, 9, &mut |_| {}).unwrap();
+    assert_eq!(
+        (resumed.collected_episodes, resumed.recollected_episodes),
+        (2, 1)
+    );
+    assert!(files(&fresh) == files(&old), "the upgraded dataset differs");
+}
+
+#[test]
 fn resuming_with_other_arguments_is_refused() {
     let cfg = small_config(10);
     let dir = scratch_dir("collect-mismatch");

@@ -11,10 +11,11 @@ use zip::{ZipArchive, ZipWriter};
 use super::{scratch_dir, small_cameras, synthetic_episode, ScratchDir};
 use crate::episode::Episode;
 use crate::format::{
-    depth_from_mm, depth_to_mm, encode_episode, episode_file, write_episode_files, write_manifest,
-    Compression, FormatError, Manifest, FORMAT_NAME, FORMAT_VERSION,
+    depth_from_mm, depth_to_mm, encode_episode, episode_file, ground_truth_info_file,
+    write_episode_files, write_manifest, Compression, FormatError, Manifest, FORMAT_NAME,
+    FORMAT_VERSION, MANIFEST_FILE,
 };
-use crate::reader::Dataset;
+use crate::reader::{read_manifest, Dataset};
 
 const FRAMES: usize = 6;
 
@@ -122,7 +123,19 @@ fn add_array<A: WriteNpyExt>(writer: &mut ZipWriter<Cursor<Vec<u8>>>, name: &str
     array.write_npy(writer).unwrap();
 }
 
+/// Rewrites the manifest of `dir` as format version 1, which records no checksums: the damage
+/// a test made then reaches the decoder, whose checks hold for such datasets.
+fn as_version_1(dir: &Path) {
+    let mut manifest = read_manifest(&dir.join(MANIFEST_FILE)).unwrap();
+    manifest.format_version = 1;
+    for entry in &mut manifest.episodes {
+        entry.sha256.clear();
+    }
+    write_manifest(dir, &manifest).unwrap();
+}
+
 fn episode_error(dir: &Path) -> FormatError {
+    as_version_1(dir);
     Dataset::open(dir).unwrap().episode(0).unwrap_err()
 }
 
@@ -259,11 +272,89 @@ fn corrupt_ground_truth_is_named() {
     rewrite_npz(&path, &["object_in_grip"], |w| {
         add_array(w, "object_in_grip", &Array2::<u8>::zeros((FRAMES, 2)))
     });
+    as_version_1(&dir);
     let error = Dataset::open(&dir).unwrap().ground_truth(0).unwrap_err();
     assert!(
         matches!(&error, FormatError::Dtype { field, .. } if field == "object_in_grip"),
         "{error}"
     );
+}
+
+#[test]
+fn a_file_changed_after_writing_is_refused_naming_it_and_the_manifest() {
+    let (dir, _) = new_dataset("checksum");
+    let dataset = Dataset::open(&dir).unwrap();
+    dataset.verify_episode(0).unwrap();
+    let path = episode_path(&dir);
+    let pristine = std::fs::read(&path).unwrap();
+    // 64 bytes flipped in the middle of the file.
+    let mut bytes = pristine.clone();
+    let middle = bytes.len() / 2;
+    for b in &mut bytes[middle..middle + 64] {
+        *b ^= 0xff;
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    for error in [
+        dataset.episode(0).unwrap_err(),
+        dataset.verify_episode(0).unwrap_err(),
+    ] {
+        assert!(
+            matches!(&error, FormatError::Checksum { path: p, .. } if *p == path),
+            "{error}"
+        );
+        let message = error.to_string();
+        assert!(
+            message.contains("manifest.json") && message.contains("SHA-256"),
+            "{message}"
+        );
+    }
+    std::fs::write(&path, &pristine).unwrap();
+    let info = dir.join(ground_truth_info_file(0));
+    let text = std::fs::read_to_string(&info).unwrap();
+    std::fs::write(&info, text.replacen("\"seed\": 7", "\"seed\": 8", 1)).unwrap();
+    let error = dataset.ground_truth(0).unwrap_err();
+    assert!(
+        matches!(&error, FormatError::Checksum { path, .. } if *path == info),
+        "{error}"
+    );
+    assert!(dataset.episode(0).is_ok());
+}
+
+#[test]
+fn version_1_is_read_without_checksums_and_version_2_requires_them() {
+    let (dir, episode) = new_dataset("versions");
+    let path = dir.join(MANIFEST_FILE);
+    let checksummed = read_manifest(&path).unwrap();
+    assert_eq!(checksummed.format_version, 2);
+    let files: Vec<&String> = checksummed.episodes[0].sha256.keys().collect();
+    assert_eq!(
+        files,
+        [
+            "episodes/episode_000000.npz",
+            "ground_truth/episode_000000.json",
+            "ground_truth/episode_000000.npz"
+        ]
+    );
+    as_version_1(&dir);
+    let old = Dataset::open(&dir).unwrap();
+    assert_eq!(old.episode(0).unwrap().frames, quantised(episode).frames);
+    old.verify_episode(0).unwrap();
+
+    let mut stripped = checksummed.clone();
+    stripped.episodes[0].sha256.clear();
+    write_manifest(&dir, &stripped).unwrap();
+    let error = Dataset::open(&dir).unwrap_err();
+    assert!(
+        matches!(&error, FormatError::Invalid { field, .. } if field == "episodes[0].sha256"),
+        "{error}"
+    );
+    let mut not_hex = checksummed.clone();
+    for digest in not_hex.episodes[0].sha256.values_mut() {
+        *digest = digest.to_uppercase();
+    }
+    write_manifest(&dir, &not_hex).unwrap();
+    let error = Dataset::open(&dir).unwrap_err().to_string();
+    assert!(error.contains("64 lowercase hex digits"), "{error}");
 }
 
 #[test]
@@ -277,7 +368,10 @@ fn manifest_with_a_foreign_format_is_rejected() {
         .unwrap();
     std::fs::write(
         &path,
-        text.replace("\"format_version\": 1", "\"format_version\": 99"),
+        text.replace(
+            &format!("\"format_version\": {FORMAT_VERSION}"),
+            "\"format_version\": 99",
+        ),
     )
     .unwrap();
     let error = Dataset::open(&dir).unwrap_err();
@@ -289,8 +383,9 @@ fn manifest_with_a_foreign_format_is_rejected() {
 
 mod fuzz {
     //! Byte mutations of every file a reader opens (episode npz, ground-truth npz and JSON,
-    //! manifest): each read ends in the data or an error naming the damaged file, never a
-    //! panic.
+    //! manifest, its checksums included): each read ends in the data or an error naming the
+    //! damaged file, never a panic. Half the cases read a version 1 manifest, which records no
+    //! checksums, so that the damage reaches the decoders.
 
     use super::*;
     use proptest::prelude::*;
@@ -319,6 +414,7 @@ mod fuzz {
         fn mutated_play_data_files_give_the_data_or_an_error_naming_the_file(
             file in 0usize..4,
             level in 0u32..2,
+            version_1 in any::<bool>(),
             edits in proptest::collection::vec((0usize..1 << 20, 0u8..4, any::<u8>()), 1..6),
         ) {
             let dir = scratch_dir("fuzz");
@@ -327,6 +423,9 @@ mod fuzz {
             write_episode_files(&dir, &episode, Some(7), Compression { level }).unwrap();
             let mut manifest = write_dataset(&dir, std::slice::from_ref(&episode));
             manifest.episodes.truncate(1);
+            if version_1 {
+                as_version_1(&dir);
+            }
             let name = [
                 episode_file(0),
                 crate::format::ground_truth_file(0),

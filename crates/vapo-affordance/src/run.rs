@@ -178,7 +178,7 @@ impl DataInfo {
 /// pixels, centre count and centres, integers as u64 and centres as f32, little-endian.
 pub fn frames_sha256(splits: &[&[LabelledFrame]]) -> String {
     let mut hasher = vapo_sim::io::Sha256::default();
-    let mut count = |n: usize, hasher: &mut vapo_sim::io::Sha256| {
+    let count = |n: usize, hasher: &mut vapo_sim::io::Sha256| {
         hasher.update(&(n as u64).to_le_bytes());
     };
     for split in splits {

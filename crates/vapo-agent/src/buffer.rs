@@ -363,7 +363,7 @@ impl ReplayBuffer {
         stored: &mut BTreeMap<String, Tensor>,
         prefix: &str,
     ) -> Result<(), String> {
-        let mut take = |name: &str| crate::take_tensor(stored, &format!("{prefix}{name}"));
+        let mut take = |name: &str| vapo_nn::optim::take_tensor(stored, &format!("{prefix}{name}"));
         let shape = i64s(&take("shape")?)?;
         let expected = [
             self.obs_spec.image_channels as i64,

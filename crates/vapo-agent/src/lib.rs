@@ -25,7 +25,6 @@ pub mod run;
 pub mod sac;
 pub mod task;
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 pub use buffer::{Batch, ReplayBuffer};
@@ -50,14 +49,4 @@ pub enum AgentError {
     Checkpoint { path: PathBuf, reason: String },
     #[error("environment: {0}")]
     Env(Box<dyn std::error::Error + Send + Sync>),
-}
-
-/// Takes the tensor `name` out of a checkpoint's tensors, or says it is missing.
-pub(crate) fn take_tensor(
-    stored: &mut BTreeMap<String, tch::Tensor>,
-    name: &str,
-) -> Result<tch::Tensor, String> {
-    stored
-        .remove(name)
-        .ok_or_else(|| format!("tensor `{name}` is missing"))
 }

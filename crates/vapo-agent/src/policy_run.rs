@@ -1,14 +1,19 @@
 //! A VAPO or local-SAC training run on the simulator's lift task: its directory, periodic
 //! deterministic evaluation, metrics.csv and the learning-curve PNG, and exact resume.
 //!
-//! `RUN/run.json` holds the configuration and the affordance model runs; `RUN/checkpoint`
-//! `.safetensors` the whole trainer (agent, optimisers, replay, counters, episode records);
-//! `RUN/evals.json` the evaluation points. Both are rewritten every
-//! `checkpoint_every_episodes` episodes and at the end, evaluations first, so that a run
-//! stopped anywhere resumes from its last checkpoint and then repeats the uninterrupted run
-//! step for step: the metrics it writes are byte-identical. A run trains whole episodes: it
-//! stops at the first episode end at or after the requested step count.
+//! `RUN/run.json` holds the configuration, the affordance model runs and the SHA-256 of their
+//! weights; `RUN/checkpoint_EEEEEE.safetensors` the whole trainer after E episodes (agent,
+//! optimisers, replay, counters, episode records); `RUN/checkpoint.json` which checkpoint is
+//! current and its SHA-256, checked before it is loaded; `RUN/evals.json` the evaluation
+//! points. They are rewritten every `checkpoint_every_episodes` episodes and at the end:
+//! evaluations, then the trainer, then checkpoint.json, the commit point (the previous
+//! trainer file is removed after it). A run stopped anywhere resumes from its last checkpoint
+//! and then repeats the uninterrupted run step for step: the files it writes are
+//! byte-identical. A run trains whole episodes: it stops at the first episode end at or after
+//! the requested step count. Runs written before checkpoint.json existed hold one
+//! `checkpoint.safetensors`, loaded unchecked.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -27,6 +32,9 @@ use crate::AgentError;
 
 /// The seed stream of the periodic evaluations.
 const EVAL_STREAM: u64 = 5;
+pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+/// The one trainer file of runs written before checkpoint.json.
+const UNRECORDED_CHECKPOINT: &str = "checkpoint.safetensors";
 
 /// Everything a run is made of besides its models.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -109,6 +117,22 @@ pub struct Models {
 struct RunFile {
     config: PolicyConfig,
     models: Models,
+    /// SHA-256 of each affordance model's weights when the run began, by `Models` field
+    /// (absent in runs recorded before it was): a resume refuses models trained further or
+    /// replaced since.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    model_sha256: BTreeMap<String, String>,
+}
+
+/// `RUN/checkpoint.json`: the commit point of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckpointRecord {
+    episodes: u64,
+    step: u64,
+    /// The trainer file, a plain name inside the run directory.
+    file: String,
+    sha256: String,
 }
 
 /// One periodic evaluation.
@@ -162,7 +186,12 @@ impl PolicyRun {
         }
         std::fs::create_dir_all(dir).map_err(|e| run_error(dir, e.to_string()))?;
         let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
-        let file = RunFile { config, models };
+        let mut file = RunFile {
+            config,
+            models,
+            model_sha256: BTreeMap::new(),
+        };
+        file.model_sha256 = model_checksums(&file)?;
         let env = build_env(&file)?;
         let trainer = fresh_trainer(&file, &env)?;
         let json = serde_json::to_vec_pretty(&file).expect("a run file serialises");
@@ -185,25 +214,40 @@ impl PolicyRun {
         let file: RunFile =
             serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
         file.config.validate()?;
+        let current = model_checksums(&file)?;
+        if let Some((field, recorded)) = file
+            .model_sha256
+            .iter()
+            .find(|(field, digest)| current.get(*field) != Some(*digest))
+        {
+            return Err(run_error(
+                &path,
+                format!(
+                    "{field}'s weights had SHA-256 {recorded} when this run began, now {}: the \
+                     affordance run was trained further or replaced; train a new policy run",
+                    current.get(field).map_or("none", String::as_str)
+                ),
+            ));
+        }
         let env = build_env(&file)?;
-        let checkpoint = dir.join("checkpoint.safetensors");
-        let (trainer, evals) = if checkpoint.exists() {
-            let trainer = Trainer::load(
-                &checkpoint,
-                file.config.sac.clone(),
-                env.obs_spec(),
-                env.action_spec(),
-            )?;
-            let evals_path = dir.join("evals.json");
-            let text =
-                std::fs::read(&evals_path).map_err(|e| run_error(&evals_path, e.to_string()))?;
-            let mut evals: Vec<EvalPoint> =
-                serde_json::from_slice(&text).map_err(|e| run_error(&evals_path, e.to_string()))?;
-            // Evaluations are written before the checkpoint: drop any taken after it.
-            evals.retain(|e| e.step <= trainer.step());
-            (trainer, evals)
-        } else {
-            (fresh_trainer(&file, &env)?, Vec::new())
+        let (trainer, evals) = match committed_checkpoint(dir)? {
+            Some(checkpoint) => {
+                let trainer = Trainer::load(
+                    &checkpoint,
+                    file.config.sac.clone(),
+                    env.obs_spec(),
+                    env.action_spec(),
+                )?;
+                let evals_path = dir.join("evals.json");
+                let text = std::fs::read(&evals_path)
+                    .map_err(|e| run_error(&evals_path, e.to_string()))?;
+                let mut evals: Vec<EvalPoint> = serde_json::from_slice(&text)
+                    .map_err(|e| run_error(&evals_path, e.to_string()))?;
+                // Evaluations are written before the checkpoint: drop any taken after it.
+                evals.retain(|e| e.step <= trainer.step());
+                (trainer, evals)
+            }
+            None => (fresh_trainer(&file, &env)?, Vec::new()),
         };
         Ok(Self {
             _lock: lock,
@@ -328,12 +372,32 @@ impl PolicyRun {
         Ok(())
     }
 
-    /// Evaluations, then the trainer, then metrics.csv and the curve.
+    /// Evaluations, then the trainer and its record, then metrics.csv and the curve.
     fn checkpoint(&self) -> Result<(), AgentError> {
         let evals = serde_json::to_vec_pretty(&self.evals).expect("evaluations serialise");
         write(&self.dir.join("evals.json"), &evals)?;
-        self.trainer
-            .save(&self.dir.join("checkpoint.safetensors"))?;
+        let episodes = self.trainer.episodes().len() as u64;
+        let name = format!("checkpoint_{episodes:06}.safetensors");
+        let path = self.dir.join(&name);
+        self.trainer.save(&path)?;
+        let record_path = self.dir.join(CHECKPOINT_FILE);
+        let previous = read_record(&record_path)?;
+        let record = CheckpointRecord {
+            episodes,
+            step: self.trainer.step(),
+            file: name,
+            sha256: vapo_sim::io::sha256_file(&path)
+                .map_err(|e| run_error(&path, e.to_string()))?,
+        };
+        let json = serde_json::to_vec_pretty(&record).expect("a checkpoint record serialises");
+        write(&record_path, &json)?;
+        let superseded = previous.map(|p| p.file).into_iter();
+        for old in superseded.chain([UNRECORDED_CHECKPOINT.to_string()]) {
+            if old != record.file {
+                // Best effort: a leftover older checkpoint harms nothing.
+                let _ = std::fs::remove_file(self.dir.join(old));
+            }
+        }
         write(&self.dir.join("metrics.csv"), self.metrics_csv().as_bytes())?;
         let curve = self.dir.join("learning_curve.png");
         let name = match self.file.config.method {
@@ -383,6 +447,79 @@ impl PolicyRun {
         }
         csv
     }
+}
+
+fn read_record(path: &Path) -> Result<Option<CheckpointRecord>, AgentError> {
+    match std::fs::read(path) {
+        Ok(text) => serde_json::from_slice(&text)
+            .map(Some)
+            .map_err(|e| run_error(path, e.to_string())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(run_error(path, e.to_string())),
+    }
+}
+
+/// The trainer file a resume loads, checked against checkpoint.json (a run written before it
+/// existed has one unchecked `checkpoint.safetensors`); None for a run stopped before its
+/// first checkpoint. Trainer files without their record are an error, never a fresh start.
+fn committed_checkpoint(dir: &Path) -> Result<Option<PathBuf>, AgentError> {
+    let record_path = dir.join(CHECKPOINT_FILE);
+    if let Some(record) = read_record(&record_path)? {
+        if !vapo_sim::io::stays_inside(&record.file) || record.file.contains(['/', '\\']) {
+            return Err(run_error(
+                &record_path,
+                format!(
+                    "field `file` is {:?}: checkpoint files must be plain names inside the run \
+                     directory",
+                    record.file
+                ),
+            ));
+        }
+        let path = dir.join(&record.file);
+        let bytes = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
+        vapo_sim::io::check_sha256(&bytes, &record.sha256, &record_path.to_string_lossy())
+            .map_err(|e| run_error(&path, e.to_string()))?;
+        return Ok(Some(path));
+    }
+    let unrecorded = dir.join(UNRECORDED_CHECKPOINT);
+    if unrecorded.is_file() {
+        return Ok(Some(unrecorded));
+    }
+    let entries = std::fs::read_dir(dir).map_err(|e| run_error(dir, e.to_string()))?;
+    let mut orphans: Vec<String> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("checkpoint_") && n.ends_with(".safetensors"))
+        .collect();
+    orphans.sort();
+    match orphans.last() {
+        None => Ok(None),
+        Some(latest) => Err(run_error(
+            &record_path,
+            format!(
+                "missing, yet {} checkpoint files are present (the latest {latest}): the run's \
+                 record of which checkpoint is current was deleted; restore it, or train a new \
+                 run in another directory",
+                orphans.len()
+            ),
+        )),
+    }
+}
+
+/// The SHA-256 of the weights of each affordance model the run loads.
+fn model_checksums(file: &RunFile) -> Result<BTreeMap<String, String>, AgentError> {
+    let mut models = vec![("static_model", &file.models.static_model)];
+    if let (Method::Vapo, Some(dir)) = (file.config.method, &file.models.gripper_model) {
+        models.push(("gripper_model", dir));
+    }
+    models
+        .into_iter()
+        .map(|(field, dir)| {
+            vapo_affordance::run::trained_weights_sha256(dir)
+                .map(|digest| (field.to_string(), digest))
+                .map_err(|e| run_error(dir, e.to_string()))
+        })
+        .collect()
 }
 
 fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentError> {

@@ -184,12 +184,12 @@ impl Trainer {
             reason,
         };
         let mut stored: BTreeMap<String, Tensor> = read_safetensors(path)?;
-        let counters = crate::take_tensor(&mut stored, "run.counters").map_err(fail)?;
+        let counters = vapo_nn::optim::take_tensor(&mut stored, "run.counters").map_err(fail)?;
         let counters = Vec::<i64>::try_from(counters).map_err(|e| fail(e.to_string()))?;
         let [seed, step] = counters[..] else {
             return Err(fail("`run.counters` must hold 2 values".into()));
         };
-        let records = crate::take_tensor(&mut stored, "run.episodes").map_err(fail)?;
+        let records = vapo_nn::optim::take_tensor(&mut stored, "run.episodes").map_err(fail)?;
         let records = Vec::<u8>::try_from(records).map_err(|e| fail(e.to_string()))?;
         let episodes: Vec<EpisodeRecord> =
             serde_json::from_slice(&records).map_err(|e| fail(format!("`run.episodes`: {e}")))?;

@@ -611,7 +611,7 @@ impl Sac {
         stored: &mut BTreeMap<String, Tensor>,
         prefix: &str,
     ) -> Result<(), String> {
-        let mut take = |name: &str| crate::take_tensor(stored, &format!("{prefix}{name}"));
+        let mut take = |name: &str| vapo_nn::optim::take_tensor(stored, &format!("{prefix}{name}"));
         let architecture = Vec::<u8>::try_from(take("architecture")?).map_err(|e| e.to_string())?;
         let stored_architecture: Architecture = serde_json::from_slice(&architecture)
             .map_err(|e| format!("`{prefix}architecture` is unreadable: {e}"))?;

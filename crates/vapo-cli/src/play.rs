@@ -47,6 +47,14 @@ pub fn run_collect(args: CollectArgs) -> Result<()> {
     }
     let bar = progress(args.episodes as u64, "collect");
     let summary = collect(&args.out, &cfg, args.episodes, args.seed, &mut |p| {
+        if let Some(reason) = &p.recollected {
+            bar.suspend(|| {
+                eprintln!(
+                    "warning: episode {} was damaged ({reason}): collected again",
+                    p.done - 1
+                )
+            });
+        }
         bar.set_position(p.done as u64);
     })
     .with_context(|| format!("collecting into {}", args.out.display()))?;

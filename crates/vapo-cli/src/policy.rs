@@ -82,7 +82,14 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
                     "--resume continues a run with its own configuration: drop --config and --set"
                 );
             }
-            PolicyRun::open(dir)?
+            let run = PolicyRun::open(dir)?;
+            if run.steps() == 0 {
+                eprintln!(
+                    "warning: {} has no checkpoint yet: training starts at step 0",
+                    dir.display()
+                );
+            }
+            run
         }
         _ => bail!("give either --out for a new run or --resume RUN"),
     };

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{collect_small, last_json, path, run, vapo};
+use common::{collect_and_label, last_json, path, run, vapo};
 
 fn as_refs(args: &[String]) -> Vec<&str> {
     args.iter().map(String::as_str).collect()
@@ -12,13 +12,8 @@ fn as_refs(args: &[String]) -> Vec<&str> {
 #[test]
 fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
     let dir = tempfile::tempdir().unwrap();
-    let (play, labels, model) = (
-        dir.path().join("play"),
-        dir.path().join("labels"),
-        dir.path().join("run"),
-    );
-    collect_small(&play);
-    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+    let (play, labels) = collect_and_label(dir.path());
+    let model = dir.path().join("run");
     let train = |extra: &[&str]| {
         let mut args = vec![
             "train-affordance",

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{collect_small, path, run, vapo};
+use common::{collect_and_label, last_json, path, run, vapo};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -144,6 +144,39 @@ fn collect_messages_name_seeds_plainly_and_missing_files_once() {
 }
 
 #[test]
+fn a_rerun_collect_collects_damaged_episodes_again_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("play");
+    vapo(&collect_args(&data, "6", "20"));
+    let read = |name: &str| std::fs::read(data.join(name)).unwrap();
+    let names = [
+        "manifest.json",
+        "episodes/episode_000001.npz",
+        "ground_truth/episode_000000.npz",
+        "ground_truth/episode_000000.json",
+    ];
+    let before: Vec<Vec<u8>> = names.iter().map(|n| read(n)).collect();
+    let npz = data.join(names[1]);
+    std::fs::write(&npz, &before[1][..before[1].len() / 2]).unwrap();
+    std::fs::remove_file(data.join(names[2])).unwrap();
+    let mut args = collect_args(&data, "6", "20");
+    args.push("--json");
+    let rerun = vapo(&args);
+    let summary = last_json(&rerun);
+    assert_eq!(summary["recollected_episodes"], 2, "{summary}");
+    assert_eq!(summary["collected_episodes"], 2, "{summary}");
+    let message = stderr(&rerun);
+    assert_eq!(message.matches("collected again").count(), 2, "{message}");
+    assert!(
+        message.contains("episode_000001.npz") && message.contains("episode_000000.npz"),
+        "{message}"
+    );
+    for (name, bytes) in names.iter().zip(&before) {
+        assert!(read(name) == *bytes, "{name} differs from the original");
+    }
+}
+
+#[test]
 fn a_manifest_pointing_outside_its_dataset_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("play");
@@ -188,18 +221,13 @@ fn train(labels: &Path, out: &[&str], epochs: &str) -> std::process::Output {
 #[test]
 fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
     let dir = tempfile::tempdir().unwrap();
-    let (play, labels, model) = (
-        dir.path().join("play"),
-        dir.path().join("labels"),
-        dir.path().join("run"),
-    );
-    collect_small(&play);
-    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+    let (play, labels) = collect_and_label(dir.path());
+    let model = dir.path().join("run");
 
     // --epochs 0 trains nothing and reports no metrics files.
     let none = train(&labels, &["--out", path(&dir.path().join("empty"))], "0");
     assert!(none.status.success(), "{}", stderr(&none));
-    let summary = common::last_json(&none);
+    let summary = last_json(&none);
     assert!(summary.get("metrics_csv").is_none(), "{summary}");
     let resumed_empty = train(&labels, &["--resume", path(&dir.path().join("empty"))], "0");
     assert!(
@@ -240,6 +268,70 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
             "{message}"
         );
     }
+
+    std::fs::write(&checkpoint, &saved).unwrap();
+
+    // 64 bytes flipped inside the weights: eval, predict and --resume refuse them by name.
+    let weights = model.join("epoch_0001.safetensors");
+    let pristine = std::fs::read(&weights).unwrap();
+    let mut flipped = pristine.clone();
+    let middle = flipped.len() / 2;
+    for b in &mut flipped[middle..middle + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&weights, &flipped).unwrap();
+    for attempt in [
+        train(&labels, &["--resume", path(&model)], "2"),
+        run(&[
+            "eval-affordance",
+            "--model",
+            path(&model),
+            "--data",
+            path(&labels),
+            "--device",
+            "cpu",
+        ]),
+        run(&[
+            "predict-affordance",
+            "--model",
+            path(&model),
+            "--scenes",
+            "1",
+            "--device",
+            "cpu",
+            "--out",
+            path(&dir.path().join("predicted")),
+        ]),
+    ] {
+        let message = stderr(&attempt);
+        assert!(!attempt.status.success(), "{message}");
+        assert!(
+            message.contains("epoch_0001.safetensors")
+                && message.contains("SHA-256")
+                && message.contains("checkpoint.json"),
+            "{message}"
+        );
+    }
+    std::fs::write(&weights, &pristine).unwrap();
+
+    // Labels of the same frames with other centres: as many frames, other data.
+    let other = dir.path().join("other-labels");
+    vapo(&[
+        "label",
+        "--play",
+        path(&play),
+        "--out",
+        path(&other),
+        "--set",
+        "depth_check.enabled=false",
+    ]);
+    let other_data = train(&other, &["--resume", path(&model)], "2");
+    let message = stderr(&other_data);
+    assert!(!other_data.status.success());
+    assert!(
+        message.contains("run.json") && message.contains("other frames than those given"),
+        "{message}"
+    );
 
     std::fs::remove_file(&checkpoint).unwrap();
     let lost = train(&labels, &["--resume", path(&model)], "2");

@@ -8,13 +8,11 @@ mod common;
 
 use std::path::Path;
 
-use common::{collect_small, last_json, path, run, vapo};
+use common::{collect_and_label, last_json, path, run, vapo};
 
 /// Labels and one-epoch static and gripper models in `dir`.
 fn tiny_models(dir: &Path) {
-    let (play, labels) = (dir.join("play"), dir.join("labels"));
-    collect_small(&play);
-    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+    let (_, labels) = collect_and_label(dir);
     for camera in ["static", "gripper"] {
         vapo(&[
             "train-affordance",
@@ -48,6 +46,13 @@ const SMALL: [&str; 12] = [
     "--objects",
     "hammer_1,marker",
 ];
+
+/// The trainer file checkpoint.json names.
+fn current_checkpoint(run_dir: &Path) -> String {
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("checkpoint.json")).unwrap()).unwrap();
+    record["file"].as_str().unwrap().to_string()
+}
 
 fn train(dir: &Path, out: &str, steps: &str) -> serde_json::Value {
     let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
@@ -92,13 +97,14 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let run_dir = dir.path().join("whole");
     for file in [
         "run.json",
-        "checkpoint.safetensors",
+        "checkpoint.json",
         "evals.json",
         "metrics.csv",
         "learning_curve.png",
     ] {
         assert!(run_dir.join(file).exists(), "{file}");
     }
+    let checkpoint = current_checkpoint(&run_dir);
 
     let half = train(dir.path(), "half", "60");
     assert!(half["steps"].as_u64().unwrap() < whole["steps"].as_u64().unwrap());
@@ -112,7 +118,8 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "--json",
     ]));
     assert_eq!(resumed["steps"], whole["steps"]);
-    for file in ["metrics.csv", "evals.json", "checkpoint.safetensors"] {
+    assert_eq!(current_checkpoint(&half_dir), checkpoint);
+    for file in ["metrics.csv", "evals.json", "checkpoint.json", &checkpoint] {
         assert_eq!(
             std::fs::read(run_dir.join(file)).unwrap(),
             std::fs::read(half_dir.join(file)).unwrap(),
@@ -156,4 +163,53 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     ]);
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("run.json"));
+
+    // A damaged trainer file, a lost checkpoint.json and affordance models trained further
+    // are refused by name; none of them restarts the run.
+    let resume = || {
+        run(&[
+            "train-policy",
+            "--resume",
+            path(&half_dir),
+            "--steps",
+            "200",
+        ])
+    };
+    let refused = |needles: &[&str]| {
+        let out = resume();
+        let message = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!out.status.success(), "{message}");
+        for needle in needles {
+            assert!(message.contains(needle), "{needle}: {message}");
+        }
+    };
+    let trainer = half_dir.join(&checkpoint);
+    let pristine = std::fs::read(&trainer).unwrap();
+    let mut flipped = pristine.clone();
+    let middle = flipped.len() / 2;
+    for b in &mut flipped[middle..middle + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&trainer, &flipped).unwrap();
+    refused(&[&checkpoint, "SHA-256", "checkpoint.json"]);
+    std::fs::write(&trainer, &pristine).unwrap();
+    let record = half_dir.join("checkpoint.json");
+    let saved = std::fs::read(&record).unwrap();
+    std::fs::remove_file(&record).unwrap();
+    refused(&["checkpoint.json: missing", &checkpoint]);
+    std::fs::write(&record, &saved).unwrap();
+    vapo(&[
+        "train-affordance",
+        "--data",
+        path(&dir.path().join("labels")),
+        "--camera",
+        "static",
+        "--resume",
+        path(&dir.path().join("static")),
+        "--epochs",
+        "2",
+        "--device",
+        "cpu",
+    ]);
+    refused(&["static_model", "trained further"]);
 }

@@ -178,9 +178,7 @@ impl Adam {
         prefix: &str,
     ) -> Result<(), String> {
         let step_name = format!("{prefix}step");
-        let step = stored
-            .remove(&step_name)
-            .ok_or_else(|| format!("tensor `{step_name}` is missing"))?;
+        let step = take_tensor(stored, &step_name)?;
         if step.kind() != Kind::Int64 || step.numel() != 1 || step.int64_value(&[0]) < 0 {
             return Err(format!("`{step_name}` must hold one non-negative int64"));
         }
@@ -188,9 +186,7 @@ impl Adam {
         for parameter in &self.parameters {
             for moment_name in ["first_moment", "second_moment"] {
                 let name = format!("{prefix}{moment_name}.{}", parameter.name);
-                let value = stored
-                    .remove(&name)
-                    .ok_or_else(|| format!("tensor `{name}` is missing"))?;
+                let value = take_tensor(stored, &name)?;
                 if value.size() != parameter.value.size() || value.kind() != parameter.value.kind()
                 {
                     return Err(format!(
@@ -232,6 +228,13 @@ impl Adam {
             None => Ok(()),
         }
     }
+}
+
+/// Takes the tensor `name` out of a checkpoint's tensors, or says it is missing.
+pub fn take_tensor(stored: &mut BTreeMap<String, Tensor>, name: &str) -> Result<Tensor, String> {
+    stored
+        .remove(name)
+        .ok_or_else(|| format!("tensor `{name}` is missing"))
 }
 
 /// Writes named tensors as one safetensors file through a synced temporary file.

@@ -2,7 +2,7 @@
 //! collect the small play dataset several tests start from.
 #![allow(dead_code)] // each test file uses its own subset
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Runs `vapo` with `args`, whatever its exit status.
@@ -52,4 +52,12 @@ pub fn collect_small(play: &Path) {
         "--out",
         path(play),
     ]);
+}
+
+/// [`collect_small`] into `dir/play`, labelled into `dir/labels`; returns both folders.
+pub fn collect_and_label(dir: &Path) -> (PathBuf, PathBuf) {
+    let (play, labels) = (dir.join("play"), dir.join("labels"));
+    collect_small(&play);
+    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+    (play, labels)
 }

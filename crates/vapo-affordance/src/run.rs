@@ -1153,7 +1153,9 @@ mod tests {
             .unwrap();
         assert!(error.to_string().contains("4 training"), "{error}");
 
-        // A checkpoint whose weights do not fit the run's network.
+        // A checkpoint whose weights do not fit the run's network (recorded without checksums,
+        // which would refuse the replaced file before its shapes are read).
+        std::fs::write(dir.join(CHECKPOINT_FILE), without_checksums(&dir)).unwrap();
         let checkpoint: CheckpointFile = read_json(&dir.join(CHECKPOINT_FILE)).unwrap();
         let wider = ModelConfig {
             decoder_channels: [32, 16, 12],

@@ -100,16 +100,7 @@ fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
     let out = run(&as_refs(&train(&["--out", path(&model)])));
     assert!(String::from_utf8_lossy(&out.stderr).contains("already holds a run"));
 
-    let eval = last_json(&vapo(&[
-        "eval-affordance",
-        "--model",
-        path(&model),
-        "--data",
-        path(&labels),
-        "--device",
-        "cpu",
-        "--json",
-    ]));
+    let eval = last_json(&common::eval_affordance(&model, &labels));
     let frames =
         first["training_frames"].as_u64().unwrap() + first["validation_frames"].as_u64().unwrap();
     assert_eq!(eval["val_frames"].as_u64().unwrap(), frames);

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{collect_and_label, last_json, path, run, vapo};
+use common::{collect_and_label, eval_affordance, flip_64_bytes, last_json, path, run, vapo};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -251,15 +251,7 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
     .unwrap();
     for attempt in [
         train(&labels, &["--resume", path(&model)], "2"),
-        run(&[
-            "eval-affordance",
-            "--model",
-            path(&model),
-            "--data",
-            path(&labels),
-            "--device",
-            "cpu",
-        ]),
+        eval_affordance(&model, &labels),
     ] {
         let message = stderr(&attempt);
         assert!(!attempt.status.success());
@@ -273,24 +265,10 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
 
     // 64 bytes flipped inside the weights: eval, predict and --resume refuse them by name.
     let weights = model.join("epoch_0001.safetensors");
-    let pristine = std::fs::read(&weights).unwrap();
-    let mut flipped = pristine.clone();
-    let middle = flipped.len() / 2;
-    for b in &mut flipped[middle..middle + 64] {
-        *b ^= 0x5a;
-    }
-    std::fs::write(&weights, &flipped).unwrap();
+    let pristine = flip_64_bytes(&weights);
     for attempt in [
         train(&labels, &["--resume", path(&model)], "2"),
-        run(&[
-            "eval-affordance",
-            "--model",
-            path(&model),
-            "--data",
-            path(&labels),
-            "--device",
-            "cpu",
-        ]),
+        eval_affordance(&model, &labels),
         run(&[
             "predict-affordance",
             "--model",

@@ -184,13 +184,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         }
     };
     let trainer = half_dir.join(&checkpoint);
-    let pristine = std::fs::read(&trainer).unwrap();
-    let mut flipped = pristine.clone();
-    let middle = flipped.len() / 2;
-    for b in &mut flipped[middle..middle + 64] {
-        *b ^= 0x5a;
-    }
-    std::fs::write(&trainer, &flipped).unwrap();
+    let pristine = common::flip_64_bytes(&trainer);
     refused(&[&checkpoint, "SHA-256", "checkpoint.json"]);
     std::fs::write(&trainer, &pristine).unwrap();
     let record = half_dir.join("checkpoint.json");

@@ -61,3 +61,29 @@ pub fn collect_and_label(dir: &Path) -> (PathBuf, PathBuf) {
     vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
     (play, labels)
 }
+
+/// `vapo eval-affordance` of the run `model` on `labels`, on the CPU, whatever its exit status.
+pub fn eval_affordance(model: &Path, labels: &Path) -> Output {
+    run(&[
+        "eval-affordance",
+        "--model",
+        path(model),
+        "--data",
+        path(labels),
+        "--device",
+        "cpu",
+        "--json",
+    ])
+}
+
+/// Flips 64 bytes in the middle of the file at `path`; returns its previous contents.
+pub fn flip_64_bytes(path: &Path) -> Vec<u8> {
+    let pristine = std::fs::read(path).unwrap();
+    let mut flipped = pristine.clone();
+    let middle = flipped.len() / 2;
+    for b in &mut flipped[middle..middle + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(path, &flipped).unwrap();
+    pristine
+}

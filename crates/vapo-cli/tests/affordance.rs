@@ -12,7 +12,7 @@ fn as_refs(args: &[String]) -> Vec<&str> {
 #[test]
 fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
     let dir = tempfile::tempdir().unwrap();
-    let (play, labels) = collect_and_label(dir.path());
+    let (_, labels) = collect_and_label(dir.path());
     let model = dir.path().join("run");
     let train = |extra: &[&str]| {
         let mut args = vec![

@@ -2,7 +2,7 @@
 //! collect the small play dataset several tests start from.
 #![allow(dead_code)] // each test file uses its own subset
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Runs `vapo` with `args`, whatever its exit status.
@@ -52,4 +52,38 @@ pub fn collect_small(play: &Path) {
         "--out",
         path(play),
     ]);
+}
+
+/// [`collect_small`] into `dir/play`, labelled into `dir/labels`; returns both folders.
+pub fn collect_and_label(dir: &Path) -> (PathBuf, PathBuf) {
+    let (play, labels) = (dir.join("play"), dir.join("labels"));
+    collect_small(&play);
+    vapo(&["label", "--play", path(&play), "--out", path(&labels)]);
+    (play, labels)
+}
+
+/// `vapo eval-affordance` of the run `model` on `labels`, on the CPU, whatever its exit status.
+pub fn eval_affordance(model: &Path, labels: &Path) -> Output {
+    run(&[
+        "eval-affordance",
+        "--model",
+        path(model),
+        "--data",
+        path(labels),
+        "--device",
+        "cpu",
+        "--json",
+    ])
+}
+
+/// Flips 64 bytes in the middle of the file at `path`; returns its previous contents.
+pub fn flip_64_bytes(path: &Path) -> Vec<u8> {
+    let pristine = std::fs::read(path).unwrap();
+    let mut flipped = pristine.clone();
+    let middle = flipped.len() / 2;
+    for b in &mut flipped[middle..middle + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(path, &flipped).unwrap();
+    pristine
 }

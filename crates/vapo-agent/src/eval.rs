@@ -10,7 +10,7 @@ use nalgebra::Point3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use vapo_sim::objects::ObjectSpec;
 
 use crate::approach::TargetChoice;
@@ -27,7 +27,7 @@ pub enum EvalError {
 }
 
 /// How one object fared.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ObjectResult {
     pub name: String,
     pub episodes: usize,
@@ -36,7 +36,7 @@ pub struct ObjectResult {
     pub approach_failures: usize,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     pub episodes: usize,
     pub successes: usize,

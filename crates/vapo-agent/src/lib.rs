@@ -7,13 +7,15 @@
 //! On the simulator: [`approach`] (static-camera centres to a target point and the scripted
 //! motion above it), [`reward`] (the local policy's reward and the gripper camera's target
 //! refinement), [`task`] (one episode of the local task: approach, hand-over, neighbourhood,
-//! for VAPO and local-SAC alike) and [`eval`] (every object of a set as the target in turn).
+//! for VAPO and local-SAC alike), [`eval`] (every object of a set as the target in turn) and
+//! [`experiment`] (the paper's claims end to end, with the report).
 
 pub mod approach;
 pub mod bench;
 pub mod buffer;
 pub mod env;
 pub mod eval;
+pub mod experiment;
 pub mod nets;
 pub mod obs;
 pub mod pendulum;

@@ -7,6 +7,7 @@ mod affordance;
 mod bench;
 mod config;
 mod demo;
+mod experiment;
 mod label;
 mod output;
 mod play;
@@ -56,6 +57,9 @@ enum Command {
     TrainPolicy(policy::TrainPolicyArgs),
     /// Evaluate a trained policy: every object of a set as the target in turn.
     Eval(policy::EvalArgs),
+    /// The paper's claims end to end (play, labels, models, policies, evaluation), resumable,
+    /// with DIR/report.md and DIR/summary.json.
+    Experiment(experiment::ExperimentArgs),
 }
 
 fn main() {
@@ -74,6 +78,7 @@ fn main() {
         Command::Label(args) => label::run(args),
         Command::TrainPolicy(args) => policy::train(args),
         Command::Eval(args) => policy::eval(args),
+        Command::Experiment(args) => experiment::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {}", output::error_chain(&err));

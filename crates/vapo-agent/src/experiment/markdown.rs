@@ -1,0 +1,243 @@
+//! `DIR/report.md`: every claim's figures beside the paper's, the tables, the curves, the
+//! stages' wall times and the commands that rerun it.
+
+use std::path::Path;
+
+use super::report::{line, object_table_markdown, or_dash, table, Spread};
+use super::{DrawerResult, ExperimentConfig, LiftResult, Summary, ZeroShotResult};
+use crate::experiment::report::MethodResult;
+
+/// The report of a finished run.
+pub fn report(summary: &Summary, config: &ExperimentConfig) -> String {
+    let mut out = String::new();
+    line(
+        &mut out,
+        format!("# vapo experiment {}\n", summary.claim.name()),
+    );
+    line(
+        &mut out,
+        format!(
+            "{} policy seeds per method; every figure below is computed from the runs in this \
+             directory. Spreads are mean [min, max] over seeds.\n",
+            config.seeds
+        ),
+    );
+    for lift in &summary.lift {
+        lift_section(&mut out, lift, &summary.out);
+    }
+    if let Some(zero_shot) = &summary.zero_shot {
+        zero_shot_section(&mut out, zero_shot);
+    }
+    if let Some(drawer) = &summary.drawer {
+        drawer_section(&mut out, drawer, &summary.out);
+    }
+    line(&mut out, "## Stages\n");
+    let rows: Vec<Vec<String>> = summary
+        .stages
+        .iter()
+        .map(|row| {
+            vec![
+                row.name.clone(),
+                format!("{:?}", row.record.last).to_lowercase(),
+                format!("{:.0}", row.record.wall_s),
+            ]
+        })
+        .collect();
+    table(&mut out, &["stage", "this time", "wall time (s)"], &rows);
+    line(
+        &mut out,
+        "\nA reused stage shows the wall time of the run that made it.\n",
+    );
+    line(&mut out, "## Commands\n");
+    line(
+        &mut out,
+        format!(
+            "Ran as:\n\n```\n{}\n```\n\nReruns exactly (every setting is in experiment.toml; \
+             up-to-date stages are reused):\n\n```\n{}\n```",
+            summary.command, summary.rerun
+        ),
+    );
+    out
+}
+
+fn spread(value: &Option<Spread>, decimals: usize) -> String {
+    or_dash(value.as_ref(), |s| s.text(decimals))
+}
+
+fn relative(path: &Path, base: &Path) -> String {
+    path.strip_prefix(base)
+        .unwrap_or(path)
+        .display()
+        .to_string()
+}
+
+fn methods_table(
+    out: &mut String,
+    vapo: &MethodResult,
+    local_sac: &MethodResult,
+    objects: usize,
+    paper: [String; 2],
+) {
+    let mut rows = vec![
+        vec![
+            "final evaluation success".to_string(),
+            paper[0].clone(),
+            spread(&vapo.success, 2),
+            spread(&local_sac.success, 2),
+        ],
+        vec![
+            format!("objects lifted in the final evaluation, of {objects}"),
+            "-".into(),
+            spread(&vapo.objects_lifted, 1),
+            spread(&local_sac.objects_lifted, 1),
+        ],
+    ];
+    for (i, (v, l)) in vapo.steps_to.iter().zip(&local_sac.steps_to).enumerate() {
+        rows.push(vec![
+            format!("env steps to evaluation success {}", v.threshold),
+            if i == 1 { paper[1].clone() } else { "-".into() },
+            v.text(),
+            l.text(),
+        ]);
+    }
+    rows.push(vec![
+        "env steps trained".into(),
+        "400k".into(),
+        format!("{:?}", vapo.steps_trained),
+        format!("{:?}", local_sac.steps_trained),
+    ]);
+    table(out, &["figure", "paper", "VAPO", "local-SAC"], &rows);
+}
+
+fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
+    line(out, format!("## {}\n", lift.claim.name()));
+    line(
+        out,
+        format!(
+            "Objects `{}`, {} env steps per run. Paper: {}.\n",
+            lift.objects, lift.steps, lift.paper.text
+        ),
+    );
+    let paper = [
+        or_dash(lift.paper.vapo_success, |s| format!("{s:.2} (VAPO)")),
+        or_dash(lift.paper.steps_to_0_6, |(v, l)| {
+            format!("{}k (VAPO), {}k (local-SAC)", v / 1000, l / 1000)
+        }),
+    ];
+    methods_table(
+        out,
+        &lift.vapo,
+        &lift.local_sac,
+        lift.per_object.len(),
+        paper,
+    );
+    line(out, "");
+    let rows: Vec<Vec<String>> = lift
+        .speed_up
+        .iter()
+        .map(|s| {
+            let paper = if s.threshold == 0.6 && lift.paper.steps_to_0_6.is_some() {
+                "4x"
+            } else {
+                "-"
+            };
+            vec![s.threshold.to_string(), paper.into(), s.text.clone()]
+        })
+        .collect();
+    table(
+        out,
+        &["threshold", "paper", "local-SAC steps / VAPO steps"],
+        &rows,
+    );
+    line(
+        out,
+        format!(
+            "\n![learning curves]({})\n",
+            relative(&lift.learning_curves, base)
+        ),
+    );
+    line(out, "Per object, final evaluation, summed over seeds:\n");
+    object_table_markdown(out, &lift.per_object, lift.vapo.seeds.len());
+    line(out, "");
+}
+
+fn zero_shot_section(out: &mut String, zero_shot: &ZeroShotResult) {
+    line(out, "## zero-shot\n");
+    line(
+        out,
+        format!(
+            "The lift-seen policies on objects no stage trained on, {} attempts per object; an \
+             object counts as lifted when one attempt succeeds. Paper: {} of 15 (VAPO) against \
+             {} of 15 (local-SAC).\n",
+            zero_shot.attempts, zero_shot.paper.0, zero_shot.paper.1
+        ),
+    );
+    for set in &zero_shot.sets {
+        line(
+            out,
+            format!("### `{}` ({} objects)\n", set.selection, set.objects),
+        );
+        let rows = vec![
+            vec![
+                format!("objects lifted, of {}", set.objects),
+                format!(
+                    "{} / 15 (VAPO), {} / 15 (local-SAC)",
+                    zero_shot.paper.0, zero_shot.paper.1
+                ),
+                spread(&set.vapo.objects_lifted, 1),
+                spread(&set.local_sac.objects_lifted, 1),
+            ],
+            vec![
+                "success rate".to_string(),
+                "-".into(),
+                spread(&set.vapo.success, 2),
+                spread(&set.local_sac.success, 2),
+            ],
+        ];
+        table(out, &["figure", "paper", "VAPO", "local-SAC"], &rows);
+        line(out, "");
+        object_table_markdown(
+            out,
+            &set.per_object,
+            set.vapo.success.as_ref().map_or(0, |s| s.per_seed.len()),
+        );
+        line(out, "");
+    }
+}
+
+fn drawer_section(out: &mut String, drawer: &DrawerResult, base: &Path) {
+    line(out, "## drawer\n");
+    line(
+        out,
+        format!(
+            "Paper: success over 100 episodes {:.2} (VAPO) against {:.2} (local-SAC).\n",
+            drawer.paper.0, drawer.paper.1
+        ),
+    );
+    match (&drawer.vapo, &drawer.local_sac) {
+        (Some(vapo), Some(local_sac)) => {
+            let paper = [
+                format!(
+                    "{:.2} (VAPO), {:.2} (local-SAC)",
+                    drawer.paper.0, drawer.paper.1
+                ),
+                "-".into(),
+            ];
+            methods_table(out, vapo, local_sac, drawer.objects, paper);
+            if let Some(curves) = &drawer.learning_curves {
+                line(
+                    out,
+                    format!("\n![learning curves]({})", relative(curves, base)),
+                );
+            }
+        }
+        _ => line(
+            out,
+            format!(
+                "vapo: {}.",
+                drawer.reason.as_deref().unwrap_or("not available")
+            ),
+        ),
+    }
+    line(out, "");
+}

@@ -1,0 +1,1063 @@
+//! `vapo experiment`: the paper's claims (section V) as one resumable chain of stages, and the
+//! report that sets vapo's figures beside the paper's.
+//!
+//! Stages, each in a directory of `DIR` and each also a single `vapo` command: play
+//! (`DIR/play`), labels (`DIR/labels`), the static and gripper affordance models
+//! (`DIR/static_model`, `DIR/gripper_model`), then per claim a policy run for each method and
+//! seed (`DIR/CLAIM/METHOD-seedS`) and its evaluation (`DIR/CLAIM/eval/METHOD-seedS.json`).
+//!
+//! - lift-seen: the policies train and are evaluated on the seen objects, which the play data
+//!   shows.
+//! - lift-unseen: the same affordance models (trained on play with the seen objects); the
+//!   policies train and are evaluated on the unseen objects, which the affordance models never
+//!   saw (the paper's first generalisation setting).
+//! - zero-shot: the lift-seen policies evaluated on the unseen objects (and on meshes a user
+//!   brings), `zero_shot.attempts` attempts per object.
+//! - drawer: its own play data (drawer scenes) and models, then the policies on the drawer
+//!   task (`env.task = drawer`); reported as not available while the policy refuses that task.
+//!
+//! [`stages`] decides what is reused; [`report`] computes the figures; [`markdown`] writes
+//! `DIR/report.md`. Progress goes through a callback.
+
+pub mod config;
+mod markdown;
+pub mod report;
+pub mod stages;
+
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vapo_affordance::labels::{self, label_play_data, read_split, Split};
+use vapo_affordance::plot::{write_seed_curves, SeedCurves};
+use vapo_affordance::run::{run_config, DataInfo, TrainingRun, CHECKPOINT_FILE, RUN_FILE};
+use vapo_play::reader::{read_manifest, Dataset};
+use vapo_play::recorder::{collect, CollectConfig};
+use vapo_sim::env::TaskKind;
+
+pub use config::{
+    DrawerStage, EvaluationStage, ExperimentConfig, ModelStage, ObjectSets, PlayStage, PolicyStage,
+    Scale, ZeroShotStage,
+};
+use report::{object_table, MethodResult, ObjectRow, SpeedUp, Spread};
+use stages::{read_json, run_stage, same_settings, write_file, write_json, Found, Records, Stage};
+pub use stages::{Action, StageRecord};
+
+use crate::eval::EvalReport;
+use crate::policy_run::{EvalPoint, Models, PolicyConfig, PolicyRun};
+use crate::task::Method;
+use crate::AgentError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error("invalid experiment setting `{field}`: {reason}")]
+    Config { field: String, reason: String },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {reason}", path.display())]
+    Record { path: PathBuf, reason: String },
+    #[error("stage {stage}: {source}")]
+    Stage {
+        stage: String,
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// Which of the paper's claims to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Claim {
+    LiftSeen,
+    LiftUnseen,
+    ZeroShot,
+    Drawer,
+    All,
+}
+
+impl Claim {
+    pub fn name(self) -> &'static str {
+        match self {
+            Claim::LiftSeen => "lift-seen",
+            Claim::LiftUnseen => "lift-unseen",
+            Claim::ZeroShot => "zero-shot",
+            Claim::Drawer => "drawer",
+            Claim::All => "all",
+        }
+    }
+
+    fn includes(self, claim: Claim) -> bool {
+        self == Claim::All || self == claim
+    }
+}
+
+impl std::str::FromStr for Claim {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        [
+            Claim::LiftSeen,
+            Claim::LiftUnseen,
+            Claim::ZeroShot,
+            Claim::Drawer,
+            Claim::All,
+        ]
+        .into_iter()
+        .find(|c| c.name() == s)
+        .ok_or_else(|| {
+            format!(
+                "unknown claim '{s}' (expected lift-seen, lift-unseen, zero-shot, drawer or all)"
+            )
+        })
+    }
+}
+
+/// What the experiment reports as it goes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event<'a> {
+    /// A stage is about to run, continue or be reused; `reason` says why an earlier output
+    /// is not kept.
+    Stage {
+        name: &'a str,
+        action: Action,
+        reason: Option<&'a str>,
+    },
+    /// Progress inside a stage (episodes, batches, env steps).
+    Progress {
+        stage: &'a str,
+        done: u64,
+        total: u64,
+    },
+    NotAvailable {
+        claim: Claim,
+        reason: &'a str,
+    },
+}
+
+pub struct Options {
+    pub claim: Claim,
+    pub dir: PathBuf,
+    pub config: ExperimentConfig,
+    /// The command line that started it, for the record.
+    pub command: String,
+}
+
+/// The figures the paper reports for a lift claim.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PaperLift {
+    pub text: &'static str,
+    pub vapo_success: Option<f64>,
+    /// Env steps to evaluation success 0.6: (VAPO, local-SAC).
+    pub steps_to_0_6: Option<(u64, u64)>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LiftResult {
+    pub claim: Claim,
+    pub objects: String,
+    pub steps: u64,
+    pub paper: PaperLift,
+    pub vapo: MethodResult,
+    pub local_sac: MethodResult,
+    pub speed_up: Vec<SpeedUp>,
+    pub per_object: Vec<ObjectRow>,
+    pub learning_curves: PathBuf,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ZeroShotMethod {
+    pub objects_lifted: Option<Spread>,
+    pub success: Option<Spread>,
+}
+
+/// The lift-seen policies on one object selection.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ZeroShotSet {
+    pub selection: String,
+    pub objects: usize,
+    pub vapo: ZeroShotMethod,
+    pub local_sac: ZeroShotMethod,
+    pub per_object: Vec<ObjectRow>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ZeroShotResult {
+    pub attempts: usize,
+    /// Unseen objects lifted at least once of 15: (VAPO, local-SAC).
+    pub paper: (usize, usize),
+    pub sets: Vec<ZeroShotSet>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DrawerResult {
+    pub available: bool,
+    /// Why not, when not available.
+    pub reason: Option<String>,
+    /// Success over 100 episodes: (VAPO, local-SAC).
+    pub paper: (f64, f64),
+    /// Objects of the drawer scenes' evaluation.
+    pub objects: usize,
+    pub vapo: Option<MethodResult>,
+    pub local_sac: Option<MethodResult>,
+    pub learning_curves: Option<PathBuf>,
+}
+
+/// One stage of an invocation.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StageRow {
+    pub name: String,
+    #[serde(flatten)]
+    pub record: StageRecord,
+}
+
+/// `DIR/summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    pub claim: Claim,
+    pub out: PathBuf,
+    pub lift: Vec<LiftResult>,
+    pub zero_shot: Option<ZeroShotResult>,
+    pub drawer: Option<DrawerResult>,
+    /// The stages this invocation ran or reused, in order.
+    pub stages: Vec<StageRow>,
+    /// The command that ran it, and the one that reruns it exactly.
+    pub command: String,
+    pub rerun: String,
+    pub report: PathBuf,
+}
+
+pub const DRAWER_NOT_AVAILABLE: &str = "not available: the policy supports the lift task only";
+const LIFT_SEEN_PAPER: PaperLift = PaperLift {
+    text: "VAPO learns about 4x faster than local-SAC (0.6 success at 100k steps against 400k) \
+           and reaches 0.90",
+    vapo_success: Some(0.90),
+    steps_to_0_6: Some((100_000, 400_000)),
+};
+const LIFT_UNSEEN_PAPER: PaperLift = PaperLift {
+    text: "VAPO outperforms local-SAC by a large margin in objects lifted and sample efficiency \
+           (a figure only, no number in the text)",
+    vapo_success: None,
+    steps_to_0_6: None,
+};
+
+/// Runs `options.claim` in `options.dir`, reusing every stage whose output is up to date, and
+/// writes `report.md`, `summary.json`, `experiment.toml` and the learning curves there.
+pub fn run(
+    options: &Options,
+    progress: &mut dyn FnMut(&Event),
+) -> Result<Summary, ExperimentError> {
+    options.config.validate()?;
+    let dir = std::path::absolute(&options.dir).map_err(|source| ExperimentError::Io {
+        path: options.dir.clone(),
+        source,
+    })?;
+    std::fs::create_dir_all(&dir).map_err(|source| ExperimentError::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    let toml = toml::to_string(&options.config).map_err(|e| ExperimentError::Config {
+        field: "(the whole configuration)".into(),
+        reason: e.to_string(),
+    })?;
+    let config_file = dir.join("experiment.toml");
+    write_file(&config_file, toml.as_bytes())?;
+    let progress = RefCell::new(progress);
+    let mut runner = Runner {
+        records: Records::open(&dir)?,
+        touched: Vec::new(),
+        dir: dir.clone(),
+        config: &options.config,
+        progress: &progress,
+    };
+    let claim = options.claim;
+    let mut lift = Vec::new();
+    let needs_seen = claim.includes(Claim::LiftSeen) || claim.includes(Claim::ZeroShot);
+    let needs_models = needs_seen || claim.includes(Claim::LiftUnseen);
+    let models = if needs_models {
+        Some(runner.affordance("", &runner.config.play.clone())?)
+    } else {
+        None
+    };
+    let mut seen_runs = Vec::new();
+    if let Some(models) = &models {
+        if needs_seen {
+            let (result, runs) = runner.lift(Claim::LiftSeen, models)?;
+            lift.push(result);
+            seen_runs = runs;
+        }
+        if claim.includes(Claim::LiftUnseen) {
+            lift.push(runner.lift(Claim::LiftUnseen, models)?.0);
+        }
+    }
+    let zero_shot = if claim.includes(Claim::ZeroShot) {
+        Some(runner.zero_shot(&seen_runs)?)
+    } else {
+        None
+    };
+    let drawer = if claim.includes(Claim::Drawer) {
+        Some(runner.drawer()?)
+    } else {
+        None
+    };
+    let rerun = format!(
+        "vapo experiment {} --out {} --config {}",
+        claim.name(),
+        dir.display(),
+        config_file.display()
+    );
+    let summary = Summary {
+        claim,
+        out: dir.clone(),
+        lift,
+        zero_shot,
+        drawer,
+        stages: runner
+            .touched
+            .iter()
+            .map(|name| StageRow {
+                name: name.clone(),
+                record: runner.records.stages[name].clone(),
+            })
+            .collect(),
+        command: options.command.clone(),
+        rerun,
+        report: dir.join("report.md"),
+    };
+    write_json(&dir.join("summary.json"), &summary)?;
+    write_file(
+        &summary.report,
+        markdown::report(&summary, &options.config).as_bytes(),
+    )?;
+    Ok(summary)
+}
+
+/// A trained policy run of a claim.
+struct PolicyOut {
+    method: Method,
+    seed: u64,
+    dir: PathBuf,
+    fingerprint: String,
+}
+
+/// The affordance models of a chain.
+struct Affordance {
+    static_dir: PathBuf,
+    gripper_dir: PathBuf,
+    static_fingerprint: String,
+    gripper_fingerprint: String,
+}
+
+type Progress<'p> = RefCell<&'p mut dyn FnMut(&Event)>;
+
+struct Runner<'a, 'p> {
+    records: Records,
+    /// The stages of this invocation, in order.
+    touched: Vec<String>,
+    dir: PathBuf,
+    config: &'a ExperimentConfig,
+    progress: &'a Progress<'p>,
+}
+
+fn stage_error<E: std::error::Error + Send + Sync + 'static>(
+    stage: &str,
+    error: E,
+) -> ExperimentError {
+    ExperimentError::Stage {
+        stage: stage.to_string(),
+        source: Box::new(error),
+    }
+}
+
+pub fn method_name(method: Method) -> &'static str {
+    match method {
+        Method::Vapo => "vapo",
+        Method::LocalSac => "local-sac",
+    }
+}
+
+/// Env steps a policy run has recorded (its metrics.csv's last episode; 0 without one).
+fn trained_steps(run: &Path) -> Result<u64, ExperimentError> {
+    let path = run.join("metrics.csv");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(source) => return Err(ExperimentError::Io { path, source }),
+    };
+    let Some(last) = text.lines().skip(1).last() else {
+        return Ok(0);
+    };
+    last.split(',')
+        .next()
+        .and_then(|step| step.parse().ok())
+        .ok_or_else(|| ExperimentError::Record {
+            path,
+            reason: format!("the last row does not start with a step: {last:?}"),
+        })
+}
+
+/// Field `key` of a JSON record read from `path`.
+fn record_field<T: serde::de::DeserializeOwned>(
+    value: &serde_json::Value,
+    key: &str,
+    path: &Path,
+) -> Result<T, ExperimentError> {
+    serde_json::from_value(value[key].clone()).map_err(|e| ExperimentError::Record {
+        path: path.to_path_buf(),
+        reason: format!("`{key}`: {e}"),
+    })
+}
+
+/// `evaluate_objects`'s output with the settings it ran with.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EvalFile {
+    selection: String,
+    episodes_per_object: usize,
+    seed: u64,
+    report: EvalReport,
+}
+
+impl Runner<'_, '_> {
+    fn emit(&self, event: &Event) {
+        (self.progress.borrow_mut())(event);
+    }
+
+    fn stage(&mut self, stage: Stage) -> Result<String, ExperimentError> {
+        self.touched.push(stage.name.clone());
+        let progress = self.progress;
+        let outcome = run_stage(&mut self.records, stage, &mut |name, action, reason| {
+            (progress.borrow_mut())(&Event::Stage {
+                name,
+                action,
+                reason,
+            })
+        })?;
+        Ok(outcome.fingerprint)
+    }
+
+    /// Play, labels and both models under `DIR/PREFIX`.
+    fn affordance(
+        &mut self,
+        prefix: &str,
+        play: &PlayStage,
+    ) -> Result<Affordance, ExperimentError> {
+        let base = self.dir.join(prefix);
+        let (play_dir, labels_dir) = (base.join("play"), base.join("labels"));
+        let play_fp = self.play(&format!("{prefix}play"), &play_dir, play)?;
+        let labels_fp = self.labels(&format!("{prefix}labels"), &labels_dir, &play_dir, play_fp)?;
+        let config = self.config;
+        let mut model = |name: &str, stage: &ModelStage| {
+            let dir = base.join(name);
+            let fp = self.model(
+                &format!("{prefix}{name}"),
+                &dir,
+                &labels_dir,
+                labels_fp.clone(),
+                stage,
+            )?;
+            Ok::<_, ExperimentError>((dir, fp))
+        };
+        let (static_dir, static_fingerprint) = model("static_model", &config.static_model)?;
+        let (gripper_dir, gripper_fingerprint) = model("gripper_model", &config.gripper_model)?;
+        Ok(Affordance {
+            static_dir,
+            gripper_dir,
+            static_fingerprint,
+            gripper_fingerprint,
+        })
+    }
+
+    fn play(
+        &mut self,
+        name: &str,
+        dir: &Path,
+        stage: &PlayStage,
+    ) -> Result<String, ExperimentError> {
+        let manifest_path = dir.join(vapo_play::format::MANIFEST_FILE);
+        let check = {
+            let manifest_path = manifest_path.clone();
+            move || {
+                if !manifest_path.exists() {
+                    // An interrupted collection continues; its manifest is written after
+                    // every episode.
+                    return Ok(if dir.exists() {
+                        Found::Short
+                    } else {
+                        Found::Missing
+                    });
+                }
+                let manifest = read_manifest(&manifest_path).map_err(|e| stage_error(name, e))?;
+                if manifest.seed != Some(stage.seed) {
+                    return Ok(Found::Different(format!(
+                        "collected with seed {:?}, the experiment's is {}",
+                        manifest.seed, stage.seed
+                    )));
+                }
+                let recorded: Option<CollectConfig> =
+                    serde_json::from_value(manifest.config.clone()).ok();
+                if !recorded.is_some_and(|r| same_settings(&r, &stage.collect)) {
+                    return Ok(Found::Different("collected with other settings".into()));
+                }
+                Ok(match manifest.episodes.len().cmp(&stage.episodes) {
+                    std::cmp::Ordering::Equal => Found::Complete,
+                    std::cmp::Ordering::Less => Found::Short,
+                    std::cmp::Ordering::Greater => Found::Different(format!(
+                        "holds {} episodes, the experiment asks for {}",
+                        manifest.episodes.len(),
+                        stage.episodes
+                    )),
+                })
+            }
+        };
+        let progress = self.progress;
+        let run = move |_| {
+            collect(dir, &stage.collect, stage.episodes, stage.seed, &mut |p| {
+                (progress.borrow_mut())(&Event::Progress {
+                    stage: name,
+                    done: p.done as u64,
+                    total: p.episodes as u64,
+                })
+            })
+            .map(|_| ())
+            .map_err(|e| stage_error(name, e))
+        };
+        let stage = Stage {
+            name: name.into(),
+            output: dir.to_path_buf(),
+            inputs: Vec::new(),
+            check: Box::new(check),
+            run: Box::new(run),
+            identity: vec![manifest_path],
+        };
+        self.stage(stage)
+    }
+
+    fn labels(
+        &mut self,
+        name: &str,
+        dir: &Path,
+        play: &Path,
+        play_fp: String,
+    ) -> Result<String, ExperimentError> {
+        let config = &self.config.labels;
+        let check = move || {
+            if !dir.join(labels::MANIFEST_FILE).exists() {
+                return Ok(if dir.exists() {
+                    Found::Different("its labelling did not finish".into())
+                } else {
+                    Found::Missing
+                });
+            }
+            let manifest = labels::read_manifest(dir).map_err(|e| stage_error(name, e))?;
+            if !same_settings(&manifest.config, config) {
+                return Ok(Found::Different("labelled with other settings".into()));
+            }
+            let play_manifest = read_manifest(&play.join(vapo_play::format::MANIFEST_FILE))
+                .map_err(|e| stage_error(name, e))?;
+            if manifest.episodes.len() != play_manifest.episodes.len() {
+                return Ok(Found::Different(format!(
+                    "labels {} episodes, the play data holds {}",
+                    manifest.episodes.len(),
+                    play_manifest.episodes.len()
+                )));
+            }
+            Ok(Found::Complete)
+        };
+        let progress = self.progress;
+        let run = move |_| {
+            let dataset = Dataset::open(play).map_err(|e| stage_error(name, e))?;
+            let total = dataset.frames() as u64;
+            label_play_data(&dataset, dir, config, &mut |p| {
+                (progress.borrow_mut())(&Event::Progress {
+                    stage: name,
+                    done: p.frames_done as u64,
+                    total,
+                })
+            })
+            .map(|_| ())
+            .map_err(|e| stage_error(name, e))
+        };
+        self.stage(Stage {
+            name: name.into(),
+            output: dir.to_path_buf(),
+            inputs: vec![play_fp],
+            check: Box::new(check),
+            run: Box::new(run),
+            identity: vec![dir.join(labels::MANIFEST_FILE)],
+        })
+    }
+
+    fn model(
+        &mut self,
+        name: &str,
+        dir: &Path,
+        labels_dir: &Path,
+        labels_fp: String,
+        stage: &ModelStage,
+    ) -> Result<String, ExperimentError> {
+        let source = labels_dir.display().to_string();
+        let check = {
+            let source = source.clone();
+            move || {
+                let run_path = dir.join(RUN_FILE);
+                if !run_path.exists() {
+                    return Ok(if dir.exists() {
+                        Found::Different(format!("holds no {RUN_FILE}"))
+                    } else {
+                        Found::Missing
+                    });
+                }
+                let recorded = run_config(dir).map_err(|e| stage_error(name, e))?;
+                if !same_settings(&recorded, &stage.run) {
+                    return Ok(Found::Different("trained with other settings".into()));
+                }
+                let run_file: serde_json::Value = read_json(&run_path)?;
+                if run_file["data"]["source"].as_str() != Some(source.as_str()) {
+                    return Ok(Found::Different(format!(
+                        "trained on {}, not {source}",
+                        run_file["data"]["source"]
+                    )));
+                }
+                let checkpoint = dir.join(CHECKPOINT_FILE);
+                let epochs = if checkpoint.exists() {
+                    let value: serde_json::Value = read_json(&checkpoint)?;
+                    value["epochs_done"].as_u64().unwrap_or(0) as usize
+                } else {
+                    0
+                };
+                Ok(if epochs >= stage.epochs {
+                    Found::Complete
+                } else {
+                    Found::Short
+                })
+            }
+        };
+        let device = self.config.device;
+        let progress = self.progress;
+        let run = move |continued: bool| {
+            let device = device.resolve().map_err(|e| stage_error(name, e))?;
+            let camera = stage.run.model.camera;
+            let read = |split| {
+                read_split(labels_dir, camera, split, stage.run.read_frame_stride)
+                    .map_err(|e| stage_error(name, e))
+            };
+            let (training, validation) = (read(Split::Training)?, read(Split::Validation)?);
+            let data = DataInfo {
+                source,
+                training_frames: training.len(),
+                validation_frames: validation.len(),
+            };
+            let mut run = if continued {
+                TrainingRun::resume(dir, camera, &data, device)
+            } else {
+                TrainingRun::create(dir, stage.run.clone(), data, device)
+            }
+            .map_err(|e| stage_error(name, e))?;
+            let batches = run.batches_per_epoch(training.len()) as u64;
+            let total = batches * stage.epochs as u64;
+            run.train_epochs(
+                &training,
+                &validation,
+                stage.epochs,
+                None,
+                |step| {
+                    (progress.borrow_mut())(&Event::Progress {
+                        stage: name,
+                        done: (step.epoch as u64 - 1) * batches + step.batch as u64,
+                        total,
+                    })
+                },
+                |_| {},
+            )
+            .map_err(|e| stage_error(name, e))
+        };
+        self.stage(Stage {
+            name: name.into(),
+            output: dir.to_path_buf(),
+            inputs: vec![labels_fp],
+            check: Box::new(check),
+            run: Box::new(run),
+            identity: vec![dir.join(RUN_FILE), dir.join(CHECKPOINT_FILE)],
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn policy(
+        &mut self,
+        name: &str,
+        dir: &Path,
+        config: PolicyConfig,
+        models: Models,
+        inputs: Vec<String>,
+        steps: u64,
+    ) -> Result<String, ExperimentError> {
+        let check = {
+            let (config, models) = (config.clone(), models.clone());
+            move || {
+                let run_path = dir.join("run.json");
+                if !run_path.exists() {
+                    return Ok(if dir.exists() {
+                        Found::Different("holds no run.json".into())
+                    } else {
+                        Found::Missing
+                    });
+                }
+                let value: serde_json::Value = read_json(&run_path)?;
+                let recorded: PolicyConfig = record_field(&value, "config", &run_path)?;
+                let recorded_models: Models = record_field(&value, "models", &run_path)?;
+                if !same_settings(&recorded, &config) {
+                    return Ok(Found::Different("trained with other settings".into()));
+                }
+                if recorded_models != models {
+                    return Ok(Found::Different(
+                        "trained with other affordance models".into(),
+                    ));
+                }
+                Ok(if trained_steps(dir)? >= steps {
+                    Found::Complete
+                } else {
+                    Found::Short
+                })
+            }
+        };
+        let progress = self.progress;
+        let run = move |continued: bool| {
+            let fail = |e: AgentError| stage_error(name, e);
+            let mut run = if continued {
+                PolicyRun::open(dir)
+            } else {
+                PolicyRun::create(dir, config, models)
+            }
+            .map_err(&fail)?;
+            run.train(steps, &mut |p| {
+                (progress.borrow_mut())(&Event::Progress {
+                    stage: name,
+                    done: p.step.min(steps),
+                    total: steps,
+                })
+            })
+            .map(|_| ())
+            .map_err(&fail)
+        };
+        self.stage(Stage {
+            name: name.into(),
+            output: dir.to_path_buf(),
+            inputs,
+            check: Box::new(check),
+            run: Box::new(run),
+            identity: ["run.json", "evals.json", "metrics.csv"]
+                .map(|f| dir.join(f))
+                .to_vec(),
+        })
+    }
+
+    /// Evaluates a policy run on `selection` into `file`, or reads the evaluation there.
+    fn evaluation(
+        &mut self,
+        name: &str,
+        file: &Path,
+        run: &PolicyOut,
+        selection: &str,
+        episodes_per_object: usize,
+        seed: u64,
+    ) -> Result<EvalReport, ExperimentError> {
+        let settings = |report| EvalFile {
+            selection: selection.to_string(),
+            episodes_per_object,
+            seed,
+            report,
+        };
+        let check = || {
+            if !file.exists() {
+                return Ok(Found::Missing);
+            }
+            let recorded: EvalFile = read_json(file)?;
+            Ok(if recorded == settings(recorded.report.clone()) {
+                Found::Complete
+            } else {
+                Found::Different("evaluated with other settings".into())
+            })
+        };
+        let progress = self.progress;
+        let run_dir = run.dir.clone();
+        let evaluate = move |_| {
+            let fail = |e: AgentError| stage_error(name, e);
+            let mut policy = PolicyRun::open(&run_dir).map_err(&fail)?;
+            let report = policy
+                .evaluate_objects(selection, episodes_per_object, seed, &mut |done, total| {
+                    (progress.borrow_mut())(&Event::Progress {
+                        stage: name,
+                        done: done as u64,
+                        total: total as u64,
+                    })
+                })
+                .map_err(&fail)?;
+            write_json(file, &settings(report))
+        };
+        self.stage(Stage {
+            name: name.into(),
+            output: file.to_path_buf(),
+            inputs: vec![run.fingerprint.clone()],
+            check: Box::new(check),
+            run: Box::new(evaluate),
+            identity: vec![file.to_path_buf()],
+        })?;
+        Ok(read_json::<EvalFile>(file)?.report)
+    }
+
+    /// Both methods, every seed, on one claim's objects and task: runs, evaluations, curves.
+    fn policies(
+        &mut self,
+        claim: &str,
+        models: &Affordance,
+        template: &PolicyConfig,
+        steps: u64,
+        evaluation: (&str, usize),
+    ) -> Result<(MethodResult, MethodResult, Vec<PolicyOut>, PathBuf), ExperimentError> {
+        let mut results = Vec::new();
+        let mut runs = Vec::new();
+        for method in [Method::Vapo, Method::LocalSac] {
+            let mut seeds = Vec::new();
+            for seed in 0..self.config.seeds {
+                let label = format!("{}-seed{seed}", method_name(method));
+                let dir = self.dir.join(claim).join(&label);
+                let mut config = template.clone();
+                config.method = method;
+                config.seed = seed;
+                config.sac.device = self.config.device;
+                let (models, inputs) = match method {
+                    Method::Vapo => (
+                        Models {
+                            static_model: models.static_dir.clone(),
+                            gripper_model: Some(models.gripper_dir.clone()),
+                        },
+                        vec![
+                            models.static_fingerprint.clone(),
+                            models.gripper_fingerprint.clone(),
+                        ],
+                    ),
+                    Method::LocalSac => (
+                        Models {
+                            static_model: models.static_dir.clone(),
+                            gripper_model: None,
+                        },
+                        vec![models.static_fingerprint.clone()],
+                    ),
+                };
+                let name = format!("{claim}/{label}");
+                let fingerprint = self.policy(&name, &dir, config, models, inputs, steps)?;
+                let out = PolicyOut {
+                    method,
+                    seed,
+                    dir,
+                    fingerprint,
+                };
+                let report = self.evaluation(
+                    &format!("{claim}/eval/{label}"),
+                    &self
+                        .dir
+                        .join(claim)
+                        .join("eval")
+                        .join(format!("{label}.json")),
+                    &out,
+                    evaluation.0,
+                    evaluation.1,
+                    self.config.evaluation.seed,
+                )?;
+                let evals: Vec<EvalPoint> = read_json(&out.dir.join("evals.json"))?;
+                seeds.push((seed, evals, trained_steps(&out.dir)?, report));
+                runs.push(out);
+            }
+            results.push(MethodResult::new(method, seeds));
+        }
+        let local_sac = results.pop().expect("two methods");
+        let vapo = results.pop().expect("two methods");
+        let curves = self.dir.join(claim).join("learning_curves.png");
+        let seeds = |m: &MethodResult| {
+            m.curves
+                .iter()
+                .map(|c| c.iter().map(|e| (e.step as f64, e.success_rate)).collect())
+                .collect()
+        };
+        write_seed_curves(
+            &curves,
+            &format!("{claim}: evaluation success"),
+            "env steps",
+            "success rate",
+            (0.0, 1.0),
+            &[
+                SeedCurves {
+                    name: "VAPO",
+                    seeds: seeds(&vapo),
+                },
+                SeedCurves {
+                    name: "local-SAC",
+                    seeds: seeds(&local_sac),
+                },
+            ],
+        )
+        .map_err(|reason| ExperimentError::Record {
+            path: curves.clone(),
+            reason,
+        })?;
+        Ok((vapo, local_sac, runs, curves))
+    }
+
+    fn lift(
+        &mut self,
+        claim: Claim,
+        models: &Affordance,
+    ) -> Result<(LiftResult, Vec<PolicyOut>), ExperimentError> {
+        let (objects, paper) = match claim {
+            Claim::LiftSeen => (self.config.objects.seen.clone(), LIFT_SEEN_PAPER),
+            _ => (self.config.objects.unseen.clone(), LIFT_UNSEEN_PAPER),
+        };
+        let mut template = self.config.policy.run.clone();
+        template.objects = objects.clone();
+        let steps = self.config.policy.steps;
+        let episodes = self.config.evaluation.episodes_per_object;
+        let (vapo, local_sac, runs, curves) =
+            self.policies(claim.name(), models, &template, steps, (&objects, episodes))?;
+        let finals =
+            |m: &MethodResult, runs: &[PolicyOut]| -> Result<Vec<EvalReport>, ExperimentError> {
+                runs.iter()
+                    .filter(|r| r.method == m.method)
+                    .map(|r| {
+                        let file = self.dir.join(claim.name()).join("eval").join(format!(
+                            "{}-seed{}.json",
+                            method_name(r.method),
+                            r.seed
+                        ));
+                        Ok(read_json::<EvalFile>(&file)?.report)
+                    })
+                    .collect()
+            };
+        let (v, l) = (finals(&vapo, &runs)?, finals(&local_sac, &runs)?);
+        let per_object = object_table(&v.iter().collect::<Vec<_>>(), &l.iter().collect::<Vec<_>>());
+        let speed_up = vapo
+            .steps_to
+            .iter()
+            .zip(&local_sac.steps_to)
+            .map(|(v, l)| SpeedUp::new(v, l))
+            .collect();
+        let result = LiftResult {
+            claim,
+            objects,
+            steps,
+            paper,
+            vapo,
+            local_sac,
+            speed_up,
+            per_object,
+            learning_curves: curves,
+        };
+        Ok((result, runs))
+    }
+
+    fn zero_shot(&mut self, seen_runs: &[PolicyOut]) -> Result<ZeroShotResult, ExperimentError> {
+        let zero_shot = &self.config.zero_shot;
+        let mut selections = vec![("unseen", self.config.objects.unseen.clone())];
+        if !zero_shot.meshes.trim().is_empty() {
+            selections.push(("meshes", zero_shot.meshes.clone()));
+        }
+        let mut sets = Vec::new();
+        for (label, selection) in selections {
+            let objects = vapo_sim::objects::select(&selection)
+                .map_err(|e| stage_error("zero-shot", e))?
+                .len();
+            let mut reports: [Vec<EvalReport>; 2] = [Vec::new(), Vec::new()];
+            for run in seen_runs {
+                let name = format!("{}-seed{}", method_name(run.method), run.seed);
+                let report = self.evaluation(
+                    &format!("zero-shot/{label}/{name}"),
+                    &self
+                        .dir
+                        .join("zero-shot")
+                        .join(label)
+                        .join(format!("{name}.json")),
+                    run,
+                    &selection,
+                    zero_shot.attempts,
+                    zero_shot.seed,
+                )?;
+                reports[usize::from(run.method == Method::LocalSac)].push(report);
+            }
+            let method = |reports: &[EvalReport]| ZeroShotMethod {
+                objects_lifted: Spread::of(
+                    &reports
+                        .iter()
+                        .map(|r| r.objects_lifted as f64)
+                        .collect::<Vec<_>>(),
+                ),
+                success: Spread::of(&reports.iter().map(|r| r.success_rate).collect::<Vec<_>>()),
+            };
+            sets.push(ZeroShotSet {
+                selection,
+                objects,
+                vapo: method(&reports[0]),
+                local_sac: method(&reports[1]),
+                per_object: object_table(
+                    &reports[0].iter().collect::<Vec<_>>(),
+                    &reports[1].iter().collect::<Vec<_>>(),
+                ),
+            });
+        }
+        Ok(ZeroShotResult {
+            attempts: zero_shot.attempts,
+            paper: (13, 8),
+            sets,
+        })
+    }
+
+    fn drawer(&mut self) -> Result<DrawerResult, ExperimentError> {
+        let mut template = self.config.policy.run.clone();
+        template.env.task = TaskKind::Drawer;
+        template.objects = self.config.objects.seen.clone();
+        let not_available = DrawerResult {
+            available: false,
+            reason: Some(DRAWER_NOT_AVAILABLE.into()),
+            paper: (0.84, 0.52),
+            objects: 0,
+            vapo: None,
+            local_sac: None,
+            learning_curves: None,
+        };
+        match template.validate() {
+            Err(AgentError::Config {
+                field: "env.task", ..
+            }) => {
+                self.emit(&Event::NotAvailable {
+                    claim: Claim::Drawer,
+                    reason: DRAWER_NOT_AVAILABLE,
+                });
+                return Ok(not_available);
+            }
+            Err(e) => return Err(stage_error("drawer", e)),
+            Ok(()) => {}
+        }
+        let drawer = self.config.drawer.clone();
+        let models = self.affordance("drawer/", &drawer.play)?;
+        let objects = vapo_sim::objects::select(&template.objects)
+            .map_err(|e| stage_error("drawer", e))?
+            .len();
+        let per_object = drawer.evaluation_episodes.div_ceil(objects.max(1));
+        let selection = template.objects.clone();
+        let (vapo, local_sac, _, curves) = self.policies(
+            "drawer",
+            &models,
+            &template,
+            drawer.steps,
+            (&selection, per_object),
+        )?;
+        Ok(DrawerResult {
+            available: true,
+            reason: None,
+            vapo: Some(vapo),
+            local_sac: Some(local_sac),
+            learning_curves: Some(curves),
+            objects,
+            ..not_available
+        })
+    }
+}

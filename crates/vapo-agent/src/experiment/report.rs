@@ -1,0 +1,407 @@
+//! What an experiment reports, computed from its runs: success over seeds, the env steps each
+//! method needs to first reach an evaluation success threshold and their ratio, per-object
+//! tables, and the Markdown report.
+
+use std::fmt::Write as _;
+
+use serde::Serialize;
+
+use crate::eval::EvalReport;
+use crate::policy_run::EvalPoint;
+use crate::task::Method;
+
+/// The evaluation success thresholds of the steps-to-threshold figures.
+pub const THRESHOLDS: [f64; 2] = [0.5, 0.6];
+
+/// Mean, lowest and highest of a figure over seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Spread {
+    pub mean: f64,
+    pub min: f64,
+    pub max: f64,
+    pub per_seed: Vec<f64>,
+}
+
+impl Spread {
+    /// None without values.
+    pub fn of(values: &[f64]) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        Some(Self {
+            mean: values.iter().sum::<f64>() / values.len() as f64,
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            per_seed: values.to_vec(),
+        })
+    }
+
+    /// `0.55 [0.50, 0.60]`, or the value alone for one seed.
+    pub fn text(&self, decimals: usize) -> String {
+        if self.per_seed.len() == 1 {
+            format!("{:.decimals$}", self.mean)
+        } else {
+            format!(
+                "{:.decimals$} [{:.decimals$}, {:.decimals$}]",
+                self.mean, self.min, self.max
+            )
+        }
+    }
+}
+
+/// The env step of the first evaluation at or above `threshold`, if any.
+pub fn steps_to_threshold(evals: &[EvalPoint], threshold: f64) -> Option<u64> {
+    evals
+        .iter()
+        .find(|e| e.success_rate >= threshold)
+        .map(|e| e.step)
+}
+
+/// One method's steps to a threshold over its seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StepsToThreshold {
+    pub threshold: f64,
+    /// Per seed: the step, or None where the seed never reached it.
+    pub per_seed: Vec<Option<u64>>,
+    /// Per seed: the env steps it trained (an unreached seed needs more than this).
+    pub trained: Vec<u64>,
+    /// Over the seeds that reached it; None when all reached it is false.
+    pub mean: Option<f64>,
+    pub reached: usize,
+}
+
+impl StepsToThreshold {
+    pub fn new(threshold: f64, curves: &[(Vec<EvalPoint>, u64)]) -> Self {
+        let per_seed: Vec<Option<u64>> = curves
+            .iter()
+            .map(|(evals, _)| steps_to_threshold(evals, threshold))
+            .collect();
+        let reached = per_seed.iter().flatten().count();
+        let all = reached == per_seed.len() && reached > 0;
+        Self {
+            threshold,
+            mean: all.then(|| per_seed.iter().flatten().sum::<u64>() as f64 / reached as f64),
+            per_seed,
+            trained: curves.iter().map(|(_, trained)| *trained).collect(),
+            reached,
+        }
+    }
+
+    /// The mean over seeds where an unreached seed counts its trained steps: a lower bound of
+    /// the true mean.
+    fn lower_bound(&self) -> Option<f64> {
+        if self.per_seed.is_empty() {
+            return None;
+        }
+        let sum: u64 = self
+            .per_seed
+            .iter()
+            .zip(&self.trained)
+            .map(|(reached, trained)| reached.unwrap_or(*trained))
+            .sum();
+        Some(sum as f64 / self.per_seed.len() as f64)
+    }
+
+    pub fn text(&self) -> String {
+        let n = self.per_seed.len();
+        match self.mean {
+            Some(mean) => format!("{mean:.0} (all {n} seeds)"),
+            None if self.reached == 0 => format!(
+                "not reached (within {} steps)",
+                self.trained.iter().max().copied().unwrap_or(0)
+            ),
+            None => format!("not reached by {} of {n} seeds", n - self.reached),
+        }
+    }
+}
+
+/// local-SAC's steps to a threshold over VAPO's.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SpeedUp {
+    pub threshold: f64,
+    /// Both methods reached it in every seed: the ratio of their means.
+    pub ratio: Option<f64>,
+    /// VAPO reached it in every seed, local-SAC not: local-SAC's unreached seeds counted at
+    /// their trained steps, so the true ratio is at least this.
+    pub at_least: Option<f64>,
+    pub text: String,
+}
+
+impl SpeedUp {
+    pub fn new(vapo: &StepsToThreshold, local_sac: &StepsToThreshold) -> Self {
+        let threshold = vapo.threshold;
+        let (ratio, at_least, text) = match (vapo.mean, local_sac.mean) {
+            (Some(v), Some(l)) if v > 0.0 => (Some(l / v), None, format!("{:.2}x", l / v)),
+            (Some(v), None) if v > 0.0 => {
+                let bound = local_sac.lower_bound().map(|l| l / v);
+                let text = bound.map_or("not reached by local-SAC".into(), |b| {
+                    format!("at least {b:.2}x (local-SAC not reached in every seed)")
+                });
+                (None, bound, text)
+            }
+            (Some(_), _) => (None, None, "VAPO reached it at step 0: no ratio".into()),
+            (None, _) => (
+                None,
+                None,
+                "none: VAPO did not reach it in every seed".into(),
+            ),
+        };
+        Self {
+            threshold,
+            ratio,
+            at_least,
+            text,
+        }
+    }
+}
+
+/// One method on one lift claim.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MethodResult {
+    pub method: Method,
+    pub seeds: Vec<u64>,
+    /// Env steps each seed trained.
+    pub steps_trained: Vec<u64>,
+    /// The final evaluation's success rate.
+    pub success: Option<Spread>,
+    /// Objects lifted at least once in the final evaluation.
+    pub objects_lifted: Option<Spread>,
+    pub steps_to: Vec<StepsToThreshold>,
+    /// Each seed's periodic evaluations (the learning curve).
+    pub curves: Vec<Vec<EvalPoint>>,
+}
+
+impl MethodResult {
+    /// From each seed's periodic evaluations, trained steps and final evaluation.
+    pub fn new(method: Method, seeds: Vec<(u64, Vec<EvalPoint>, u64, EvalReport)>) -> Self {
+        let curves: Vec<(Vec<EvalPoint>, u64)> = seeds
+            .iter()
+            .map(|(_, evals, trained, _)| (evals.clone(), *trained))
+            .collect();
+        let finals: Vec<&EvalReport> = seeds.iter().map(|(.., report)| report).collect();
+        Self {
+            method,
+            seeds: seeds.iter().map(|(seed, ..)| *seed).collect(),
+            steps_trained: curves.iter().map(|(_, t)| *t).collect(),
+            success: Spread::of(&finals.iter().map(|r| r.success_rate).collect::<Vec<_>>()),
+            objects_lifted: Spread::of(
+                &finals
+                    .iter()
+                    .map(|r| r.objects_lifted as f64)
+                    .collect::<Vec<_>>(),
+            ),
+            steps_to: THRESHOLDS
+                .iter()
+                .map(|&t| StepsToThreshold::new(t, &curves))
+                .collect(),
+            curves: curves.into_iter().map(|(evals, _)| evals).collect(),
+        }
+    }
+}
+
+/// How one object fared with one method, over seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ObjectRow {
+    pub object: String,
+    /// Per method: (successes, episodes, seeds that lifted it at least once).
+    pub vapo: (usize, usize, usize),
+    pub local_sac: (usize, usize, usize),
+}
+
+/// Per-object rows of two methods' evaluations (each a report per seed), in the first
+/// report's object order.
+pub fn object_table(vapo: &[&EvalReport], local_sac: &[&EvalReport]) -> Vec<ObjectRow> {
+    let names: Vec<String> = vapo
+        .iter()
+        .chain(local_sac)
+        .flat_map(|r| r.per_object.iter().map(|o| o.name.clone()))
+        .fold(Vec::new(), |mut names, name| {
+            if !names.contains(&name) {
+                names.push(name);
+            }
+            names
+        });
+    let tally = |reports: &[&EvalReport], name: &str| {
+        let mut cell = (0, 0, 0);
+        for object in reports
+            .iter()
+            .flat_map(|r| r.per_object.iter().filter(|o| o.name == name))
+        {
+            cell.0 += object.successes;
+            cell.1 += object.episodes;
+            cell.2 += usize::from(object.successes > 0);
+        }
+        cell
+    };
+    names
+        .into_iter()
+        .map(|name| ObjectRow {
+            vapo: tally(vapo, &name),
+            local_sac: tally(local_sac, &name),
+            object: name,
+        })
+        .collect()
+}
+
+/// A Markdown table.
+pub fn table(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
+    let line = |cells: &[String]| format!("| {} |\n", cells.join(" | "));
+    out.push_str(&line(
+        &header.iter().map(|h| h.to_string()).collect::<Vec<_>>(),
+    ));
+    out.push_str(&line(&vec!["---".to_string(); header.len()]));
+    for row in rows {
+        out.push_str(&line(row));
+    }
+}
+
+/// The per-object table of two methods, as Markdown.
+pub fn object_table_markdown(out: &mut String, rows: &[ObjectRow], seeds: usize) {
+    let cell = |(successes, episodes, lifted): (usize, usize, usize)| {
+        format!("{successes}/{episodes} ({lifted} of {seeds} seeds)")
+    };
+    let rows: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| vec![r.object.clone(), cell(r.vapo), cell(r.local_sac)])
+        .collect();
+    table(
+        out,
+        &["object", "VAPO successes", "local-SAC successes"],
+        &rows,
+    );
+}
+
+/// `value` as text, or `-`.
+pub fn or_dash<T>(value: Option<T>, show: impl Fn(T) -> String) -> String {
+    value.map_or("-".into(), show)
+}
+
+/// A line of the report.
+pub fn line(out: &mut String, text: impl AsRef<str>) {
+    let _ = writeln!(out, "{}", text.as_ref());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::ObjectResult;
+
+    fn curve(points: &[(u64, f64)]) -> Vec<EvalPoint> {
+        points
+            .iter()
+            .map(|&(step, success_rate)| EvalPoint {
+                step,
+                episode: 0,
+                success_rate,
+                approach_failures: 0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_first_evaluation_at_or_above_the_threshold_gives_the_steps() {
+        let evals = curve(&[(0, 0.0), (2000, 0.4), (4000, 0.6), (6000, 0.5), (8000, 0.7)]);
+        assert_eq!(steps_to_threshold(&evals, 0.5), Some(4000));
+        assert_eq!(steps_to_threshold(&evals, 0.6), Some(4000));
+        assert_eq!(steps_to_threshold(&evals, 0.7), Some(8000));
+        assert_eq!(steps_to_threshold(&evals, 0.8), None);
+    }
+
+    #[test]
+    fn the_ratio_is_given_when_both_reach_and_bounded_when_the_baseline_does_not() {
+        let vapo = StepsToThreshold::new(
+            0.5,
+            &[
+                (curve(&[(0, 0.0), (2000, 0.5)]), 6000),
+                (curve(&[(0, 0.0), (4000, 0.6)]), 6000),
+            ],
+        );
+        assert_eq!(vapo.mean, Some(3000.0));
+        let baseline = StepsToThreshold::new(
+            0.5,
+            &[
+                (curve(&[(0, 0.0), (6000, 0.5)]), 6000),
+                (curve(&[(0, 0.0), (12000, 0.55)]), 12000),
+            ],
+        );
+        let speed_up = SpeedUp::new(&vapo, &baseline);
+        assert_eq!(speed_up.ratio, Some(3.0));
+        assert_eq!(speed_up.text, "3.00x");
+
+        // One baseline seed never reaches it within 12000 steps: at least (6000 + 12000) / 2
+        // over 3000.
+        let slow = StepsToThreshold::new(
+            0.5,
+            &[
+                (curve(&[(0, 0.0), (6000, 0.5)]), 6000),
+                (curve(&[(0, 0.0), (12000, 0.2)]), 12000),
+            ],
+        );
+        assert_eq!((slow.mean, slow.reached), (None, 1));
+        assert_eq!(slow.text(), "not reached by 1 of 2 seeds");
+        let bounded = SpeedUp::new(&vapo, &slow);
+        assert_eq!((bounded.ratio, bounded.at_least), (None, Some(3.0)));
+        assert!(
+            bounded.text.starts_with("at least 3.00x"),
+            "{}",
+            bounded.text
+        );
+
+        // VAPO itself short of it: no ratio at all.
+        let none = StepsToThreshold::new(0.5, &[(curve(&[(0, 0.1), (6000, 0.3)]), 6000)]);
+        assert_eq!(none.text(), "not reached (within 6000 steps)");
+        let no_ratio = SpeedUp::new(&none, &baseline);
+        assert_eq!((no_ratio.ratio, no_ratio.at_least), (None, None));
+        assert!(no_ratio.text.contains("VAPO did not reach"));
+    }
+
+    fn report(per_object: &[(&str, usize, usize)]) -> EvalReport {
+        let per_object: Vec<ObjectResult> = per_object
+            .iter()
+            .map(|&(name, successes, episodes)| ObjectResult {
+                name: name.into(),
+                episodes,
+                successes,
+                approach_failures: 0,
+            })
+            .collect();
+        let episodes = per_object.iter().map(|o| o.episodes).sum();
+        let successes = per_object.iter().map(|o| o.successes).sum();
+        EvalReport {
+            episodes,
+            successes,
+            success_rate: successes as f64 / episodes as f64,
+            approach_failures: 0,
+            objects_lifted: per_object.iter().filter(|o| o.successes > 0).count(),
+            per_object,
+        }
+    }
+
+    #[test]
+    fn the_object_table_sums_successes_and_counts_the_seeds_that_lift_each_object() {
+        let (a, b) = (
+            report(&[("mug", 2, 3), ("pan", 0, 3)]),
+            report(&[("mug", 0, 3), ("pan", 1, 3)]),
+        );
+        let c = report(&[("mug", 3, 3), ("pan", 0, 3)]);
+        let rows = object_table(&[&a, &b], &[&c]);
+        assert_eq!(rows[0].object, "mug");
+        assert_eq!(rows[0].vapo, (2, 6, 1));
+        assert_eq!(rows[0].local_sac, (3, 3, 1));
+        assert_eq!(rows[1].vapo, (1, 6, 1));
+        assert_eq!(rows[1].local_sac, (0, 3, 0));
+
+        let method = MethodResult::new(
+            Method::Vapo,
+            vec![
+                (0, curve(&[(0, 0.0), (100, 0.5)]), 120, a),
+                (1, curve(&[(0, 0.0), (100, 0.2)]), 130, b),
+            ],
+        );
+        let success = method.success.unwrap();
+        assert_eq!((success.min, success.max), (1.0 / 6.0, 2.0 / 6.0));
+        assert_eq!(method.objects_lifted.unwrap().mean, 1.0);
+        assert_eq!(method.steps_to[0].per_seed, vec![Some(100), None]);
+        assert_eq!(method.steps_trained, vec![120, 130]);
+    }
+}

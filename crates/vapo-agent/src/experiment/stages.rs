@@ -1,0 +1,333 @@
+//! Stage reuse: what each stage's own output records, compared with what the experiment
+//! would run, plus the identity of its inputs.
+//!
+//! Every stage writes into a directory (or file) of its own and records there the settings it
+//! ran with (the play manifest, the labels' split.json, an affordance run's run.json and
+//! checkpoint.json, a policy run's run.json and metrics). `DIR/stages.json` adds, per stage, a
+//! SHA-256 of its inputs' records and of its own, and its wall time. A stage is reused when its
+//! recorded settings equal the experiment's and its inputs are those it was made from; it is
+//! continued when it is the same run stopped short (a collection, an affordance run with fewer
+//! epochs, a policy run with fewer steps); otherwise it is removed and run again, and so,
+//! through the changed identity of its output, is every stage after it. An output that
+//! `stages.json` does not know (made by hand with the single commands, or linked into
+//! `DIR`) is adopted when its settings and recorded inputs match.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::ExperimentError;
+
+pub const STAGES_FILE: &str = "stages.json";
+
+/// What happened to a stage in the latest invocation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Action {
+    /// Run from nothing.
+    Ran,
+    /// An earlier output of other settings or inputs was removed and the stage run again.
+    Reran,
+    /// An interrupted or shorter run of the same settings was continued.
+    Continued,
+    /// Its output was up to date.
+    Reused,
+}
+
+/// `stages.json`: one entry per stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageRecord {
+    /// SHA-256 of the inputs' records.
+    pub input: String,
+    /// SHA-256 of the stage's own records.
+    pub output: String,
+    /// Seconds the stage has run in all (a continued stage adds its time).
+    pub wall_s: f64,
+    pub last: Action,
+}
+
+/// The state of a stage's output against what the experiment would run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Found {
+    Missing,
+    /// Same settings, finished.
+    Complete,
+    /// Same settings, stopped short: continue it.
+    Short,
+    /// Other settings (the reason is reported).
+    Different(String),
+}
+
+/// The stage records of an experiment directory, saved after every stage.
+pub struct Records {
+    path: PathBuf,
+    pub stages: BTreeMap<String, StageRecord>,
+}
+
+impl Records {
+    pub fn open(dir: &Path) -> Result<Self, ExperimentError> {
+        let path = dir.join(STAGES_FILE);
+        let stages = if path.exists() {
+            read_json(&path)?
+        } else {
+            BTreeMap::new()
+        };
+        Ok(Self { path, stages })
+    }
+
+    pub fn save(&self) -> Result<(), ExperimentError> {
+        write_json(&self.path, &self.stages)
+    }
+}
+
+/// What one stage needs from the runner.
+pub struct Stage<'a> {
+    pub name: String,
+    /// Its output directory or file.
+    pub output: PathBuf,
+    /// The fingerprints of its inputs.
+    pub inputs: Vec<String>,
+    /// Its output's recorded settings against the experiment's.
+    pub check: Box<dyn FnOnce() -> Result<Found, ExperimentError> + 'a>,
+    /// Runs it; `true` continues the output there, `false` starts from nothing.
+    pub run: Box<dyn FnOnce(bool) -> Result<(), ExperimentError> + 'a>,
+    /// The record files whose hash is the output's identity.
+    pub identity: Vec<PathBuf>,
+}
+
+/// What a stage came to.
+pub struct Outcome {
+    pub fingerprint: String,
+    pub action: Action,
+    /// Why an earlier output was not kept.
+    pub reason: Option<String>,
+}
+
+/// Decides, runs (if needed) and records one stage.
+pub fn run_stage(
+    records: &mut Records,
+    stage: Stage,
+    started: &mut dyn FnMut(&str, Action, Option<&str>),
+) -> Result<Outcome, ExperimentError> {
+    let input = hash_strings(&stage.inputs);
+    let known = records.stages.get(&stage.name).cloned();
+    let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
+    let found = (stage.check)()?;
+    let (action, reason) = match found {
+        Found::Complete if !inputs_changed => (Action::Reused, None),
+        Found::Short if !inputs_changed => (Action::Continued, None),
+        Found::Missing => (Action::Ran, None),
+        Found::Different(reason) => (Action::Reran, Some(reason)),
+        Found::Complete | Found::Short => (
+            Action::Reran,
+            Some("its inputs changed since it ran".to_string()),
+        ),
+    };
+    started(&stage.name, action, reason.as_deref());
+    let began = std::time::Instant::now();
+    match action {
+        Action::Reused => {}
+        Action::Continued => (stage.run)(true)?,
+        Action::Ran => (stage.run)(false)?,
+        Action::Reran => {
+            remove_output(&stage.output)?;
+            (stage.run)(false)?
+        }
+    }
+    let fingerprint = hash_files(&stage.identity)?;
+    let earlier = known.as_ref().map_or(0.0, |k| k.wall_s);
+    let wall_s = match action {
+        Action::Reused => earlier,
+        Action::Continued => earlier + began.elapsed().as_secs_f64(),
+        Action::Ran | Action::Reran => began.elapsed().as_secs_f64(),
+    };
+    records.stages.insert(
+        stage.name,
+        StageRecord {
+            input,
+            output: fingerprint.clone(),
+            wall_s,
+            last: action,
+        },
+    );
+    records.save()?;
+    Ok(Outcome {
+        fingerprint,
+        action,
+        reason,
+    })
+}
+
+/// Removes a stage's earlier output; one reached through a symbolic link (data placed in the
+/// experiment by hand) is never removed.
+fn remove_output(path: &Path) -> Result<(), ExperimentError> {
+    let Ok(meta) = std::fs::symlink_metadata(path) else {
+        return Ok(());
+    };
+    if meta.file_type().is_symlink() {
+        return Err(ExperimentError::Record {
+            path: path.to_path_buf(),
+            reason: "is a link to data of other settings than the experiment's: remove the \
+                     link, or set the experiment's settings to the data's"
+                .into(),
+        });
+    }
+    let removed = if meta.is_dir() {
+        std::fs::remove_dir_all(path)
+    } else {
+        std::fs::remove_file(path)
+    };
+    removed.map_err(|source| ExperimentError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// SHA-256 of each file's name and bytes, in order; a missing file counts as empty.
+pub fn hash_files(paths: &[PathBuf]) -> Result<String, ExperimentError> {
+    let mut hasher = Sha256::new();
+    for path in paths {
+        let bytes = match std::fs::read(path) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(source) => {
+                return Err(ExperimentError::Io {
+                    path: path.clone(),
+                    source,
+                })
+            }
+        };
+        let name = path.file_name().unwrap_or_default().to_string_lossy();
+        hasher.update((name.len() as u64).to_le_bytes());
+        hasher.update(name.as_bytes());
+        hasher.update((bytes.len() as u64).to_le_bytes());
+        hasher.update(&bytes);
+    }
+    Ok(hex(&hasher.finalize()))
+}
+
+fn hash_strings(parts: &[String]) -> String {
+    let mut hasher = Sha256::new();
+    for part in parts {
+        hasher.update((part.len() as u64).to_le_bytes());
+        hasher.update(part.as_bytes());
+    }
+    hex(&hasher.finalize())
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Whether `recorded` (a setting read back from a stage's record) is `expected`, compared
+/// after the same JSON round trip.
+pub fn same_settings<T: Serialize + DeserializeOwned + PartialEq>(
+    recorded: &T,
+    expected: &T,
+) -> bool {
+    let round_trip = serde_json::to_vec(expected)
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<T>(&bytes).ok());
+    round_trip.as_ref() == Some(recorded)
+}
+
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, ExperimentError> {
+    let bytes = std::fs::read(path).map_err(|source| ExperimentError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_slice(&bytes).map_err(|e| ExperimentError::Record {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })
+}
+
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ExperimentError> {
+    let bytes = serde_json::to_vec_pretty(value).expect("experiment records serialise");
+    write_file(path, &bytes)
+}
+
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExperimentError> {
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(|source| ExperimentError::Io {
+            path: parent.to_path_buf(),
+            source,
+        })?;
+    }
+    vapo_sim::io::write_atomic(path, bytes).map_err(|source| ExperimentError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    fn stage<'a>(dir: &Path, input: &str, found: Found, ran: &'a Cell<Option<bool>>) -> Stage<'a> {
+        let output = dir.join("out.txt");
+        let written = output.clone();
+        Stage {
+            name: "s".into(),
+            output: output.clone(),
+            inputs: vec![input.into()],
+            check: Box::new(move || Ok(found)),
+            run: Box::new(move |continued| {
+                ran.set(Some(continued));
+                std::fs::write(&written, input).unwrap();
+                Ok(())
+            }),
+            identity: vec![output],
+        }
+    }
+
+    #[test]
+    fn a_stage_reruns_when_its_inputs_change_even_if_its_own_settings_match() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let ran = Cell::new(None);
+        let mut quiet = |_: &str, _: Action, _: Option<&str>| {};
+        let first = run_stage(
+            &mut records,
+            stage(dir.path(), "a", Found::Missing, &ran),
+            &mut quiet,
+        )
+        .unwrap();
+        assert_eq!((first.action, ran.take()), (Action::Ran, Some(false)));
+
+        let again = run_stage(
+            &mut records,
+            stage(dir.path(), "a", Found::Complete, &ran),
+            &mut quiet,
+        )
+        .unwrap();
+        assert_eq!((again.action, ran.take()), (Action::Reused, None));
+        assert_eq!(again.fingerprint, first.fingerprint);
+
+        let short = run_stage(
+            &mut records,
+            stage(dir.path(), "a", Found::Short, &ran),
+            &mut quiet,
+        )
+        .unwrap();
+        assert_eq!((short.action, ran.take()), (Action::Continued, Some(true)));
+
+        let changed = run_stage(
+            &mut records,
+            stage(dir.path(), "b", Found::Complete, &ran),
+            &mut quiet,
+        )
+        .unwrap();
+        assert_eq!((changed.action, ran.take()), (Action::Reran, Some(false)));
+        assert_ne!(changed.fingerprint, first.fingerprint);
+
+        // The records survive a reopen.
+        let reopened = Records::open(dir.path()).unwrap();
+        assert_eq!(reopened.stages["s"].last, Action::Reran);
+    }
+}

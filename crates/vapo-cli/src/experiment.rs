@@ -1,0 +1,113 @@
+//! `vapo experiment`: the paper's claims end to end (vapo_agent::experiment), with the report.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+use serde_json::json;
+use vapo_affordance::model::DeviceChoice;
+use vapo_agent::experiment::{self, Action, Claim, Event, ExperimentConfig, Options, Scale};
+
+use crate::config::ConfigArgs;
+use crate::output::{check_outside_data, progress, report};
+
+#[derive(Args)]
+pub struct ExperimentArgs {
+    /// lift-seen, lift-unseen, zero-shot, drawer, or all.
+    claim: Claim,
+    /// Policy seeds per method (default: the scale's, 2 for cpu and 3 for paper).
+    #[arg(long)]
+    seeds: Option<u64>,
+    /// The experiment's folder; a rerun reuses every stage that is up to date there.
+    #[arg(long)]
+    out: PathBuf,
+    /// The preset the configuration starts from: cpu or paper.
+    #[arg(long, default_value = "cpu")]
+    scale: Scale,
+    /// Where the networks run: cpu, cuda, or auto (default: the configuration's, auto).
+    #[arg(long)]
+    device: Option<DeviceChoice>,
+    /// libtorch CPU threads.
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
+    /// OBJ meshes (`PATH.obj[@SCALE],...`) the zero-shot evaluation adds to the unseen set.
+    #[arg(long)]
+    objects: Option<String>,
+    #[command(flatten)]
+    config: ConfigArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: ExperimentArgs) -> Result<()> {
+    crate::torch::configure(args.threads)?;
+    check_outside_data(&args.out.join("summary.json"))?;
+    let mut config: ExperimentConfig = args
+        .config
+        .load_onto(ExperimentConfig::preset(args.scale))?;
+    if let Some(seeds) = args.seeds {
+        config.seeds = seeds;
+    }
+    if let Some(device) = args.device {
+        config.device = device;
+    }
+    if let Some(objects) = &args.objects {
+        config.zero_shot.meshes = objects.clone();
+    }
+    let options = Options {
+        claim: args.claim,
+        dir: args.out.clone(),
+        config,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    let mut bar: Option<(String, indicatif::ProgressBar)> = None;
+    let summary = experiment::run(&options, &mut |event| match event {
+        Event::Stage {
+            name,
+            action,
+            reason,
+        } => {
+            if let Some((_, old)) = bar.take() {
+                old.finish_and_clear();
+            }
+            let what = match action {
+                Action::Ran => "running",
+                Action::Reran => "rerunning",
+                Action::Continued => "continuing",
+                Action::Reused => "reused",
+            };
+            let why = reason.map_or(String::new(), |r| format!(" ({r})"));
+            eprintln!("{name}: {what}{why}");
+        }
+        Event::Progress { stage, done, total } => {
+            if bar.as_ref().is_none_or(|(name, _)| name != stage) {
+                bar = Some((stage.to_string(), progress(*total, stage)));
+            }
+            if let Some((_, b)) = &bar {
+                b.set_length(*total);
+                b.set_position(*done);
+            }
+        }
+        Event::NotAvailable { claim, reason } => eprintln!("{}: {reason}", claim.name()),
+    })?;
+    if let Some((_, b)) = bar {
+        b.finish_and_clear();
+    }
+    let stages_run = summary
+        .stages
+        .iter()
+        .filter(|s| s.record.last != Action::Reused)
+        .count();
+    report(
+        args.json,
+        &json!({
+            "out": summary.out,
+            "report": summary.report,
+            "summary": summary.out.join("summary.json"),
+            "stages": summary.stages.len(),
+            "stages_run": stages_run,
+            "rerun": summary.rerun,
+        }),
+    );
+    Ok(())
+}

@@ -1,0 +1,221 @@
+//! `vapo experiment` end to end on tiny stages: the report and summary are computed from the
+//! runs, a rerun reuses every stage and changes no file, a longer policy budget continues the
+//! policy runs, a changed policy setting reruns only the policy stages and those after them,
+//! and an unknown key is refused by name.
+//!
+//! As in tests/policy.rs, the tiny static model finds no reliable centres, so the policies take
+//! their targets from the ground-truth ablation.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use common::{last_json, path, run};
+use serde_json::Value;
+
+const TINY: [&str; 27] = [
+    "play.episodes=2",
+    "play.seed=5",
+    "play.collect.frames_per_episode=160",
+    "static_model.epochs=1",
+    "static_model.run.max_validation_frames=8",
+    "gripper_model.epochs=1",
+    "gripper_model.run.max_validation_frames=8",
+    "gripper_model.run.read_frame_stride=4",
+    "objects.seen=hammer_1,marker",
+    "objects.unseen=flashlight,screwdriver_1",
+    "policy.steps=20",
+    "policy.run.sac.learning_starts=10",
+    "policy.run.sac.batch_size=16",
+    "policy.run.sac.hidden_dim=64",
+    "policy.run.sac.layers=2",
+    "policy.run.sac.buffer_size=1000",
+    "policy.run.eval_every_steps=20",
+    "policy.run.checkpoint_every_episodes=2",
+    "policy.run.task.max_policy_steps=8",
+    "policy.run.task.target_source=ground-truth-ablation",
+    "evaluation.episodes_per_object=1",
+    "zero_shot.attempts=1",
+    "device=cpu",
+    "drawer.steps=20",
+    "drawer.evaluation_episodes=2",
+    "drawer.play.episodes=2",
+    "drawer.play.collect.frames_per_episode=160",
+];
+
+fn experiment(dir: &Path, claim: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "experiment",
+        claim,
+        "--seeds",
+        "1",
+        "--out",
+        path(dir),
+        "--json",
+    ];
+    for item in TINY.iter().chain(extra) {
+        args.extend_from_slice(&["--set", item]);
+    }
+    run(&args)
+}
+
+fn ok(out: std::process::Output) -> Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    last_json(&out)
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// Every file under `dir` but the experiment's own records, with its bytes.
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(folder) = stack.pop() {
+        for entry in std::fs::read_dir(&folder).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let name = path.strip_prefix(dir).unwrap().display().to_string();
+                if !["stages.json", "summary.json", "report.md"].contains(&name.as_str()) {
+                    out.insert(name, std::fs::read(&path).unwrap());
+                }
+            }
+        }
+    }
+    out
+}
+
+fn actions(summary: &Value) -> BTreeMap<String, String> {
+    summary["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| {
+            let name = row["name"].as_str().unwrap().to_string();
+            (name, row["last"].as_str().unwrap().to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touches() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("exp");
+
+    let printed = ok(experiment(&dir, "all", &[]));
+    assert_eq!(printed["stages_run"], printed["stages"]);
+    let summary = read_json(&dir.join("summary.json"));
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+
+    // The lift-seen figures are those of the runs' own files.
+    let lift = &summary["lift"][0];
+    assert_eq!(lift["claim"], "lift-seen");
+    let evals = read_json(&dir.join("lift-seen/vapo-seed0/evals.json"));
+    let first_at = |threshold: f64| {
+        evals
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["success_rate"].as_f64().unwrap() >= threshold)
+            .map_or(Value::Null, |e| e["step"].clone())
+    };
+    assert_eq!(lift["vapo"]["steps_to"][0]["per_seed"][0], first_at(0.5));
+    assert_eq!(lift["vapo"]["steps_to"][1]["per_seed"][0], first_at(0.6));
+    let final_eval = read_json(&dir.join("lift-seen/eval/vapo-seed0.json"));
+    assert_eq!(
+        lift["vapo"]["success"]["mean"],
+        final_eval["report"]["success_rate"]
+    );
+    let objects: Vec<&str> = lift["per_object"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| row["object"].as_str().unwrap())
+        .collect();
+    assert_eq!(objects, ["hammer_1", "marker"]);
+    assert!(dir.join("lift-seen/learning_curves.png").is_file());
+    assert_eq!(summary["lift"][1]["claim"], "lift-unseen");
+    assert_eq!(summary["lift"][1]["objects"], "flashlight,screwdriver_1");
+    let zero_shot = &summary["zero_shot"]["sets"][0];
+    assert_eq!(zero_shot["objects"], 2);
+    let lifted = read_json(&dir.join("zero-shot/unseen/local-sac-seed0.json"));
+    assert_eq!(
+        zero_shot["local_sac"]["objects_lifted"]["mean"].as_f64(),
+        lifted["report"]["objects_lifted"].as_f64()
+    );
+    assert_eq!(summary["drawer"]["available"], false);
+    for text in [
+        "## lift-seen",
+        "## lift-unseen",
+        "## zero-shot",
+        "0.90 (VAPO)",
+        "13 of 15",
+        "not available: the policy supports the lift task only",
+        "lift-seen/learning_curves.png",
+        "vapo experiment all --out",
+    ] {
+        assert!(report.contains(text), "report.md lacks {text:?}:\n{report}");
+    }
+    assert!(dir.join("experiment.toml").is_file());
+
+    // A rerun reuses every stage and rewrites none of their files.
+    let before = files(&dir);
+    let again = ok(experiment(&dir, "all", &[]));
+    assert_eq!(again["stages_run"], 0);
+    let summary = read_json(&dir.join("summary.json"));
+    assert!(actions(&summary).values().all(|a| a == "reused"));
+    assert_eq!(files(&dir), before);
+
+    // More policy steps continue the lift-seen runs; a changed policy setting reruns them,
+    // and their evaluations after them, but nothing before.
+    ok(experiment(&dir, "lift-seen", &["policy.steps=30"]));
+    let continued = actions(&read_json(&dir.join("summary.json")));
+    assert_eq!(continued["lift-seen/vapo-seed0"], "continued");
+    assert_eq!(continued["lift-seen/eval/vapo-seed0"], "reran");
+    let trained = &read_json(&dir.join("summary.json"))["lift"][0]["vapo"]["steps_trained"][0];
+    assert!(trained.as_u64().unwrap() >= 30, "{trained}");
+
+    ok(experiment(
+        &dir,
+        "lift-seen",
+        &["policy.steps=30", "policy.run.sac.batch_size=8"],
+    ));
+    let changed = actions(&read_json(&dir.join("summary.json")));
+    for stage in ["play", "labels", "static_model", "gripper_model"] {
+        assert_eq!(changed[stage], "reused", "{stage}");
+    }
+    for stage in [
+        "lift-seen/vapo-seed0",
+        "lift-seen/local-sac-seed0",
+        "lift-seen/eval/vapo-seed0",
+        "lift-seen/eval/local-sac-seed0",
+    ] {
+        assert_eq!(changed[stage], "reran", "{stage}");
+    }
+    let after = files(&dir);
+    for file in [
+        "play/manifest.json",
+        "labels/split.json",
+        "static_model/checkpoint.json",
+    ] {
+        assert_eq!(after[file], before[file], "{file}");
+    }
+    let run_file = read_json(&dir.join("lift-seen/vapo-seed0/run.json"));
+    assert_eq!(run_file["config"]["sac"]["batch_size"], 8);
+
+    // An unknown key is refused by name before anything runs.
+    let refused = experiment(&dir, "lift-seen", &["policy.run.sac.no_such_key=1"]);
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("no_such_key"), "{stderr}");
+    let invalid = experiment(&dir, "lift-seen", &["policy.steps=0"]);
+    assert!(String::from_utf8_lossy(&invalid.stderr).contains("policy.steps"));
+}

@@ -269,7 +269,12 @@ mod tests {
     use super::*;
     use std::cell::Cell;
 
-    fn stage<'a>(dir: &Path, input: &str, found: Found, ran: &'a Cell<Option<bool>>) -> Stage<'a> {
+    fn stage<'a>(
+        dir: &Path,
+        input: &'a str,
+        found: Found,
+        ran: &'a Cell<Option<bool>>,
+    ) -> Stage<'a> {
         let output = dir.join("out.txt");
         let written = output.clone();
         Stage {

@@ -1,5 +1,5 @@
-//! `vapo experiment` end to end on tiny stages: the report and summary are computed from the
-//! runs, a rerun reuses every stage and changes no file, a longer policy budget continues the
+//! `vapo experiment` end to end on tiny stages: play collected by hand is adopted, the report
+//! and summary are computed from the runs, a rerun reuses every stage and changes no file, a longer policy budget continues the
 //! policy runs, a changed policy setting reruns only the policy stages and those after them,
 //! and an unknown key is refused by name.
 //!
@@ -11,7 +11,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{last_json, path, run};
+use common::{collect_small, last_json, path, run};
 use serde_json::Value;
 
 const TINY: [&str; 27] = [
@@ -109,9 +109,21 @@ fn actions(summary: &Value) -> BTreeMap<String, String> {
 fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touches() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("exp");
+    // Play collected by hand with the experiment's settings and linked in is adopted.
+    let play = tmp.path().join("play");
+    collect_small(&play);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::os::unix::fs::symlink(&play, dir.join("play")).unwrap();
 
     let printed = ok(experiment(&dir, "all", &[]));
-    assert_eq!(printed["stages_run"], printed["stages"]);
+    assert_eq!(
+        printed["stages_run"].as_u64().unwrap() + 1,
+        printed["stages"].as_u64().unwrap()
+    );
+    assert_eq!(
+        actions(&read_json(&dir.join("summary.json")))["play"],
+        "reused"
+    );
     let summary = read_json(&dir.join("summary.json"));
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
 
@@ -210,6 +222,12 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     }
     let run_file = read_json(&dir.join("lift-seen/vapo-seed0/run.json"));
     assert_eq!(run_file["config"]["sac"]["batch_size"], 8);
+
+    // Linked play data of other settings is never removed: the experiment stops.
+    let linked = experiment(&dir, "lift-seen", &["play.seed=6"]);
+    assert!(!linked.status.success());
+    assert!(String::from_utf8_lossy(&linked.stderr).contains("is a link to data"));
+    assert!(play.join("manifest.json").is_file());
 
     // An unknown key is refused by name before anything runs.
     let refused = experiment(&dir, "lift-seen", &["policy.run.sac.no_such_key=1"]);

@@ -643,11 +643,7 @@ impl Runner<'_, '_> {
                     .map_err(|e| stage_error(name, e))
             };
             let (training, validation) = (read(Split::Training)?, read(Split::Validation)?);
-            let data = DataInfo {
-                source,
-                training_frames: training.len(),
-                validation_frames: validation.len(),
-            };
+            let data = DataInfo::of(source, &training, &validation);
             let mut run = if continued {
                 TrainingRun::resume(dir, camera, &data, device)
             } else {

@@ -158,6 +158,7 @@ impl ExperimentConfig {
         // them per epoch keeps an epoch near the static model's.
         gripper_run.read_frame_stride = 6;
         gripper_run.training_frame_stride = 4;
+        gripper_run.learning_rate_decay_epochs = 6;
         let (seeds, steps, sac, episodes_per_object, attempts) = match scale {
             Scale::Cpu => (2, 12_000, SacConfig::default(), 2, 3),
             Scale::Paper => (3, 400_000, SacConfig::paper(), 5, 5),

@@ -277,29 +277,17 @@ fn policy_stage(out: &Path, pretrained: &Path, steps: u64, seed: &str) -> Result
     ]);
     train.extend_from_slice(&models);
     let train = vapo(&train)?;
-    let eval = vapo(&s(&[
-        "eval",
-        "--run",
-        &path(&run),
-        "--objects",
-        "seen",
-        "--episodes-per-object",
-        "1",
-        "--seed",
-        seed,
-    ]))?;
-    let mut scripted = s(&[
-        "eval",
-        "--scripted",
-        "--objects",
-        "seen",
-        "--episodes-per-object",
-        "1",
-        "--seed",
-        seed,
-    ]);
+    // Both rows on the same objects and scenes.
+    let evaluate = |policy: &[String]| {
+        let mut args = s(&["eval", "--objects", "seen", "--episodes-per-object", "1"]);
+        args.extend_from_slice(&s(&["--seed", seed]));
+        args.extend_from_slice(policy);
+        vapo(&args)
+    };
+    let eval = evaluate(&s(&["--run", &path(&run)]))?;
+    let mut scripted = s(&["--scripted"]);
     scripted.extend_from_slice(&models);
-    let scripted = vapo(&scripted)?;
+    let scripted = evaluate(&scripted)?;
     Ok(json!({
         "pretrained": path(pretrained),
         "train": train,

@@ -1243,8 +1243,7 @@ mod tests {
         }
     }
 
-    /// The case: 64 bytes flipped inside the weights went unnoticed by evaluation,
-    /// inference and resume.
+    /// 64 bytes flipped inside the weights: evaluation, inference and resume all refuse them.
     #[test]
     fn a_checkpoint_file_changed_after_writing_is_refused_naming_it() {
         let (dir, info) = one_epoch_run("flipped");

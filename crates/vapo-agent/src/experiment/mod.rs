@@ -40,7 +40,9 @@ pub use config::{
     Scale, ZeroShotStage,
 };
 use report::{object_table, MethodResult, ObjectRow, SpeedUp, Spread};
-use stages::{read_json, run_stage, same_settings, write_file, write_json, Found, Records, Stage};
+use stages::{
+    read_json, run_stage, same_path, same_settings, write_file, write_json, Found, Records, Stage,
+};
 pub use stages::{Action, StageRecord};
 
 use crate::eval::EvalReport;
@@ -613,7 +615,8 @@ impl Runner<'_, '_> {
                     return Ok(Found::Different("trained with other settings".into()));
                 }
                 let run_file: serde_json::Value = read_json(&run_path)?;
-                if run_file["data"]["source"].as_str() != Some(source.as_str()) {
+                let recorded_source = run_file["data"]["source"].as_str();
+                if !recorded_source.is_some_and(|s| same_path(Path::new(s), labels_dir)) {
                     return Ok(Found::Different(format!(
                         "trained on {}, not {source}",
                         run_file["data"]["source"]
@@ -705,7 +708,12 @@ impl Runner<'_, '_> {
                 if !same_settings(&recorded, &config) {
                     return Ok(Found::Different("trained with other settings".into()));
                 }
-                if recorded_models != models {
+                let same_models = same_path(&recorded_models.static_model, &models.static_model)
+                    && match (&recorded_models.gripper_model, &models.gripper_model) {
+                        (Some(a), Some(b)) => same_path(a, b),
+                        (a, b) => a == b,
+                    };
+                if !same_models {
                     return Ok(Found::Different(
                         "trained with other affordance models".into(),
                     ));

@@ -235,6 +235,18 @@ pub fn same_settings<T: Serialize + DeserializeOwned + PartialEq>(
     round_trip.as_ref() == Some(recorded)
 }
 
+/// Whether two recorded paths name the same place: equal as written, or resolving (links
+/// followed, relative to the current directory as every command reads them) to the same
+/// existing file. An output made by a single command records its inputs as that command was
+/// given them, so an experiment adopting it through a link sees another spelling.
+pub fn same_path(a: &Path, b: &Path) -> bool {
+    a == b
+        || matches!(
+            (std::fs::canonicalize(a), std::fs::canonicalize(b)),
+            (Ok(x), Ok(y)) if x == y
+        )
+}
+
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, ExperimentError> {
     let bytes = std::fs::read(path).map_err(|source| ExperimentError::Io {
         path: path.to_path_buf(),
@@ -289,6 +301,24 @@ mod tests {
             }),
             identity: vec![output],
         }
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_linked_directory_is_the_same_path_and_another_directory_is_not() {
+        let dir = tempfile::tempdir().unwrap();
+        let (real, other, link) = (
+            dir.path().join("labels-c"),
+            dir.path().join("labels-d"),
+            dir.path().join("labels"),
+        );
+        std::fs::create_dir(&real).unwrap();
+        std::fs::create_dir(&other).unwrap();
+        std::os::unix::fs::symlink(&real, &link).unwrap();
+        assert!(same_path(&link, &real));
+        assert!(!same_path(&link, &other));
+        assert!(same_path(Path::new("gone/x"), Path::new("gone/x")));
+        assert!(!same_path(Path::new("gone/x"), Path::new("gone/y")));
     }
 
     #[test]

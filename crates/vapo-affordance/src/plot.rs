@@ -139,24 +139,36 @@ pub fn write_seed_curves(
     })
 }
 
-/// (x, mean, lowest, highest) over the seeds that have a point at x, in x order.
+/// (x, mean, lowest, highest) at every x any seed has, in x order, over the seeds whose
+/// curve spans x: each is read there by linear interpolation between its own points, since
+/// seeds evaluate at slightly different steps (an evaluation waits for the episode's end).
 fn seed_summary(seeds: &[Vec<(f64, f64)>]) -> Vec<(f64, f64, f64, f64)> {
-    let mut by_x: Vec<(f64, Vec<f64>)> = Vec::new();
-    for &(x, y) in seeds.iter().flatten() {
-        match by_x.iter_mut().find(|(at, _)| *at == x) {
-            Some((_, ys)) => ys.push(y),
-            None => by_x.push((x, vec![y])),
-        }
-    }
-    by_x.sort_by(|a, b| a.0.total_cmp(&b.0));
-    by_x.into_iter()
-        .map(|(x, ys)| {
+    let mut xs: Vec<f64> = seeds.iter().flatten().map(|&(x, _)| x).collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    xs.into_iter()
+        .map(|x| {
+            let ys: Vec<f64> = seeds
+                .iter()
+                .filter_map(|curve| value_at(curve, x))
+                .collect();
             let mean = ys.iter().sum::<f64>() / ys.len() as f64;
             let low = ys.iter().copied().fold(f64::INFINITY, f64::min);
             let high = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             (x, mean, low, high)
         })
         .collect()
+}
+
+/// A curve (points in x order) read at x by linear interpolation; None outside its range.
+fn value_at(curve: &[(f64, f64)], x: f64) -> Option<f64> {
+    let after = curve.iter().position(|&(at, _)| at >= x)?;
+    let (x1, y1) = curve[after];
+    if x1 == x {
+        return Some(y1);
+    }
+    let (x0, y0) = *curve.get(after.checked_sub(1)?)?;
+    Some(y0 + (y1 - y0) * (x - x0) / (x1 - x0))
 }
 
 /// Draws into a white bitmap of `size` and writes it as a PNG, atomically.
@@ -276,6 +288,24 @@ mod tests {
         assert_eq!((x, low, high), (10.0, 0.2, 0.4));
         assert!((mean - 0.3).abs() < 1e-12);
         assert_eq!(summary[2], (20.0, 0.6, 0.6, 0.6));
+    }
+
+    #[test]
+    fn seeds_evaluated_at_different_steps_are_interpolated_to_each_others_steps() {
+        let seeds = vec![
+            vec![(0.0, 0.0), (2005.0, 0.0), (4094.0, 0.4)],
+            vec![(0.0, 0.0), (2075.0, 0.0), (4028.0, 0.2)],
+        ];
+        let summary = seed_summary(&seeds);
+        let xs: Vec<f64> = summary.iter().map(|s| s.0).collect();
+        assert_eq!(xs, [0.0, 2005.0, 2075.0, 4028.0, 4094.0]);
+        // At 4028 the first seed lies between its 2005 and 4094 points.
+        let first = 0.4 * (4028.0 - 2005.0) / (4094.0 - 2005.0);
+        let (_, mean, low, high) = summary[3];
+        assert!((mean - (first + 0.2) / 2.0).abs() < 1e-12);
+        assert_eq!((low, high), (0.2, first));
+        // Past the second seed's last evaluation only the first seed counts.
+        assert_eq!(summary[4], (4094.0, 0.4, 0.4, 0.4));
     }
 
     #[test]

@@ -75,6 +75,7 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
                 Action::Reran => "rerunning",
                 Action::Continued => "continuing",
                 Action::Reused => "reused",
+                Action::Adopted => "adopted (made outside the experiment, its records match)",
             };
             let why = reason.map_or(String::new(), |r| format!(" ({r})"));
             eprintln!("{name}: {what}{why}");
@@ -96,7 +97,7 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
     let stages_run = summary
         .stages
         .iter()
-        .filter(|s| s.record.last != Action::Reused)
+        .filter(|s| !matches!(s.record.last, Action::Reused | Action::Adopted))
         .count();
     report(
         args.json,

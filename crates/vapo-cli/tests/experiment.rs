@@ -122,7 +122,7 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     );
     assert_eq!(
         actions(&read_json(&dir.join("summary.json")))["play"],
-        "reused"
+        "adopted"
     );
     let summary = read_json(&dir.join("summary.json"));
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();

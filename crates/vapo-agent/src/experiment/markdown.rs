@@ -39,14 +39,15 @@ pub fn report(summary: &Summary, config: &ExperimentConfig) -> String {
             vec![
                 row.name.clone(),
                 format!("{:?}", row.record.last).to_lowercase(),
-                format!("{:.0}", row.record.wall_s),
+                or_dash(row.record.wall_s, |w| format!("{w:.0}")),
             ]
         })
         .collect();
     table(&mut out, &["stage", "this time", "wall time (s)"], &rows);
     line(
         &mut out,
-        "\nA reused stage shows the wall time of the run that made it.\n",
+        "\nA reused stage shows the wall time of the run that made it; an adopted one (made \
+         outside the experiment by the single commands) has none recorded.\n",
     );
     line(&mut out, "## Commands\n");
     line(

@@ -35,6 +35,9 @@ pub enum Action {
     Continued,
     /// Its output was up to date.
     Reused,
+    /// An output the records did not know (made by the single commands, or linked into
+    /// `DIR`) matched the experiment's settings and was kept; how long it took is not known.
+    Adopted,
 }
 
 /// `stages.json`: one entry per stage.
@@ -45,8 +48,9 @@ pub struct StageRecord {
     pub input: String,
     /// SHA-256 of the stage's own records.
     pub output: String,
-    /// Seconds the stage has run in all (a continued stage adds its time).
-    pub wall_s: f64,
+    /// Seconds the stage has run in all (a continued stage adds its time); none for an
+    /// adopted output.
+    pub wall_s: Option<f64>,
     pub last: Action,
 }
 
@@ -118,6 +122,7 @@ pub fn run_stage(
     let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
     let found = (stage.check)()?;
     let (action, reason) = match found {
+        Found::Complete if known.is_none() => (Action::Adopted, None),
         Found::Complete if !inputs_changed => (Action::Reused, None),
         Found::Short if !inputs_changed => (Action::Continued, None),
         Found::Missing => (Action::Ran, None),
@@ -130,7 +135,7 @@ pub fn run_stage(
     started(&stage.name, action, reason.as_deref());
     let began = std::time::Instant::now();
     match action {
-        Action::Reused => {}
+        Action::Reused | Action::Adopted => {}
         Action::Continued => (stage.run)(true)?,
         Action::Ran => (stage.run)(false)?,
         Action::Reran => {
@@ -139,11 +144,12 @@ pub fn run_stage(
         }
     }
     let fingerprint = hash_files(&stage.identity)?;
-    let earlier = known.as_ref().map_or(0.0, |k| k.wall_s);
+    let earlier = known.as_ref().and_then(|k| k.wall_s);
     let wall_s = match action {
         Action::Reused => earlier,
-        Action::Continued => earlier + began.elapsed().as_secs_f64(),
-        Action::Ran | Action::Reran => began.elapsed().as_secs_f64(),
+        Action::Adopted => None,
+        Action::Continued => Some(earlier.unwrap_or(0.0) + began.elapsed().as_secs_f64()),
+        Action::Ran | Action::Reran => Some(began.elapsed().as_secs_f64()),
     };
     records.stages.insert(
         stage.name,
@@ -301,6 +307,31 @@ mod tests {
             }),
             identity: vec![output],
         }
+    }
+
+    #[test]
+    fn an_output_the_records_do_not_know_is_adopted_without_a_wall_time() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let ran = Cell::new(None);
+        let mut quiet = |_: &str, _: Action, _: Option<&str>| {};
+        std::fs::write(dir.path().join("out.txt"), "made by hand").unwrap();
+        let adopted = run_stage(
+            &mut records,
+            stage(dir.path(), "a", Found::Complete, &ran),
+            &mut quiet,
+        )
+        .unwrap();
+        assert_eq!((adopted.action, ran.take()), (Action::Adopted, None));
+        assert_eq!(records.stages["s"].wall_s, None);
+        let again = run_stage(
+            &mut records,
+            stage(dir.path(), "a", Found::Complete, &ran),
+            &mut quiet,
+        )
+        .unwrap();
+        assert_eq!((again.action, ran.take()), (Action::Reused, None));
+        assert_eq!(Records::open(dir.path()).unwrap().stages["s"].wall_s, None);
     }
 
     #[cfg(unix)]

@@ -14,6 +14,7 @@ use vapo_affordance::inference::DetectedCentre;
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvError, Obs};
 use vapo_sim::math::{Iso, Translation3, UnitQuaternion};
+use vapo_sim::tidy::BinConfig;
 
 /// Settings of the scripted approach (metres and control steps).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -96,6 +97,9 @@ pub enum TargetChoice {
     Random,
     /// The centre the model is surest of (highest robustness).
     MostRobust,
+    /// The tidy-up protocol: the surest centre not over the bin (what lies in it is put away;
+    /// the bin's place is part of the known layout, as a real cell's would be).
+    MostRobustOutside(BinConfig),
     /// Evaluation of a named target object only: the centre nearest to this point, which the
     /// caller reads from ground truth.
     NearestTo(Point3<f64>),
@@ -117,14 +121,10 @@ pub fn choose_target(
     }
     match choice {
         TargetChoice::Random => Some(points[rng.random_range(0..points.len())].0),
-        // Ties go to the earlier centre, which the detector sorts by robustness then score.
-        TargetChoice::MostRobust => points
-            .iter()
-            .fold(None::<(Point3<f64>, f32)>, |best, &(p, r)| match best {
-                Some((_, best_r)) if best_r >= r => best,
-                _ => Some((p, r)),
-            })
-            .map(|(p, _)| p),
+        TargetChoice::MostRobust => most_robust(points.iter()),
+        TargetChoice::MostRobustOutside(bin) => {
+            most_robust(points.iter().filter(|(p, _)| !bin.covers(p)))
+        }
         TargetChoice::NearestTo(reference) => points
             .iter()
             .map(|&(p, _)| (p, (p - reference).norm()))
@@ -134,6 +134,17 @@ pub fn choose_target(
             })
             .map(|(p, _)| p),
     }
+}
+
+/// The point of highest robustness; ties go to the earlier centre, which the detector sorts by
+/// robustness then score.
+fn most_robust<'a>(points: impl Iterator<Item = &'a (Point3<f64>, f32)>) -> Option<Point3<f64>> {
+    points
+        .fold(None::<(Point3<f64>, f32)>, |best, &(p, r)| match best {
+            Some((_, best_r)) if best_r >= r => best,
+            _ => Some((p, r)),
+        })
+        .map(|(p, _)| p)
 }
 
 /// Why an approach ended without reaching its hover point.
@@ -188,6 +199,65 @@ pub fn waypoints(
     ]
 }
 
+/// Where a scripted motion ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Moved {
+    /// The last observation.
+    pub obs: Obs,
+    /// Control steps taken.
+    pub steps: usize,
+    /// The episode ended on the way (the env's step limit, or a lift the gripper set off).
+    pub episode_ended: bool,
+}
+
+/// Drives the TCP through `waypoints` in turn, keeping `orientation` and holding the gripper
+/// closed or open; each leg repeats its absolute-pose command until the TCP is within
+/// `config.tolerance`, stops making progress, or `config.max_steps_per_leg` steps are spent.
+pub fn move_through(
+    env: &mut Env,
+    obs: Obs,
+    waypoints: &[Point3<f64>],
+    orientation: UnitQuaternion<f64>,
+    close_gripper: bool,
+    config: &ApproachConfig,
+) -> Result<Moved, EnvError> {
+    let mut obs = obs;
+    let mut steps = 0;
+    for waypoint in waypoints {
+        let command = Action::Absolute {
+            tcp: Iso::from_parts(Translation3::from(waypoint.coords), orientation),
+            close_gripper,
+        };
+        let mut position = tcp_position(&obs);
+        for _ in 0..config.max_steps_per_leg {
+            if (position - waypoint).norm() < config.tolerance {
+                break;
+            }
+            let step = env.step_scripted(&command)?;
+            steps += 1;
+            let next = tcp_position(&step.obs);
+            obs = step.obs;
+            if step.terminated || step.truncated {
+                return Ok(Moved {
+                    obs,
+                    steps,
+                    episode_ended: true,
+                });
+            }
+            let progress = (next - position).norm();
+            position = next;
+            if progress < config.min_progress {
+                break;
+            }
+        }
+    }
+    Ok(Moved {
+        obs,
+        steps,
+        episode_ended: false,
+    })
+}
+
 /// Drives the TCP from where it is to `hover_height` above `target` with the gripper open,
 /// keeping `orientation`. `obs` is the current observation.
 pub fn approach(
@@ -198,31 +268,14 @@ pub fn approach(
     config: &ApproachConfig,
 ) -> Result<Result<Approached, ApproachFailure>, EnvError> {
     let start = Point3::from(obs.robot.tcp_pose().translation.vector);
-    let mut obs = obs;
-    let mut steps = 0;
-    for waypoint in waypoints(&start, target, config) {
-        let command = Action::Absolute {
-            tcp: Iso::from_parts(Translation3::from(waypoint.coords), orientation),
-            close_gripper: false,
-        };
-        let mut position = tcp_position(&obs);
-        for _ in 0..config.max_steps_per_leg {
-            if (position - waypoint).norm() < config.tolerance {
-                break;
-            }
-            let step = env.step_scripted(&command)?;
-            steps += 1;
-            if step.terminated || step.truncated {
-                return Ok(Err(ApproachFailure::EpisodeEnded));
-            }
-            let next = tcp_position(&step.obs);
-            obs = step.obs;
-            let progress = (next - position).norm();
-            position = next;
-            if progress < config.min_progress {
-                break;
-            }
-        }
+    let legs = waypoints(&start, target, config);
+    let Moved {
+        obs,
+        steps,
+        episode_ended,
+    } = move_through(env, obs, &legs, orientation, false, config)?;
+    if episode_ended {
+        return Ok(Err(ApproachFailure::EpisodeEnded));
     }
     let hover = target + Vector3::new(0.0, 0.0, config.hover_height);
     let error = (tcp_position(&obs) - hover).norm();
@@ -292,6 +345,15 @@ mod tests {
                 TargetChoice::NearestTo(Point3::new(0.61, 0.19, 0.0)),
                 &mut rng
             ),
+            Some(Point3::new(0.6, 0.2, 0.0))
+        );
+        // Over the bin, the surest centre is skipped.
+        let bin = BinConfig {
+            pose: [0.5, -0.1, 0.0],
+            ..BinConfig::default()
+        };
+        assert_eq!(
+            choose_target(&centres, TargetChoice::MostRobustOutside(bin), &mut rng),
             Some(Point3::new(0.6, 0.2, 0.0))
         );
     }

@@ -7,8 +7,9 @@
 //! On the simulator: [`approach`] (static-camera centres to a target point and the scripted
 //! motion above it), [`reward`] (the local policy's reward and the gripper camera's target
 //! refinement), [`task`] (one episode of the local task: approach, hand-over, neighbourhood,
-//! for VAPO and local-SAC alike), [`eval`] (every object of a set as the target in turn) and
-//! [`experiment`] (the paper's claims end to end, with the report).
+//! for VAPO and local-SAC alike), [`eval`] (every object of a set as the target in turn),
+//! [`tidy`] (the paper's tidy-up protocol: a table cleared into a bin) and [`experiment`] (the
+//! paper's claims end to end, with the report).
 
 pub mod approach;
 pub mod bench;
@@ -26,6 +27,7 @@ mod rng;
 pub mod run;
 pub mod sac;
 pub mod task;
+pub mod tidy;
 
 use std::path::PathBuf;
 

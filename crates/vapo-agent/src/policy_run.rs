@@ -275,6 +275,16 @@ impl PolicyRun {
         &self.evals
     }
 
+    /// The affordance model runs this run uses.
+    pub fn models(&self) -> &Models {
+        &self.file.models
+    }
+
+    /// The run's trained agent as a deterministic local policy.
+    pub fn policy(&mut self) -> SacPolicy<'_> {
+        SacPolicy(&mut self.trainer.sac)
+    }
+
     /// Trains until the first episode end at or after `total_steps` env steps, evaluating and
     /// checkpointing as configured; `progress` is called after every episode.
     pub fn train(
@@ -559,7 +569,8 @@ fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentErr
     )
 }
 
-fn build_env(config: &PolicyConfig, models: &Models) -> Result<TrainingTask, AgentError> {
+/// The training env of `config` with the affordance models of `models` loaded.
+pub fn build_env(config: &PolicyConfig, models: &Models) -> Result<TrainingTask, AgentError> {
     let device = config.sac.device.resolve()?;
     let load = |dir: &Path| {
         AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Checkpoint {

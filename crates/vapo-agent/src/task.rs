@@ -233,6 +233,10 @@ impl LocalTask {
         self.method
     }
 
+    pub fn config(&self) -> &TaskConfig {
+        &self.config
+    }
+
     /// The target the local policy is measured against, during an episode.
     pub fn target(&self) -> Option<Point3<f64>> {
         self.episode.as_ref().map(|e| e.target)
@@ -561,7 +565,7 @@ pub(crate) mod tests {
 
     /// An untrained detector: its centres are arbitrary, which is all the loop's invariants
     /// need.
-    fn detector(camera: Camera, seed: u64) -> AffordanceDetector {
+    pub(crate) fn detector(camera: Camera, seed: u64) -> AffordanceDetector {
         let model =
             AffordanceModel::new(ModelConfig::for_camera(camera), Device::Cpu, seed).unwrap();
         AffordanceDetector::new(model, HoughConfig::default()).unwrap()

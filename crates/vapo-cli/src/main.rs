@@ -14,6 +14,7 @@ mod play;
 mod policy;
 mod render;
 mod sim;
+mod tidy;
 mod torch;
 
 use clap::{Parser, Subcommand};
@@ -57,6 +58,8 @@ enum Command {
     TrainPolicy(policy::TrainPolicyArgs),
     /// Evaluate a trained policy: every object of a set as the target in turn.
     Eval(policy::EvalArgs),
+    /// The paper's tidy-up experiment in simulation: a trained policy clears tables into a bin.
+    TidyUp(tidy::TidyUpArgs),
     /// The paper's claims end to end (play, labels, models, policies, evaluation), resumable,
     /// with DIR/report.md and DIR/summary.json.
     Experiment(experiment::ExperimentArgs),
@@ -78,6 +81,7 @@ fn main() {
         Command::Label(args) => label::run(args),
         Command::TrainPolicy(args) => policy::train(args),
         Command::Eval(args) => policy::eval(args),
+        Command::TidyUp(args) => tidy::run(args),
         Command::Experiment(args) => experiment::run(args),
     };
     if let Err(err) = result {

@@ -1,6 +1,6 @@
-//! `vapo train-policy` and `vapo eval` on tiny affordance models: run files, the summary, an
-//! interrupted run resumed to the same metrics byte for byte, evaluation, the scripted row,
-//! refusals.
+//! `vapo train-policy`, `vapo eval` and `vapo tidy-up` on tiny affordance models: run files,
+//! the summary, an interrupted run resumed to the same metrics byte for byte, evaluation, the
+//! scripted row, the tidy-up report and its videos, refusals.
 //!
 //! The tiny static model finds no reliable centres, so these runs take their targets from
 //! the ground-truth ablation; the affordance path is covered by vapo-agent's task tests.
@@ -142,6 +142,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let per_object = evaluated["per_object"].as_object().unwrap();
     assert_eq!(per_object.len(), 2);
     assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
+    tidy_up_on(dir.path(), &run_dir);
 
     // The scripted row evaluates the affordance models alone, repeatably.
     let scripted = || {
@@ -236,4 +237,82 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "cpu",
     ]);
     refused(&["static_model", "trained further"]);
+}
+
+/// `vapo tidy-up` with the tiny run: one table of two objects and its GIF, capped small (the
+/// tiny static model's centres are arbitrary); a missing run and bad arguments are refused.
+fn tidy_up_on(dir: &Path, run_dir: &Path) {
+    let videos = dir.join("tidy-videos");
+    let tidy = |extra: &[&str]| {
+        let mut args = vec![
+            "tidy-up",
+            "--run",
+            path(run_dir),
+            "--objects",
+            "hammer_1,marker,flashlight",
+            "--scenes",
+            "1",
+            "--seed",
+            "2",
+            "--set",
+            "objects_per_scene=2",
+            "--set",
+            "policy_steps_per_object=5",
+            "--set",
+            "max_attempts_per_object=2",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let out = tidy(&["--video", path(&videos)]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = last_json(&out);
+    assert_eq!(report["method"], "vapo");
+    let scene = &report["scenes"][0];
+    assert_eq!(scene["placed"], 2);
+    let cleared = scene["cleared"].as_u64().unwrap();
+    let left = scene["left_on_table"].as_array().unwrap().len() as u64;
+    let fell = scene["fell_off"].as_array().unwrap().len() as u64;
+    assert_eq!(cleared + left + fell, 2, "{scene}");
+    assert!(scene["policy_steps"].as_u64().unwrap() <= 10, "{scene}");
+    assert!(scene["attempts"].as_u64().unwrap() <= 4, "{scene}");
+    let stop = scene["stop"].as_str().unwrap();
+    assert!(
+        [
+            "table_clear",
+            "step_cap",
+            "detection_failures",
+            "attempt_cap"
+        ]
+        .contains(&stop),
+        "{stop}"
+    );
+    assert_eq!(report["totals"]["placed"], 2);
+    assert!(videos.join("scene_00.gif").is_file());
+
+    let refused = |out: std::process::Output, needle: &str| {
+        let message = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!out.status.success(), "{needle}: {message}");
+        assert!(message.contains(needle), "{needle}: {message}");
+    };
+    refused(
+        run(&["tidy-up", "--run", path(&dir.join("no-run"))]),
+        "run.json",
+    );
+    refused(tidy(&["--set", "bogus=1"]), "bogus");
+    let tidy_only = |extra: &[&str]| {
+        let mut args = vec!["tidy-up", "--run", path(run_dir)];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    refused(tidy_only(&["--scenes", "0"]), "--scenes");
+    refused(
+        tidy_only(&["--objects", "no_such_object"]),
+        "no_such_object",
+    );
 }

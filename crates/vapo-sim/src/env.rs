@@ -387,6 +387,19 @@ impl Env {
         }
     }
 
+    /// A new episode in the current scene, which is not rebuilt: the step count and the
+    /// episode's end start afresh (the lift target is cleared), the world stays as it is. The
+    /// tidy-up protocol picks object after object from one table this way.
+    pub fn continue_scene(&mut self) -> Result<Obs, EnvError> {
+        if self.world.is_none() {
+            return Err(EnvError::NotReset);
+        }
+        self.steps = 0;
+        self.done = false;
+        self.lift_target = None;
+        Ok(self.observe())
+    }
+
     /// The seed the current scene was built from: the reset's seed, or the derived seed that
     /// replaced a layout with no room. None before the first reset.
     pub fn scene_seed(&self) -> Option<u64> {

@@ -6,8 +6,9 @@
 //!
 //! Modules, bottom up: [`math`] (pose types), [`shape`] (convex primitives shared by physics and
 //! rendering), [`robot`] (Panda kinematics and its rigid bodies), [`objects`] (the object
-//! library), [`render`] (cameras and the rasterizer), [`world`] (the rapier world), [`scene`],
-//! [`task`], [`env`] (the Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
+//! library), [`render`] (cameras and the rasterizer), [`drawer`] and [`tidy`] (the cabinet's and
+//! the tidy-up bin's geometry), [`world`] (the rapier world), [`scene`], [`env`] (the
+//! Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
 
 pub mod bench;
 pub mod check;
@@ -26,4 +27,5 @@ pub mod render;
 pub mod robot;
 pub mod scene;
 pub mod shape;
+pub mod tidy;
 pub mod world;

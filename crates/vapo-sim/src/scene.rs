@@ -1,10 +1,11 @@
 //! Scenes: the tabletop with objects at seeded poses, and the drawer cabinet with a few
-//! objects beside it. A scene is rebuilt from scratch at every reset, so episodes are
+//! objects beside it; either may also hold the tidy-up bin (`scene.bin`). A scene is rebuilt from scratch at every reset, so episodes are
 //! independent and the same seed gives the same world.
 
 use crate::math::{Iso, Point3};
 use crate::objects::ObjectSpec;
 use crate::robot::kinematics;
+use crate::tidy::BinConfig;
 use crate::world::{pose_xy_yaw, PhysicsConfig, World, WorldError};
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -47,6 +48,9 @@ pub struct SceneConfig {
     pub settle_steps: usize,
     /// Where the cabinet's front-bottom-centre stands (drawer scene): x, y, yaw.
     pub cabinet: [f64; 3],
+    /// The tidy-up bin ([`BinConfig`]); none unless set. Objects are placed around it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bin: Option<BinConfig>,
 }
 
 impl Default for SceneConfig {
@@ -59,6 +63,7 @@ impl Default for SceneConfig {
             clearance: 0.01,
             settle_steps: 480,
             cabinet: [0.56, 0.16, 0.0],
+            bin: None,
         }
     }
 }
@@ -79,7 +84,8 @@ impl SceneConfig {
             self.cabinet[2],
             -std::f64::consts::TAU,
             std::f64::consts::TAU,
-        )
+        )?;
+        self.bin.as_ref().map_or(Ok(()), BinConfig::validate)
     }
 }
 
@@ -233,6 +239,14 @@ pub fn build(
             [cfg.region[0], cfg.region[1], cfg.region[2], y - 0.2]
         }
     };
+    if let Some(bin) = &cfg.bin {
+        world.add_bin(bin)?;
+        placed.push(Footprint {
+            centre: [bin.pose[0], bin.pose[1]],
+            half: bin.outer_half_extents(),
+            yaw: bin.pose[2],
+        });
+    }
     let poses = place_objects(objects, region, &placed, cfg.clearance, rng)?;
     for (spec, pose) in objects.iter().zip(&poses) {
         world.add_object(spec.clone(), pose)?;

@@ -15,6 +15,7 @@ use crate::render::{Mesh, RenderItem};
 use crate::robot::geometry::{self, Finger, FINGER_PAD_HALF_EXTENTS, MAX_OPENING_WIDTH};
 use crate::robot::kinematics;
 use crate::shape::{Part, Primitive};
+use crate::tidy::BinConfig;
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -27,6 +28,7 @@ pub mod seg {
     pub const CABINET: u32 = 4;
     pub const DRAWER: u32 = 5;
     pub const DRAWER_HANDLE: u32 = 6;
+    pub const BIN: u32 = 7;
     pub const OBJECT_SEG_BASE: u32 = 10;
 }
 
@@ -190,6 +192,7 @@ pub struct World {
     arm: Arm,
     objects: Vec<PlacedObject>,
     drawer: Option<Drawer>,
+    bin: Option<BinConfig>,
     visuals: Vec<Visual>,
     steps: u64,
 }
@@ -261,6 +264,7 @@ impl World {
             arm,
             objects: Vec::new(),
             drawer: None,
+            bin: None,
             visuals,
             steps: 0,
         })
@@ -491,6 +495,54 @@ impl World {
             handle_centre: d.handle_centre(),
         });
         Ok(())
+    }
+
+    /// Adds the tidy-up bin, a fixed open box (one per world).
+    pub fn add_bin(&mut self, bin: &BinConfig) -> Result<(), WorldError> {
+        if self.bin.is_some() {
+            return Err(WorldError::Shape("the world has a bin already".into()));
+        }
+        let body = self.physics.bodies.insert(
+            RigidBodyBuilder::fixed()
+                .pose(to_pose(&bin.world_t_bin()))
+                .build(),
+        );
+        for part in bin.parts() {
+            let collider = part_collider(&part)?
+                .friction(self.config.table_friction as f32)
+                .collision_groups(Self::scene_groups())
+                .build();
+            self.physics
+                .colliders
+                .insert_with_parent(collider, body, &mut self.physics.bodies);
+            self.visuals.push(Visual::new(Some(body), &part, seg::BIN)?);
+        }
+        self.bin = Some(*bin);
+        Ok(())
+    }
+
+    pub fn bin(&self) -> Option<&BinConfig> {
+        self.bin.as_ref()
+    }
+
+    /// Ground truth, for evaluation: whether object `index`'s centre of mass lies inside the
+    /// bin (within its walls, below its rim). False without a bin.
+    pub fn object_in_bin(&self, index: usize) -> bool {
+        self.bin.as_ref().is_some_and(|bin| {
+            let object = &self.objects[index];
+            bin.contains(&(self.object_pose(index) * object.spec.centre_of_mass()))
+        })
+    }
+
+    /// Ground truth, for evaluation: the objects still to be put away, i.e. neither in the bin
+    /// nor fallen off the table (their centre of mass below the table top).
+    pub fn objects_on_table(&self) -> Vec<usize> {
+        (0..self.objects.len())
+            .filter(|&i| {
+                let com = self.object_pose(i) * self.objects[i].spec.centre_of_mass();
+                !self.object_in_bin(i) && com.z > 0.0
+            })
+            .collect()
     }
 
     pub fn config(&self) -> &PhysicsConfig {

@@ -421,3 +421,89 @@ fn domain_randomisation_is_seeded_and_changes_the_images() {
     assert_ne!(first.rgb, plain.rgb, "randomisation changed nothing");
     assert_ne!(first.rgb, other.rgb);
 }
+
+#[test]
+fn a_bin_scene_keeps_its_objects_out_of_the_bin_and_objects_dropped_in_count_as_inside() {
+    use vapo_sim::tidy::BinConfig;
+    use vapo_sim::world::{pose_xy_yaw, PhysicsConfig, World};
+
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Lift);
+    cfg.scene.bin = Some(BinConfig::default());
+    let mut env = Env::new(cfg).unwrap();
+    env.reset(3).unwrap();
+    let world = env.world().unwrap();
+    let bin = *world.bin().expect("the scene has its bin");
+    assert_eq!(world.objects_on_table(), (0..5).collect::<Vec<_>>());
+    for i in 0..5 {
+        let centre = world.object_pose(i) * world.objects()[i].spec.centre_of_mass();
+        assert!(
+            !bin.covers(&centre) && !world.object_in_bin(i),
+            "object {i}"
+        );
+    }
+
+    let pool = objects::select("marker,hammer_1").unwrap();
+    let mut world = World::new(
+        PhysicsConfig::default(),
+        vapo_sim::robot::kinematics::HOME_Q,
+    )
+    .unwrap();
+    world.add_bin(&bin).unwrap();
+    assert!(world.add_bin(&bin).is_err(), "a second bin is refused");
+    let above_bin = pose_xy_yaw(bin.pose[0], bin.pose[1], 0.15, 0.3);
+    world.add_object(pool[0].clone(), &above_bin).unwrap();
+    world
+        .add_object(pool[1].clone(), &pose_xy_yaw(0.45, 0.15, 0.001, 0.0))
+        .unwrap();
+    world.settle(720);
+    assert!(world.object_in_bin(0), "the marker dropped into the bin");
+    assert!(!world.object_in_bin(1));
+    assert_eq!(world.objects_on_table(), [1]);
+}
+
+#[test]
+fn scenes_without_a_bin_serialise_as_before_and_bad_bins_are_named() {
+    let default = vapo_sim::scene::SceneConfig::default();
+    let table = toml::Table::try_from(&default).unwrap();
+    assert!(!table.contains_key("bin"), "{table}");
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Lift);
+    cfg.scene.bin = Some(vapo_sim::tidy::BinConfig {
+        size: [0.3, 0.3, -0.1],
+        ..Default::default()
+    });
+    let error = Env::new(cfg).err().unwrap().to_string();
+    assert!(error.contains("scene.bin.size[2]"), "{error}");
+}
+
+#[test]
+fn continuing_a_scene_after_a_lift_keeps_the_world_and_allows_new_steps() {
+    let mut cfg = config(SceneKind::Tabletop, TaskKind::Lift);
+    cfg.action_mode = Some(ActionMode::Absolute);
+    let mut env = Env::new(cfg).unwrap();
+    assert!(matches!(env.continue_scene(), Err(EnvError::NotReset)));
+    let obs = env.reset(2).unwrap();
+    let mut high = obs.robot.tcp_pose();
+    high.translation.vector.z = 0.3;
+    let close = Action::Absolute {
+        tcp: high,
+        close_gripper: true,
+    };
+    assert!(env.step(&close).unwrap().terminated);
+    assert!(matches!(env.step(&close), Err(EnvError::EpisodeOver)));
+    let before: Vec<Iso> = (0..5)
+        .map(|i| env.world().unwrap().object_pose(i))
+        .collect();
+    let obs = env.continue_scene().unwrap();
+    assert_eq!(env.steps(), 0);
+    assert!(obs.robot.gripper_closed);
+    let after: Vec<Iso> = (0..5)
+        .map(|i| env.world().unwrap().object_pose(i))
+        .collect();
+    assert_eq!(before, after);
+    let open = Action::Absolute {
+        tcp: high,
+        close_gripper: false,
+    };
+    let step = env.step(&open).unwrap();
+    assert!(!step.terminated && !step.obs.robot.gripper_closed);
+}

@@ -79,7 +79,7 @@ pub(crate) fn colour_wheel(h: usize, w: usize) -> Vec<u8> {
 }
 
 /// A cross at canvas position (x, y), clipped to the columns of its panel.
-pub(crate) fn mark(canvas: &mut RgbImage, x: f32, y: f32, columns: std::ops::Range<u32>) {
+pub fn mark(canvas: &mut RgbImage, x: f32, y: f32, columns: std::ops::Range<u32>) {
     const ARM: i64 = 6;
     let (x, y) = (x.floor() as i64, y.floor() as i64);
     for d in -ARM..=ARM {

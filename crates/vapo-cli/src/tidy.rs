@@ -1,0 +1,70 @@
+//! `vapo tidy-up`: the paper's tidy-up experiment in simulation, with a trained policy run.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use clap::Args;
+use serde_json::json;
+use vapo_agent::policy_run::PolicyRun;
+use vapo_agent::tidy::{tidy_up_run, TidyConfig};
+
+use crate::config::ConfigArgs;
+use crate::output::{check_outside_data, progress, report};
+
+#[derive(Args, Debug)]
+pub struct TidyUpArgs {
+    /// A run of `vapo train-policy` (VAPO or local-SAC).
+    #[arg(long)]
+    run: PathBuf,
+    /// The objects the tables are drawn from: seen, unseen, or a comma list of names.
+    #[arg(long, default_value = "seen")]
+    objects: String,
+    /// Tables to clear, each a fresh scene.
+    #[arg(long, default_value_t = 5)]
+    scenes: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A GIF per scene in this folder: the static camera, the current target marked.
+    #[arg(long)]
+    video: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
+    #[arg(long)]
+    json: bool,
+    /// The protocol's settings (objects_per_scene, bin, the caps, the carry).
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+pub fn run(args: TidyUpArgs) -> Result<()> {
+    crate::torch::configure(args.threads)?;
+    if args.scenes == 0 {
+        bail!("--scenes must be at least 1");
+    }
+    let config: TidyConfig = args.config.load()?;
+    vapo_sim::objects::select(&args.objects)?;
+    if let Some(dir) = &args.video {
+        check_outside_data(&dir.join("scene_00.gif"))?;
+    }
+    let mut run = PolicyRun::open(&args.run)?;
+    let bar = progress(args.scenes as u64, "tidy-up");
+    let started = std::time::Instant::now();
+    let tidy = tidy_up_run(
+        &mut run,
+        &args.objects,
+        args.scenes,
+        args.seed,
+        &config,
+        args.video.as_deref(),
+        &mut |p| {
+            bar.set_position(p.scene as u64);
+            bar.set_message(format!("attempt {}, {} steps", p.attempts, p.policy_steps));
+        },
+    )?;
+    bar.finish_and_clear();
+    let mut value = serde_json::to_value(&tidy)?;
+    value["policy_run_steps"] = json!(run.steps());
+    value["wall_s"] = json!(started.elapsed().as_secs_f64());
+    report(args.json, &value);
+    Ok(())
+}

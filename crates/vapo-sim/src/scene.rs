@@ -1,6 +1,7 @@
 //! Scenes: the tabletop with objects at seeded poses, and the drawer cabinet with a few
-//! objects beside it; either may also hold the tidy-up bin (`scene.bin`). A scene is rebuilt from scratch at every reset, so episodes are
-//! independent and the same seed gives the same world.
+//! objects beside it; either may also hold the tidy-up bin (`scene.bin`). A scene is rebuilt
+//! from scratch at every reset, so episodes are independent and the same seed gives the same
+//! world.
 
 use crate::math::{Iso, Point3};
 use crate::objects::ObjectSpec;

@@ -697,8 +697,10 @@ mod tests {
     #[test]
     fn three_failed_detections_end_a_scene_and_the_run_repeats_exactly() {
         // An approach given one step per leg never reaches its hover point.
-        let mut approach = ApproachConfig::default();
-        approach.max_steps_per_leg = 1;
+        let approach = ApproachConfig {
+            max_steps_per_leg: 1,
+            ..ApproachConfig::default()
+        };
         let mut task = tidy_task(
             Method::Vapo,
             TaskConfig {

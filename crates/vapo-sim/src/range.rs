@@ -30,6 +30,15 @@ pub fn count(field: &str, value: usize, lo: usize, hi: usize) -> Result<(), Stri
     }
 }
 
+/// A pose on the table, `[x, y, yaw]`: x and y within 2 m of the robot base, yaw within a
+/// turn either way; errors name `field[i]`.
+pub fn table_pose(field: &str, pose: &[f64; 3]) -> Result<(), String> {
+    closed(&format!("{field}[0]"), pose[0], -2.0, 2.0)?;
+    closed(&format!("{field}[1]"), pose[1], -2.0, 2.0)?;
+    let turn = std::f64::consts::TAU;
+    closed(&format!("{field}[2]"), pose[2], -turn, turn)
+}
+
 /// Finite bounds with `min[i] < max[i]` for each axis, every value within `[-limit, limit]`.
 pub fn interval(field: &str, min: &[f64], max: &[f64], limit: f64) -> Result<(), String> {
     for (axis, (&lo, &hi)) in min.iter().zip(max).enumerate() {

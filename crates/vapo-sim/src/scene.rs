@@ -72,20 +72,13 @@ impl Default for SceneConfig {
 impl SceneConfig {
     /// Checks every setting's range (`scene.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::range::{closed, count, interval};
+        use crate::range::{closed, count, interval, table_pose};
         count("scene.n_objects", self.n_objects, 0, 30)?;
         let [x0, x1, y0, y1] = self.region;
         interval("scene.region", &[x0, y0], &[x1, y1], 2.0)?;
         closed("scene.clearance", self.clearance, 0.0, 0.5)?;
         count("scene.settle_steps", self.settle_steps, 0, 100_000)?;
-        closed("scene.cabinet[0]", self.cabinet[0], -2.0, 2.0)?;
-        closed("scene.cabinet[1]", self.cabinet[1], -2.0, 2.0)?;
-        closed(
-            "scene.cabinet[2]",
-            self.cabinet[2],
-            -std::f64::consts::TAU,
-            std::f64::consts::TAU,
-        )?;
+        table_pose("scene.cabinet", &self.cabinet)?;
         self.bin.as_ref().map_or(Ok(()), BinConfig::validate)
     }
 }

@@ -38,15 +38,8 @@ impl Default for BinConfig {
 impl BinConfig {
     /// Checks every setting's range (`scene.bin.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::range::{above, closed};
-        closed("scene.bin.pose[0]", self.pose[0], -2.0, 2.0)?;
-        closed("scene.bin.pose[1]", self.pose[1], -2.0, 2.0)?;
-        closed(
-            "scene.bin.pose[2]",
-            self.pose[2],
-            -std::f64::consts::TAU,
-            std::f64::consts::TAU,
-        )?;
+        use crate::range::{above, table_pose};
+        table_pose("scene.bin.pose", &self.pose)?;
         above("scene.bin.size[0]", self.size[0], 0.02, 1.0)?;
         above("scene.bin.size[1]", self.size[1], 0.02, 1.0)?;
         above("scene.bin.size[2]", self.size[2], 0.0, 0.5)

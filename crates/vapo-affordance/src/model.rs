@@ -18,7 +18,7 @@ use tch::{nn, Device, Kind, Tensor};
 
 use crate::camera::Camera;
 use crate::unet::{UNet, UNetOutput};
-use vapo_nn::optim::{write_safetensors, OptimError};
+use vapo_nn::optim::{read_safetensors, write_safetensors, OptimError};
 
 /// Everything that can go wrong building, feeding, saving or loading the model.
 #[derive(Debug, thiserror::Error)]
@@ -90,11 +90,8 @@ pub enum ModelError {
         expected: Camera,
         found: Camera,
     },
-    #[error("{path}: {source}")]
-    Torch {
-        path: PathBuf,
-        source: tch::TchError,
-    },
+    #[error(transparent)]
+    Read(OptimError),
     #[error("{path}: tensor `{name}` is missing")]
     MissingTensor { path: PathBuf, name: String },
     #[error("{path}: tensor `{name}` is not part of the model described by its config")]
@@ -465,13 +462,7 @@ impl AffordanceModel {
             source: Box::new(source),
         })?;
         let path = weights_path.to_path_buf();
-        let mut stored: BTreeMap<String, Tensor> = Tensor::read_safetensors(weights_path)
-            .map_err(|source| ModelError::Torch {
-                path: path.clone(),
-                source,
-            })?
-            .into_iter()
-            .collect();
+        let mut stored = read_safetensors(weights_path).map_err(ModelError::Read)?;
         let variables = model.sorted_variables();
         if let Some(name) = stored.keys().find(|name| !variables.contains_key(*name)) {
             return Err(ModelError::UnexpectedTensor {

@@ -47,7 +47,8 @@ pub enum AgentError {
     Torch(#[from] tch::TchError),
     #[error(transparent)]
     Optim(#[from] vapo_nn::optim::OptimError),
-    #[error("checkpoint {path}: {reason}")]
+    /// A file or directory of a run (run.json, a checkpoint, evals.json, ...) and its problem.
+    #[error("{path}: {reason}")]
     Checkpoint { path: PathBuf, reason: String },
     #[error("environment: {0}")]
     Env(Box<dyn std::error::Error + Send + Sync>),

@@ -545,7 +545,10 @@ fn model_checksums(file: &RunFile) -> Result<BTreeMap<String, String>, AgentErro
         .map(|(field, dir)| {
             vapo_affordance::run::trained_weights_sha256(dir)
                 .map(|digest| (field.to_string(), digest))
-                .map_err(|e| run_error(dir, e.to_string()))
+                .map_err(|e| AgentError::Config {
+                    field,
+                    reason: e.to_string(),
+                })
         })
         .collect()
 }
@@ -561,15 +564,15 @@ fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentErr
 
 fn build_env(config: &PolicyConfig, models: &Models) -> Result<TrainingTask, AgentError> {
     let device = config.sac.device.resolve()?;
-    let load = |dir: &Path| {
-        AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Checkpoint {
-            path: dir.to_path_buf(),
+    let load = |field: &'static str, dir: &Path| {
+        AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Config {
+            field,
             reason: e.to_string(),
         })
     };
-    let static_detector = load(&models.static_model)?;
+    let static_detector = load("static_model", &models.static_model)?;
     let gripper_detector = match (config.method, &models.gripper_model) {
-        (Method::Vapo, Some(dir)) => Some(load(dir)?),
+        (Method::Vapo, Some(dir)) => Some(load("gripper_model", dir)?),
         (Method::Vapo, None) => {
             return Err(AgentError::Config {
                 field: "gripper_model",

@@ -258,7 +258,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let mut summary = json!({
         "run": dir.display().to_string(),
         "camera": args.camera.to_string(),
-        "device": format!("{device:?}"),
+        "device": if device.is_cuda() { "cuda" } else { "cpu" },
         "epochs": run.epochs_done(),
         "training_frames": run.data().training_frames,
         "validation_frames": run.data().validation_frames,

@@ -226,7 +226,12 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     // Linked play data of other settings is never removed: the experiment stops.
     let linked = experiment(&dir, "lift-seen", &["play.seed=6"]);
     assert!(!linked.status.success());
-    assert!(String::from_utf8_lossy(&linked.stderr).contains("is a link to data"));
+    let stderr = String::from_utf8_lossy(&linked.stderr);
+    assert!(stderr.contains("is a link to data"), "{stderr}");
+    assert!(
+        stderr.contains("collected with seed 5, the experiment's seed is 6"),
+        "{stderr}"
+    );
     assert!(play.join("manifest.json").is_file());
 
     // An unknown key is refused by name before anything runs.

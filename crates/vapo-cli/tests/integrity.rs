@@ -141,6 +141,29 @@ fn collect_messages_name_seeds_plainly_and_missing_files_once() {
     let message = stderr(&missing);
     assert!(message.contains("/nonexistent/play"), "{message}");
     assert_eq!(message.matches("os error 2").count(), 1, "{message}");
+
+    // A missing affordance model is named by its option and its path once; run.json is not
+    // called a checkpoint.
+    let policy_run = dir.path().join("policy");
+    let train_policy = [
+        "train-policy",
+        "--static-model",
+        "/nonexistent/static",
+        "--steps",
+        "1",
+        "--out",
+        path(&policy_run),
+    ];
+    for (args, names) in [
+        (train_policy.as_slice(), "`static_model`"),
+        (["eval", "--run", "/nonexistent/run"].as_slice(), "run.json"),
+    ] {
+        let message = stderr(&run(args));
+        assert!(message.contains(names), "{message}");
+        assert_eq!(message.matches("/nonexistent/").count(), 1, "{message}");
+        assert_eq!(message.matches("os error 2").count(), 1, "{message}");
+        assert!(!message.contains("checkpoint /"), "{message}");
+    }
 }
 
 #[test]
@@ -229,6 +252,7 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
     assert!(none.status.success(), "{}", stderr(&none));
     let summary = last_json(&none);
     assert!(summary.get("metrics_csv").is_none(), "{summary}");
+    assert_eq!(summary["device"], "cpu", "{summary}");
     let resumed_empty = train(&labels, &["--resume", path(&dir.path().join("empty"))], "0");
     assert!(
         stderr(&resumed_empty).contains("no finished epoch"),
@@ -291,6 +315,29 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
         );
     }
     std::fs::write(&weights, &pristine).unwrap();
+
+    // Weights recorded without checksums whose header is not JSON: the file named once, its
+    // problem in words (not tch's "safetensors error PATH: InvalidHeaderDeserialization").
+    let mut unrecorded: serde_json::Value = serde_json::from_str(&saved).unwrap();
+    unrecorded.as_object_mut().unwrap().remove("sha256");
+    std::fs::write(&checkpoint, serde_json::to_vec(&unrecorded).unwrap()).unwrap();
+    let mut not_json = pristine.clone();
+    not_json[9] = b'#';
+    std::fs::write(&weights, &not_json).unwrap();
+    let unreadable = eval_affordance(&model, &labels);
+    let message = stderr(&unreadable);
+    assert!(!unreadable.status.success());
+    assert!(
+        message.contains("not a safetensors file: its header is not valid JSON"),
+        "{message}"
+    );
+    assert_eq!(
+        message.matches("epoch_0001.safetensors").count(),
+        1,
+        "{message}"
+    );
+    std::fs::write(&weights, &pristine).unwrap();
+    std::fs::write(&checkpoint, &saved).unwrap();
 
     // Labels of the same frames with other centres: as many frames, other data.
     let other = dir.path().join("other-labels");

@@ -18,11 +18,8 @@ const EPSILON: f64 = 1e-8;
 
 #[derive(Debug, thiserror::Error)]
 pub enum OptimError {
-    #[error("{path}: {source}")]
-    Torch {
-        path: PathBuf,
-        source: tch::TchError,
-    },
+    #[error("{path}: {reason}")]
+    Unreadable { path: PathBuf, reason: String },
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -248,15 +245,46 @@ pub fn write_safetensors(named: &[(String, Tensor)], path: &Path) -> Result<(), 
     })
 }
 
-/// Reads every tensor of a safetensors file, by name.
+/// Reads every tensor of a safetensors file, by name; an error names the file and says in
+/// words what is wrong with it.
 pub fn read_safetensors(path: &Path) -> Result<BTreeMap<String, Tensor>, OptimError> {
     Ok(Tensor::read_safetensors(path)
-        .map_err(|source| OptimError::Torch {
+        .map_err(|e| OptimError::Unreadable {
             path: path.to_path_buf(),
-            source,
+            reason: unreadable_reason(e),
         })?
         .into_iter()
         .collect())
+}
+
+/// tch's safetensors errors repeat the path and name the problem by its Rust variant
+/// (`InvalidHeaderDeserialization`, `IoError(Os { .. })`): the problem in words instead.
+fn unreadable_reason(error: tch::TchError) -> String {
+    use safetensors::SafeTensorError as E;
+    let tch::TchError::SafeTensorError { err, .. } = error else {
+        return error.to_string();
+    };
+    let not_safetensors = |what: &str| format!("not a safetensors file: {what}");
+    match err {
+        E::IoError(e) => e.to_string(),
+        E::HeaderTooSmall => not_safetensors("shorter than its 8-byte header length"),
+        E::InvalidHeaderLength => not_safetensors("its header length runs past the end"),
+        E::HeaderTooLarge => not_safetensors("its header length is over 100 MB"),
+        E::InvalidHeader => not_safetensors("its header is not UTF-8 text"),
+        E::InvalidHeaderStart => not_safetensors("its header does not start with `{`"),
+        E::InvalidHeaderDeserialization => not_safetensors("its header is not valid JSON"),
+        E::JsonError(e) => not_safetensors(&format!("its header: {e}")),
+        E::TensorNotFound(name) => format!("no tensor `{name}`"),
+        E::TensorInvalidInfo => "a tensor's dtype, shape and offsets disagree".into(),
+        E::InvalidOffset(name) => format!("tensor `{name}` has invalid offsets"),
+        E::InvalidTensorView(dtype, shape, bytes) => {
+            format!("a {dtype:?} tensor of shape {shape:?} cannot hold {bytes} bytes")
+        }
+        E::MetadataIncompleteBuffer => {
+            "its tensors do not cover the data after the header (truncated or extended)".into()
+        }
+        E::ValidationOverflow => "a tensor's size overflows".into(),
+    }
 }
 
 #[cfg(test)]
@@ -375,5 +403,34 @@ mod tests {
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
         let error = adam.load(&path).unwrap_err().to_string();
         assert!(error.contains("adam.safetensors"), "{error}");
+    }
+
+    #[test]
+    fn an_unreadable_file_is_named_once_and_its_problem_said_in_words() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("w.safetensors");
+        let (var_store, ..) = problem(5);
+        Adam::for_var_store(&var_store, settings())
+            .save(&path)
+            .unwrap();
+        let pristine = std::fs::read(&path).unwrap();
+        let mut not_json = pristine.clone();
+        not_json[9] = b'#';
+        let cases: [(&[u8], &str); 4] = [
+            (b"short", "shorter than its 8-byte header length"),
+            (&not_json, "its header is not valid JSON"),
+            (&pristine[..pristine.len() - 4], "do not cover the data"),
+            (&[], "shorter than"),
+        ];
+        for (bytes, problem) in cases {
+            std::fs::write(&path, bytes).unwrap();
+            let error = read_safetensors(&path).unwrap_err().to_string();
+            assert!(error.contains(problem), "{error}");
+            assert_eq!(error.matches("w.safetensors").count(), 1, "{error}");
+        }
+        std::fs::remove_file(&path).unwrap();
+        let error = read_safetensors(&path).unwrap_err().to_string();
+        assert!(error.contains("(os error 2)") && !error.contains("IoError"), "{error}");
+        assert_eq!(error.matches("w.safetensors").count(), 1, "{error}");
     }
 }

@@ -489,9 +489,12 @@ impl Runner<'_, '_> {
                 }
                 let manifest = read_manifest(&manifest_path).map_err(|e| stage_error(name, e))?;
                 if manifest.seed != Some(stage.seed) {
+                    let recorded = manifest
+                        .seed
+                        .map_or("without a seed (imported)".into(), |s| format!("with seed {s}"));
                     return Ok(Found::Different(format!(
-                        "collected with seed {:?}, the experiment's is {}",
-                        manifest.seed, stage.seed
+                        "collected {recorded}, the experiment's seed is {}",
+                        stage.seed
                     )));
                 }
                 let recorded: Option<CollectConfig> =

@@ -121,8 +121,9 @@ fn rollout(args: RolloutArgs) -> Result<()> {
     };
     hash(&env.reset(args.seed)?);
     let (mut rewards, mut terminated, mut truncated) = (Vec::new(), false, false);
+    // A row is not contiguous in an array saved in Fortran order (numpy's `np.save(a.T)`).
     for (t, row) in actions.outer_iter().enumerate() {
-        let action = Action::from_values(mode, row.as_slice().expect("rows of a standard array"))
+        let action = Action::from_values(mode, &row.to_vec())
             .with_context(|| format!("{}: action {t}", args.actions.display()))?;
         let step = env.step(&action)?;
         hash(&step.obs);

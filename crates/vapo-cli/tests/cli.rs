@@ -92,3 +92,52 @@ fn render_writes_images_and_calibration() {
     assert_eq!(cams["static"]["width"], 200);
     assert_eq!(cams["gripper"]["width"], 64);
 }
+
+/// A float64 .npy of `rows` (each 5 values), in C or Fortran order.
+fn npy(rows: &[[f64; 5]], fortran_order: bool) -> Vec<u8> {
+    let order = if fortran_order { "True" } else { "False" };
+    let mut header = format!(
+        "{{'descr': '<f8', 'fortran_order': {order}, 'shape': ({}, 5), }}",
+        rows.len()
+    );
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((header.len() as u16).to_le_bytes());
+    bytes.extend(header.as_bytes());
+    let values: Vec<f64> = if fortran_order {
+        (0..5).flat_map(|j| rows.iter().map(move |r| r[j])).collect()
+    } else {
+        rows.iter().flatten().copied().collect()
+    };
+    for v in values {
+        bytes.extend(v.to_le_bytes());
+    }
+    bytes
+}
+
+#[test]
+fn rollout_reads_actions_saved_in_fortran_order_as_those_in_c_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows = [[0.2, -0.1, 0.3, 0.0, 1.0], [0.1, 0.4, -0.2, 0.5, -1.0]];
+    let digests: Vec<serde_json::Value> = [false, true]
+        .into_iter()
+        .map(|fortran_order| {
+            let file = dir.path().join(format!("actions-{fortran_order}.npy"));
+            std::fs::write(&file, npy(&rows, fortran_order)).unwrap();
+            let out = vapo(&[
+                "sim",
+                "rollout",
+                "--actions",
+                file.to_str().unwrap(),
+                "--json",
+            ]);
+            let summary = last_json(&out);
+            assert_eq!(summary["steps"], 2, "{summary}");
+            summary["obs_sha256"].clone()
+        })
+        .collect();
+    assert_eq!(digests[0], digests[1]);
+}

@@ -4,15 +4,16 @@
 //! `RUN/run.json` holds the configuration, the affordance model runs and the SHA-256 of their
 //! weights; `RUN/checkpoint_EEEEEE.safetensors` the whole trainer after E episodes (agent,
 //! optimisers, replay, counters, episode records); `RUN/checkpoint.json` which checkpoint is
-//! current and its SHA-256, checked before it is loaded; `RUN/evals.json` the evaluation
-//! points. They are rewritten after the first episode to end past each multiple of
-//! `checkpoint_every_steps` env steps and at the end:
-//! evaluations, then the trainer, then checkpoint.json, the commit point (the previous
-//! trainer file is removed after it). A run stopped anywhere resumes from its last checkpoint
-//! and then repeats the uninterrupted run step for step: the files it writes are
-//! byte-identical. A run trains whole episodes: it stops at the first episode end at or after
-//! the requested step count. Runs written before checkpoint.json existed hold one
-//! `checkpoint.safetensors`, loaded unchecked.
+//! current and the SHA-256 of it, of `RUN/evals.json` (the evaluation points) and of
+//! `RUN/metrics.csv`, all checked before a run opens. They are rewritten after the first
+//! episode to end past each multiple of `checkpoint_every_steps` env steps and at the end:
+//! evaluations, then the trainer, then metrics.csv, then checkpoint.json, the commit point
+//! (the previous trainer file is removed after it). A run stopped anywhere resumes from its
+//! last checkpoint and then repeats the uninterrupted run step for step: the files it writes
+//! are byte-identical. A run trains whole episodes: it stops at the first episode end at or
+//! after the requested step count. Runs written before checkpoint.json existed hold one
+//! `checkpoint.safetensors`, loaded unchecked; runs whose checkpoint.json has no
+//! `records_sha256` open with evals.json and metrics.csv unchecked.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -36,6 +37,8 @@ const EVAL_STREAM: u64 = 5;
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 /// The one trainer file of runs written before checkpoint.json.
 const UNRECORDED_CHECKPOINT: &str = "checkpoint.safetensors";
+const EVALS_FILE: &str = "evals.json";
+const METRICS_FILE: &str = "metrics.csv";
 
 /// Everything a run is made of besides its models.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -137,6 +140,10 @@ struct CheckpointRecord {
     /// The trainer file, a plain name inside the run directory.
     file: String,
     sha256: String,
+    /// SHA-256 of evals.json and metrics.csv as written with this checkpoint, by file name
+    /// (absent in runs recorded before it was).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    records_sha256: BTreeMap<String, String>,
 }
 
 /// One periodic evaluation.
@@ -235,20 +242,14 @@ impl PolicyRun {
         }
         let env = build_env(&file.config, &file.models)?;
         let (trainer, evals) = match committed_checkpoint(dir)? {
-            Some(checkpoint) => {
+            Some((checkpoint, records)) => {
                 let trainer = Trainer::load(
                     &checkpoint,
                     file.config.sac.clone(),
                     env.obs_spec(),
                     env.action_spec(),
                 )?;
-                let evals_path = dir.join("evals.json");
-                let text = std::fs::read(&evals_path)
-                    .map_err(|e| run_error(&evals_path, e.to_string()))?;
-                let mut evals: Vec<EvalPoint> = serde_json::from_slice(&text)
-                    .map_err(|e| run_error(&evals_path, e.to_string()))?;
-                // Evaluations are written before the checkpoint: drop any taken after it.
-                evals.retain(|e| e.step <= trainer.step());
+                let evals = checked_records(dir, &records, &trainer)?;
                 (trainer, evals)
             }
             None => (fresh_trainer(&file, &env)?, Vec::new()),
@@ -375,14 +376,16 @@ impl PolicyRun {
         Ok(())
     }
 
-    /// Evaluations, then the trainer and its record, then metrics.csv and the curve.
+    /// Evaluations, the trainer and metrics.csv, then their record, then the curve.
     fn checkpoint(&self) -> Result<(), AgentError> {
         let evals = serde_json::to_vec_pretty(&self.evals).expect("evaluations serialise");
-        write(&self.dir.join("evals.json"), &evals)?;
+        write(&self.dir.join(EVALS_FILE), &evals)?;
         let episodes = self.trainer.episodes().len() as u64;
         let name = format!("checkpoint_{episodes:06}.safetensors");
         let path = self.dir.join(&name);
         self.trainer.save(&path)?;
+        let metrics = self.metrics_csv();
+        write(&self.dir.join(METRICS_FILE), metrics.as_bytes())?;
         let record_path = self.dir.join(CHECKPOINT_FILE);
         let previous = read_record(&record_path)?;
         let record = CheckpointRecord {
@@ -391,6 +394,13 @@ impl PolicyRun {
             file: name,
             sha256: vapo_sim::io::sha256_file(&path)
                 .map_err(|e| run_error(&path, e.to_string()))?,
+            records_sha256: BTreeMap::from([
+                (EVALS_FILE.to_string(), vapo_sim::io::sha256_hex(&evals)),
+                (
+                    METRICS_FILE.to_string(),
+                    vapo_sim::io::sha256_hex(metrics.as_bytes()),
+                ),
+            ]),
         };
         let json = serde_json::to_vec_pretty(&record).expect("a checkpoint record serialises");
         write(&record_path, &json)?;
@@ -401,7 +411,6 @@ impl PolicyRun {
                 let _ = std::fs::remove_file(self.dir.join(old));
             }
         }
-        write(&self.dir.join("metrics.csv"), self.metrics_csv().as_bytes())?;
         let curve = self.dir.join("learning_curve.png");
         let name = match self.file.config.method {
             Method::Vapo => "VAPO",
@@ -488,9 +497,12 @@ fn read_record(path: &Path) -> Result<Option<CheckpointRecord>, AgentError> {
 }
 
 /// The trainer file a resume loads, checked against checkpoint.json (a run written before it
-/// existed has one unchecked `checkpoint.safetensors`); None for a run stopped before its
-/// first checkpoint. Trainer files without their record are an error, never a fresh start.
-fn committed_checkpoint(dir: &Path) -> Result<Option<PathBuf>, AgentError> {
+/// existed has one unchecked `checkpoint.safetensors`), with the record's checksums of
+/// evals.json and metrics.csv; None for a run stopped before its first checkpoint. Trainer
+/// files without their record are an error, never a fresh start.
+fn committed_checkpoint(
+    dir: &Path,
+) -> Result<Option<(PathBuf, BTreeMap<String, String>)>, AgentError> {
     let record_path = dir.join(CHECKPOINT_FILE);
     if let Some(record) = read_record(&record_path)? {
         if !vapo_sim::io::stays_inside(&record.file) || record.file.contains(['/', '\\']) {
@@ -507,11 +519,11 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<PathBuf>, AgentError> {
         let bytes = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
         vapo_sim::io::check_sha256(&bytes, &record.sha256, &record_path.to_string_lossy())
             .map_err(|e| run_error(&path, e.to_string()))?;
-        return Ok(Some(path));
+        return Ok(Some((path, record.records_sha256)));
     }
     let unrecorded = dir.join(UNRECORDED_CHECKPOINT);
     if unrecorded.is_file() {
-        return Ok(Some(unrecorded));
+        return Ok(Some((unrecorded, BTreeMap::new())));
     }
     let entries = std::fs::read_dir(dir).map_err(|e| run_error(dir, e.to_string()))?;
     let mut orphans: Vec<String> = entries
@@ -532,6 +544,64 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<PathBuf>, AgentError> {
             ),
         )),
     }
+}
+
+/// The evaluations of the checkpoint `trainer` was loaded from, with evals.json and
+/// metrics.csv checked against the SHA-256 that checkpoint.json records (`recorded`, empty in
+/// runs recorded without them). Both are written before checkpoint.json, so a run stopped
+/// between them holds newer files than its checkpoint: then their part up to the checkpoint
+/// (its evaluations, its episodes' rows) must match instead.
+fn checked_records(
+    dir: &Path,
+    recorded: &BTreeMap<String, String>,
+    trainer: &Trainer,
+) -> Result<Vec<EvalPoint>, AgentError> {
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read(&path)
+            .map(|bytes| (path.clone(), bytes))
+            .map_err(|e| run_error(&path, e.to_string()))
+    };
+    let check = |name: &str, bytes: &[u8], committed: Option<Vec<u8>>| {
+        let Some(expected) = recorded.get(name) else {
+            return Ok(());
+        };
+        let record = dir.join(CHECKPOINT_FILE);
+        match vapo_sim::io::check_sha256(bytes, expected, &record.to_string_lossy()) {
+            Err(_)
+                if committed
+                    .as_deref()
+                    .is_some_and(|c| vapo_sim::io::sha256_hex(c) == *expected) =>
+            {
+                Ok(())
+            }
+            result => result.map_err(|e| run_error(&dir.join(name), e.to_string())),
+        }
+    };
+    let step = trainer.step();
+    let (evals_path, bytes) = read(EVALS_FILE)?;
+    let parsed = serde_json::from_slice::<Vec<EvalPoint>>(&bytes).map(|mut evals| {
+        // Drop any evaluation taken after the checkpoint.
+        evals.retain(|e| e.step <= step);
+        evals
+    });
+    let committed = parsed
+        .as_ref()
+        .ok()
+        .map(|evals| serde_json::to_vec_pretty(evals).expect("evaluations serialise"));
+    check(EVALS_FILE, &bytes, committed)?;
+    if recorded.contains_key(METRICS_FILE) {
+        let (_, metrics) = read(METRICS_FILE)?;
+        // The header and one row per episode of the checkpoint.
+        let rows = 1 + trainer.episodes().len();
+        let length: usize = metrics
+            .split_inclusive(|&b| b == b'\n')
+            .take(rows)
+            .map(<[u8]>::len)
+            .sum();
+        check(METRICS_FILE, &metrics, Some(metrics[..length].to_vec()))?;
+    }
+    parsed.map_err(|e| run_error(&evals_path, e.to_string()))
 }
 
 /// The SHA-256 of the weights of each affordance model the run loads.

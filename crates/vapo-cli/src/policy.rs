@@ -113,7 +113,8 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// A run of `vapo train-policy`.
+    /// A run of `vapo train-policy`, at its last checkpoint (a run with no trained steps yet is
+    /// refused).
     #[arg(long, required_unless_present = "scripted")]
     run: Option<PathBuf>,
     /// The scripted row instead of a trained policy: the approach, then straight down onto the
@@ -129,7 +130,12 @@ pub struct EvalArgs {
     gripper_model: Option<PathBuf>,
     #[arg(long, default_value = "seen")]
     objects: String,
-    #[arg(long, default_value_t = 3)]
+    /// At least 1 (none would report a success rate of nothing).
+    #[arg(
+        long,
+        default_value_t = 3,
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
+    )]
     episodes_per_object: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -156,6 +162,17 @@ pub fn eval(args: EvalArgs) -> Result<()> {
                 bail!("a run is evaluated with its own configuration: drop --config and --set");
             }
             let mut run = PolicyRun::open(dir)?;
+            if run.steps() == 0 {
+                // A run opens at step 0 without a checkpoint: this would score the untrained
+                // policy's random initial weights as if they were the run's.
+                bail!(
+                    "{}: no checkpoint of a trained policy yet (0 env steps trained): train it \
+                     with `vapo train-policy --resume {} --steps N`, or evaluate the scripted \
+                     row with `vapo eval --scripted`",
+                    dir.display(),
+                    dir.display()
+                );
+            }
             let report_value = run.evaluate_objects(
                 &args.objects,
                 args.episodes_per_object,

@@ -108,7 +108,9 @@ fn npy(rows: &[[f64; 5]], fortran_order: bool) -> Vec<u8> {
     bytes.extend((header.len() as u16).to_le_bytes());
     bytes.extend(header.as_bytes());
     let values: Vec<f64> = if fortran_order {
-        (0..5).flat_map(|j| rows.iter().map(move |r| r[j])).collect()
+        (0..5)
+            .flat_map(|j| rows.iter().map(move |r| r[j]))
+            .collect()
     } else {
         rows.iter().flatten().copied().collect()
     };
@@ -140,4 +142,20 @@ fn rollout_reads_actions_saved_in_fortran_order_as_those_in_c_order() {
         })
         .collect();
     assert_eq!(digests[0], digests[1]);
+}
+
+#[test]
+fn eval_refuses_zero_episodes_per_object_before_loading_anything() {
+    let out = run(&[
+        "eval",
+        "--scripted",
+        "--static-model",
+        "/nonexistent/static",
+        "--episodes-per-object",
+        "0",
+    ]);
+    let message = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(message.contains("--episodes-per-object"), "{message}");
+    assert!(!message.contains("/nonexistent/static"), "{message}");
 }

@@ -55,6 +55,29 @@ fn current_checkpoint(run_dir: &Path) -> String {
     record["file"].as_str().unwrap().to_string()
 }
 
+/// A copy of the run directory `from` (its files are all at the top).
+fn copy_run(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+    }
+}
+
+/// `vapo eval --run RUN` on one object, whatever its exit status.
+fn eval_run(run_dir: &Path) -> std::process::Output {
+    run(&[
+        "eval",
+        "--run",
+        path(run_dir),
+        "--objects",
+        "marker",
+        "--episodes-per-object",
+        "1",
+        "--json",
+    ])
+}
+
 fn train(dir: &Path, out: &str, steps: &str) -> serde_json::Value {
     let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
     let mut args = vec![
@@ -110,6 +133,8 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let half = train(dir.path(), "half", "60");
     assert!(half["steps"].as_u64().unwrap() < whole["steps"].as_u64().unwrap());
     let half_dir = dir.path().join("half");
+    let behind = dir.path().join("behind");
+    copy_run(&half_dir, &behind);
     let resumed = last_json(&vapo(&[
         "train-policy",
         "--resume",
@@ -142,6 +167,19 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let per_object = evaluated["per_object"].as_object().unwrap();
     assert_eq!(per_object.len(), 2);
     assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
+
+    // A run with no checkpoint yet is refused, not scored as if its initial weights were
+    // trained.
+    let created = dir.path().join("created");
+    std::fs::create_dir_all(&created).unwrap();
+    std::fs::copy(run_dir.join("run.json"), created.join("run.json")).unwrap();
+    let untrained = eval_run(&created);
+    let message = String::from_utf8_lossy(&untrained.stderr);
+    assert!(!untrained.status.success(), "{message}");
+    assert!(
+        message.contains(path(&created)) && message.contains("no checkpoint"),
+        "{message}"
+    );
 
     // The scripted row evaluates the affordance models alone, repeatably.
     let scripted = || {
@@ -221,6 +259,52 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let saved = std::fs::read(&record).unwrap();
     std::fs::remove_file(&record).unwrap();
     refused(&["checkpoint.json: missing", &checkpoint]);
+    std::fs::write(&record, &saved).unwrap();
+
+    // evals.json and metrics.csv truncated or edited are refused by name.
+    for (name, damage) in [
+        ("evals.json", "truncated"),
+        ("evals.json", "edited"),
+        ("metrics.csv", "truncated"),
+    ] {
+        let file = half_dir.join(name);
+        let pristine = std::fs::read(&file).unwrap();
+        let damaged = match damage {
+            "truncated" => pristine[..pristine.len() - 10].to_vec(),
+            _ => String::from_utf8(pristine.clone())
+                .unwrap()
+                .replacen("\"step\": 0,", "\"step\": 1,", 1)
+                .into_bytes(),
+        };
+        assert_ne!(damaged, pristine);
+        std::fs::write(&file, &damaged).unwrap();
+        refused(&[name, "SHA-256", "checkpoint.json"]);
+        std::fs::write(&file, &pristine).unwrap();
+    }
+    // A run stopped after writing a later checkpoint's evals.json and metrics.csv, before its
+    // checkpoint.json: their part up to its checkpoint is what checkpoint.json records.
+    for name in ["evals.json", "metrics.csv"] {
+        std::fs::copy(run_dir.join(name), behind.join(name)).unwrap();
+    }
+    let stopped = eval_run(&behind);
+    assert!(
+        stopped.status.success(),
+        "{}",
+        String::from_utf8_lossy(&stopped.stderr)
+    );
+    // A checkpoint.json written before it recorded them still opens.
+    let mut old: serde_json::Value = serde_json::from_slice(&saved).unwrap();
+    old.as_object_mut()
+        .unwrap()
+        .remove("records_sha256")
+        .expect("checkpoint.json records evals.json and metrics.csv");
+    std::fs::write(&record, serde_json::to_vec_pretty(&old).unwrap()).unwrap();
+    let old_layout = eval_run(&half_dir);
+    assert!(
+        old_layout.status.success(),
+        "{}",
+        String::from_utf8_lossy(&old_layout.stderr)
+    );
     std::fs::write(&record, &saved).unwrap();
     vapo(&[
         "train-affordance",

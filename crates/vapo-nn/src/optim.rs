@@ -430,7 +430,10 @@ mod tests {
         }
         std::fs::remove_file(&path).unwrap();
         let error = read_safetensors(&path).unwrap_err().to_string();
-        assert!(error.contains("(os error 2)") && !error.contains("IoError"), "{error}");
+        assert!(
+            error.contains("(os error 2)") && !error.contains("IoError"),
+            "{error}"
+        );
         assert_eq!(error.matches("w.safetensors").count(), 1, "{error}");
     }
 }

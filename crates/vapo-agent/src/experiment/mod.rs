@@ -491,7 +491,9 @@ impl Runner<'_, '_> {
                 if manifest.seed != Some(stage.seed) {
                     let recorded = manifest
                         .seed
-                        .map_or("without a seed (imported)".into(), |s| format!("with seed {s}"));
+                        .map_or("without a seed (imported)".into(), |s| {
+                            format!("with seed {s}")
+                        });
                     return Ok(Found::Different(format!(
                         "collected {recorded}, the experiment's seed is {}",
                         stage.seed

@@ -39,6 +39,8 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 const UNRECORDED_CHECKPOINT: &str = "checkpoint.safetensors";
 const EVALS_FILE: &str = "evals.json";
 const METRICS_FILE: &str = "metrics.csv";
+/// SHA-256 by file name.
+type Checksums = BTreeMap<String, String>;
 
 /// Everything a run is made of besides its models.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -143,7 +145,7 @@ struct CheckpointRecord {
     /// SHA-256 of evals.json and metrics.csv as written with this checkpoint, by file name
     /// (absent in runs recorded before it was).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    records_sha256: BTreeMap<String, String>,
+    records_sha256: Checksums,
 }
 
 /// One periodic evaluation.
@@ -500,9 +502,7 @@ fn read_record(path: &Path) -> Result<Option<CheckpointRecord>, AgentError> {
 /// existed has one unchecked `checkpoint.safetensors`), with the record's checksums of
 /// evals.json and metrics.csv; None for a run stopped before its first checkpoint. Trainer
 /// files without their record are an error, never a fresh start.
-fn committed_checkpoint(
-    dir: &Path,
-) -> Result<Option<(PathBuf, BTreeMap<String, String>)>, AgentError> {
+fn committed_checkpoint(dir: &Path) -> Result<Option<(PathBuf, Checksums)>, AgentError> {
     let record_path = dir.join(CHECKPOINT_FILE);
     if let Some(record) = read_record(&record_path)? {
         if !vapo_sim::io::stays_inside(&record.file) || record.file.contains(['/', '\\']) {
@@ -553,7 +553,7 @@ fn committed_checkpoint(
 /// (its evaluations, its episodes' rows) must match instead.
 fn checked_records(
     dir: &Path,
-    recorded: &BTreeMap<String, String>,
+    recorded: &Checksums,
     trainer: &Trainer,
 ) -> Result<Vec<EvalPoint>, AgentError> {
     let read = |name: &str| {

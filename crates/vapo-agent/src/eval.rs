@@ -1,21 +1,25 @@
-//! Deterministic evaluation of a local policy on the lift task: every object of a set is the
-//! target in turn, `episodes_per_object` times, each in a scene of its own.
+//! Deterministic evaluation of a local policy. The lift task: every object of a set is the
+//! target in turn, `episodes_per_object` times, each in a scene of its own. The drawer task:
+//! `episodes` scenes of their own, each approaching the static camera's most robust centre
+//! (the authors' drawer test), so that the handle is found by the affordance model alone.
 //!
-//! Evaluation may read ground truth, and does so in two places, both as the protocol needs:
-//! it names the object that must be lifted (the env's lift target), and among the static
-//! camera's centres it approaches the one nearest to that object. The policy itself sees only
-//! what [`LocalTask`] gives it.
+//! The lift evaluation reads ground truth in two places, both as the protocol needs: it names
+//! the object that must be lifted (the env's lift target), and among the static camera's
+//! centres it approaches the one nearest to that object. The drawer evaluation reads none
+//! but the simulator's success test. The policy itself sees only what [`LocalTask`] gives it.
 
 use nalgebra::Point3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use vapo_sim::control::Action;
+use vapo_sim::env::{Obs, TaskKind};
 use vapo_sim::objects::ObjectSpec;
 use vapo_sim::oracle::scene_for_target;
 
 use crate::approach::TargetChoice;
 use crate::sac::Sac;
-use crate::task::{pickup_action, LocalObs, LocalTask, Start, TaskError};
+use crate::task::{env_action, LocalObs, LocalTask, Start, TaskError};
 use crate::AgentError;
 
 #[derive(Debug, thiserror::Error)]
@@ -24,9 +28,14 @@ pub enum EvalError {
     Task(#[from] TaskError),
     #[error("the policy: {0}")]
     Policy(AgentError),
+    #[error("this evaluation is for the {expected:?} task; the env's task is {got:?}")]
+    WrongTask {
+        expected: TaskKind,
+        got: TaskKind,
+    },
 }
 
-/// How one object fared.
+/// How one object fared (the drawer evaluation has one row, the drawer).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ObjectResult {
     pub name: String,
@@ -42,7 +51,8 @@ pub struct EvalReport {
     pub successes: usize,
     pub success_rate: f64,
     pub approach_failures: usize,
-    /// Objects lifted in at least one of their episodes (the paper's count).
+    /// Objects lifted in at least one of their episodes (the paper's count; the drawer
+    /// evaluation counts the drawer, opened at least once).
     pub objects_lifted: usize,
     pub per_object: Vec<ObjectResult>,
 }
@@ -52,12 +62,64 @@ pub struct EvalReport {
 pub trait LocalPolicy {
     /// Called before the first action of each episode.
     fn begin_episode(&mut self) {}
-    /// The pickup action (dx, dy, dz, dyaw, gripper; in [-1, 1]; gripper > 0 open).
-    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<[f64; 5], AgentError>;
+    /// An action of the task's mode ([`LocalTask::action_mode`]).
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<Action, AgentError>;
 }
 
-/// Evaluates `policy` on every object of `objects`. `progress` is
-/// called after each episode with (done, total).
+/// One evaluation episode from an observation of a freshly reset env: the approach, then
+/// `policy` until the episode ends. Some(success), or None when the approach failed.
+fn run_episode(
+    task: &mut LocalTask,
+    obs: Obs,
+    choice: TargetChoice,
+    rng: &mut ChaCha8Rng,
+    policy: &mut dyn LocalPolicy,
+) -> Result<Option<bool>, EvalError> {
+    let Start::Ready { mut obs, .. } = task.start(obs, choice, rng)? else {
+        return Ok(None);
+    };
+    policy.begin_episode();
+    loop {
+        let action = policy.act(task, &obs).map_err(EvalError::Policy)?;
+        let step = task.step(&action)?;
+        if step.terminated || step.truncated {
+            return Ok(Some(step.success));
+        }
+        obs = step.obs;
+    }
+}
+
+/// The seed of evaluation episode `index`.
+fn episode_seed(seed: u64, index: usize) -> u64 {
+    seed.wrapping_mul(1_000_003).wrapping_add(index as u64)
+}
+
+fn require(task: &LocalTask, expected: TaskKind) -> Result<(), EvalError> {
+    match task.kind() {
+        got if got == expected => Ok(()),
+        got => Err(EvalError::WrongTask { expected, got }),
+    }
+}
+
+fn report(per_object: Vec<ObjectResult>) -> EvalReport {
+    let total: usize = per_object.iter().map(|r| r.episodes).sum();
+    let successes: usize = per_object.iter().map(|r| r.successes).sum();
+    EvalReport {
+        episodes: total,
+        successes,
+        success_rate: if total == 0 {
+            0.0
+        } else {
+            successes as f64 / total as f64
+        },
+        approach_failures: per_object.iter().map(|r| r.approach_failures).sum(),
+        objects_lifted: per_object.iter().filter(|r| r.successes > 0).count(),
+        per_object,
+    }
+}
+
+/// Evaluates `policy` on the lift of every object of `objects`. `progress` is called after
+/// each episode with (done, total).
 pub fn evaluate(
     task: &mut LocalTask,
     objects: &[ObjectSpec],
@@ -66,6 +128,7 @@ pub fn evaluate(
     policy: &mut dyn LocalPolicy,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
+    require(task, TaskKind::Lift)?;
     let n_objects = task.env().config().scene.n_objects;
     let total = objects.len() * episodes_per_object;
     let mut per_object = Vec::with_capacity(objects.len());
@@ -80,9 +143,7 @@ pub fn evaluate(
             approach_failures: 0,
         };
         for k in 0..episodes_per_object {
-            let episode_seed = seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add((i * episodes_per_object + k) as u64);
+            let episode_seed = episode_seed(seed, i * episodes_per_object + k);
             let scene = scene_for_target(objects, target, n_objects, episode_seed);
             let env = task.env_mut();
             let obs = env
@@ -92,20 +153,9 @@ pub fn evaluate(
             let world = env.world().expect("the env was just reset");
             let object_position = Point3::from(world.object_pose(0).translation.vector);
             let choice = TargetChoice::NearestTo(object_position);
-            match task.start(obs, choice, &mut rng)? {
-                Start::Failed(_) => result.approach_failures += 1,
-                Start::Ready { mut obs, .. } => {
-                    policy.begin_episode();
-                    loop {
-                        let action = policy.act(task, &obs).map_err(EvalError::Policy)?;
-                        let step = task.step(action)?;
-                        if step.terminated || step.truncated {
-                            result.successes += usize::from(step.success);
-                            break;
-                        }
-                        obs = step.obs;
-                    }
-                }
+            match run_episode(task, obs, choice, &mut rng, policy)? {
+                None => result.approach_failures += 1,
+                Some(success) => result.successes += usize::from(success),
             }
             done += 1;
             progress(done, total);
@@ -113,19 +163,38 @@ pub fn evaluate(
         per_object.push(result);
     }
     task.env_mut().set_lift_target(None);
-    let successes = per_object.iter().map(|r| r.successes).sum();
-    Ok(EvalReport {
-        episodes: total,
-        successes,
-        success_rate: if total == 0 {
-            0.0
-        } else {
-            successes as f64 / total as f64
-        },
-        approach_failures: per_object.iter().map(|r| r.approach_failures).sum(),
-        objects_lifted: per_object.iter().filter(|r| r.successes > 0).count(),
-        per_object,
-    })
+    Ok(report(per_object))
+}
+
+/// Evaluates `policy` on `episodes` drawer scenes, each approaching the static camera's most
+/// robust centre. `progress` is called after each episode with (done, total).
+pub fn evaluate_drawer(
+    task: &mut LocalTask,
+    episodes: usize,
+    seed: u64,
+    policy: &mut dyn LocalPolicy,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, EvalError> {
+    require(task, TaskKind::Drawer)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut result = ObjectResult {
+        name: vapo_play::teleop::DRAWER_TARGET.to_string(),
+        episodes,
+        successes: 0,
+        approach_failures: 0,
+    };
+    for k in 0..episodes {
+        let obs = task
+            .env_mut()
+            .reset(episode_seed(seed, k))
+            .map_err(TaskError::from)?;
+        match run_episode(task, obs, TargetChoice::MostRobust, &mut rng, policy)? {
+            None => result.approach_failures += 1,
+            Some(success) => result.successes += usize::from(success),
+        }
+        progress(k + 1, episodes);
+    }
+    Ok(report(vec![result]))
 }
 
 /// The scripted row: no learning, the affordance alone. From the hover point straight down
@@ -160,9 +229,9 @@ impl LocalPolicy for ScriptedGrasp {
         self.last_z = None;
     }
 
-    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<[f64; 5], AgentError> {
-        const DOWN: [f64; 5] = [0.0, 0.0, -1.0, 0.0, 1.0];
-        const CLOSE: [f64; 5] = [0.0, 0.0, 0.0, 0.0, -1.0];
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<Action, AgentError> {
+        const DOWN: Action = Action::Pickup([0.0, 0.0, -1.0, 0.0, 1.0]);
+        const CLOSE: Action = Action::Pickup([0.0, 0.0, 0.0, 0.0, -1.0]);
         let z = f64::from(obs.state[2]);
         let stalled = self.last_z.is_some_and(|last| last - z < Self::STALL);
         self.last_z = Some(z);
@@ -177,17 +246,17 @@ impl LocalPolicy for ScriptedGrasp {
 pub struct SacPolicy<'a>(pub &'a mut Sac);
 
 impl LocalPolicy for SacPolicy<'_> {
-    fn act(&mut self, _task: &LocalTask, obs: &LocalObs) -> Result<[f64; 5], AgentError> {
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<Action, AgentError> {
         let observation = obs.to_observation()?;
-        pickup_action(&self.0.act(&observation, true)?)
+        env_action(&self.0.act(&observation, true)?, task.action_mode())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::task::tests::{local_task, FAST};
-    use crate::task::Method;
+    use crate::task::tests::{local_task, task_of, ScriptedPull, FAST};
+    use crate::task::{Method, TargetSource};
     use vapo_sim::objects;
 
     #[test]
@@ -211,6 +280,48 @@ mod tests {
         assert_eq!(names, [pool[0].name.as_str(), pool[1].name.as_str()]);
         assert!(report.successes + report.approach_failures <= 2);
         assert_eq!(report.success_rate, report.successes as f64 / 2.0);
+        assert_eq!(report, run());
+    }
+
+    #[test]
+    fn a_drawer_evaluation_counts_its_episodes_and_repeats_exactly() {
+        let run = || {
+            let mut task = task_of(
+                TaskKind::Drawer,
+                Method::LocalSac,
+                100,
+                TargetSource::GroundTruthAblation,
+            );
+            let lift = evaluate(
+                &mut task,
+                &objects::select("marker").unwrap(),
+                1,
+                5,
+                &mut ScriptedPull::default(),
+                &mut |_, _| {},
+            );
+            assert!(matches!(lift, Err(EvalError::WrongTask { .. })));
+            let mut calls = 0;
+            let report = evaluate_drawer(
+                &mut task,
+                2,
+                5,
+                &mut ScriptedPull::default(),
+                &mut |done, total| {
+                    calls += 1;
+                    assert_eq!((done, total), (calls, 2));
+                },
+            )
+            .unwrap();
+            assert_eq!(calls, 2);
+            report
+        };
+        let report = run();
+        assert_eq!(report.episodes, 2);
+        assert_eq!(report.per_object.len(), 1);
+        assert_eq!(report.per_object[0].name, "drawer");
+        // The handle's true centre as the target: the scripted pull opens every drawer.
+        assert_eq!((report.successes, report.success_rate), (2, 1.0));
         assert_eq!(report, run());
     }
 }

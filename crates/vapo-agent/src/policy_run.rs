@@ -1,5 +1,6 @@
-//! A VAPO or local-SAC training run on the simulator's lift task: its directory, periodic
-//! deterministic evaluation, metrics.csv and the learning-curve PNG, and exact resume.
+//! A VAPO or local-SAC training run on the simulator's lift or drawer task (`env.task`): its
+//! directory, periodic deterministic evaluation, metrics.csv and the learning-curve PNG, and
+//! exact resume.
 //!
 //! `RUN/run.json` holds the configuration, the affordance model runs and the SHA-256 of their
 //! weights; `RUN/checkpoint_EEEEEE.safetensors` the whole trainer after E episodes (agent,
@@ -20,12 +21,14 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use vapo_affordance::inference::AffordanceDetector;
 use vapo_affordance::plot::{write_seed_curves, SeedCurves};
-use vapo_sim::env::{Env, EnvConfig, TaskKind};
+use vapo_sim::control::ActionMode;
+use vapo_sim::env::{Env, EnvConfig, LiftConfig, TaskKind};
+use vapo_sim::scene::SceneKind;
 use vapo_sim::lock::DirLock;
 use vapo_sim::objects;
 
 use crate::env::Environment;
-use crate::eval::{evaluate, EvalReport, SacPolicy, ScriptedGrasp};
+use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp};
 use crate::run::{episode_seed, Trainer};
 use crate::sac::SacConfig;
 use crate::task::{LocalTask, Method, TaskConfig, TrainingTask};
@@ -43,15 +46,22 @@ const UNRECORDED_CHECKPOINT: &str = "checkpoint.safetensors";
 pub struct PolicyConfig {
     pub method: Method,
     pub seed: u64,
-    /// The objects of the training scenes and of the periodic evaluation (`seen`, `unseen`,
-    /// names, OBJ paths).
-    pub objects: String,
+    /// The lift task's objects, of the training scenes and of the periodic evaluation
+    /// (`seen`, `unseen`, names, OBJ paths; unset: `seen`). The drawer task takes none: its
+    /// target is the handle, and the objects standing beside the cabinet are
+    /// `env.scene.objects`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objects: Option<String>,
+    /// `task` lift (the scene `tabletop`) or drawer (the scene `drawer`); the action mode is
+    /// the task's own (pickup, relative).
     pub env: EnvConfig,
     pub task: TaskConfig,
     pub sac: SacConfig,
-    /// A deterministic evaluation (every object once) after the first episode to end at or
-    /// past each multiple of this many env steps, and at step 0.
+    /// A deterministic evaluation after the first episode to end at or past each multiple of
+    /// this many env steps, and at step 0.
     pub eval_every_steps: u64,
+    /// Episodes of each evaluation with each object as the target (lift), or in all (drawer,
+    /// whose one target is the handle).
     pub eval_episodes_per_object: usize,
     /// A checkpoint after the first episode to end at or past each multiple of this many env
     /// steps (counted in steps, not episodes: early episodes last a step or two, and a
@@ -72,7 +82,7 @@ impl Default for PolicyConfig {
         Self {
             method: Method::Vapo,
             seed: 0,
-            objects: "seen".into(),
+            objects: None,
             env,
             task,
             sac: SacConfig::default(),
@@ -90,8 +100,49 @@ impl PolicyConfig {
         if let Err(reason) = self.task.validate() {
             return bad("task", reason);
         }
-        if self.env.task != TaskKind::Lift {
-            return bad("env.task", "a policy run trains the lift task".into());
+        let mode = match self.env.task {
+            TaskKind::Lift => ActionMode::Pickup,
+            TaskKind::Drawer => ActionMode::Relative,
+            TaskKind::Play => {
+                return bad(
+                    "env.task",
+                    "a policy run trains the lift or the drawer task".into(),
+                )
+            }
+        };
+        if self.env.action_mode() != mode {
+            return bad(
+                "env.action_mode",
+                format!(
+                    "the {} policy acts with {mode} actions, not {}",
+                    task_name(self.env.task),
+                    self.env.action_mode()
+                ),
+            );
+        }
+        if self.env.task == TaskKind::Drawer {
+            if let Some(objects) = &self.objects {
+                return bad(
+                    "objects",
+                    format!(
+                        "is {objects:?}, but the drawer task's target is the handle: no object \
+                         selection applies (the objects beside the cabinet are \
+                         env.scene.objects)"
+                    ),
+                );
+            }
+            if self.env.scene.kind != SceneKind::Drawer {
+                return bad(
+                    "env.scene.kind",
+                    "the drawer task needs the drawer scene".into(),
+                );
+            }
+            if self.env.lift != LiftConfig::default() {
+                return bad(
+                    "env.lift",
+                    "lift-only settings: the drawer task has no scripted lift".into(),
+                );
+            }
         }
         if self.eval_every_steps == 0 {
             return bad("eval_every_steps", "must be at least 1".into());
@@ -103,6 +154,20 @@ impl PolicyConfig {
             return bad("checkpoint_every_steps", "must be at least 1".into());
         }
         Ok(())
+    }
+
+    /// The lift task's object selection (`objects`, unset: seen).
+    pub fn lift_objects(&self) -> &str {
+        self.objects.as_deref().unwrap_or("seen")
+    }
+}
+
+/// The task's name on the command line.
+pub fn task_name(task: TaskKind) -> &'static str {
+    match task {
+        TaskKind::Play => "play",
+        TaskKind::Lift => "lift",
+        TaskKind::Drawer => "drawer",
     }
 }
 
@@ -340,7 +405,7 @@ impl PolicyRun {
         }
     }
 
-    /// Evaluates the deterministic policy on every object of the run's set.
+    /// Evaluates the deterministic policy on the lift of every object of `selection`.
     pub fn evaluate_objects(
         &mut self,
         selection: &str,
@@ -360,12 +425,34 @@ impl PolicyRun {
         .map_err(|e| AgentError::Env(Box::new(e)))
     }
 
+    /// Evaluates the deterministic policy on `episodes` drawer scenes.
+    pub fn evaluate_drawer(
+        &mut self,
+        episodes: usize,
+        seed: u64,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<EvalReport, AgentError> {
+        evaluate_drawer(
+            &mut self.env.task,
+            episodes,
+            seed,
+            &mut SacPolicy(&mut self.trainer.sac),
+            progress,
+        )
+        .map_err(|e| AgentError::Env(Box::new(e)))
+    }
+
     fn evaluate_now(&mut self) -> Result<(), AgentError> {
         let index = self.evals.len() as u64;
         let seed = episode_seed(self.file.config.seed, EVAL_STREAM, index);
-        let selection = self.file.config.objects.clone();
         let episodes = self.file.config.eval_episodes_per_object;
-        let report = self.evaluate_objects(&selection, episodes, seed, &mut |_, _| {})?;
+        let report = match self.file.config.env.task {
+            TaskKind::Drawer => self.evaluate_drawer(episodes, seed, &mut |_, _| {})?,
+            _ => {
+                let selection = self.file.config.lift_objects().to_string();
+                self.evaluate_objects(&selection, episodes, seed, &mut |_, _| {})?
+            }
+        };
         self.evals.push(EvalPoint {
             step: self.trainer.step(),
             episode: self.trainer.episodes().len() as u64,
@@ -452,9 +539,10 @@ impl PolicyRun {
     }
 }
 
-/// The scripted row: no learning, the affordance alone. The episodes of [`evaluate`] with
-/// [`ScriptedGrasp`] acting after the approach: VAPO's gripper-camera refinement of the target
-/// when `config.method` is VAPO, the static camera's target alone for local-SAC.
+/// The scripted row of the lift task: no learning, the affordance alone. The episodes of
+/// [`evaluate`] with [`ScriptedGrasp`] acting after the approach: VAPO's gripper-camera
+/// refinement of the target when `config.method` is VAPO, the static camera's target alone
+/// for local-SAC.
 pub fn evaluate_scripted(
     config: &PolicyConfig,
     models: &Models,
@@ -464,6 +552,12 @@ pub fn evaluate_scripted(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, AgentError> {
     config.validate()?;
+    if config.env.task != TaskKind::Lift {
+        return Err(AgentError::Config {
+            field: "env.task",
+            reason: "the scripted row grasps and lifts: it is the lift task's".into(),
+        });
+    }
     let mut env = build_env(config, models)?;
     let pool = objects::select(selection).map_err(|e| AgentError::Env(Box::new(e)))?;
     evaluate(
@@ -588,7 +682,9 @@ pub fn build_task(
     gripper_detector: Option<AffordanceDetector>,
 ) -> Result<TrainingTask, AgentError> {
     let mut env_config = config.env.clone();
-    env_config.scene.objects = config.objects.clone();
+    if config.env.task == TaskKind::Lift {
+        env_config.scene.objects = config.lift_objects().to_string();
+    }
     let env = Env::new(env_config).map_err(|e| AgentError::Env(Box::new(e)))?;
     let task = LocalTask::new(
         env,
@@ -609,5 +705,50 @@ fn run_error(path: &Path, reason: String) -> AgentError {
     AgentError::Checkpoint {
         path: path.to_path_buf(),
         reason,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn drawer() -> PolicyConfig {
+        let mut config = PolicyConfig::default();
+        config.env.task = TaskKind::Drawer;
+        config.env.scene.kind = SceneKind::Drawer;
+        config
+    }
+
+    fn refused_field(config: PolicyConfig) -> &'static str {
+        match config.validate() {
+            Err(AgentError::Config { field, .. }) => field,
+            other => panic!("not refused by field: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_drawer_config_names_each_lift_only_setting_it_refuses() {
+        drawer().validate().unwrap();
+        let mut config = drawer();
+        config.objects = Some("marker".into());
+        assert_eq!(refused_field(config), "objects");
+        let mut config = drawer();
+        config.env.scene.kind = SceneKind::Tabletop;
+        assert_eq!(refused_field(config), "env.scene.kind");
+        let mut config = drawer();
+        config.env.action_mode = Some(ActionMode::Pickup);
+        assert_eq!(refused_field(config), "env.action_mode");
+        let mut config = drawer();
+        config.env.lift.hold_seconds = 1.0;
+        assert_eq!(refused_field(config), "env.lift");
+        let mut config = PolicyConfig::default();
+        config.env.task = TaskKind::Play;
+        assert_eq!(refused_field(config), "env.task");
+        // The lift takes an object list, and reads `seen` without one.
+        let mut config = PolicyConfig::default();
+        assert_eq!(config.lift_objects(), "seen");
+        config.objects = Some("marker".into());
+        config.validate().unwrap();
+        assert_eq!(config.lift_objects(), "marker");
     }
 }

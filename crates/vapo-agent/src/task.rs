@@ -2,6 +2,13 @@
 //! a target, the scripted approach brings the gripper above it, and the local policy then
 //! acts inside a neighbourhood of the target until it succeeds, leaves, or runs out of steps.
 //!
+//! Two tasks, read from the env's config: the lift (the 5-D pickup action; success is the
+//! simulator's lift test) and the drawer (the 7-D relative action, the paper's choice there;
+//! success is the simulator's drawer-open test), whose target is the handle. Opening the
+//! drawer carries the handle farther than the neighbourhood's radius, so while the gripper is
+//! closed on something (its measured width says so, as on a real robot) the target moves with
+//! the hand.
+//!
 //! VAPO and local-SAC are the same loop with a [`Method`] switch: VAPO adds the gripper
 //! camera's affordance mask as an image channel, the distance to the target as a state input,
 //! the shaping reward, and refines the target from the gripper camera every step. The policy
@@ -13,8 +20,9 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use vapo_affordance::inference::{AffordanceDetector, DetectedCentre, InferenceError};
-use vapo_sim::control::{tcp_yaw, Action};
-use vapo_sim::env::{Env, EnvError, Obs};
+use vapo_sim::control::{tcp_yaw, Action, ActionMode};
+use vapo_sim::env::{Env, EnvError, Obs, RobotState, TaskKind};
+use vapo_sim::math::UnitQuaternion;
 
 use crate::approach::{approach, choose_target, ApproachConfig, ApproachFailure, TargetChoice};
 use crate::env::{EnvStep, Environment};
@@ -50,8 +58,9 @@ impl std::str::FromStr for Method {
 pub enum TargetSource {
     /// The static camera's affordance centres: the method.
     Affordance,
-    /// Ablation only, reading ground truth: the first grasp region of a placed object (the
-    /// authors' released default). No reported VAPO figure uses it.
+    /// Ablation only, reading ground truth: the first grasp region of a placed object, or the
+    /// drawer handle's centre (the authors' released default). No reported VAPO figure uses
+    /// it.
     GroundTruthAblation,
 }
 
@@ -110,6 +119,11 @@ pub enum TaskError {
     Inference(#[from] InferenceError),
     #[error("the env renders no {0} camera, which the local task needs")]
     MissingCamera(&'static str),
+    #[error(
+        "the env's task is {0:?}: the local task is the lift (pickup actions) or the drawer \
+         (relative actions)"
+    )]
+    UnsupportedTask(TaskKind),
     #[error("invalid task setting: {0}")]
     Config(String),
     #[error(
@@ -129,8 +143,11 @@ pub struct LocalObs {
     pub mask: Option<Vec<u8>>,
     pub height: usize,
     pub width: usize,
-    /// TCP x, y, z, yaw, gripper width, last gripper action (+1 open, -1 close), and for
-    /// VAPO the distance to the target.
+    /// Lift: TCP x, y, z, yaw, gripper width, last gripper action (+1 open, -1 close).
+    /// Drawer: TCP x, y, z, the TCP's rotation from its hand-over orientation as a rotation
+    /// vector (3; the relative action turns the hand about every axis, and Euler angles of a
+    /// top-down hand wrap at +-pi), gripper width, last gripper action. For VAPO then the
+    /// distance to the target.
     pub state: Vec<f32>,
 }
 
@@ -163,6 +180,8 @@ pub enum Start {
 /// to leave room for the approach.
 pub struct LocalTask {
     env: Env,
+    /// The env's task: lift or drawer.
+    kind: TaskKind,
     method: Method,
     config: TaskConfig,
     static_detector: AffordanceDetector,
@@ -175,6 +194,18 @@ struct Episode {
     target: Point3<f64>,
     steps: usize,
     last_gripper: f32,
+    /// The TCP position after the last step (proprioception).
+    tcp: Point3<f64>,
+    /// The TCP orientation at the hand-over.
+    handover_rotation: UnitQuaternion<f64>,
+}
+
+/// A closed gripper whose fingers stay at least this far apart holds something (metres).
+const HELD_WIDTH: f64 = 0.005;
+
+/// Whether the gripper is closed on something, from proprioception alone.
+fn holds_something(robot: &RobotState) -> bool {
+    robot.gripper_closed && robot.gripper_width >= HELD_WIDTH
 }
 
 impl LocalTask {
@@ -187,6 +218,19 @@ impl LocalTask {
         gripper_detector: Option<AffordanceDetector>,
     ) -> Result<Self, TaskError> {
         config.validate().map_err(TaskError::Config)?;
+        let kind = env.config().task;
+        let mode = match kind {
+            TaskKind::Lift => ActionMode::Pickup,
+            TaskKind::Drawer => ActionMode::Relative,
+            TaskKind::Play => return Err(TaskError::UnsupportedTask(kind)),
+        };
+        if env.config().action_mode() != mode {
+            return Err(TaskError::Config(format!(
+                "the {kind:?} task's policy takes {mode} actions, the env takes {} \
+                 (action_mode in the env config)",
+                env.config().action_mode()
+            )));
+        }
         let render = &env.config().render;
         if !render.static_camera {
             return Err(TaskError::MissingCamera("static"));
@@ -212,6 +256,7 @@ impl LocalTask {
         };
         Ok(Self {
             env,
+            kind,
             method,
             config,
             static_detector,
@@ -233,6 +278,16 @@ impl LocalTask {
         self.method
     }
 
+    /// The env's task: lift or drawer.
+    pub fn kind(&self) -> TaskKind {
+        self.kind
+    }
+
+    /// The env's action mode, which the local policy acts in.
+    pub fn action_mode(&self) -> ActionMode {
+        self.env.config().action_mode()
+    }
+
     /// The target the local policy is measured against, during an episode.
     pub fn target(&self) -> Option<Point3<f64>> {
         self.episode.as_ref().map(|e| e.target)
@@ -240,10 +295,11 @@ impl LocalTask {
 
     /// Length of the state vector the policy sees.
     pub fn state_dim(&self) -> usize {
-        match self.method {
-            Method::Vapo => 7,
-            Method::LocalSac => 6,
-        }
+        let proprioception = match self.kind {
+            TaskKind::Drawer => 8,
+            _ => 6,
+        };
+        proprioception + usize::from(self.method == Method::Vapo)
     }
 
     /// Image channels the policy sees: RGB and depth, plus the mask for VAPO.
@@ -286,7 +342,7 @@ impl LocalTask {
                 let camera = &self.env.camera_rig().static_camera;
                 self.static_detector.detect_frame(frame, camera)?.centres
             }
-            TargetSource::GroundTruthAblation => ground_truth_centres(&self.env),
+            TargetSource::GroundTruthAblation => ground_truth_centres(&self.env, self.kind),
         };
         let Some(target) = choose_target(&centres, choice, rng) else {
             return Ok(Start::Failed(ApproachFailure::NoCentre));
@@ -306,6 +362,8 @@ impl LocalTask {
             target,
             steps: 0,
             last_gripper: 1.0,
+            tcp: tcp_position(&approached.obs),
+            handover_rotation: approached.obs.robot.tcp_pose().rotation,
         };
         let obs = self.observe(&approached.obs, &mut episode)?;
         self.episode = Some(episode);
@@ -315,15 +373,23 @@ impl LocalTask {
         })
     }
 
-    /// One local-policy step with the pickup action (dx, dy, dz, dyaw, gripper; all in
-    /// [-1, 1]; gripper > 0 open).
-    pub fn step(&mut self, action: [f64; 5]) -> Result<TaskStep, TaskError> {
+    /// One local-policy step with an action of the task's mode ([`action_mode`]): the
+    /// pickup action (dx, dy, dz, dyaw, gripper) for the lift, the relative action (dx, dy,
+    /// dz, droll, dpitch, dyaw, gripper) for the drawer; all in [-1, 1], gripper > 0 open.
+    ///
+    /// [`action_mode`]: Self::action_mode
+    pub fn step(&mut self, action: &Action) -> Result<TaskStep, TaskError> {
         let mut episode = self.episode.take().ok_or(TaskError::NotInEpisode)?;
-        let step = self.env.step(&Action::Pickup(action))?;
+        let step = self.env.step(action)?;
         episode.steps += 1;
-        episode.last_gripper = if action[4] > 0.0 { 1.0 } else { -1.0 };
-        let obs = self.observe(&step.obs, &mut episode)?;
+        episode.last_gripper = if action.close_gripper() { -1.0 } else { 1.0 };
         let tcp = tcp_position(&step.obs);
+        // What the hand holds moves with it: the pulled handle carries the target along.
+        if self.kind == TaskKind::Drawer && holds_something(&step.obs.robot) {
+            episode.target += tcp - episode.tcp;
+        }
+        episode.tcp = tcp;
+        let obs = self.observe(&step.obs, &mut episode)?;
         let distance = (tcp - episode.target).norm();
         let radius = self.config.neighbourhood_radius;
         let success = step.info.success;
@@ -356,15 +422,16 @@ impl LocalTask {
             .as_ref()
             .ok_or(TaskError::MissingCamera("gripper"))?;
         let robot = &obs.robot;
-        let yaw = tcp_yaw(&robot.tcp_pose().rotation);
-        let mut state = vec![
-            robot.tcp_pos[0] as f32,
-            robot.tcp_pos[1] as f32,
-            robot.tcp_pos[2] as f32,
-            yaw as f32,
-            robot.gripper_width as f32,
-            episode.last_gripper,
-        ];
+        let rotation = robot.tcp_pose().rotation;
+        let mut state: Vec<f32> = robot.tcp_pos.iter().map(|&p| p as f32).collect();
+        match self.kind {
+            TaskKind::Drawer => {
+                let turned = (episode.handover_rotation.inverse() * rotation).scaled_axis();
+                state.extend(turned.iter().map(|&r| r as f32));
+            }
+            _ => state.push(tcp_yaw(&rotation) as f32),
+        }
+        state.extend([robot.gripper_width as f32, episode.last_gripper]);
         let mask = match &self.gripper_detector {
             Some(detector) => {
                 let camera = self.env.camera_rig().gripper_camera(&robot.tcp_pose());
@@ -432,24 +499,27 @@ impl LocalObs {
     }
 }
 
-/// The pickup action of a hybrid action (dx, dy, dz, dyaw, gripper).
-pub fn pickup_action(action: &HybridAction) -> Result<[f64; 5], AgentError> {
-    let [dx, dy, dz, dyaw] = action.continuous[..] else {
+/// The env action of `mode` made of a hybrid action: its continuous part, then the gripper
+/// (the pickup action's dx, dy, dz, dyaw; the relative action's dx, dy, dz, droll, dpitch,
+/// dyaw).
+pub fn env_action(action: &HybridAction, mode: ActionMode) -> Result<Action, AgentError> {
+    let continuous = mode.dim() - 1;
+    if action.continuous.len() != continuous {
         return Err(AgentError::Shape(format!(
-            "the pickup action has 4 continuous values, got {}",
+            "the {mode} action has {continuous} continuous values, got {}",
             action.continuous.len()
         )));
-    };
+    }
     let gripper = action
         .gripper
-        .ok_or_else(|| AgentError::Shape("the pickup action needs a gripper command".into()))?;
-    Ok([
-        f64::from(dx),
-        f64::from(dy),
-        f64::from(dz),
-        f64::from(dyaw),
-        f64::from(gripper.signed()),
-    ])
+        .ok_or_else(|| AgentError::Shape(format!("the {mode} action needs a gripper command")))?;
+    let values: Vec<f64> = action
+        .continuous
+        .iter()
+        .map(|&v| f64::from(v))
+        .chain([f64::from(gripper.signed())])
+        .collect();
+    Action::from_values(mode, &values).map_err(|e| AgentError::Shape(e.to_string()))
 }
 
 /// The local task as the training loop's [`Environment`]: a reset draws scenes until an
@@ -486,7 +556,7 @@ impl Environment for TrainingTask {
 
     fn action_spec(&self) -> ActionSpec {
         ActionSpec {
-            continuous: 4,
+            continuous: self.task.action_mode().dim() - 1,
             gripper: true,
         }
     }
@@ -511,7 +581,8 @@ impl Environment for TrainingTask {
     }
 
     fn step(&mut self, action: &HybridAction) -> Result<EnvStep, AgentError> {
-        let step = self.task.step(pickup_action(action)?).map_err(env_error)?;
+        let action = env_action(action, self.task.action_mode())?;
+        let step = self.task.step(&action).map_err(env_error)?;
         Ok(EnvStep {
             obs: step.obs.to_observation()?,
             reward: step.reward as f32,
@@ -526,21 +597,28 @@ impl Environment for TrainingTask {
     }
 }
 
-/// Ablation only: each placed object's first grasp region (of those that have one), as if
-/// detected.
-fn ground_truth_centres(env: &Env) -> Vec<DetectedCentre> {
+/// Ablation only, as if detected: the drawer handle's centre (drawer task), or each placed
+/// object's first grasp region (of those that have one).
+fn ground_truth_centres(env: &Env, kind: TaskKind) -> Vec<DetectedCentre> {
     let world = env.world().expect("the env was just reset");
-    world
-        .objects()
-        .iter()
-        .enumerate()
-        .filter(|(_, object)| !object.spec.grasp_regions.is_empty())
-        .map(|(i, object)| DetectedCentre {
+    let points: Vec<Point3<f64>> = match (kind, world.drawer(), world.drawer_pose()) {
+        (TaskKind::Drawer, Some(drawer), Some(pose)) => vec![pose * drawer.handle_centre],
+        _ => world
+            .objects()
+            .iter()
+            .enumerate()
+            .filter(|(_, object)| !object.spec.grasp_regions.is_empty())
+            .map(|(i, object)| object.spec.grasp_pose_topdown(0, &world.object_pose(i)).0)
+            .collect(),
+    };
+    points
+        .into_iter()
+        .map(|point| DetectedCentre {
             pixel: [0.0, 0.0],
             score: 1.0,
             robustness: 1.0,
             n_pixels: 0,
-            world: Some(object.spec.grasp_pose_topdown(0, &world.object_pose(i)).0),
+            world: Some(point),
         })
         .collect()
 }
@@ -558,6 +636,7 @@ pub(crate) mod tests {
     use vapo_affordance::hough::HoughConfig;
     use vapo_affordance::model::{AffordanceModel, ModelConfig};
     use vapo_sim::env::EnvConfig;
+    use vapo_sim::scene::SceneKind;
 
     /// An untrained detector: its centres are arbitrary, which is all the loop's invariants
     /// need.
@@ -567,26 +646,44 @@ pub(crate) mod tests {
         AffordanceDetector::new(model, HoughConfig::default()).unwrap()
     }
 
-    fn env(config: &TaskConfig) -> Env {
+    fn env_config(config: &TaskConfig, kind: TaskKind) -> EnvConfig {
         let mut env_config = EnvConfig {
+            task: kind,
             max_steps: config.env_max_steps(),
             ..EnvConfig::default()
         };
+        if kind == TaskKind::Drawer {
+            env_config.scene.kind = SceneKind::Drawer;
+        }
         env_config.render.static_camera = true;
         env_config.render.gripper_camera = true;
-        Env::new(env_config).unwrap()
+        env_config
+    }
+
+    fn env(config: &TaskConfig) -> Env {
+        Env::new(env_config(config, TaskKind::Lift)).unwrap()
     }
 
     /// Short local episodes for tests.
     pub(crate) const FAST: usize = 5;
 
     pub(crate) fn local_task(method: Method, max_policy_steps: usize) -> LocalTask {
+        task_of(TaskKind::Lift, method, max_policy_steps, TargetSource::Affordance)
+    }
+
+    pub(crate) fn task_of(
+        kind: TaskKind,
+        method: Method,
+        max_policy_steps: usize,
+        target_source: TargetSource,
+    ) -> LocalTask {
         let config = TaskConfig {
             max_policy_steps,
+            target_source,
             ..TaskConfig::default()
         };
         LocalTask::new(
-            env(&config),
+            Env::new(env_config(&config, kind)).unwrap(),
             method,
             config,
             detector(Camera::Static, 1),
@@ -595,17 +692,63 @@ pub(crate) mod tests {
         .unwrap()
     }
 
+    /// Down onto the target, close, then pull towards the robot: from the hand-over point
+    /// above the handle this opens the drawer.
+    #[derive(Default)]
+    pub(crate) struct ScriptedPull {
+        steps: usize,
+    }
+
+    impl ScriptedPull {
+        fn next(&mut self) -> Action {
+            self.steps += 1;
+            let (dx, dz, gripper) = match self.steps {
+                1..=3 => (0.0, -1.0, 1.0),
+                4..=9 => (0.0, 0.0, -1.0),
+                _ => (-1.0, 0.0, -1.0),
+            };
+            Action::Relative([dx, 0.0, dz, 0.0, 0.0, 0.0, gripper])
+        }
+    }
+
+    impl crate::eval::LocalPolicy for ScriptedPull {
+        fn begin_episode(&mut self) {
+            self.steps = 0;
+        }
+
+        fn act(&mut self, _task: &LocalTask, _obs: &LocalObs) -> Result<Action, AgentError> {
+            Ok(self.next())
+        }
+    }
+
+    /// A still action of the task's mode, gripper open.
+    fn still(task: &LocalTask) -> Action {
+        let mut values = vec![0.0; task.action_mode().dim()];
+        *values.last_mut().unwrap() = 1.0;
+        Action::from_values(task.action_mode(), &values).unwrap()
+    }
+
     #[test]
     fn vapo_sees_the_mask_and_the_distance_and_local_sac_does_not() {
-        for method in [Method::Vapo, Method::LocalSac] {
-            let mut task = local_task(method, FAST);
+        let cases = [TaskKind::Lift, TaskKind::Drawer]
+            .into_iter()
+            .flat_map(|kind| [(kind, Method::Vapo), (kind, Method::LocalSac)]);
+        for (kind, method) in cases {
+            let mut task = task_of(kind, method, FAST, TargetSource::Affordance);
+            let moving = match kind {
+                TaskKind::Drawer => Action::Relative([0.3, -0.2, 0.0, 0.1, -0.1, 0.1, 1.0]),
+                _ => Action::Pickup([0.3, -0.2, 0.0, 0.1, 1.0]),
+            };
             let mut rng = ChaCha8Rng::seed_from_u64(0);
             let mut ready = 0;
             for seed in 0..4 {
                 let obs = match task.reset(seed, TargetChoice::Random, &mut rng).unwrap() {
                     Start::Ready { obs, .. } => obs,
                     Start::Failed(_) => {
-                        assert!(matches!(task.step([0.0; 5]), Err(TaskError::NotInEpisode)));
+                        assert!(matches!(
+                            task.step(&still(&task)),
+                            Err(TaskError::NotInEpisode)
+                        ));
                         continue;
                     }
                 };
@@ -615,7 +758,7 @@ pub(crate) mod tests {
                 assert_eq!(obs.rgb.len(), obs.height * obs.width * 3);
                 let mut steps = 0;
                 loop {
-                    let step = task.step([0.3, -0.2, 0.0, 0.1, 1.0]).unwrap();
+                    let step = task.step(&moving).unwrap();
                     steps += 1;
                     assert_eq!(step.obs.state.len(), task.state_dim());
                     match method {
@@ -628,10 +771,88 @@ pub(crate) mod tests {
                     }
                 }
                 assert!(steps <= 5);
-                assert!(matches!(task.step([0.0; 5]), Err(TaskError::NotInEpisode)));
+                assert!(matches!(
+                    task.step(&still(&task)),
+                    Err(TaskError::NotInEpisode)
+                ));
             }
-            assert!(ready > 0, "{method:?}: no episode got past the approach");
+            assert!(
+                ready > 0,
+                "{kind:?} {method:?}: no episode got past the approach"
+            );
         }
+    }
+
+    #[test]
+    fn the_approach_reaches_the_handle_and_a_pull_within_the_neighbourhood_opens_the_drawer() {
+        // The ablation's target is the handle's centre: this checks the approach and the
+        // hand-over, not the affordance model.
+        let mut task = task_of(
+            TaskKind::Drawer,
+            Method::LocalSac,
+            100,
+            TargetSource::GroundTruthAblation,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let Start::Ready { obs, .. } = task.reset(3, TargetChoice::MostRobust, &mut rng).unwrap()
+        else {
+            panic!("the approach to the handle failed");
+        };
+        let world = task.env().world().unwrap();
+        let handle = world.drawer_pose().unwrap() * world.drawer().unwrap().handle_centre;
+        assert_eq!(task.target(), Some(handle));
+        let config = TaskConfig::default();
+        let tcp = Point3::new(obs.state[0], obs.state[1], obs.state[2]).cast::<f64>();
+        let hover = handle + nalgebra::Vector3::z() * config.approach.hover_height;
+        assert!((tcp - hover).norm() <= config.approach.max_final_error);
+        assert_eq!(obs.state.len(), 8);
+        assert!(obs.state[3..6].iter().all(|r| r.abs() < 0.05), "{obs:?}");
+
+        // Down to the handle, close on it, pull towards the robot: the drawer opens before
+        // the local episode's step limit, and the target follows the handle, so the hand
+        // never leaves the neighbourhood.
+        let mut pull = ScriptedPull::default();
+        let mut steps = 0;
+        loop {
+            let step = task.step(&pull.next()).unwrap();
+            steps += 1;
+            assert!(!step.left_neighbourhood, "left after {steps} steps");
+            if step.terminated || step.truncated {
+                assert!(step.success, "no success in {steps} steps");
+                assert_eq!(step.reward, 200.0);
+                break;
+            }
+        }
+        assert!(steps < 40, "{steps}");
+        let opening = task.env().world().unwrap().drawer_opening();
+        assert!(opening >= task.env().config().drawer_success_opening);
+        // The target moved out with the handle.
+        let moved = task.env().world().unwrap();
+        let handle_now = moved.drawer_pose().unwrap() * moved.drawer().unwrap().handle_centre;
+        assert!((handle_now - handle).norm() > 0.1);
+    }
+
+    #[test]
+    fn a_drawer_env_with_pickup_actions_and_the_play_task_are_refused() {
+        let config = TaskConfig::default();
+        let make = |env_config: EnvConfig| {
+            LocalTask::new(
+                Env::new(env_config).unwrap(),
+                Method::LocalSac,
+                config.clone(),
+                detector(Camera::Static, 1),
+                None,
+            )
+            .err()
+            .unwrap()
+            .to_string()
+        };
+        let mut pickup = env_config(&config, TaskKind::Drawer);
+        pickup.action_mode = Some(ActionMode::Pickup);
+        let error = make(pickup);
+        assert!(error.contains("action_mode"), "{error}");
+        let error = make(env_config(&config, TaskKind::Play));
+        assert!(error.contains("Play"), "{error}");
     }
 
     #[test]

@@ -88,7 +88,6 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
                 b.set_position(*done);
             }
         }
-        Event::NotAvailable { claim, reason } => eprintln!("{}: {reason}", claim.name()),
     })?;
     if let Some((_, b)) = bar {
         b.finish_and_clear();

@@ -53,9 +53,11 @@ enum Command {
     Import(play::ImportArgs),
     /// Self-supervised affordance labels from play data.
     Label(label::LabelArgs),
-    /// Train the VAPO policy or the local-SAC baseline on the lift task (or resume a run).
+    /// Train the VAPO policy or the local-SAC baseline on the lift or the drawer task (or
+    /// resume a run).
     TrainPolicy(policy::TrainPolicyArgs),
-    /// Evaluate a trained policy: every object of a set as the target in turn.
+    /// Evaluate a trained policy: every object of a set as the target in turn (lift), or
+    /// drawer scenes (drawer).
     Eval(policy::EvalArgs),
     /// The paper's claims end to end (play, labels, models, policies, evaluation), resumable,
     /// with DIR/report.md and DIR/summary.json.

@@ -1,4 +1,5 @@
-//! `vapo train-policy` and `vapo eval`: the VAPO policy and the local-SAC baseline.
+//! `vapo train-policy` and `vapo eval`: the VAPO policy and the local-SAC baseline, on the
+//! lift and the drawer task.
 
 use std::path::PathBuf;
 
@@ -8,6 +9,8 @@ use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::policy_run::{evaluate_scripted, Models, PolicyConfig, PolicyRun};
 use vapo_agent::task::Method;
+use vapo_sim::env::TaskKind;
+use vapo_sim::scene::SceneKind;
 
 use crate::config::ConfigArgs;
 use crate::output::{progress, report};
@@ -17,12 +20,14 @@ pub struct TrainPolicyArgs {
     /// vapo or local-sac.
     #[arg(long, default_value = "vapo")]
     agent: Method,
-    /// The task (lift; the drawer task is not trained by this command yet).
-    #[arg(long, default_value = "lift")]
-    task: String,
-    /// Objects of the training scenes and the periodic evaluation.
-    #[arg(long, default_value = "seen")]
-    objects: String,
+    /// lift or drawer (the drawer scene, the 7-D relative action); unset: the
+    /// configuration's `env.task`, lift by default.
+    #[arg(long, conflicts_with = "resume")]
+    task: Option<TaskKind>,
+    /// The lift task's objects, of the training scenes and the periodic evaluation (default
+    /// seen). Refused with the drawer task, whose target is the handle.
+    #[arg(long, conflicts_with = "resume")]
+    objects: Option<String>,
     /// The static-camera affordance run (`vapo train-affordance --camera static`).
     #[arg(long, required_unless_present = "resume")]
     static_model: Option<PathBuf>,
@@ -54,18 +59,27 @@ pub struct TrainPolicyArgs {
 
 pub fn train(args: TrainPolicyArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
-    if args.task != "lift" {
-        bail!(
-            "--task {}: only the lift task is trained by train-policy",
-            args.task
-        );
-    }
     let mut run = match (&args.out, &args.resume) {
         (Some(dir), None) => {
             let mut config: PolicyConfig = args.config.load()?;
             config.method = args.agent;
             config.seed = args.seed;
-            config.objects = args.objects.clone();
+            if let Some(task) = args.task {
+                config.env.task = task;
+                if task == TaskKind::Drawer {
+                    config.env.scene.kind = SceneKind::Drawer;
+                }
+            }
+            if let Some(objects) = &args.objects {
+                if config.env.task == TaskKind::Drawer {
+                    bail!(
+                        "--objects {objects}: the drawer task's target is the handle, so no \
+                         object selection applies (the objects beside the cabinet are \
+                         env.scene.objects: --set env.scene.objects=...)"
+                    );
+                }
+                config.objects = Some(objects.clone());
+            }
             config.sac.device = args.device;
             let models = Models {
                 static_model: args
@@ -127,10 +141,15 @@ pub struct EvalArgs {
     /// refines it, without it the static camera's target is used alone.
     #[arg(long, requires = "scripted")]
     gripper_model: Option<PathBuf>,
-    #[arg(long, default_value = "seen")]
-    objects: String,
-    #[arg(long, default_value_t = 3)]
-    episodes_per_object: usize,
+    /// Lift: the objects, each the target in turn (default seen).
+    #[arg(long)]
+    objects: Option<String>,
+    /// Lift: episodes per object (default 3).
+    #[arg(long)]
+    episodes_per_object: Option<usize>,
+    /// Drawer: episodes, each in a drawer scene of its own (default 100, the paper's count).
+    #[arg(long, conflicts_with_all = ["objects", "episodes_per_object", "scripted"])]
+    episodes: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Scripted row: where the affordance models run (cpu, cuda, or auto).
@@ -147,22 +166,58 @@ pub struct EvalArgs {
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
-    let pool_size = vapo_sim::objects::select(&args.objects)?.len();
-    let bar = progress((pool_size * args.episodes_per_object) as u64, "eval");
-    let mut on_progress = |done: usize, _| bar.set_position(done as u64);
-    let (steps, report_value) = match &args.run {
+    let objects = args.objects.as_deref().unwrap_or("seen");
+    let episodes_per_object = args.episodes_per_object.unwrap_or(3);
+    let lift_bar = || -> Result<_> {
+        let pool_size = vapo_sim::objects::select(objects)?.len();
+        Ok(progress((pool_size * episodes_per_object) as u64, "eval"))
+    };
+    let (steps, report_value, bar) = match &args.run {
         Some(dir) => {
             if args.config.is_set() {
                 bail!("a run is evaluated with its own configuration: drop --config and --set");
             }
             let mut run = PolicyRun::open(dir)?;
+            if run.config().env.task == TaskKind::Drawer {
+                if args.objects.is_some() || args.episodes_per_object.is_some() {
+                    bail!(
+                        "{} is a drawer run: its evaluation has no objects; give --episodes N",
+                        dir.display()
+                    );
+                }
+                let episodes = args.episodes.unwrap_or(100);
+                let bar = progress(episodes as u64, "eval");
+                let report_value = run.evaluate_drawer(episodes, args.seed, &mut |done, _| {
+                    bar.set_position(done as u64)
+                })?;
+                bar.finish_and_clear();
+                report(
+                    args.json,
+                    &json!({
+                        "policy": "trained",
+                        "task": "drawer",
+                        "steps": run.steps(),
+                        "episodes": report_value.episodes,
+                        "success_rate": report_value.success_rate,
+                        "approach_failures": report_value.approach_failures,
+                    }),
+                );
+                return Ok(());
+            }
+            if args.episodes.is_some() {
+                bail!(
+                    "{} is a lift run: give --objects and --episodes-per-object, not --episodes",
+                    dir.display()
+                );
+            }
+            let bar = lift_bar()?;
             let report_value = run.evaluate_objects(
-                &args.objects,
-                args.episodes_per_object,
+                objects,
+                episodes_per_object,
                 args.seed,
-                &mut on_progress,
+                &mut |done, _| bar.set_position(done as u64),
             )?;
-            (Some(run.steps()), report_value)
+            (Some(run.steps()), report_value, bar)
         }
         None => {
             let mut config: PolicyConfig = args.config.load()?;
@@ -179,15 +234,16 @@ pub fn eval(args: EvalArgs) -> Result<()> {
                     .context("--scripted needs --static-model")?,
                 gripper_model: args.gripper_model.clone(),
             };
+            let bar = lift_bar()?;
             let report_value = evaluate_scripted(
                 &config,
                 &models,
-                &args.objects,
-                args.episodes_per_object,
+                objects,
+                episodes_per_object,
                 args.seed,
-                &mut on_progress,
+                &mut |done, _| bar.set_position(done as u64),
             )?;
-            (None, report_value)
+            (None, report_value, bar)
         }
     };
     bar.finish_and_clear();

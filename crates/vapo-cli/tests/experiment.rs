@@ -1,5 +1,6 @@
 //! `vapo experiment` end to end on tiny stages: play collected by hand is adopted, the report
-//! and summary are computed from the runs, a rerun reuses every stage and changes no file, a longer policy budget continues the
+//! and summary are computed from the runs (the drawer claim's from its own play, models and
+//! runs), a rerun reuses every stage and changes no file, a longer policy budget continues the
 //! policy runs, a changed policy setting reruns only the policy stages and those after them,
 //! and an unknown key is refused by name.
 //!
@@ -14,7 +15,7 @@ use std::path::Path;
 use common::{collect_small, last_json, path, run};
 use serde_json::Value;
 
-const TINY: [&str; 27] = [
+const TINY: [&str; 28] = [
     "play.episodes=2",
     "play.seed=5",
     "play.collect.frames_per_episode=160",
@@ -39,6 +40,7 @@ const TINY: [&str; 27] = [
     "zero_shot.attempts=1",
     "device=cpu",
     "drawer.steps=20",
+    "drawer.periodic_eval_episodes=1",
     "drawer.evaluation_episodes=2",
     "drawer.play.episodes=2",
     "drawer.play.collect.frames_per_episode=160",
@@ -163,14 +165,35 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
         zero_shot["local_sac"]["objects_lifted"]["mean"].as_f64(),
         lifted["report"]["objects_lifted"].as_f64()
     );
-    assert_eq!(summary["drawer"]["available"], false);
+    // The drawer claim: its own play and models, its runs evaluated on drawer scenes.
+    let drawer = &summary["drawer"];
+    assert_eq!(drawer["episodes"], 2);
+    for method in ["vapo", "local-sac"] {
+        let final_eval = read_json(&dir.join(format!("drawer/eval/{method}-seed0.json")));
+        assert_eq!(final_eval["report"]["episodes"], 2);
+        assert!(final_eval.get("selection").is_none(), "{final_eval}");
+        let key = method.replace('-', "_");
+        assert_eq!(
+            drawer[&key]["success"]["mean"],
+            final_eval["report"]["success_rate"]
+        );
+        let run_file = read_json(&dir.join(format!("drawer/{method}-seed0/run.json")));
+        assert_eq!(run_file["config"]["env"]["task"], "drawer");
+        assert_eq!(run_file["models"]["static_model"].as_str().unwrap(), path(&dir.join("drawer/static_model")));
+    }
+    let stages = actions(&summary);
+    for stage in ["drawer/play", "drawer/labels", "drawer/static_model", "drawer/gripper_model"] {
+        assert!(stages.contains_key(stage), "{stage}: {stages:?}");
+    }
     for text in [
         "## lift-seen",
         "## lift-unseen",
         "## zero-shot",
+        "## drawer",
         "0.90 (VAPO)",
         "13 of 15",
-        "not available: the policy supports the lift task only",
+        "0.84 (VAPO), 0.52 (local-SAC)",
+        "drawer/learning_curves.png",
         "lift-seen/learning_curves.png",
         "vapo experiment all --out",
     ] {

@@ -1,6 +1,6 @@
 //! `vapo train-policy` and `vapo eval` on tiny affordance models: run files, the summary, an
-//! interrupted run resumed to the same metrics byte for byte, evaluation, the scripted row,
-//! refusals.
+//! interrupted run resumed to the same metrics byte for byte (lift and drawer), evaluation,
+//! the scripted row, refusals.
 //!
 //! The tiny static model finds no reliable centres, so these runs take their targets from
 //! the ground-truth ablation; the affordance path is covered by vapo-agent's task tests.
@@ -33,7 +33,7 @@ fn tiny_models(dir: &Path) {
     }
 }
 
-const SMALL: [&str; 12] = [
+const SMALL: [&str; 10] = [
     "--set",
     "sac.learning_starts=30",
     "--set",
@@ -44,9 +44,9 @@ const SMALL: [&str; 12] = [
     "checkpoint_every_steps=25",
     "--set",
     "task.target_source=ground-truth-ablation",
-    "--objects",
-    "hammer_1,marker",
 ];
+const LIFT: [&str; 2] = ["--objects", "hammer_1,marker"];
+const DRAWER: [&str; 2] = ["--task", "drawer"];
 
 /// The trainer file checkpoint.json names.
 fn current_checkpoint(run_dir: &Path) -> String {
@@ -55,7 +55,7 @@ fn current_checkpoint(run_dir: &Path) -> String {
     record["file"].as_str().unwrap().to_string()
 }
 
-fn train(dir: &Path, out: &str, steps: &str) -> serde_json::Value {
+fn train(dir: &Path, out: &str, steps: &str, task: &[&str]) -> serde_json::Value {
     let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
     let mut args = vec![
         "train-policy",
@@ -76,40 +76,20 @@ fn train(dir: &Path, out: &str, steps: &str) -> serde_json::Value {
     let out = dir.join(out);
     args.extend_from_slice(&["--out", path(&out)]);
     args.extend_from_slice(&SMALL);
+    args.extend_from_slice(task);
     last_json(&vapo(&args))
 }
 
-#[test]
-fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
-    let dir = tempfile::tempdir().unwrap();
-    tiny_models(dir.path());
-
-    let whole = train(dir.path(), "whole", "120");
-    for key in [
-        "steps",
-        "episodes",
-        "train_success_rate",
-        "eval_success_rate",
-        "wall_s",
-    ] {
-        assert!(whole.get(key).is_some(), "{key} missing: {whole}");
-    }
+/// Trains `PREFIX-whole` to 120 steps, and `PREFIX-half` to 60 then resumed to 120; asserts
+/// that both wrote the same files. Returns the whole run's summary and current checkpoint.
+fn resumed_equals_whole(dir: &Path, prefix: &str, task: &[&str]) -> (serde_json::Value, String) {
+    let whole = train(dir, &format!("{prefix}-whole"), "120", task);
     assert!(whole["steps"].as_u64().unwrap() >= 120);
-    let run_dir = dir.path().join("whole");
-    for file in [
-        "run.json",
-        "checkpoint.json",
-        "evals.json",
-        "metrics.csv",
-        "learning_curve.png",
-    ] {
-        assert!(run_dir.join(file).exists(), "{file}");
-    }
+    let run_dir = dir.join(format!("{prefix}-whole"));
     let checkpoint = current_checkpoint(&run_dir);
-
-    let half = train(dir.path(), "half", "60");
+    let half = train(dir, &format!("{prefix}-half"), "60", task);
     assert!(half["steps"].as_u64().unwrap() < whole["steps"].as_u64().unwrap());
-    let half_dir = dir.path().join("half");
+    let half_dir = dir.join(format!("{prefix}-half"));
     let resumed = last_json(&vapo(&[
         "train-policy",
         "--resume",
@@ -124,9 +104,48 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         assert_eq!(
             std::fs::read(run_dir.join(file)).unwrap(),
             std::fs::read(half_dir.join(file)).unwrap(),
-            "{file} differs after the resume"
+            "{prefix}: {file} differs after the resume"
         );
     }
+    (whole, checkpoint)
+}
+
+/// Asserts that a `vapo` call fails with a message naming every needle.
+fn fails_naming(args: &[&str], needles: &[&str]) {
+    let out = run(args);
+    let message = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "{args:?} succeeded");
+    for needle in needles {
+        assert!(message.contains(needle), "{needle}: {message}");
+    }
+}
+
+#[test]
+fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    tiny_models(dir.path());
+
+    let (whole, checkpoint) = resumed_equals_whole(dir.path(), "lift", &LIFT);
+    for key in [
+        "steps",
+        "episodes",
+        "train_success_rate",
+        "eval_success_rate",
+        "wall_s",
+    ] {
+        assert!(whole.get(key).is_some(), "{key} missing: {whole}");
+    }
+    let run_dir = dir.path().join("lift-whole");
+    for file in [
+        "run.json",
+        "checkpoint.json",
+        "evals.json",
+        "metrics.csv",
+        "learning_curve.png",
+    ] {
+        assert!(run_dir.join(file).exists(), "{file}");
+    }
+    let half_dir = dir.path().join("lift-half");
 
     let evaluated = last_json(&vapo(&[
         "eval",
@@ -171,6 +190,78 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let no_model = run(&["eval", "--scripted", "--objects", "marker"]);
     assert!(!no_model.status.success());
     assert!(String::from_utf8_lossy(&no_model.stderr).contains("--static-model"));
+
+    // The drawer task: the same files, an exact resume, evaluation on drawer scenes.
+    let (drawer, _) = resumed_equals_whole(dir.path(), "drawer", &DRAWER);
+    let drawer_dir = dir.path().join("drawer-whole");
+    let run_file: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(drawer_dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run_file["config"]["env"]["task"], "drawer");
+    assert_eq!(run_file["config"]["env"]["scene"]["kind"], "drawer");
+    assert!(run_file["config"].get("objects").is_none(), "{run_file}");
+    assert!(drawer["episodes"].as_u64().unwrap() > 0);
+    let evaluated = last_json(&vapo(&[
+        "eval",
+        "--run",
+        path(&drawer_dir),
+        "--episodes",
+        "2",
+        "--json",
+    ]));
+    assert_eq!(evaluated["task"], "drawer");
+    assert_eq!(evaluated["episodes"], 2);
+    let rate = evaluated["success_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rate));
+    fails_naming(
+        &["eval", "--run", path(&drawer_dir), "--objects", "marker"],
+        &["drawer run", "--episodes"],
+    );
+    fails_naming(
+        &["eval", "--run", path(&run_dir), "--episodes", "2"],
+        &["lift run", "--objects"],
+    );
+    // Lift-only settings on a drawer run are refused by name.
+    let static_model = dir.path().join("static");
+    let new_drawer = |extra: &[&str]| {
+        let mut args = vec![
+            "train-policy",
+            "--agent",
+            "local-sac",
+            "--static-model",
+            path(&static_model),
+            "--steps",
+            "10",
+            "--out",
+        ];
+        args.push(path(&dir.path().join("refused")));
+        args.extend_from_slice(extra);
+        args.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let drawer_config = ["--set", "env.task=drawer", "--set", "env.scene.kind=drawer"];
+    for (extra, needles) in [
+        (
+            &["--task", "drawer", "--objects", "marker"][..],
+            &["--objects", "handle"][..],
+        ),
+        (
+            &[&drawer_config[..], &["--set", "objects=marker"]].concat()[..],
+            &["`objects`", "handle"],
+        ),
+        (
+            &["--task", "drawer", "--set", "env.lift.hold_seconds=1"],
+            &["env.lift", "lift-only"],
+        ),
+        (
+            &["--task", "drawer", "--set", "env.action_mode=pickup"],
+            &["env.action_mode", "relative"],
+        ),
+        (&["--set", "env.task=drawer"], &["env.scene.kind"]),
+    ] {
+        let args = new_drawer(extra);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails_naming(&args, needles);
+    }
+    assert!(!dir.path().join("refused").join("run.json").exists());
 
     // A second run into the same directory and a resume of nothing are refused by name.
     let again = run(&[

@@ -8,6 +8,8 @@ use vapo_affordance::labels::LabelConfig;
 use vapo_affordance::model::DeviceChoice;
 use vapo_affordance::run::RunConfig;
 use vapo_play::recorder::{CollectConfig, Scenes};
+use vapo_sim::env::{LiftConfig, TaskKind};
+use vapo_sim::scene::SceneKind;
 
 use super::ExperimentError;
 use crate::policy_run::PolicyConfig;
@@ -115,14 +117,26 @@ pub struct ZeroShotStage {
     pub meshes: String,
 }
 
-/// The drawer claim: its own play data and models, then the policies on the drawer task.
+/// The drawer claim: its own play data and models, then the policies on the drawer task in
+/// the play's scenes (`play.collect.env.scene`); `policy.run` gives the rest of their
+/// settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DrawerStage {
     pub play: PlayStage,
     pub steps: u64,
-    /// Evaluation episodes per policy (the paper's 100).
+    /// Episodes of each periodic evaluation during training (the authors' drawer test runs
+    /// 10).
+    #[serde(default = "DrawerStage::default_periodic_eval_episodes")]
+    pub periodic_eval_episodes: usize,
+    /// Final evaluation episodes per policy (the paper's 100).
     pub evaluation_episodes: usize,
+}
+
+impl DrawerStage {
+    fn default_periodic_eval_episodes() -> usize {
+        10
+    }
 }
 
 impl Default for ExperimentConfig {
@@ -197,9 +211,26 @@ impl ExperimentConfig {
             drawer: DrawerStage {
                 play: play(Scenes::Drawer, 12_000),
                 steps,
+                periodic_eval_episodes: DrawerStage::default_periodic_eval_episodes(),
                 evaluation_episodes: 100,
             },
         }
+    }
+
+    /// The drawer claim's policy runs (before the method and seed): `policy.run` on the drawer
+    /// task, in the scenes the drawer models learnt from (the same cabinet and objects beside
+    /// it), each periodic evaluation `drawer.periodic_eval_episodes` episodes.
+    pub fn drawer_policy(&self) -> PolicyConfig {
+        let mut config = self.policy.run.clone();
+        config.env.task = TaskKind::Drawer;
+        config.env.action_mode = None;
+        // The lift claims' lift settings are not the drawer's.
+        config.env.lift = LiftConfig::default();
+        config.env.scene = self.drawer.play.collect.env.scene.clone();
+        config.env.scene.kind = SceneKind::Drawer;
+        config.objects = None;
+        config.eval_episodes_per_object = self.drawer.periodic_eval_episodes;
+        config
     }
 
     /// Checks every stage's settings; the error names the field by its `--set` key.
@@ -270,6 +301,13 @@ impl ExperimentConfig {
         )?;
         at_least_one("zero_shot.attempts", self.zero_shot.attempts as u64)?;
         at_least_one("drawer.steps", self.drawer.steps)?;
+        at_least_one(
+            "drawer.periodic_eval_episodes",
+            self.drawer.periodic_eval_episodes as u64,
+        )?;
+        if let Err(e) = self.drawer_policy().validate() {
+            return bad("policy.run (on the drawer task)", e.to_string());
+        }
         at_least_one(
             "drawer.evaluation_episodes",
             self.drawer.evaluation_episodes as u64,

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use super::report::{line, object_table_markdown, or_dash, table, Spread};
+use super::report::{line, object_table_markdown, or_dash, table, SpeedUp, Spread};
 use super::{DrawerResult, ExperimentConfig, LiftResult, Summary, ZeroShotResult};
 use crate::experiment::report::MethodResult;
 
@@ -71,27 +71,29 @@ fn relative(path: &Path, base: &Path) -> String {
         .to_string()
 }
 
+/// The methods side by side; `paper` holds the paper's final success, steps to 0.6 and
+/// steps trained; `objects` the lift's object count (None: no objects row).
 fn methods_table(
     out: &mut String,
     vapo: &MethodResult,
     local_sac: &MethodResult,
-    objects: usize,
-    paper: [String; 2],
+    objects: Option<usize>,
+    paper: [String; 3],
 ) {
-    let mut rows = vec![
-        vec![
-            "final evaluation success".to_string(),
-            paper[0].clone(),
-            spread(&vapo.success, 2),
-            spread(&local_sac.success, 2),
-        ],
-        vec![
+    let mut rows = vec![vec![
+        "final evaluation success".to_string(),
+        paper[0].clone(),
+        spread(&vapo.success, 2),
+        spread(&local_sac.success, 2),
+    ]];
+    if let Some(objects) = objects {
+        rows.push(vec![
             format!("objects lifted in the final evaluation, of {objects}"),
             "-".into(),
             spread(&vapo.objects_lifted, 1),
             spread(&local_sac.objects_lifted, 1),
-        ],
-    ];
+        ]);
+    }
     for (i, (v, l)) in vapo.steps_to.iter().zip(&local_sac.steps_to).enumerate() {
         rows.push(vec![
             format!("env steps to evaluation success {}", v.threshold),
@@ -102,7 +104,7 @@ fn methods_table(
     }
     rows.push(vec![
         "env steps trained".into(),
-        "400k".into(),
+        paper[2].clone(),
         format!("{:?}", vapo.steps_trained),
         format!("{:?}", local_sac.steps_trained),
     ]);
@@ -123,32 +125,18 @@ fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
         or_dash(lift.paper.steps_to_0_6, |(v, l)| {
             format!("{}k (VAPO), {}k (local-SAC)", v / 1000, l / 1000)
         }),
+        "400k".into(),
     ];
     methods_table(
         out,
         &lift.vapo,
         &lift.local_sac,
-        lift.per_object.len(),
+        Some(lift.per_object.len()),
         paper,
     );
     line(out, "");
-    let rows: Vec<Vec<String>> = lift
-        .speed_up
-        .iter()
-        .map(|s| {
-            let paper = if s.threshold == 0.6 && lift.paper.steps_to_0_6.is_some() {
-                "4x"
-            } else {
-                "-"
-            };
-            vec![s.threshold.to_string(), paper.into(), s.text.clone()]
-        })
-        .collect();
-    table(
-        out,
-        &["threshold", "paper", "local-SAC steps / VAPO steps"],
-        &rows,
-    );
+    let paper_ratio = lift.paper.steps_to_0_6.map(|_| (0.6, "4x"));
+    speed_up_table(out, &lift.speed_up, paper_ratio);
     line(
         out,
         format!(
@@ -159,6 +147,25 @@ fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
     line(out, "Per object, final evaluation, summed over seeds:\n");
     object_table_markdown(out, &lift.per_object, lift.vapo.seeds.len());
     line(out, "");
+}
+
+/// Each threshold's speed-up; `paper` the paper's ratio at one threshold.
+fn speed_up_table(out: &mut String, speed_up: &[SpeedUp], paper: Option<(f64, &str)>) {
+    let rows: Vec<Vec<String>> = speed_up
+        .iter()
+        .map(|s| {
+            let ratio = match paper {
+                Some((threshold, ratio)) if s.threshold == threshold => ratio,
+                _ => "-",
+            };
+            vec![s.threshold.to_string(), ratio.into(), s.text.clone()]
+        })
+        .collect();
+    table(
+        out,
+        &["threshold", "paper", "local-SAC steps / VAPO steps"],
+        &rows,
+    );
 }
 
 fn zero_shot_section(out: &mut String, zero_shot: &ZeroShotResult) {
@@ -210,34 +217,28 @@ fn drawer_section(out: &mut String, drawer: &DrawerResult, base: &Path) {
     line(
         out,
         format!(
-            "Paper: success over 100 episodes {:.2} (VAPO) against {:.2} (local-SAC).\n",
-            drawer.paper.0, drawer.paper.1
+            "{} env steps per run; the final evaluation opens the drawer in {} scenes of its \
+             own, approaching the static camera's most robust centre. Paper: success over 100 \
+             episodes {:.2} (VAPO) against {:.2} (local-SAC).\n",
+            drawer.steps, drawer.episodes, drawer.paper.0, drawer.paper.1
         ),
     );
-    match (&drawer.vapo, &drawer.local_sac) {
-        (Some(vapo), Some(local_sac)) => {
-            let paper = [
-                format!(
-                    "{:.2} (VAPO), {:.2} (local-SAC)",
-                    drawer.paper.0, drawer.paper.1
-                ),
-                "-".into(),
-            ];
-            methods_table(out, vapo, local_sac, drawer.objects, paper);
-            if let Some(curves) = &drawer.learning_curves {
-                line(
-                    out,
-                    format!("\n![learning curves]({})", relative(curves, base)),
-                );
-            }
-        }
-        _ => line(
-            out,
-            format!(
-                "vapo: {}.",
-                drawer.reason.as_deref().unwrap_or("not available")
-            ),
+    let paper = [
+        format!(
+            "{:.2} (VAPO), {:.2} (local-SAC)",
+            drawer.paper.0, drawer.paper.1
         ),
-    }
+        "-".into(),
+        "-".into(),
+    ];
+    methods_table(out, &drawer.vapo, &drawer.local_sac, None, paper);
     line(out, "");
+    speed_up_table(out, &drawer.speed_up, None);
+    line(
+        out,
+        format!(
+            "\n![learning curves]({})\n",
+            relative(&drawer.learning_curves, base)
+        ),
+    );
 }

@@ -13,8 +13,9 @@
 //!   saw (the paper's first generalisation setting).
 //! - zero-shot: the lift-seen policies evaluated on the unseen objects (and on meshes a user
 //!   brings), `zero_shot.attempts` attempts per object.
-//! - drawer: its own play data (drawer scenes) and models, then the policies on the drawer
-//!   task (`env.task = drawer`); reported as not available while the policy refuses that task.
+//! - drawer: its own play data (drawer scenes), labels and models under `DIR/drawer/`, then
+//!   the policies on the drawer task (`env.task = drawer`, the play's scene settings), each
+//!   evaluated on `drawer.evaluation_episodes` drawer scenes.
 //!
 //! [`stages`] decides what is reused; [`report`] computes the figures; [`markdown`] writes
 //! `DIR/report.md`. Progress goes through a callback.
@@ -33,7 +34,6 @@ use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_affordance::run::{run_config, DataInfo, TrainingRun, CHECKPOINT_FILE, RUN_FILE};
 use vapo_play::reader::{read_manifest, Dataset};
 use vapo_play::recorder::{collect, CollectConfig};
-use vapo_sim::env::TaskKind;
 
 pub use config::{
     DrawerStage, EvaluationStage, ExperimentConfig, ModelStage, ObjectSets, PlayStage, PolicyStage,
@@ -129,10 +129,6 @@ pub enum Event<'a> {
         done: u64,
         total: u64,
     },
-    NotAvailable {
-        claim: Claim,
-        reason: &'a str,
-    },
 }
 
 pub struct Options {
@@ -191,16 +187,15 @@ pub struct ZeroShotResult {
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct DrawerResult {
-    pub available: bool,
-    /// Why not, when not available.
-    pub reason: Option<String>,
     /// Success over 100 episodes: (VAPO, local-SAC).
     pub paper: (f64, f64),
-    /// Objects of the drawer scenes' evaluation.
-    pub objects: usize,
-    pub vapo: Option<MethodResult>,
-    pub local_sac: Option<MethodResult>,
-    pub learning_curves: Option<PathBuf>,
+    /// Episodes of each policy's final evaluation.
+    pub episodes: usize,
+    pub steps: u64,
+    pub vapo: MethodResult,
+    pub local_sac: MethodResult,
+    pub speed_up: Vec<SpeedUp>,
+    pub learning_curves: PathBuf,
 }
 
 /// One stage of an invocation.
@@ -227,7 +222,6 @@ pub struct Summary {
     pub report: PathBuf,
 }
 
-pub const DRAWER_NOT_AVAILABLE: &str = "not available: the policy supports the lift task only";
 const LIFT_SEEN_PAPER: PaperLift = PaperLift {
     text: "VAPO learns about 4x faster than local-SAC (0.6 success at 100k steps against 400k) \
            and reaches 0.90",
@@ -408,21 +402,20 @@ fn record_field<T: serde::de::DeserializeOwned>(
     })
 }
 
-/// `evaluate_objects`'s output with the settings it ran with.
+/// A final evaluation's output with the settings it ran with.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct EvalFile {
-    selection: String,
+    /// The lift's objects; none for the drawer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    selection: Option<String>,
+    /// Lift: per object; drawer: in all.
     episodes_per_object: usize,
     seed: u64,
     report: EvalReport,
 }
 
 impl Runner<'_, '_> {
-    fn emit(&self, event: &Event) {
-        (self.progress.borrow_mut())(event);
-    }
-
     fn stage(&mut self, stage: Stage) -> Result<String, ExperimentError> {
         self.touched.push(stage.name.clone());
         let progress = self.progress;
@@ -748,18 +741,19 @@ impl Runner<'_, '_> {
         })
     }
 
-    /// Evaluates a policy run on `selection` into `file`, or reads the evaluation there.
+    /// Evaluates a policy run into `file`, or reads the evaluation there: on the lift of
+    /// the objects of `selection`, or (None) on `episodes_per_object` drawer scenes.
     fn evaluation(
         &mut self,
         name: &str,
         file: &Path,
         run: &PolicyOut,
-        selection: &str,
+        selection: Option<&str>,
         episodes_per_object: usize,
         seed: u64,
     ) -> Result<EvalReport, ExperimentError> {
         let settings = |report| EvalFile {
-            selection: selection.to_string(),
+            selection: selection.map(str::to_string),
             episodes_per_object,
             seed,
             report,
@@ -780,15 +774,23 @@ impl Runner<'_, '_> {
         let evaluate = move |_| {
             let fail = |e: AgentError| stage_error(name, e);
             let mut policy = PolicyRun::open(&run_dir).map_err(&fail)?;
-            let report = policy
-                .evaluate_objects(selection, episodes_per_object, seed, &mut |done, total| {
-                    (progress.borrow_mut())(&Event::Progress {
-                        stage: name,
-                        done: done as u64,
-                        total: total as u64,
-                    })
+            let mut on_progress = |done: usize, total: usize| {
+                (progress.borrow_mut())(&Event::Progress {
+                    stage: name,
+                    done: done as u64,
+                    total: total as u64,
                 })
-                .map_err(&fail)?;
+            };
+            let report = match selection {
+                Some(selection) => policy.evaluate_objects(
+                    selection,
+                    episodes_per_object,
+                    seed,
+                    &mut on_progress,
+                ),
+                None => policy.evaluate_drawer(episodes_per_object, seed, &mut on_progress),
+            }
+            .map_err(&fail)?;
             write_json(file, &settings(report))
         };
         self.stage(Stage {
@@ -802,14 +804,15 @@ impl Runner<'_, '_> {
         Ok(read_json::<EvalFile>(file)?.report)
     }
 
-    /// Both methods, every seed, on one claim's objects and task: runs, evaluations, curves.
+    /// Both methods, every seed, on one claim's objects and task: runs, evaluations (of
+    /// `evaluation`'s objects and episodes per object, or of drawer scenes), curves.
     fn policies(
         &mut self,
         claim: &str,
         models: &Affordance,
         template: &PolicyConfig,
         steps: u64,
-        evaluation: (&str, usize),
+        evaluation: (Option<&str>, usize),
     ) -> Result<(MethodResult, MethodResult, Vec<PolicyOut>, PathBuf), ExperimentError> {
         let mut results = Vec::new();
         let mut runs = Vec::new();
@@ -910,11 +913,16 @@ impl Runner<'_, '_> {
             _ => (self.config.objects.unseen.clone(), LIFT_UNSEEN_PAPER),
         };
         let mut template = self.config.policy.run.clone();
-        template.objects = objects.clone();
+        template.objects = Some(objects.clone());
         let steps = self.config.policy.steps;
         let episodes = self.config.evaluation.episodes_per_object;
-        let (vapo, local_sac, runs, curves) =
-            self.policies(claim.name(), models, &template, steps, (&objects, episodes))?;
+        let (vapo, local_sac, runs, curves) = self.policies(
+            claim.name(),
+            models,
+            &template,
+            steps,
+            (Some(objects.as_str()), episodes),
+        )?;
         let finals =
             |m: &MethodResult, runs: &[PolicyOut]| -> Result<Vec<EvalReport>, ExperimentError> {
                 runs.iter()
@@ -931,12 +939,7 @@ impl Runner<'_, '_> {
             };
         let (v, l) = (finals(&vapo, &runs)?, finals(&local_sac, &runs)?);
         let per_object = object_table(&v.iter().collect::<Vec<_>>(), &l.iter().collect::<Vec<_>>());
-        let speed_up = vapo
-            .steps_to
-            .iter()
-            .zip(&local_sac.steps_to)
-            .map(|(v, l)| SpeedUp::new(v, l))
-            .collect();
+        let speed_up = speed_ups(&vapo, &local_sac);
         let result = LiftResult {
             claim,
             objects,
@@ -973,7 +976,7 @@ impl Runner<'_, '_> {
                         .join(label)
                         .join(format!("{name}.json")),
                     run,
-                    &selection,
+                    Some(selection.as_str()),
                     zero_shot.attempts,
                     zero_shot.seed,
                 )?;
@@ -1007,53 +1010,33 @@ impl Runner<'_, '_> {
     }
 
     fn drawer(&mut self) -> Result<DrawerResult, ExperimentError> {
-        let mut template = self.config.policy.run.clone();
-        template.env.task = TaskKind::Drawer;
-        template.objects = self.config.objects.seen.clone();
-        let not_available = DrawerResult {
-            available: false,
-            reason: Some(DRAWER_NOT_AVAILABLE.into()),
-            paper: (0.84, 0.52),
-            objects: 0,
-            vapo: None,
-            local_sac: None,
-            learning_curves: None,
-        };
-        match template.validate() {
-            Err(AgentError::Config {
-                field: "env.task", ..
-            }) => {
-                self.emit(&Event::NotAvailable {
-                    claim: Claim::Drawer,
-                    reason: DRAWER_NOT_AVAILABLE,
-                });
-                return Ok(not_available);
-            }
-            Err(e) => return Err(stage_error("drawer", e)),
-            Ok(()) => {}
-        }
         let drawer = self.config.drawer.clone();
+        let template = self.config.drawer_policy();
         let models = self.affordance("drawer/", &drawer.play)?;
-        let objects = vapo_sim::objects::select(&template.objects)
-            .map_err(|e| stage_error("drawer", e))?
-            .len();
-        let per_object = drawer.evaluation_episodes.div_ceil(objects.max(1));
-        let selection = template.objects.clone();
         let (vapo, local_sac, _, curves) = self.policies(
             "drawer",
             &models,
             &template,
             drawer.steps,
-            (&selection, per_object),
+            (None, drawer.evaluation_episodes),
         )?;
         Ok(DrawerResult {
-            available: true,
-            reason: None,
-            vapo: Some(vapo),
-            local_sac: Some(local_sac),
-            learning_curves: Some(curves),
-            objects,
-            ..not_available
+            paper: (0.84, 0.52),
+            episodes: drawer.evaluation_episodes,
+            steps: drawer.steps,
+            speed_up: speed_ups(&vapo, &local_sac),
+            vapo,
+            local_sac,
+            learning_curves: curves,
         })
     }
+}
+
+/// VAPO's speed-up over local-SAC at each success threshold.
+fn speed_ups(vapo: &MethodResult, local_sac: &MethodResult) -> Vec<SpeedUp> {
+    vapo.steps_to
+        .iter()
+        .zip(&local_sac.steps_to)
+        .map(|(v, l)| SpeedUp::new(v, l))
+        .collect()
 }

@@ -45,6 +45,25 @@ pub struct ObjectResult {
     pub approach_failures: usize,
 }
 
+impl ObjectResult {
+    fn new(name: &str, episodes: usize) -> Self {
+        Self {
+            name: name.to_string(),
+            episodes,
+            successes: 0,
+            approach_failures: 0,
+        }
+    }
+
+    /// Counts an episode's outcome: Some(success), or None for a failed approach.
+    fn count(&mut self, outcome: Option<bool>) {
+        match outcome {
+            None => self.approach_failures += 1,
+            Some(success) => self.successes += usize::from(success),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     pub episodes: usize,
@@ -136,12 +155,7 @@ pub fn evaluate(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut done = 0;
     for (i, target) in objects.iter().enumerate() {
-        let mut result = ObjectResult {
-            name: target.name.clone(),
-            episodes: episodes_per_object,
-            successes: 0,
-            approach_failures: 0,
-        };
+        let mut result = ObjectResult::new(&target.name, episodes_per_object);
         for k in 0..episodes_per_object {
             let episode_seed = episode_seed(seed, i * episodes_per_object + k);
             let scene = scene_for_target(objects, target, n_objects, episode_seed);
@@ -153,10 +167,7 @@ pub fn evaluate(
             let world = env.world().expect("the env was just reset");
             let object_position = Point3::from(world.object_pose(0).translation.vector);
             let choice = TargetChoice::NearestTo(object_position);
-            match run_episode(task, obs, choice, &mut rng, policy)? {
-                None => result.approach_failures += 1,
-                Some(success) => result.successes += usize::from(success),
-            }
+            result.count(run_episode(task, obs, choice, &mut rng, policy)?);
             done += 1;
             progress(done, total);
         }
@@ -177,21 +188,19 @@ pub fn evaluate_drawer(
 ) -> Result<EvalReport, EvalError> {
     require(task, TaskKind::Drawer)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut result = ObjectResult {
-        name: vapo_play::teleop::DRAWER_TARGET.to_string(),
-        episodes,
-        successes: 0,
-        approach_failures: 0,
-    };
+    let mut result = ObjectResult::new(vapo_play::teleop::DRAWER_TARGET, episodes);
     for k in 0..episodes {
         let obs = task
             .env_mut()
             .reset(episode_seed(seed, k))
             .map_err(TaskError::from)?;
-        match run_episode(task, obs, TargetChoice::MostRobust, &mut rng, policy)? {
-            None => result.approach_failures += 1,
-            Some(success) => result.successes += usize::from(success),
-        }
+        result.count(run_episode(
+            task,
+            obs,
+            TargetChoice::MostRobust,
+            &mut rng,
+            policy,
+        )?);
         progress(k + 1, episodes);
     }
     Ok(report(vec![result]))

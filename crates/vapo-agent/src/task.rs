@@ -194,18 +194,26 @@ struct Episode {
     target: Point3<f64>,
     steps: usize,
     last_gripper: f32,
-    /// The TCP position after the last step (proprioception).
+    /// The TCP position and the gripper width after the last step (proprioception).
     tcp: Point3<f64>,
+    gripper_width: f64,
     /// The TCP orientation at the hand-over.
     handover_rotation: UnitQuaternion<f64>,
 }
 
-/// A closed gripper whose fingers stay at least this far apart holds something (metres).
+/// A closed gripper whose fingers have stopped at least this far apart holds something
+/// (metres)...
 const HELD_WIDTH: f64 = 0.005;
+/// ...stopped meaning they closed less than this in the last step (free fingers close about
+/// 6.7 mm a step).
+const STALLED_CLOSING: f64 = 0.001;
 
-/// Whether the gripper is closed on something, from proprioception alone.
-fn holds_something(robot: &RobotState) -> bool {
-    robot.gripper_closed && robot.gripper_width >= HELD_WIDTH
+/// Whether the gripper is closed on something, from proprioception alone: commanded closed,
+/// its fingers stopped apart.
+fn holds_something(robot: &RobotState, previous_width: f64) -> bool {
+    robot.gripper_closed
+        && robot.gripper_width >= HELD_WIDTH
+        && previous_width - robot.gripper_width < STALLED_CLOSING
 }
 
 impl LocalTask {
@@ -363,6 +371,7 @@ impl LocalTask {
             steps: 0,
             last_gripper: 1.0,
             tcp: tcp_position(&approached.obs),
+            gripper_width: approached.obs.robot.gripper_width,
             handover_rotation: approached.obs.robot.tcp_pose().rotation,
         };
         let obs = self.observe(&approached.obs, &mut episode)?;
@@ -385,10 +394,12 @@ impl LocalTask {
         episode.last_gripper = if action.close_gripper() { -1.0 } else { 1.0 };
         let tcp = tcp_position(&step.obs);
         // What the hand holds moves with it: the pulled handle carries the target along.
-        if self.kind == TaskKind::Drawer && holds_something(&step.obs.robot) {
+        if self.kind == TaskKind::Drawer && holds_something(&step.obs.robot, episode.gripper_width)
+        {
             episode.target += tcp - episode.tcp;
         }
         episode.tcp = tcp;
+        episode.gripper_width = step.obs.robot.gripper_width;
         let obs = self.observe(&step.obs, &mut episode)?;
         let distance = (tcp - episode.target).norm();
         let radius = self.config.neighbourhood_radius;
@@ -692,8 +703,8 @@ pub(crate) mod tests {
         .unwrap()
     }
 
-    /// Down onto the target, close, then pull towards the robot: from the hand-over point
-    /// above the handle this opens the drawer.
+    /// Down onto the target, close (the fingers take 9 steps), then pull towards the robot at
+    /// 1 cm a step: from the hand-over point above the handle this opens the drawer.
     #[derive(Default)]
     pub(crate) struct ScriptedPull {
         steps: usize,
@@ -704,8 +715,8 @@ pub(crate) mod tests {
             self.steps += 1;
             let (dx, dz, gripper) = match self.steps {
                 1..=3 => (0.0, -1.0, 1.0),
-                4..=9 => (0.0, 0.0, -1.0),
-                _ => (-1.0, 0.0, -1.0),
+                4..=15 => (0.0, 0.0, -1.0),
+                _ => (-0.5, 0.0, -1.0),
             };
             Action::Relative([dx, 0.0, dz, 0.0, 0.0, 0.0, gripper])
         }

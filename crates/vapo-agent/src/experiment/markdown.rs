@@ -136,21 +136,21 @@ fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
     );
     line(out, "");
     let paper_ratio = lift.paper.steps_to_0_6.map(|_| (0.6, "4x"));
-    speed_up_table(out, &lift.speed_up, paper_ratio);
-    line(
-        out,
-        format!(
-            "\n![learning curves]({})\n",
-            relative(&lift.learning_curves, base)
-        ),
-    );
+    speed_up_and_curves(out, &lift.speed_up, paper_ratio, &lift.learning_curves, base);
     line(out, "Per object, final evaluation, summed over seeds:\n");
     object_table_markdown(out, &lift.per_object, lift.vapo.seeds.len());
     line(out, "");
 }
 
-/// Each threshold's speed-up; `paper` the paper's ratio at one threshold.
-fn speed_up_table(out: &mut String, speed_up: &[SpeedUp], paper: Option<(f64, &str)>) {
+/// Each threshold's speed-up (`paper`: the paper's ratio at one threshold), then the learning
+/// curves.
+fn speed_up_and_curves(
+    out: &mut String,
+    speed_up: &[SpeedUp],
+    paper: Option<(f64, &str)>,
+    curves: &Path,
+    base: &Path,
+) {
     let rows: Vec<Vec<String>> = speed_up
         .iter()
         .map(|s| {
@@ -165,6 +165,10 @@ fn speed_up_table(out: &mut String, speed_up: &[SpeedUp], paper: Option<(f64, &s
         out,
         &["threshold", "paper", "local-SAC steps / VAPO steps"],
         &rows,
+    );
+    line(
+        out,
+        format!("\n![learning curves]({})\n", relative(curves, base)),
     );
 }
 
@@ -233,12 +237,5 @@ fn drawer_section(out: &mut String, drawer: &DrawerResult, base: &Path) {
     ];
     methods_table(out, &drawer.vapo, &drawer.local_sac, None, paper);
     line(out, "");
-    speed_up_table(out, &drawer.speed_up, None);
-    line(
-        out,
-        format!(
-            "\n![learning curves]({})\n",
-            relative(&drawer.learning_curves, base)
-        ),
-    );
+    speed_up_and_curves(out, &drawer.speed_up, None, &drawer.learning_curves, base);
 }

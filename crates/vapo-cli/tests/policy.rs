@@ -222,6 +222,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     );
     // Lift-only settings on a drawer run are refused by name.
     let static_model = dir.path().join("static");
+    let refused_dir = dir.path().join("refused");
     let new_drawer = |extra: &[&str]| {
         let mut args = vec![
             "train-policy",
@@ -233,7 +234,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
             "10",
             "--out",
         ];
-        args.push(path(&dir.path().join("refused")));
+        args.push(path(&refused_dir));
         args.extend_from_slice(extra);
         args.into_iter().map(String::from).collect::<Vec<_>>()
     };
@@ -261,7 +262,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         fails_naming(&args, needles);
     }
-    assert!(!dir.path().join("refused").join("run.json").exists());
+    assert!(!refused_dir.join("run.json").exists());
 
     // A second run into the same directory and a resume of nothing are refused by name.
     let again = run(&[

@@ -29,10 +29,7 @@ pub enum EvalError {
     #[error("the policy: {0}")]
     Policy(AgentError),
     #[error("this evaluation is for the {expected:?} task; the env's task is {got:?}")]
-    WrongTask {
-        expected: TaskKind,
-        got: TaskKind,
-    },
+    WrongTask { expected: TaskKind, got: TaskKind },
 }
 
 /// How one object fared (the drawer evaluation has one row, the drawer).

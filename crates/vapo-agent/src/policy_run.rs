@@ -23,9 +23,9 @@ use vapo_affordance::inference::AffordanceDetector;
 use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_sim::control::ActionMode;
 use vapo_sim::env::{Env, EnvConfig, LiftConfig, TaskKind};
-use vapo_sim::scene::SceneKind;
 use vapo_sim::lock::DirLock;
 use vapo_sim::objects;
+use vapo_sim::scene::SceneKind;
 
 use crate::env::Environment;
 use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp};

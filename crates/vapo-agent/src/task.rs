@@ -679,7 +679,12 @@ pub(crate) mod tests {
     pub(crate) const FAST: usize = 5;
 
     pub(crate) fn local_task(method: Method, max_policy_steps: usize) -> LocalTask {
-        task_of(TaskKind::Lift, method, max_policy_steps, TargetSource::Affordance)
+        task_of(
+            TaskKind::Lift,
+            method,
+            max_policy_steps,
+            TargetSource::Affordance,
+        )
     }
 
     pub(crate) fn task_of(

@@ -211,12 +211,10 @@ pub fn eval(args: EvalArgs) -> Result<()> {
                 );
             }
             let bar = lift_bar()?;
-            let report_value = run.evaluate_objects(
-                objects,
-                episodes_per_object,
-                args.seed,
-                &mut |done, _| bar.set_position(done as u64),
-            )?;
+            let report_value =
+                run.evaluate_objects(objects, episodes_per_object, args.seed, &mut |done, _| {
+                    bar.set_position(done as u64)
+                })?;
             (Some(run.steps()), report_value, bar)
         }
         None => {

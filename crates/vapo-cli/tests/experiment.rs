@@ -179,10 +179,18 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
         );
         let run_file = read_json(&dir.join(format!("drawer/{method}-seed0/run.json")));
         assert_eq!(run_file["config"]["env"]["task"], "drawer");
-        assert_eq!(run_file["models"]["static_model"].as_str().unwrap(), path(&dir.join("drawer/static_model")));
+        assert_eq!(
+            run_file["models"]["static_model"].as_str().unwrap(),
+            path(&dir.join("drawer/static_model"))
+        );
     }
     let stages = actions(&summary);
-    for stage in ["drawer/play", "drawer/labels", "drawer/static_model", "drawer/gripper_model"] {
+    for stage in [
+        "drawer/play",
+        "drawer/labels",
+        "drawer/static_model",
+        "drawer/gripper_model",
+    ] {
         assert!(stages.contains_key(stage), "{stage}: {stages:?}");
     }
     for text in [

@@ -136,7 +136,13 @@ fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
     );
     line(out, "");
     let paper_ratio = lift.paper.steps_to_0_6.map(|_| (0.6, "4x"));
-    speed_up_and_curves(out, &lift.speed_up, paper_ratio, &lift.learning_curves, base);
+    speed_up_and_curves(
+        out,
+        &lift.speed_up,
+        paper_ratio,
+        &lift.learning_curves,
+        base,
+    );
     line(out, "Per object, final evaluation, summed over seeds:\n");
     object_table_markdown(out, &lift.per_object, lift.vapo.seeds.len());
     line(out, "");
@@ -221,7 +227,7 @@ fn drawer_section(out: &mut String, drawer: &DrawerResult, base: &Path) {
     line(
         out,
         format!(
-            "{} env steps per run; the final evaluation opens the drawer in {} scenes of its \
+            "{} env steps per run; the final evaluation runs {} drawer scenes of its \
              own, approaching the static camera's most robust centre. Paper: success over 100 \
              episodes {:.2} (VAPO) against {:.2} (local-SAC).\n",
             drawer.steps, drawer.episodes, drawer.paper.0, drawer.paper.1

@@ -782,12 +782,9 @@ impl Runner<'_, '_> {
                 })
             };
             let report = match selection {
-                Some(selection) => policy.evaluate_objects(
-                    selection,
-                    episodes_per_object,
-                    seed,
-                    &mut on_progress,
-                ),
+                Some(selection) => {
+                    policy.evaluate_objects(selection, episodes_per_object, seed, &mut on_progress)
+                }
                 None => policy.evaluate_drawer(episodes_per_object, seed, &mut on_progress),
             }
             .map_err(&fail)?;

@@ -220,7 +220,7 @@ pub fn tidy_up_run(
 ) -> Result<TidyReport, AgentError> {
     config.validate()?;
     let mut policy_config = run.config().clone();
-    policy_config.objects = objects.to_string();
+    policy_config.objects = Some(objects.to_string());
     policy_config.env.scene.n_objects = config.objects_per_scene;
     policy_config.env.scene.bin = Some(config.bin);
     policy_config.task.target_source = TargetSource::Affordance;
@@ -456,7 +456,7 @@ fn run_policy(
     loop {
         let action = policy.act(task, &obs)?;
         let target = task.target();
-        let step = task.step(action).map_err(env_error)?;
+        let step = task.step(&action).map_err(env_error)?;
         steps += 1;
         flush(recorder, target)?;
         let lifted = step.terminated && !step.left_neighbourhood;
@@ -659,8 +659,8 @@ mod tests {
     struct Hover;
 
     impl LocalPolicy for Hover {
-        fn act(&mut self, _task: &LocalTask, _obs: &LocalObs) -> Result<[f64; 5], AgentError> {
-            Ok([0.0, 0.0, 0.0, 0.0, 1.0])
+        fn act(&mut self, _task: &LocalTask, _obs: &LocalObs) -> Result<Action, AgentError> {
+            Ok(Action::Pickup([0.0, 0.0, 0.0, 0.0, 1.0]))
         }
     }
 

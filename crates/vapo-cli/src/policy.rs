@@ -81,13 +81,11 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
                 config.objects = Some(objects.clone());
             }
             config.sac.device = args.device;
-            let models = Models {
-                static_model: args
-                    .static_model
-                    .clone()
-                    .context("--static-model is required for a new run")?,
-                gripper_model: args.gripper_model.clone(),
-            };
+            let models = models(
+                &args.static_model,
+                &args.gripper_model,
+                "--static-model is required for a new run",
+            )?;
             PolicyRun::create(dir, config, models)?
         }
         (None, Some(dir)) => {
@@ -170,6 +168,19 @@ pub struct EvalArgs {
     config: ConfigArgs,
 }
 
+/// The affordance models given on the command line; `missing` says why a static model is
+/// needed.
+fn models(
+    static_model: &Option<PathBuf>,
+    gripper_model: &Option<PathBuf>,
+    missing: &'static str,
+) -> Result<Models> {
+    Ok(Models {
+        static_model: static_model.clone().context(missing)?,
+        gripper_model: gripper_model.clone(),
+    })
+}
+
 pub fn eval(args: EvalArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
     let objects = args.objects.as_deref().unwrap_or("seen");
@@ -242,13 +253,11 @@ pub fn eval(args: EvalArgs) -> Result<()> {
                 Method::LocalSac
             };
             config.sac.device = args.device;
-            let models = Models {
-                static_model: args
-                    .static_model
-                    .clone()
-                    .context("--scripted needs --static-model")?,
-                gripper_model: args.gripper_model.clone(),
-            };
+            let models = models(
+                &args.static_model,
+                &args.gripper_model,
+                "--scripted needs --static-model",
+            )?;
             let bar = lift_bar()?;
             let report_value = evaluate_scripted(
                 &config,

@@ -262,8 +262,8 @@ impl PolicyRun {
                 "holds a run already: resume it, or choose another directory".into(),
             ));
         }
-        std::fs::create_dir_all(dir).map_err(|e| run_error(dir, e.to_string()))?;
-        let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
+        // The models are read before the directory is made, so that a missing or broken one
+        // leaves nothing behind.
         let mut file = RunFile {
             config,
             models,
@@ -272,6 +272,11 @@ impl PolicyRun {
         file.model_sha256 = model_checksums(&file)?;
         let env = build_env(&file.config, &file.models)?;
         let trainer = fresh_trainer(&file, &env)?;
+        std::fs::create_dir_all(dir).map_err(|e| run_error(dir, e.to_string()))?;
+        let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
+        if dir.join("run.json").exists() {
+            return Err(run_error(dir, "another process created a run here".into()));
+        }
         let json = serde_json::to_vec_pretty(&file).expect("a run file serialises");
         write(&dir.join("run.json"), &json)?;
         Ok(Self {

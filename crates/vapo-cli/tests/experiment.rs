@@ -207,6 +207,24 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     ] {
         assert!(report.contains(text), "report.md lacks {text:?}:\n{report}");
     }
+    let per_seed = |method: &str| {
+        let steps: Vec<String> = lift[method]["steps_trained"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_u64().unwrap().to_string())
+            .collect();
+        steps.join(", ")
+    };
+    let steps_row = format!(
+        "| env steps trained, per seed | 400k | {} | {} |",
+        per_seed("vapo"),
+        per_seed("local_sac")
+    );
+    assert!(
+        report.contains(&steps_row),
+        "report.md lacks {steps_row:?}:\n{report}"
+    );
     assert!(dir.join("experiment.toml").is_file());
 
     // A rerun reuses every stage and rewrites none of their files.

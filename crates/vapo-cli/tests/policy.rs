@@ -105,7 +105,13 @@ fn train(dir: &Path, out: &str, steps: &str, task: &[&str]) -> serde_json::Value
 
 /// Trains `PREFIX-whole` to 120 steps, and `PREFIX-half` to 60 then resumed to 120; asserts
 /// that both wrote the same files. Returns the whole run's summary and current checkpoint.
-fn resumed_equals_whole(dir: &Path, prefix: &str, task: &[&str]) -> (serde_json::Value, String) {
+/// `behind`: where to keep a copy of the half run as it stood before the resume.
+fn resumed_equals_whole(
+    dir: &Path,
+    prefix: &str,
+    task: &[&str],
+    behind: Option<&Path>,
+) -> (serde_json::Value, String) {
     let whole = train(dir, &format!("{prefix}-whole"), "120", task);
     assert!(whole["steps"].as_u64().unwrap() >= 120);
     let run_dir = dir.join(format!("{prefix}-whole"));
@@ -113,8 +119,9 @@ fn resumed_equals_whole(dir: &Path, prefix: &str, task: &[&str]) -> (serde_json:
     let half = train(dir, &format!("{prefix}-half"), "60", task);
     assert!(half["steps"].as_u64().unwrap() < whole["steps"].as_u64().unwrap());
     let half_dir = dir.join(format!("{prefix}-half"));
-    // The half run as it stood before the resume, for the interrupted-checkpoint checks.
-    copy_run(&half_dir, &dir.join(format!("{prefix}-behind")));
+    if let Some(behind) = behind {
+        copy_run(&half_dir, behind);
+    }
     let resumed = last_json(&vapo(&[
         "train-policy",
         "--resume",
@@ -150,7 +157,9 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
     tiny_models(dir.path());
 
-    let (whole, checkpoint) = resumed_equals_whole(dir.path(), "lift", &LIFT);
+    // The half run as it stood before the resume, for the interrupted-checkpoint checks.
+    let behind = dir.path().join("lift-behind");
+    let (whole, checkpoint) = resumed_equals_whole(dir.path(), "lift", &LIFT, Some(&behind));
     for key in [
         "steps",
         "episodes",
@@ -171,7 +180,6 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         assert!(run_dir.join(file).exists(), "{file}");
     }
     let half_dir = dir.path().join("lift-half");
-    let behind = dir.path().join("lift-behind");
 
     let evaluated = last_json(&vapo(&[
         "eval",
@@ -232,7 +240,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert!(String::from_utf8_lossy(&no_model.stderr).contains("--static-model"));
 
     // The drawer task: the same files, an exact resume, evaluation on drawer scenes.
-    let (drawer, _) = resumed_equals_whole(dir.path(), "drawer", &DRAWER);
+    let (drawer, _) = resumed_equals_whole(dir.path(), "drawer", &DRAWER, None);
     let drawer_dir = dir.path().join("drawer-whole");
     let run_file: serde_json::Value =
         serde_json::from_slice(&std::fs::read(drawer_dir.join("run.json")).unwrap()).unwrap();
@@ -302,7 +310,22 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         fails_naming(&args, needles);
     }
-    assert!(!refused_dir.join("run.json").exists());
+    assert!(!refused_dir.exists());
+    // A missing affordance model is refused before the run's directory is made.
+    let nothing = dir.path().join("nothing");
+    fails_naming(
+        &[
+            "train-policy",
+            "--static-model",
+            path(&nothing),
+            "--steps",
+            "10",
+            "--out",
+            path(&refused_dir),
+        ],
+        &[path(&nothing)],
+    );
+    assert!(!refused_dir.exists());
 
     // A second run into the same directory and a resume of nothing are refused by name.
     let again = run(&[

@@ -65,6 +65,11 @@ fn spread(value: &Option<Spread>, decimals: usize) -> String {
     or_dash(value.as_ref(), |s| s.text(decimals))
 }
 
+fn per_seed(values: &[u64]) -> String {
+    let texts: Vec<String> = values.iter().map(u64::to_string).collect();
+    texts.join(", ")
+}
+
 fn relative(path: &Path, base: &Path) -> String {
     path.strip_prefix(base)
         .unwrap_or(path)
@@ -104,10 +109,10 @@ fn methods_table(
         ]);
     }
     rows.push(vec![
-        "env steps trained".into(),
+        "env steps trained, per seed".into(),
         paper[2].clone(),
-        format!("{:?}", vapo.steps_trained),
-        format!("{:?}", local_sac.steps_trained),
+        per_seed(&vapo.steps_trained),
+        per_seed(&local_sac.steps_trained),
     ]);
     table(out, &["figure", "paper", "VAPO", "local-SAC"], &rows);
 }

@@ -121,9 +121,9 @@ pub fn choose_target(
     }
     match choice {
         TargetChoice::Random => Some(points[rng.random_range(0..points.len())].0),
-        TargetChoice::MostRobust => most_robust(points.iter()),
+        TargetChoice::MostRobust => most_robust(points.iter().copied()),
         TargetChoice::MostRobustOutside(bin) => {
-            most_robust(points.iter().filter(|(p, _)| !bin.covers(p)))
+            most_robust(points.iter().copied().filter(|(p, _)| !bin.covers(p)))
         }
         TargetChoice::NearestTo(reference) => points
             .iter()
@@ -136,11 +136,14 @@ pub fn choose_target(
     }
 }
 
-/// The point of highest robustness; ties go to the earlier centre, which the detector sorts by
-/// robustness then score.
-fn most_robust<'a>(points: impl Iterator<Item = &'a (Point3<f64>, f32)>) -> Option<Point3<f64>> {
+/// The point of highest robustness of (point, robustness) pairs; ties go to the earlier
+/// centre, which the detector sorts by robustness then score.
+pub(crate) fn most_robust(
+    points: impl IntoIterator<Item = (Point3<f64>, f32)>,
+) -> Option<Point3<f64>> {
     points
-        .fold(None::<(Point3<f64>, f32)>, |best, &(p, r)| match best {
+        .into_iter()
+        .fold(None::<(Point3<f64>, f32)>, |best, (p, r)| match best {
             Some((_, best_r)) if best_r >= r => best,
             _ => Some((p, r)),
         })

@@ -9,6 +9,8 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use vapo_affordance::inference::DetectedCentre;
 
+use crate::approach::most_robust;
+
 /// How R_aff grows as the TCP nears the centre.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -92,15 +94,11 @@ pub fn refine_target(
     detections: &[DetectedCentre],
     max_shift: f64,
 ) -> Point3<f64> {
-    detections
+    let near = detections
         .iter()
         .filter_map(|c| c.world.map(|p| (p, c.robustness)))
-        .filter(|(p, _)| (p - target).norm() <= max_shift)
-        .fold(None::<(Point3<f64>, f32)>, |best, (p, r)| match best {
-            Some((_, best_r)) if best_r >= r => best,
-            _ => Some((p, r)),
-        })
-        .map_or(target, |(p, _)| p)
+        .filter(|(p, _)| (p - target).norm() <= max_shift);
+    most_robust(near).unwrap_or(target)
 }
 
 #[cfg(test)]

@@ -111,9 +111,8 @@ pub fn bench_agent_step(
 ) -> Result<AgentStepTiming, AgentError> {
     let detector = |camera: Camera| -> Result<AffordanceDetector, AgentError> {
         let model = AffordanceModel::new(ModelConfig::for_camera(camera), Device::Cpu, 0)
-            .map_err(|e| AgentError::Env(Box::new(e)))?;
-        AffordanceDetector::new(model, HoughConfig::for_camera(camera))
-            .map_err(|e| AgentError::Env(Box::new(e)))
+            .map_err(AgentError::env)?;
+        AffordanceDetector::new(model, HoughConfig::for_camera(camera)).map_err(AgentError::env)
     };
     let mut policy = PolicyConfig {
         method,

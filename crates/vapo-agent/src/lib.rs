@@ -55,3 +55,10 @@ pub enum AgentError {
     #[error("environment: {0}")]
     Env(Box<dyn std::error::Error + Send + Sync>),
 }
+
+impl AgentError {
+    /// An error of the env, the task or the object library.
+    pub(crate) fn env(error: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Env(Box::new(error))
+    }
+}

@@ -431,7 +431,7 @@ impl PolicyRun {
         seed: u64,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<EvalReport, AgentError> {
-        let pool = objects::select(selection).map_err(|e| AgentError::Env(Box::new(e)))?;
+        let pool = objects::select(selection).map_err(AgentError::env)?;
         evaluate(
             &mut self.env.task,
             &pool,
@@ -440,7 +440,7 @@ impl PolicyRun {
             &mut SacPolicy(&mut self.trainer.sac),
             progress,
         )
-        .map_err(|e| AgentError::Env(Box::new(e)))
+        .map_err(AgentError::env)
     }
 
     /// Evaluates the deterministic policy on `episodes` drawer scenes.
@@ -457,7 +457,7 @@ impl PolicyRun {
             &mut SacPolicy(&mut self.trainer.sac),
             progress,
         )
-        .map_err(|e| AgentError::Env(Box::new(e)))
+        .map_err(AgentError::env)
     }
 
     fn evaluate_now(&mut self) -> Result<(), AgentError> {
@@ -585,7 +585,7 @@ pub fn evaluate_scripted(
         });
     }
     let mut env = build_env(config, models)?;
-    let pool = objects::select(selection).map_err(|e| AgentError::Env(Box::new(e)))?;
+    let pool = objects::select(selection).map_err(AgentError::env)?;
     evaluate(
         &mut env.task,
         &pool,
@@ -594,7 +594,7 @@ pub fn evaluate_scripted(
         &mut ScriptedGrasp::default(),
         progress,
     )
-    .map_err(|e| AgentError::Env(Box::new(e)))
+    .map_err(AgentError::env)
 }
 
 fn read_record(path: &Path) -> Result<Option<CheckpointRecord>, AgentError> {
@@ -774,7 +774,7 @@ pub fn build_task(
     if config.env.task == TaskKind::Lift {
         env_config.scene.objects = config.lift_objects().to_string();
     }
-    let env = Env::new(env_config).map_err(|e| AgentError::Env(Box::new(e)))?;
+    let env = Env::new(env_config).map_err(AgentError::env)?;
     let task = LocalTask::new(
         env,
         config.method,
@@ -782,7 +782,7 @@ pub fn build_task(
         static_detector,
         gripper_detector,
     )
-    .map_err(|e| AgentError::Env(Box::new(e)))?;
+    .map_err(AgentError::env)?;
     Ok(TrainingTask::new(task))
 }
 

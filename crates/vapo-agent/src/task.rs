@@ -557,10 +557,6 @@ impl TrainingTask {
     }
 }
 
-fn env_error(error: TaskError) -> AgentError {
-    AgentError::Env(Box::new(error))
-}
-
 impl Environment for TrainingTask {
     fn obs_spec(&self) -> ObsSpec {
         ObsSpec {
@@ -583,13 +579,13 @@ impl Environment for TrainingTask {
             match self
                 .task
                 .reset(scene_seed, TargetChoice::Random, &mut rng)
-                .map_err(env_error)?
+                .map_err(AgentError::env)?
             {
                 Start::Ready { obs, .. } => return obs.to_observation(),
                 Start::Failed(_) => self.failed_starts += 1,
             }
         }
-        Err(env_error(TaskError::Config(format!(
+        Err(AgentError::env(TaskError::Config(format!(
             "no approach succeeded in {} scenes: check the static affordance model",
             Self::MAX_ATTEMPTS
         ))))
@@ -597,7 +593,7 @@ impl Environment for TrainingTask {
 
     fn step(&mut self, action: &HybridAction) -> Result<EnvStep, AgentError> {
         let action = env_action(action, self.task.action_mode())?;
-        let step = self.task.step(&action).map_err(env_error)?;
+        let step = self.task.step(&action).map_err(AgentError::env)?;
         Ok(EnvStep {
             obs: step.obs.to_observation()?,
             reward: step.reward as f32,

@@ -224,7 +224,7 @@ pub fn tidy_up_run(
     policy_config.env.scene.n_objects = config.objects_per_scene;
     policy_config.env.scene.bin = Some(config.bin);
     policy_config.task.target_source = TargetSource::Affordance;
-    let mut task = build_env(&policy_config, &run.models().clone())?.task;
+    let mut task = build_env(&policy_config, run.models())?.task;
     tidy_up(
         &mut task,
         &mut run.policy(),
@@ -344,7 +344,7 @@ fn tidy_scene(
     // The target choice draws nothing at random, but the task's interface takes an rng.
     let mut rng = ChaCha8Rng::seed_from_u64(scene_seed);
     let approach_config = task.config().approach.clone();
-    let mut obs = task.env_mut().reset(scene_seed).map_err(env_error)?;
+    let mut obs = task.env_mut().reset(scene_seed).map_err(AgentError::env)?;
     if let Some(recorder) = recorder.as_deref_mut() {
         recorder.push_still(&obs)?;
     }
@@ -384,7 +384,7 @@ fn tidy_scene(
         }
         report.attempts += 1;
         let choice = TargetChoice::MostRobustOutside(*bin);
-        match task.start(obs, choice, &mut rng).map_err(env_error)? {
+        match task.start(obs, choice, &mut rng).map_err(AgentError::env)? {
             Start::Failed(_) => {
                 report.detection_failures += 1;
                 flush(&mut recorder, None)?;
@@ -400,7 +400,7 @@ fn tidy_scene(
                 report.policy_steps += episode.steps;
                 report.lifts += usize::from(episode.success);
                 if episode.held {
-                    let obs = task.env_mut().continue_scene().map_err(env_error)?;
+                    let obs = task.env_mut().continue_scene().map_err(AgentError::env)?;
                     let carried = carry_to_bin(task.env_mut(), obs, bin, config, &approach_config)?;
                     report.scripted_steps += carried.steps;
                     report.carries += 1;
@@ -408,11 +408,11 @@ fn tidy_scene(
                 }
             }
         }
-        let here = task.env_mut().continue_scene().map_err(env_error)?;
+        let here = task.env_mut().continue_scene().map_err(AgentError::env)?;
         let back = return_home(task.env_mut(), here, &home, &approach_config)?;
         report.scripted_steps += back.steps;
         flush(&mut recorder, None)?;
-        obs = task.env_mut().continue_scene().map_err(env_error)?;
+        obs = task.env_mut().continue_scene().map_err(AgentError::env)?;
         progress(report.attempts, report.policy_steps);
     };
     report.stop = stop;
@@ -456,7 +456,7 @@ fn run_policy(
     loop {
         let action = policy.act(task, &obs)?;
         let target = task.target();
-        let step = task.step(&action).map_err(env_error)?;
+        let step = task.step(&action).map_err(AgentError::env)?;
         steps += 1;
         flush(recorder, target)?;
         let lifted = step.terminated && !step.left_neighbourhood;
@@ -496,7 +496,7 @@ fn carry_to_bin(
         Point3::from(release),
     ];
     let mut moved =
-        move_through(env, obs, &legs, tcp.rotation, true, approach).map_err(env_error)?;
+        move_through(env, obs, &legs, tcp.rotation, true, approach).map_err(AgentError::env)?;
     if moved.episode_ended {
         return Ok(moved);
     }
@@ -505,7 +505,7 @@ fn carry_to_bin(
         close_gripper: false,
     };
     for _ in 0..config.release_steps {
-        let step = env.step_scripted(&hold).map_err(env_error)?;
+        let step = env.step_scripted(&hold).map_err(AgentError::env)?;
         moved.steps += 1;
         moved.obs = step.obs;
         if step.terminated || step.truncated {
@@ -531,15 +531,11 @@ fn return_home(
         Point3::new(h.x, h.y, travel_z),
         h,
     ];
-    move_through(env, obs, &legs, home.rotation, false, approach).map_err(env_error)
+    move_through(env, obs, &legs, home.rotation, false, approach).map_err(AgentError::env)
 }
 
 fn world(env: &Env) -> &World {
     env.world().expect("the scene was reset")
-}
-
-fn env_error(error: impl std::error::Error + Send + Sync + 'static) -> AgentError {
-    AgentError::Env(Box::new(error))
 }
 
 fn flush(
@@ -562,7 +558,7 @@ struct Recorder {
 
 impl Recorder {
     fn install(env: &mut Env, path: &Path) -> Result<Self, AgentError> {
-        let gif = GifWriter::new(path, VIDEO_FPS).map_err(env_error)?;
+        let gif = GifWriter::new(path, VIDEO_FPS).map_err(AgentError::env)?;
         let camera = env.camera_rig().static_camera.clone();
         let frames = Arc::new(Mutex::new(Vec::new()));
         let (sink, renderer, view) = (frames.clone(), env.renderer().clone(), camera.clone());
@@ -614,14 +610,14 @@ impl Recorder {
                 mark(&mut image, u, v, 0..w as u32);
             }
             self.gif
-                .push(RgbView::new(image.as_raw(), w, h).map_err(env_error)?)
-                .map_err(env_error)?;
+                .push(RgbView::new(image.as_raw(), w, h).map_err(AgentError::env)?)
+                .map_err(AgentError::env)?;
         }
         Ok(())
     }
 
     fn finish(self) -> Result<PathBuf, AgentError> {
-        self.gif.finish().map_err(env_error)
+        self.gif.finish().map_err(AgentError::env)
     }
 }
 

@@ -68,6 +68,12 @@ pub struct SacConfig {
     pub encoder: EncoderLayout,
     /// Random-shift augmentation of sampled images (pixels of edge padding; 0 for none).
     pub shift_px: usize,
+    /// Probability that a training action's gripper value is drawn uniformly instead of from
+    /// the policy. One temperature serves the continuous and the gripper parts, so the
+    /// gripper's entropy can collapse while the continuous part carries the target entropy;
+    /// this keeps closing tried (epsilon-greedy on the discrete head, behaviour only: the
+    /// updates are SAC's). 0 is plain SAC.
+    pub gripper_epsilon: f64,
     pub device: DeviceChoice,
 }
 
@@ -90,6 +96,7 @@ impl Default for SacConfig {
             latent_dim: 16,
             encoder: EncoderLayout::Shared,
             shift_px: 4,
+            gripper_epsilon: 0.0,
             device: DeviceChoice::Auto,
         }
     }
@@ -123,6 +130,12 @@ impl SacConfig {
             if !(value.is_finite() && value > 0.0) {
                 return bad(field, format!("must be finite and positive, got {value}"));
             }
+        }
+        if !(0.0..=1.0).contains(&self.gripper_epsilon) {
+            return bad(
+                "gripper_epsilon",
+                format!("must be in [0, 1], got {}", self.gripper_epsilon),
+            );
         }
         if let Some(entropy) = self.target_entropy.filter(|e| !e.is_finite()) {
             return bad("target_entropy", format!("must be finite, got {entropy}"));
@@ -524,6 +537,8 @@ impl Sac {
                 Some(if deterministic {
                     Gripper::from_index(usize::from(close > 0.5))
                 } else {
+                    let epsilon = self.config.gripper_epsilon;
+                    let close = (1.0 - epsilon) * close + epsilon / 2.0;
                     Gripper::from_index(usize::from(self.rng.random::<f64>() < close))
                 })
             }
@@ -673,5 +688,64 @@ impl Sac {
             }
         }
         values
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Closes among `n` training actions of an agent whose gripper head all but never closes.
+    fn closes_of_a_gripper_head_set_open(gripper_epsilon: f64, n: usize) -> usize {
+        let config = SacConfig {
+            hidden_dim: 8,
+            layers: 1,
+            device: DeviceChoice::Cpu,
+            gripper_epsilon,
+            ..SacConfig::default()
+        };
+        let obs_spec = ObsSpec {
+            image_channels: 0,
+            state_dim: 3,
+        };
+        let action_spec = ActionSpec {
+            continuous: 2,
+            gripper: true,
+        };
+        let mut sac = Sac::new(config, obs_spec, action_spec, 0).unwrap();
+        tch::no_grad(|| {
+            let mut bias = sac.actor_vs.variables()["gripper.bias"].shallow_clone();
+            bias.copy_(&Tensor::from_slice(&[20.0f32, -20.0]));
+        });
+        let observation = Observation {
+            images: Vec::new(),
+            state: vec![0.1, -0.2, 0.3],
+        };
+        (0..n)
+            .filter(|_| {
+                let action = sac.act(&observation, false).unwrap();
+                action.gripper == Some(Gripper::Close)
+            })
+            .count()
+    }
+
+    #[test]
+    fn gripper_epsilon_draws_that_share_of_training_grippers_uniformly() {
+        assert_eq!(closes_of_a_gripper_head_set_open(0.0, 400), 0);
+        // Half of 40 % of the actions close: 80 expected, +-4 standard deviations.
+        let closes = closes_of_a_gripper_head_set_open(0.4, 400);
+        assert!((48..=112).contains(&closes), "{closes} of 400 closed");
+    }
+
+    #[test]
+    fn a_gripper_epsilon_outside_zero_to_one_is_refused_by_name() {
+        for epsilon in [-0.1, 1.5, f64::NAN] {
+            let config = SacConfig {
+                gripper_epsilon: epsilon,
+                ..SacConfig::default()
+            };
+            let err = config.validate().unwrap_err().to_string();
+            assert!(err.contains("gripper_epsilon"), "{err}");
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! `vapo train-policy` and `vapo eval`: the VAPO policy and the local-SAC baseline, on the
 //! lift and the drawer task.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -181,6 +181,22 @@ fn models(
     })
 }
 
+/// Opens a run to use its policy. A run opens at step 0 without a checkpoint; using it would
+/// score the untrained policy's random initial weights as if they were the run's.
+pub fn open_trained(dir: &Path) -> Result<PolicyRun> {
+    let run = PolicyRun::open(dir)?;
+    if run.steps() == 0 {
+        bail!(
+            "{}: no checkpoint of a trained policy yet (0 env steps trained): train it with \
+             `vapo train-policy --resume {} --steps N` (`vapo eval --scripted` scores the \
+             approach without a policy)",
+            dir.display(),
+            dir.display()
+        );
+    }
+    Ok(run)
+}
+
 pub fn eval(args: EvalArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
     let objects = args.objects.as_deref().unwrap_or("seen");
@@ -194,18 +210,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             if args.config.is_set() {
                 bail!("a run is evaluated with its own configuration: drop --config and --set");
             }
-            let mut run = PolicyRun::open(dir)?;
-            if run.steps() == 0 {
-                // A run opens at step 0 without a checkpoint: this would score the untrained
-                // policy's random initial weights as if they were the run's.
-                bail!(
-                    "{}: no checkpoint of a trained policy yet (0 env steps trained): train it \
-                     with `vapo train-policy --resume {} --steps N`, or evaluate the scripted \
-                     row with `vapo eval --scripted`",
-                    dir.display(),
-                    dir.display()
-                );
-            }
+            let mut run = open_trained(dir)?;
             if run.config().env.task == TaskKind::Drawer {
                 if args.objects.is_some() || args.episodes_per_object.is_some() {
                     bail!(

@@ -5,11 +5,11 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::Args;
 use serde_json::json;
-use vapo_agent::policy_run::PolicyRun;
 use vapo_agent::tidy::{tidy_up_run, TidyConfig};
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, progress, report};
+use crate::policy::open_trained;
 
 #[derive(Args, Debug)]
 pub struct TidyUpArgs {
@@ -46,7 +46,7 @@ pub fn run(args: TidyUpArgs) -> Result<()> {
     if let Some(dir) = &args.video {
         check_outside_data(&dir.join("scene_00.gif"))?;
     }
-    let mut run = PolicyRun::open(&args.run)?;
+    let mut run = open_trained(&args.run)?;
     let bar = progress(args.scenes as u64, "tidy-up");
     let started = std::time::Instant::now();
     let tidy = tidy_up_run(

@@ -197,18 +197,28 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
     tidy_up_on(dir.path(), &run_dir);
 
-    // A run with no checkpoint yet is refused, not scored as if its initial weights were
-    // trained.
+    // A run with no checkpoint yet is refused by eval and tidy-up, not scored as if its
+    // initial weights were trained.
     let created = dir.path().join("created");
     std::fs::create_dir_all(&created).unwrap();
     std::fs::copy(run_dir.join("run.json"), created.join("run.json")).unwrap();
-    let untrained = eval_run(&created);
-    let message = String::from_utf8_lossy(&untrained.stderr);
-    assert!(!untrained.status.success(), "{message}");
-    assert!(
-        message.contains(path(&created)) && message.contains("no checkpoint"),
-        "{message}"
-    );
+    let tidied = run(&[
+        "tidy-up",
+        "--run",
+        path(&created),
+        "--objects",
+        "seen",
+        "--scenes",
+        "1",
+    ]);
+    for untrained in [eval_run(&created), tidied] {
+        let message = String::from_utf8_lossy(&untrained.stderr);
+        assert!(!untrained.status.success(), "{message}");
+        assert!(
+            message.contains(path(&created)) && message.contains("no checkpoint"),
+            "{message}"
+        );
+    }
 
     // The scripted row evaluates the affordance models alone, repeatably.
     let scripted = || {

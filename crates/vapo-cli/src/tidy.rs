@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::Args;
 use serde_json::json;
 use vapo_agent::tidy::{tidy_up_run, TidyConfig};
@@ -20,8 +20,8 @@ pub struct TidyUpArgs {
     #[arg(long, default_value = "seen")]
     objects: String,
     /// Tables to clear, each a fresh scene.
-    #[arg(long, default_value_t = 5)]
-    scenes: usize,
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    scenes: u64,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// A GIF per scene in this folder: the static camera, the current target marked.
@@ -38,21 +38,18 @@ pub struct TidyUpArgs {
 
 pub fn run(args: TidyUpArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
-    if args.scenes == 0 {
-        bail!("--scenes must be at least 1");
-    }
     let config: TidyConfig = args.config.load()?;
     vapo_sim::objects::select(&args.objects)?;
     if let Some(dir) = &args.video {
         check_outside_data(&dir.join("scene_00.gif"))?;
     }
     let mut run = open_trained(&args.run)?;
-    let bar = progress(args.scenes as u64, "tidy-up");
+    let bar = progress(args.scenes, "tidy-up");
     let started = std::time::Instant::now();
     let tidy = tidy_up_run(
         &mut run,
         &args.objects,
-        args.scenes,
+        args.scenes as usize,
         args.seed,
         &config,
         args.video.as_deref(),

@@ -116,7 +116,11 @@ impl SacConfig {
 
     pub fn validate(&self) -> Result<(), AgentError> {
         let bad = |field: &'static str, reason: String| Err(AgentError::Config { field, reason });
-        for (field, value) in [("gamma", self.gamma), ("tau", self.tau)] {
+        for (field, value) in [
+            ("gamma", self.gamma),
+            ("tau", self.tau),
+            ("gripper_epsilon", self.gripper_epsilon),
+        ] {
             if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
                 return bad(field, format!("must be in [0, 1], got {value}"));
             }
@@ -130,12 +134,6 @@ impl SacConfig {
             if !(value.is_finite() && value > 0.0) {
                 return bad(field, format!("must be finite and positive, got {value}"));
             }
-        }
-        if !(0.0..=1.0).contains(&self.gripper_epsilon) {
-            return bad(
-                "gripper_epsilon",
-                format!("must be in [0, 1], got {}", self.gripper_epsilon),
-            );
         }
         if let Some(entropy) = self.target_entropy.filter(|e| !e.is_finite()) {
             return bad("target_entropy", format!("must be finite, got {entropy}"));

@@ -20,8 +20,12 @@ pub struct TidyUpArgs {
     #[arg(long, default_value = "seen")]
     objects: String,
     /// Tables to clear, each a fresh scene.
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
-    scenes: u64,
+    #[arg(
+        long,
+        default_value_t = 5,
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
+    )]
+    scenes: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// A GIF per scene in this folder: the static camera, the current target marked.
@@ -44,12 +48,12 @@ pub fn run(args: TidyUpArgs) -> Result<()> {
         check_outside_data(&dir.join("scene_00.gif"))?;
     }
     let mut run = open_trained(&args.run)?;
-    let bar = progress(args.scenes, "tidy-up");
+    let bar = progress(args.scenes as u64, "tidy-up");
     let started = std::time::Instant::now();
     let tidy = tidy_up_run(
         &mut run,
         &args.objects,
-        args.scenes as usize,
+        args.scenes,
         args.seed,
         &config,
         args.video.as_deref(),

@@ -779,6 +779,7 @@ pub fn build_task(
         env,
         config.method,
         config.task.clone(),
+        config.sac.gamma,
         static_detector,
         gripper_detector,
     )

@@ -33,6 +33,11 @@ pub struct RewardConfig {
     pub lambda_affordance: f64,
     pub lambda_outside: f64,
     pub shaping: AffordanceShaping,
+    /// Pays R_aff as the change of its potential, gamma Phi(s') - Phi(s) with Phi the
+    /// shaping above, gamma the learner's discount and Phi = 0 after a terminal step (Ng,
+    /// Harada and Russell, 1999): nearing the centre pays, staying near it does not, and the
+    /// optimal policy is that of R_succ and R_out alone. Not the paper's (false): an option.
+    pub potential: bool,
 }
 
 impl Default for RewardConfig {
@@ -44,8 +49,22 @@ impl Default for RewardConfig {
             lambda_affordance: 1.0,
             lambda_outside: 1.0,
             shaping: AffordanceShaping::Linear,
+            potential: false,
         }
     }
+}
+
+/// What R_aff is measured from on one step (VAPO only): the TCP's distance from the target
+/// before the step and after it (to the target as each observation refined it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shaping {
+    pub before: f64,
+    pub after: f64,
+    pub radius: f64,
+    /// The episode ended on this step (success, a failed lift, leaving); not a time-out.
+    pub terminal: bool,
+    /// The learner's discount, which a potential-based R_aff needs.
+    pub gamma: f64,
 }
 
 impl RewardConfig {
@@ -73,17 +92,22 @@ impl RewardConfig {
         }
     }
 
-    /// The step reward. `affordance_distance` is None for local-SAC (no R_aff, no R_out:
-    /// the sparse baseline).
-    pub fn step(&self, success: bool, left: bool, affordance_distance: Option<(f64, f64)>) -> f64 {
+    /// The step reward. `shaping` is None for local-SAC (no R_aff, no R_out: the sparse
+    /// baseline).
+    pub fn step(&self, success: bool, left: bool, shaping: Option<Shaping>) -> f64 {
         let succ = if success { self.success } else { 0.0 };
-        let Some((distance, radius)) = affordance_distance else {
+        let Some(shaping) = shaping else {
             return self.lambda_success * succ;
         };
+        let after = self.affordance(shaping.after, shaping.radius);
+        let affordance = if self.potential {
+            let next = if shaping.terminal { 0.0 } else { after };
+            shaping.gamma * next - self.affordance(shaping.before, shaping.radius)
+        } else {
+            after
+        };
         let out = if left { self.outside } else { 0.0 };
-        self.lambda_success * succ
-            + self.lambda_affordance * self.affordance(distance, radius)
-            + self.lambda_outside * out
+        self.lambda_success * succ + self.lambda_affordance * affordance + self.lambda_outside * out
     }
 }
 
@@ -129,14 +153,48 @@ mod tests {
         assert!((sqrt.affordance(0.075, 0.1) - 0.5).abs() < 1e-12);
     }
 
+    fn shaping(before: f64, after: f64, terminal: bool) -> Option<Shaping> {
+        Some(Shaping {
+            before,
+            after,
+            radius: 0.1,
+            terminal,
+            gamma: 0.99,
+        })
+    }
+
     #[test]
     fn vapo_pays_success_shaping_and_leaving_while_local_sac_pays_success_only() {
         let config = RewardConfig::default();
-        assert!((config.step(false, false, Some((0.05, 0.1))) - 0.5).abs() < 1e-12);
-        assert!((config.step(true, false, Some((0.0, 0.1))) - 201.0).abs() < 1e-12);
-        assert!((config.step(false, true, Some((0.12, 0.1))) + 1.0).abs() < 1e-12);
+        assert!((config.step(false, false, shaping(0.08, 0.05, false)) - 0.5).abs() < 1e-12);
+        assert!((config.step(true, false, shaping(0.01, 0.0, true)) - 201.0).abs() < 1e-12);
+        assert!((config.step(false, true, shaping(0.09, 0.12, true)) + 1.0).abs() < 1e-12);
         assert_eq!(config.step(false, true, None), 0.0);
         assert_eq!(config.step(true, false, None), 200.0);
+    }
+
+    #[test]
+    fn a_potential_based_affordance_reward_pays_for_nearing_the_centre_not_for_staying() {
+        let config = RewardConfig {
+            potential: true,
+            ..RewardConfig::default()
+        };
+        let step =
+            |before, after, terminal| config.step(false, false, shaping(before, after, terminal));
+        // 5 cm to 2 cm: 0.99 * 0.8 - 0.5.
+        assert!((step(0.05, 0.02, false) - 0.292).abs() < 1e-12);
+        // Hovering at 1 cm pays less than nothing, where the level reward pays 0.9 a step.
+        assert!((step(0.01, 0.01, false) + 0.009).abs() < 1e-12);
+        // Ending the episode gives the potential back.
+        assert!((step(0.01, 0.0, true) + 0.9).abs() < 1e-12);
+        // A whole episode's shaping is bounded by the potential at the hand-over, however
+        // long it hovers.
+        let mut total = step(0.1, 0.01, false);
+        for _ in 0..98 {
+            total += step(0.01, 0.01, false);
+        }
+        total += step(0.01, 0.01, true);
+        assert!(total < 0.0 && total > -1.0, "{total}");
     }
 
     #[test]

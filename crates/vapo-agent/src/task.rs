@@ -27,7 +27,7 @@ use vapo_sim::math::UnitQuaternion;
 use crate::approach::{approach, choose_target, ApproachConfig, ApproachFailure, TargetChoice};
 use crate::env::{EnvStep, Environment};
 use crate::obs::{quantise_depth, ActionSpec, HybridAction, ObsSpec, Observation, IMAGE_SIZE};
-use crate::reward::{refine_target, RewardConfig};
+use crate::reward::{refine_target, RewardConfig, Shaping};
 use crate::AgentError;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -184,6 +184,8 @@ pub struct LocalTask {
     kind: TaskKind,
     method: Method,
     config: TaskConfig,
+    /// The learner's discount (a potential-based R_aff uses it).
+    discount: f64,
     static_detector: AffordanceDetector,
     /// VAPO only.
     gripper_detector: Option<AffordanceDetector>,
@@ -217,15 +219,22 @@ fn holds_something(robot: &RobotState, previous_width: f64) -> bool {
 }
 
 impl LocalTask {
-    /// `gripper_detector` is required for VAPO and ignored by local-SAC.
+    /// `gripper_detector` is required for VAPO and ignored by local-SAC; `discount` is the
+    /// learner's (SAC's gamma).
     pub fn new(
         env: Env,
         method: Method,
         config: TaskConfig,
+        discount: f64,
         static_detector: AffordanceDetector,
         gripper_detector: Option<AffordanceDetector>,
     ) -> Result<Self, TaskError> {
         config.validate().map_err(TaskError::Config)?;
+        if !(0.0..=1.0).contains(&discount) {
+            return Err(TaskError::Config(format!(
+                "the discount must be in [0, 1], got {discount}"
+            )));
+        }
         let kind = env.config().task;
         let mode = match kind {
             TaskKind::Lift => ActionMode::Pickup,
@@ -267,6 +276,7 @@ impl LocalTask {
             kind,
             method,
             config,
+            discount,
             static_detector,
             gripper_detector,
             episode: None,
@@ -393,6 +403,7 @@ impl LocalTask {
     /// [`action_mode`]: Self::action_mode
     pub fn step(&mut self, action: &Action) -> Result<TaskStep, TaskError> {
         let mut episode = self.episode.take().ok_or(TaskError::NotInEpisode)?;
+        let before = (episode.tcp - episode.target).norm();
         let step = self.env.step(action)?;
         episode.steps += 1;
         episode.last_gripper = if action.close_gripper() { -1.0 } else { 1.0 };
@@ -410,9 +421,15 @@ impl LocalTask {
         let success = step.info.success;
         // The lift ends the episode on its own, raising the TCP far out: not a departure.
         let left = !step.terminated && distance > radius;
-        let shaping = (self.method == Method::Vapo).then_some((distance, radius));
-        let reward = self.config.reward.step(success, left, shaping);
         let terminated = step.terminated || left;
+        let shaping = (self.method == Method::Vapo).then_some(Shaping {
+            before,
+            after: distance,
+            radius,
+            terminal: terminated,
+            gamma: self.discount,
+        });
+        let reward = self.config.reward.step(success, left, shaping);
         let truncated =
             !terminated && (step.truncated || episode.steps >= self.config.max_policy_steps);
         if !(terminated || truncated) {
@@ -698,10 +715,15 @@ pub(crate) mod tests {
             target_source,
             ..TaskConfig::default()
         };
+        task_with(kind, method, config)
+    }
+
+    fn task_with(kind: TaskKind, method: Method, config: TaskConfig) -> LocalTask {
         LocalTask::new(
             Env::new(env_config(&config, kind)).unwrap(),
             method,
             config,
+            0.99,
             detector(Camera::Static, 1),
             Some(detector(Camera::Gripper, 2)),
         )
@@ -800,6 +822,54 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_potential_based_reward_is_the_change_of_the_observed_distances_potential() {
+        let config = TaskConfig {
+            max_policy_steps: 20,
+            reward: RewardConfig {
+                potential: true,
+                ..RewardConfig::default()
+            },
+            ..TaskConfig::default()
+        };
+        let mut task = task_with(TaskKind::Lift, Method::Vapo, config);
+        let phi = |d: f32| 1.0 - (f64::from(d) / 0.1).clamp(0.0, 1.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut checked = 0;
+        for seed in 0..4 {
+            let Start::Ready { obs, .. } =
+                task.reset(seed, TargetChoice::Random, &mut rng).unwrap()
+            else {
+                continue;
+            };
+            let mut before = *obs.state.last().unwrap();
+            loop {
+                // Sideways and open: the episode ends by leaving the neighbourhood.
+                let step = task
+                    .step(&Action::Pickup([0.5, 0.0, 0.0, 0.0, 1.0]))
+                    .unwrap();
+                let after = *step.obs.state.last().unwrap();
+                let next = if step.terminated {
+                    0.0
+                } else {
+                    0.99 * phi(after)
+                };
+                let outside = if step.left_neighbourhood { -1.0 } else { 0.0 };
+                assert!(
+                    (step.reward - (next - phi(before) + outside)).abs() < 1e-5,
+                    "reward {} at {before} -> {after}",
+                    step.reward
+                );
+                checked += 1;
+                if step.terminated || step.truncated {
+                    break;
+                }
+                before = after;
+            }
+        }
+        assert!(checked > 0, "no episode got past the approach");
+    }
+
+    #[test]
     fn the_approach_reaches_the_handle_and_a_pull_within_the_neighbourhood_opens_the_drawer() {
         // The ablation's target is the handle's centre: this checks the approach and the
         // hand-over, not the affordance model.
@@ -856,6 +926,7 @@ pub(crate) mod tests {
                 Env::new(env_config).unwrap(),
                 Method::LocalSac,
                 config.clone(),
+                0.99,
                 detector(Camera::Static, 1),
                 None,
             )
@@ -878,6 +949,7 @@ pub(crate) mod tests {
             env(&config),
             Method::Vapo,
             config.clone(),
+            0.99,
             detector(Camera::Static, 1),
             None,
         )
@@ -896,6 +968,7 @@ pub(crate) mod tests {
             short,
             Method::LocalSac,
             config,
+            0.99,
             detector(Camera::Static, 1),
             None,
         )

@@ -645,6 +645,7 @@ mod tests {
             vapo_sim::env::Env::new(env_config).unwrap(),
             method,
             task_config,
+            0.99,
             detector(ModelCamera::Static, 1),
             Some(detector(ModelCamera::Gripper, 2)),
         )

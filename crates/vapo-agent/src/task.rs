@@ -695,6 +695,9 @@ pub(crate) mod tests {
     /// Short local episodes for tests.
     pub(crate) const FAST: usize = 5;
 
+    /// The learner's discount the test tasks are built with.
+    pub(crate) const DISCOUNT: f64 = 0.99;
+
     pub(crate) fn local_task(method: Method, max_policy_steps: usize) -> LocalTask {
         task_of(
             TaskKind::Lift,
@@ -723,7 +726,7 @@ pub(crate) mod tests {
             Env::new(env_config(&config, kind)).unwrap(),
             method,
             config,
-            0.99,
+            DISCOUNT,
             detector(Camera::Static, 1),
             Some(detector(Camera::Gripper, 2)),
         )
@@ -851,7 +854,7 @@ pub(crate) mod tests {
                 let next = if step.terminated {
                     0.0
                 } else {
-                    0.99 * phi(after)
+                    DISCOUNT * phi(after)
                 };
                 let outside = if step.left_neighbourhood { -1.0 } else { 0.0 };
                 assert!(
@@ -926,7 +929,7 @@ pub(crate) mod tests {
                 Env::new(env_config).unwrap(),
                 Method::LocalSac,
                 config.clone(),
-                0.99,
+                DISCOUNT,
                 detector(Camera::Static, 1),
                 None,
             )
@@ -949,7 +952,7 @@ pub(crate) mod tests {
             env(&config),
             Method::Vapo,
             config.clone(),
-            0.99,
+            DISCOUNT,
             detector(Camera::Static, 1),
             None,
         )
@@ -968,7 +971,7 @@ pub(crate) mod tests {
             short,
             Method::LocalSac,
             config,
-            0.99,
+            DISCOUNT,
             detector(Camera::Static, 1),
             None,
         )

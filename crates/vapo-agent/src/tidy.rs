@@ -625,7 +625,7 @@ impl Recorder {
 mod tests {
     use super::*;
     use crate::eval::ScriptedGrasp;
-    use crate::task::tests::detector;
+    use crate::task::tests::{detector, DISCOUNT};
     use crate::task::TaskConfig;
     use vapo_affordance::camera::Camera as ModelCamera;
     use vapo_sim::env::EnvConfig;
@@ -645,7 +645,7 @@ mod tests {
             vapo_sim::env::Env::new(env_config).unwrap(),
             method,
             task_config,
-            0.99,
+            DISCOUNT,
             detector(ModelCamera::Static, 1),
             Some(detector(ModelCamera::Gripper, 2)),
         )

@@ -1,5 +1,6 @@
 //! `vapo experiment`: the paper's claims end to end (vapo_agent::experiment), with the report.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -30,6 +31,10 @@ pub struct ExperimentArgs {
     /// libtorch CPU threads.
     #[arg(long, default_value_t = 1)]
     threads: i32,
+    /// Policy runs of a claim that train at once, each on its own core (the results are
+    /// those of one at a time).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
     /// OBJ meshes (`PATH.obj[@SCALE],...`) the zero-shot evaluation adds to the unseen set.
     #[arg(long)]
     objects: Option<String>,
@@ -59,17 +64,17 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
         dir: args.out.clone(),
         config,
         command: std::env::args().collect::<Vec<_>>().join(" "),
+        jobs: args.jobs,
     };
-    let mut bar: Option<(String, indicatif::ProgressBar)> = None;
+    // One bar per stage in progress: with --jobs several policy runs train at once.
+    let bars = indicatif::MultiProgress::new();
+    let mut open: BTreeMap<String, indicatif::ProgressBar> = BTreeMap::new();
     let summary = experiment::run(&options, &mut |event| match event {
         Event::Stage {
             name,
             action,
             reason,
         } => {
-            if let Some((_, old)) = bar.take() {
-                old.finish_and_clear();
-            }
             let what = match action {
                 Action::Ran => "running",
                 Action::Reran => "rerunning",
@@ -78,20 +83,22 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
                 Action::Adopted => "adopted (made outside the experiment, its records match)",
             };
             let why = reason.map_or(String::new(), |r| format!(" ({r})"));
-            eprintln!("{name}: {what}{why}");
+            bars.suspend(|| eprintln!("{name}: {what}{why}"));
         }
         Event::Progress { stage, done, total } => {
-            if bar.as_ref().is_none_or(|(name, _)| name != stage) {
-                bar = Some((stage.to_string(), progress(*total, stage)));
-            }
-            if let Some((_, b)) = &bar {
-                b.set_length(*total);
-                b.set_position(*done);
+            let bar = open
+                .entry(stage.to_string())
+                .or_insert_with(|| bars.add(progress(*total, stage)));
+            bar.set_length(*total);
+            bar.set_position(*done);
+            if done >= total {
+                bar.finish_and_clear();
+                open.remove(*stage);
             }
         }
     })?;
-    if let Some((_, b)) = bar {
-        b.finish_and_clear();
+    for bar in open.values() {
+        bar.finish_and_clear();
     }
     let stages_run = summary
         .stages

@@ -2,7 +2,8 @@
 //! and summary are computed from the runs (the drawer claim's from its own play, models and
 //! runs), a rerun reuses every stage and changes no file, a longer policy budget continues the
 //! policy runs, a changed policy setting reruns only the policy stages and those after them,
-//! and an unknown key is refused by name.
+//! runs trained at once (`--jobs`) equal runs trained alone, and an unknown key is refused by
+//! name.
 //!
 //! As in tests/policy.rs, the tiny static model finds no reliable centres, so the policies take
 //! their targets from the ground-truth ablation.
@@ -46,7 +47,8 @@ const TINY: [&str; 28] = [
     "drawer.play.collect.frames_per_episode=160",
 ];
 
-fn experiment(dir: &Path, claim: &str, extra: &[&str]) -> std::process::Output {
+/// `vapo experiment CLAIM` in `dir` on the tiny stages, with `extra` settings and `flags`.
+fn experiment(dir: &Path, claim: &str, extra: &[&str], flags: &[&str]) -> std::process::Output {
     let mut args = vec![
         "experiment",
         claim,
@@ -56,6 +58,7 @@ fn experiment(dir: &Path, claim: &str, extra: &[&str]) -> std::process::Output {
         path(dir),
         "--json",
     ];
+    args.extend_from_slice(flags);
     for item in TINY.iter().chain(extra) {
         args.extend_from_slice(&["--set", item]);
     }
@@ -117,7 +120,7 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     std::fs::create_dir_all(&dir).unwrap();
     std::os::unix::fs::symlink(&play, dir.join("play")).unwrap();
 
-    let printed = ok(experiment(&dir, "all", &[]));
+    let printed = ok(experiment(&dir, "all", &[], &[]));
     assert_eq!(
         printed["stages_run"].as_u64().unwrap() + 1,
         printed["stages"].as_u64().unwrap()
@@ -229,7 +232,7 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
 
     // A rerun reuses every stage and rewrites none of their files.
     let before = files(&dir);
-    let again = ok(experiment(&dir, "all", &[]));
+    let again = ok(experiment(&dir, "all", &[], &[]));
     assert_eq!(again["stages_run"], 0);
     let summary = read_json(&dir.join("summary.json"));
     assert!(actions(&summary).values().all(|a| a == "reused"));
@@ -237,19 +240,31 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
 
     // More policy steps continue the lift-seen runs; a changed policy setting reruns them,
     // and their evaluations after them, but nothing before.
-    ok(experiment(&dir, "lift-seen", &["policy.steps=30"]));
+    ok(experiment(&dir, "lift-seen", &["policy.steps=30"], &[]));
     let continued = actions(&read_json(&dir.join("summary.json")));
     assert_eq!(continued["lift-seen/vapo-seed0"], "continued");
     assert_eq!(continued["lift-seen/eval/vapo-seed0"], "reran");
     let trained = &read_json(&dir.join("summary.json"))["lift"][0]["vapo"]["steps_trained"][0];
     assert!(trained.as_u64().unwrap() >= 30, "{trained}");
 
+    // Two runs at once (--jobs 2) train as they would one after another: retrained alone,
+    // a run gives the same files, so its evaluation is reused.
+    let changed_policy = ["policy.steps=30", "policy.run.sac.batch_size=8"];
     ok(experiment(
         &dir,
         "lift-seen",
-        &["policy.steps=30", "policy.run.sac.batch_size=8"],
+        &changed_policy,
+        &["--jobs", "2"],
     ));
     let changed = actions(&read_json(&dir.join("summary.json")));
+    let together = files(&dir);
+    std::fs::remove_dir_all(dir.join("lift-seen/vapo-seed0")).unwrap();
+    ok(experiment(&dir, "lift-seen", &changed_policy, &[]));
+    let alone = actions(&read_json(&dir.join("summary.json")));
+    assert_eq!(alone["lift-seen/vapo-seed0"], "ran");
+    assert_eq!(alone["lift-seen/eval/vapo-seed0"], "reused");
+    let metrics = "lift-seen/vapo-seed0/metrics.csv";
+    assert_eq!(files(&dir)[metrics], together[metrics]);
     for stage in ["play", "labels", "static_model", "gripper_model"] {
         assert_eq!(changed[stage], "reused", "{stage}");
     }
@@ -273,7 +288,7 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     assert_eq!(run_file["config"]["sac"]["batch_size"], 8);
 
     // Linked play data of other settings is never removed: the experiment stops.
-    let linked = experiment(&dir, "lift-seen", &["play.seed=6"]);
+    let linked = experiment(&dir, "lift-seen", &["play.seed=6"], &[]);
     assert!(!linked.status.success());
     let stderr = String::from_utf8_lossy(&linked.stderr);
     assert!(stderr.contains("is a link to data"), "{stderr}");
@@ -284,10 +299,10 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     assert!(play.join("manifest.json").is_file());
 
     // An unknown key is refused by name before anything runs.
-    let refused = experiment(&dir, "lift-seen", &["policy.run.sac.no_such_key=1"]);
+    let refused = experiment(&dir, "lift-seen", &["policy.run.sac.no_such_key=1"], &[]);
     assert!(!refused.status.success());
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert!(stderr.contains("no_such_key"), "{stderr}");
-    let invalid = experiment(&dir, "lift-seen", &["policy.steps=0"]);
+    let invalid = experiment(&dir, "lift-seen", &["policy.steps=0"], &[]);
     assert!(String::from_utf8_lossy(&invalid.stderr).contains("policy.steps"));
 }

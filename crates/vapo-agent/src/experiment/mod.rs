@@ -25,8 +25,8 @@ mod markdown;
 pub mod report;
 pub mod stages;
 
-use std::cell::RefCell;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 use vapo_affordance::labels::{self, label_play_data, read_split, Split};
@@ -41,7 +41,7 @@ pub use config::{
 };
 use report::{object_table, MethodResult, ObjectRow, SpeedUp, Spread};
 use stages::{
-    read_json, run_stage, same_path, same_settings, write_file, write_json, Found, Records, Stage,
+    read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records, Stage,
 };
 pub use stages::{Action, StageRecord};
 
@@ -139,6 +139,9 @@ pub struct Options {
     pub config: ExperimentConfig,
     /// The command line that started it, for the record.
     pub command: String,
+    /// Policy runs of a claim trained at once (each on its own thread); the results are those
+    /// of one at a time.
+    pub jobs: usize,
 }
 
 /// The figures the paper reports for a lift claim.
@@ -241,9 +244,15 @@ const LIFT_UNSEEN_PAPER: PaperLift = PaperLift {
 /// writes `report.md`, `summary.json`, `experiment.toml` and the learning curves there.
 pub fn run(
     options: &Options,
-    progress: &mut dyn FnMut(&Event),
+    progress: &mut (dyn FnMut(&Event) + Send),
 ) -> Result<Summary, ExperimentError> {
     options.config.validate()?;
+    if options.jobs == 0 {
+        return Err(ExperimentError::Config {
+            field: "jobs".into(),
+            reason: "at least one policy run must train at a time".into(),
+        });
+    }
     let dir = std::path::absolute(&options.dir).map_err(|source| ExperimentError::Io {
         path: options.dir.clone(),
         source,
@@ -258,13 +267,14 @@ pub fn run(
     })?;
     let config_file = dir.join("experiment.toml");
     write_file(&config_file, toml.as_bytes())?;
-    let progress = RefCell::new(progress);
+    let progress = Mutex::new(progress);
     let mut runner = Runner {
         records: Records::open(&dir)?,
         touched: Vec::new(),
         dir: dir.clone(),
         config: &options.config,
         progress: &progress,
+        jobs: options.jobs,
     };
     let claim = options.claim;
     let mut lift = Vec::new();
@@ -344,7 +354,15 @@ struct Affordance {
     gripper_fingerprint: String,
 }
 
-type Progress<'p> = RefCell<&'p mut dyn FnMut(&Event)>;
+/// Stages that run at once report through the one callback in turn.
+type Progress<'p> = Mutex<&'p mut (dyn FnMut(&Event) + Send)>;
+
+fn tell(progress: &Progress, event: &Event) {
+    // Poisoned only by a callback that panicked, and that panic ends the experiment.
+    (progress
+        .lock()
+        .expect("the progress callback did not panic"))(event)
+}
 
 struct Runner<'a, 'p> {
     records: Records,
@@ -353,6 +371,7 @@ struct Runner<'a, 'p> {
     dir: PathBuf,
     config: &'a ExperimentConfig,
     progress: &'a Progress<'p>,
+    jobs: usize,
 }
 
 fn stage_error<E: std::error::Error + Send + Sync + 'static>(
@@ -419,16 +438,30 @@ struct EvalFile {
 
 impl Runner<'_, '_> {
     fn stage(&mut self, stage: Stage) -> Result<String, ExperimentError> {
-        self.touched.push(stage.name.clone());
+        let mut fingerprints = self.stages(vec![stage], 1)?;
+        Ok(fingerprints.pop().expect("one stage, one fingerprint"))
+    }
+
+    /// Stages whose outputs do not depend on each other, `jobs` at once; their fingerprints.
+    fn stages(&mut self, stages: Vec<Stage>, jobs: usize) -> Result<Vec<String>, ExperimentError> {
+        self.touched.extend(stages.iter().map(|s| s.name.clone()));
         let progress = self.progress;
-        let outcome = run_stage(&mut self.records, stage, &mut |name, action, reason| {
-            (progress.borrow_mut())(&Event::Stage {
-                name,
-                action,
-                reason,
-            })
-        })?;
-        Ok(outcome.fingerprint)
+        let outcomes = run_stages(
+            &mut self.records,
+            stages,
+            jobs,
+            &mut |name, action, reason| {
+                tell(
+                    progress,
+                    &Event::Stage {
+                        name,
+                        action,
+                        reason,
+                    },
+                )
+            },
+        )?;
+        Ok(outcomes.into_iter().map(|o| o.fingerprint).collect())
     }
 
     /// Play, labels and both models under `DIR/PREFIX`.
@@ -513,11 +546,14 @@ impl Runner<'_, '_> {
         let progress = self.progress;
         let run = move |_| {
             collect(dir, &stage.collect, stage.episodes, stage.seed, &mut |p| {
-                (progress.borrow_mut())(&Event::Progress {
-                    stage: name,
-                    done: p.done as u64,
-                    total: p.episodes as u64,
-                })
+                tell(
+                    progress,
+                    &Event::Progress {
+                        stage: name,
+                        done: p.done as u64,
+                        total: p.episodes as u64,
+                    },
+                )
             })
             .map(|_| ())
             .map_err(|e| stage_error(name, e))
@@ -569,11 +605,14 @@ impl Runner<'_, '_> {
             let dataset = Dataset::open(play).map_err(|e| stage_error(name, e))?;
             let total = dataset.frames() as u64;
             label_play_data(&dataset, dir, config, &mut |p| {
-                (progress.borrow_mut())(&Event::Progress {
-                    stage: name,
-                    done: p.frames_done as u64,
-                    total,
-                })
+                tell(
+                    progress,
+                    &Event::Progress {
+                        stage: name,
+                        done: p.frames_done as u64,
+                        total,
+                    },
+                )
             })
             .map(|_| ())
             .map_err(|e| stage_error(name, e))
@@ -659,11 +698,14 @@ impl Runner<'_, '_> {
                 stage.epochs,
                 None,
                 |step| {
-                    (progress.borrow_mut())(&Event::Progress {
-                        stage: name,
-                        done: (step.epoch as u64 - 1) * batches + step.batch as u64,
-                        total,
-                    })
+                    tell(
+                        progress,
+                        &Event::Progress {
+                            stage: name,
+                            done: (step.epoch as u64 - 1) * batches + step.batch as u64,
+                            total,
+                        },
+                    )
                 },
                 |_| {},
             )
@@ -676,81 +718,6 @@ impl Runner<'_, '_> {
             check: Box::new(check),
             run: Box::new(run),
             identity: vec![dir.join(RUN_FILE), dir.join(CHECKPOINT_FILE)],
-        })
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn policy(
-        &mut self,
-        name: &str,
-        dir: &Path,
-        config: PolicyConfig,
-        models: Models,
-        inputs: Vec<String>,
-        steps: u64,
-    ) -> Result<String, ExperimentError> {
-        let check = {
-            let (config, models) = (config.clone(), models.clone());
-            move || {
-                let run_path = dir.join("run.json");
-                if !run_path.exists() {
-                    return Ok(if dir.exists() {
-                        Found::Different("holds no run.json".into())
-                    } else {
-                        Found::Missing
-                    });
-                }
-                let value: serde_json::Value = read_json(&run_path)?;
-                let recorded: PolicyConfig = record_field(&value, "config", &run_path)?;
-                let recorded_models: Models = record_field(&value, "models", &run_path)?;
-                if !same_settings(&recorded, &config) {
-                    return Ok(Found::Different("trained with other settings".into()));
-                }
-                let same_models = same_path(&recorded_models.static_model, &models.static_model)
-                    && match (&recorded_models.gripper_model, &models.gripper_model) {
-                        (Some(a), Some(b)) => same_path(a, b),
-                        (a, b) => a == b,
-                    };
-                if !same_models {
-                    return Ok(Found::Different(
-                        "trained with other affordance models".into(),
-                    ));
-                }
-                Ok(if trained_steps(dir)? >= steps {
-                    Found::Complete
-                } else {
-                    Found::Short
-                })
-            }
-        };
-        let progress = self.progress;
-        let run = move |continued: bool| {
-            let fail = |e: AgentError| stage_error(name, e);
-            let mut run = if continued {
-                PolicyRun::open(dir)
-            } else {
-                PolicyRun::create(dir, config, models)
-            }
-            .map_err(&fail)?;
-            run.train(steps, &mut |p| {
-                (progress.borrow_mut())(&Event::Progress {
-                    stage: name,
-                    done: p.step.min(steps),
-                    total: steps,
-                })
-            })
-            .map(|_| ())
-            .map_err(&fail)
-        };
-        self.stage(Stage {
-            name: name.into(),
-            output: dir.to_path_buf(),
-            inputs,
-            check: Box::new(check),
-            run: Box::new(run),
-            identity: ["run.json", "evals.json", "metrics.csv"]
-                .map(|f| dir.join(f))
-                .to_vec(),
         })
     }
 
@@ -788,11 +755,14 @@ impl Runner<'_, '_> {
             let fail = |e: AgentError| stage_error(name, e);
             let mut policy = PolicyRun::open(&run_dir).map_err(&fail)?;
             let mut on_progress = |done: usize, total: usize| {
-                (progress.borrow_mut())(&Event::Progress {
-                    stage: name,
-                    done: done as u64,
-                    total: total as u64,
-                })
+                tell(
+                    progress,
+                    &Event::Progress {
+                        stage: name,
+                        done: done as u64,
+                        total: total as u64,
+                    },
+                )
             };
             let report = match selection {
                 Some(selection) => {
@@ -824,58 +794,94 @@ impl Runner<'_, '_> {
         steps: u64,
         evaluation: (Option<&str>, usize),
     ) -> Result<(MethodResult, MethodResult, Vec<PolicyOut>, PathBuf), ExperimentError> {
-        let mut results = Vec::new();
-        let mut runs = Vec::new();
+        struct Planned {
+            method: Method,
+            seed: u64,
+            label: String,
+            name: String,
+            dir: PathBuf,
+            config: PolicyConfig,
+            models: Models,
+            inputs: Vec<String>,
+        }
+        let mut planned = Vec::new();
         for method in [Method::Vapo, Method::LocalSac] {
-            let mut seeds = Vec::new();
             for seed in 0..self.config.seeds {
                 let label = format!("{}-seed{seed}", method_name(method));
-                let dir = self.dir.join(claim).join(&label);
                 let mut config = template.clone();
                 config.method = method;
                 config.seed = seed;
                 config.sac.device = self.config.device;
-                let (models, inputs) = match method {
+                let (gripper_model, inputs) = match method {
                     Method::Vapo => (
-                        Models {
-                            static_model: models.static_dir.clone(),
-                            gripper_model: Some(models.gripper_dir.clone()),
-                        },
+                        Some(models.gripper_dir.clone()),
                         vec![
                             models.static_fingerprint.clone(),
                             models.gripper_fingerprint.clone(),
                         ],
                     ),
-                    Method::LocalSac => (
-                        Models {
-                            static_model: models.static_dir.clone(),
-                            gripper_model: None,
-                        },
-                        vec![models.static_fingerprint.clone()],
-                    ),
+                    Method::LocalSac => (None, vec![models.static_fingerprint.clone()]),
                 };
-                let name = format!("{claim}/{label}");
-                let fingerprint = self.policy(&name, &dir, config, models, inputs, steps)?;
-                let out = PolicyOut {
+                planned.push(Planned {
                     method,
                     seed,
-                    dir,
-                    fingerprint,
+                    name: format!("{claim}/{label}"),
+                    dir: self.dir.join(claim).join(&label),
+                    label,
+                    config,
+                    models: Models {
+                        static_model: models.static_dir.clone(),
+                        gripper_model,
+                    },
+                    inputs,
+                });
+            }
+        }
+        // The runs train `jobs` at once; each is the same as when trained alone.
+        let progress = self.progress;
+        let stages = planned
+            .iter()
+            .map(|p| {
+                policy_stage(
+                    progress,
+                    &p.name,
+                    &p.dir,
+                    p.config.clone(),
+                    p.models.clone(),
+                    p.inputs.clone(),
+                    steps,
+                )
+            })
+            .collect();
+        let fingerprints = self.stages(stages, self.jobs)?;
+        let mut results = Vec::new();
+        let mut runs = Vec::new();
+        for method in [Method::Vapo, Method::LocalSac] {
+            let mut seeds = Vec::new();
+            for (p, fingerprint) in planned.iter().zip(&fingerprints) {
+                if p.method != method {
+                    continue;
+                }
+                let out = PolicyOut {
+                    method,
+                    seed: p.seed,
+                    dir: p.dir.clone(),
+                    fingerprint: fingerprint.clone(),
                 };
                 let report = self.evaluation(
-                    &format!("{claim}/eval/{label}"),
+                    &format!("{claim}/eval/{}", p.label),
                     &self
                         .dir
                         .join(claim)
                         .join("eval")
-                        .join(format!("{label}.json")),
+                        .join(format!("{}.json", p.label)),
                     &out,
                     evaluation.0,
                     evaluation.1,
                     self.config.evaluation.seed,
                 )?;
                 let evals: Vec<EvalPoint> = read_json(&out.dir.join("evals.json"))?;
-                seeds.push((seed, evals, trained_steps(&out.dir)?, report));
+                seeds.push((p.seed, evals, trained_steps(&out.dir)?, report));
                 runs.push(out);
             }
             results.push(MethodResult::new(method, seeds));
@@ -1043,6 +1049,83 @@ impl Runner<'_, '_> {
 }
 
 /// VAPO's speed-up over local-SAC at each success threshold.
+/// The training stage of one policy run (to `steps` env steps in all) into `dir`.
+fn policy_stage<'s>(
+    progress: &'s Progress,
+    name: &'s str,
+    dir: &'s Path,
+    config: PolicyConfig,
+    models: Models,
+    inputs: Vec<String>,
+    steps: u64,
+) -> Stage<'s> {
+    let check = {
+        let (config, models) = (config.clone(), models.clone());
+        move || {
+            let run_path = dir.join("run.json");
+            if !run_path.exists() {
+                return Ok(if dir.exists() {
+                    Found::Different("holds no run.json".into())
+                } else {
+                    Found::Missing
+                });
+            }
+            let value: serde_json::Value = read_json(&run_path)?;
+            let recorded: PolicyConfig = record_field(&value, "config", &run_path)?;
+            let recorded_models: Models = record_field(&value, "models", &run_path)?;
+            if !same_settings(&recorded, &config) {
+                return Ok(Found::Different("trained with other settings".into()));
+            }
+            let same_models = same_path(&recorded_models.static_model, &models.static_model)
+                && match (&recorded_models.gripper_model, &models.gripper_model) {
+                    (Some(a), Some(b)) => same_path(a, b),
+                    (a, b) => a == b,
+                };
+            if !same_models {
+                return Ok(Found::Different(
+                    "trained with other affordance models".into(),
+                ));
+            }
+            Ok(if trained_steps(dir)? >= steps {
+                Found::Complete
+            } else {
+                Found::Short
+            })
+        }
+    };
+    let run = move |continued: bool| {
+        let fail = |e: AgentError| stage_error(name, e);
+        let mut run = if continued {
+            PolicyRun::open(dir)
+        } else {
+            PolicyRun::create(dir, config, models)
+        }
+        .map_err(&fail)?;
+        run.train(steps, &mut |p| {
+            tell(
+                progress,
+                &Event::Progress {
+                    stage: name,
+                    done: p.step.min(steps),
+                    total: steps,
+                },
+            )
+        })
+        .map(|_| ())
+        .map_err(&fail)
+    };
+    Stage {
+        name: name.into(),
+        output: dir.to_path_buf(),
+        inputs,
+        check: Box::new(check),
+        run: Box::new(run),
+        identity: ["run.json", "evals.json", "metrics.csv"]
+            .map(|f| dir.join(f))
+            .to_vec(),
+    }
+}
+
 fn speed_ups(vapo: &MethodResult, local_sac: &MethodResult) -> Vec<SpeedUp> {
     vapo.steps_to
         .iter()

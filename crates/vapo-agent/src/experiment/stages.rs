@@ -98,7 +98,7 @@ pub struct Stage<'a> {
     /// Its output's recorded settings against the experiment's.
     pub check: Box<dyn FnOnce() -> Result<Found, ExperimentError> + 'a>,
     /// Runs it; `true` continues the output there, `false` starts from nothing.
-    pub run: Box<dyn FnOnce(bool) -> Result<(), ExperimentError> + 'a>,
+    pub run: Box<dyn FnOnce(bool) -> Result<(), ExperimentError> + Send + 'a>,
     /// The record files whose hash is the output's identity.
     pub identity: Vec<PathBuf>,
 }
@@ -111,61 +111,128 @@ pub struct Outcome {
     pub reason: Option<String>,
 }
 
-/// Decides, runs (if needed) and records one stage.
-pub fn run_stage(
+/// Decides every stage of `stages` (whose outputs must not depend on each other), runs those
+/// that need it with at most `jobs` at once, and records them in order. After a failure no
+/// further stage starts; those that finished are recorded, and the first failure in order
+/// is returned.
+pub fn run_stages(
     records: &mut Records,
-    stage: Stage,
+    stages: Vec<Stage>,
+    jobs: usize,
     started: &mut dyn FnMut(&str, Action, Option<&str>),
-) -> Result<Outcome, ExperimentError> {
-    let input = hash_strings(&stage.inputs);
-    let known = records.stages.get(&stage.name).cloned();
-    let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
-    let found = (stage.check)()?;
-    let (action, reason) = match found {
-        Found::Complete if known.is_none() => (Action::Adopted, None),
-        Found::Complete if !inputs_changed => (Action::Reused, None),
-        Found::Short if !inputs_changed => (Action::Continued, None),
-        Found::Missing => (Action::Ran, None),
-        Found::Different(reason) => (Action::Reran, Some(reason)),
-        Found::Complete | Found::Short => (
-            Action::Reran,
-            Some("its inputs changed since it ran".to_string()),
-        ),
-    };
-    started(&stage.name, action, reason.as_deref());
-    let began = std::time::Instant::now();
-    match action {
-        Action::Reused | Action::Adopted => {}
-        Action::Continued => (stage.run)(true)?,
-        Action::Ran => (stage.run)(false)?,
-        Action::Reran => {
-            remove_output(&stage.output)?;
-            (stage.run)(false)?
+) -> Result<Vec<Outcome>, ExperimentError> {
+    let mut planned = Vec::with_capacity(stages.len());
+    let mut work = Vec::new();
+    for (index, stage) in stages.into_iter().enumerate() {
+        let input = hash_strings(&stage.inputs);
+        let known = records.stages.get(&stage.name).cloned();
+        let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
+        let found = (stage.check)()?;
+        let (action, reason) = match found {
+            Found::Complete if known.is_none() => (Action::Adopted, None),
+            Found::Complete if !inputs_changed => (Action::Reused, None),
+            Found::Short if !inputs_changed => (Action::Continued, None),
+            Found::Missing => (Action::Ran, None),
+            Found::Different(reason) => (Action::Reran, Some(reason)),
+            Found::Complete | Found::Short => (
+                Action::Reran,
+                Some("its inputs changed since it ran".to_string()),
+            ),
+        };
+        started(&stage.name, action, reason.as_deref());
+        if !matches!(action, Action::Reused | Action::Adopted) {
+            let (output, run) = (stage.output.clone(), stage.run);
+            work.push((index, move || {
+                let began = std::time::Instant::now();
+                if action == Action::Reran {
+                    remove_output(&output)?;
+                }
+                run(action == Action::Continued)?;
+                Ok(began.elapsed().as_secs_f64())
+            }));
         }
+        planned.push((stage.name, stage.identity, input, known, action, reason));
     }
-    let fingerprint = hash_files(&stage.identity)?;
-    let earlier = known.as_ref().and_then(|k| k.wall_s);
-    let wall_s = match action {
-        Action::Reused => earlier,
-        Action::Adopted => None,
-        Action::Continued => Some(earlier.unwrap_or(0.0) + began.elapsed().as_secs_f64()),
-        Action::Ran | Action::Reran => Some(began.elapsed().as_secs_f64()),
+    let mut elapsed = run_at_most(jobs, work);
+    let mut outcomes = Vec::with_capacity(planned.len());
+    let mut failure = None;
+    for (index, (name, identity, input, known, action, reason)) in planned.into_iter().enumerate() {
+        let earlier = known.as_ref().and_then(|k| k.wall_s);
+        let wall_s = match (action, elapsed.remove(&index)) {
+            (Action::Reused, _) => earlier,
+            (Action::Adopted, _) => None,
+            (_, Some(Ok(seconds))) if action == Action::Continued => {
+                Some(earlier.unwrap_or(0.0) + seconds)
+            }
+            (_, Some(Ok(seconds))) => Some(seconds),
+            (_, Some(Err(error))) => {
+                failure.get_or_insert(error);
+                continue;
+            }
+            // Not started after an earlier failure.
+            (_, None) => continue,
+        };
+        let fingerprint = hash_files(&identity)?;
+        records.stages.insert(
+            name,
+            StageRecord {
+                input,
+                output: fingerprint.clone(),
+                wall_s,
+                last: action,
+            },
+        );
+        records.save()?;
+        outcomes.push(Outcome {
+            fingerprint,
+            action,
+            reason,
+        });
+    }
+    match failure {
+        Some(error) => Err(error),
+        None => Ok(outcomes),
+    }
+}
+
+/// Runs `work` on at most `jobs` threads (on this one when `jobs` is 1), each item's result
+/// under its index; once one fails, no further item starts.
+fn run_at_most<F>(
+    jobs: usize,
+    work: Vec<(usize, F)>,
+) -> BTreeMap<usize, Result<f64, ExperimentError>>
+where
+    F: FnOnce() -> Result<f64, ExperimentError> + Send,
+{
+    let queue = std::sync::Mutex::new(work.into_iter());
+    let results = std::sync::Mutex::new(BTreeMap::new());
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    let worker = || loop {
+        if failed.load(std::sync::atomic::Ordering::SeqCst) {
+            return;
+        }
+        let Some((index, item)) = queue.lock().expect("no worker panics holding it").next() else {
+            return;
+        };
+        let result = item();
+        if result.is_err() {
+            failed.store(true, std::sync::atomic::Ordering::SeqCst);
+        }
+        results
+            .lock()
+            .expect("no worker panics holding it")
+            .insert(index, result);
     };
-    records.stages.insert(
-        stage.name,
-        StageRecord {
-            input,
-            output: fingerprint.clone(),
-            wall_s,
-            last: action,
-        },
-    );
-    records.save()?;
-    Ok(Outcome {
-        fingerprint,
-        action,
-        reason,
-    })
+    if jobs <= 1 {
+        worker();
+    } else {
+        std::thread::scope(|scope| {
+            for _ in 0..jobs {
+                scope.spawn(worker);
+            }
+        });
+    }
+    results.into_inner().expect("the workers have ended")
 }
 
 /// Removes a stage's earlier output; one reached through a symbolic link (data placed in the
@@ -285,13 +352,22 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExperimentError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::cell::Cell;
+    use std::sync::Mutex;
+
+    fn run_stage(
+        records: &mut Records,
+        stage: Stage,
+        started: &mut dyn FnMut(&str, Action, Option<&str>),
+    ) -> Result<Outcome, ExperimentError> {
+        let mut outcomes = run_stages(records, vec![stage], 1, started)?;
+        Ok(outcomes.pop().expect("one stage, one outcome"))
+    }
 
     fn stage<'a>(
         dir: &Path,
         input: &'a str,
         found: Found,
-        ran: &'a Cell<Option<bool>>,
+        ran: &'a Mutex<Option<bool>>,
     ) -> Stage<'a> {
         let output = dir.join("out.txt");
         let written = output.clone();
@@ -301,7 +377,7 @@ mod tests {
             inputs: vec![input.into()],
             check: Box::new(move || Ok(found)),
             run: Box::new(move |continued| {
-                ran.set(Some(continued));
+                *ran.lock().unwrap() = Some(continued);
                 std::fs::write(&written, input).unwrap();
                 Ok(())
             }),
@@ -313,7 +389,7 @@ mod tests {
     fn an_output_the_records_do_not_know_is_adopted_without_a_wall_time() {
         let dir = tempfile::tempdir().unwrap();
         let mut records = Records::open(dir.path()).unwrap();
-        let ran = Cell::new(None);
+        let ran = Mutex::new(None);
         let mut quiet = |_: &str, _: Action, _: Option<&str>| {};
         std::fs::write(dir.path().join("out.txt"), "made by hand").unwrap();
         let adopted = run_stage(
@@ -322,7 +398,10 @@ mod tests {
             &mut quiet,
         )
         .unwrap();
-        assert_eq!((adopted.action, ran.take()), (Action::Adopted, None));
+        assert_eq!(
+            (adopted.action, ran.lock().unwrap().take()),
+            (Action::Adopted, None)
+        );
         assert_eq!(records.stages["s"].wall_s, None);
         let again = run_stage(
             &mut records,
@@ -330,7 +409,10 @@ mod tests {
             &mut quiet,
         )
         .unwrap();
-        assert_eq!((again.action, ran.take()), (Action::Reused, None));
+        assert_eq!(
+            (again.action, ran.lock().unwrap().take()),
+            (Action::Reused, None)
+        );
         assert_eq!(Records::open(dir.path()).unwrap().stages["s"].wall_s, None);
     }
 
@@ -356,7 +438,7 @@ mod tests {
     fn a_stage_reruns_when_its_inputs_change_even_if_its_own_settings_match() {
         let dir = tempfile::tempdir().unwrap();
         let mut records = Records::open(dir.path()).unwrap();
-        let ran = Cell::new(None);
+        let ran = Mutex::new(None);
         let mut quiet = |_: &str, _: Action, _: Option<&str>| {};
         let first = run_stage(
             &mut records,
@@ -364,7 +446,10 @@ mod tests {
             &mut quiet,
         )
         .unwrap();
-        assert_eq!((first.action, ran.take()), (Action::Ran, Some(false)));
+        assert_eq!(
+            (first.action, ran.lock().unwrap().take()),
+            (Action::Ran, Some(false))
+        );
 
         let again = run_stage(
             &mut records,
@@ -372,7 +457,10 @@ mod tests {
             &mut quiet,
         )
         .unwrap();
-        assert_eq!((again.action, ran.take()), (Action::Reused, None));
+        assert_eq!(
+            (again.action, ran.lock().unwrap().take()),
+            (Action::Reused, None)
+        );
         assert_eq!(again.fingerprint, first.fingerprint);
 
         let short = run_stage(
@@ -381,7 +469,10 @@ mod tests {
             &mut quiet,
         )
         .unwrap();
-        assert_eq!((short.action, ran.take()), (Action::Continued, Some(true)));
+        assert_eq!(
+            (short.action, ran.lock().unwrap().take()),
+            (Action::Continued, Some(true))
+        );
 
         let changed = run_stage(
             &mut records,
@@ -389,11 +480,107 @@ mod tests {
             &mut quiet,
         )
         .unwrap();
-        assert_eq!((changed.action, ran.take()), (Action::Reran, Some(false)));
+        assert_eq!(
+            (changed.action, ran.lock().unwrap().take()),
+            (Action::Reran, Some(false))
+        );
         assert_ne!(changed.fingerprint, first.fingerprint);
 
         // The records survive a reopen.
         let reopened = Records::open(dir.path()).unwrap();
         assert_eq!(reopened.stages["s"].last, Action::Reran);
+    }
+
+    /// A stage named `name` writing its name to `DIR/name.txt`, running `work` first.
+    fn named<'a>(
+        dir: &Path,
+        name: &str,
+        work: impl FnOnce() -> Result<(), ExperimentError> + Send + 'a,
+    ) -> Stage<'a> {
+        let output = dir.join(format!("{name}.txt"));
+        let (written, text) = (output.clone(), name.to_string());
+        Stage {
+            name: name.into(),
+            output: output.clone(),
+            inputs: vec![],
+            check: Box::new(|| Ok(Found::Missing)),
+            run: Box::new(move |_| {
+                work()?;
+                std::fs::write(&written, text).unwrap();
+                Ok(())
+            }),
+            identity: vec![output],
+        }
+    }
+
+    #[test]
+    fn stages_given_two_jobs_run_at_the_same_time_and_are_recorded_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let (to_b, from_a) = std::sync::mpsc::channel();
+        let (to_a, from_b) = std::sync::mpsc::channel();
+        // Each waits for the other to have started: one at a time, both would time out.
+        let meet = |to: std::sync::mpsc::Sender<()>, from: std::sync::mpsc::Receiver<()>| {
+            move || {
+                to.send(()).unwrap();
+                from.recv_timeout(std::time::Duration::from_secs(30))
+                    .map_err(|_| ExperimentError::Record {
+                        path: PathBuf::new(),
+                        reason: "the other stage did not start meanwhile".into(),
+                    })
+            }
+        };
+        let stages = vec![
+            named(dir.path(), "a", meet(to_b, from_b)),
+            named(dir.path(), "b", meet(to_a, from_a)),
+        ];
+        let mut order = Vec::new();
+        let outcomes = run_stages(&mut records, stages, 2, &mut |name, action, _| {
+            order.push((name.to_string(), action))
+        })
+        .unwrap();
+        assert_eq!(
+            order,
+            [
+                ("a".to_string(), Action::Ran),
+                ("b".to_string(), Action::Ran)
+            ]
+        );
+        assert_eq!(outcomes.len(), 2);
+        assert_eq!(
+            outcomes[0].fingerprint,
+            hash_files(&[dir.path().join("a.txt")]).unwrap()
+        );
+        assert_eq!(
+            outcomes[1].fingerprint,
+            hash_files(&[dir.path().join("b.txt")]).unwrap()
+        );
+        let reopened = Records::open(dir.path()).unwrap();
+        assert!(reopened.stages["a"].wall_s.is_some() && reopened.stages["b"].wall_s.is_some());
+    }
+
+    #[test]
+    fn after_a_failed_stage_none_starts_and_those_that_finished_are_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let stages = vec![
+            named(dir.path(), "first", || Ok(())),
+            named(dir.path(), "broken", || {
+                Err(ExperimentError::Record {
+                    path: PathBuf::from("broken"),
+                    reason: "fails on purpose".into(),
+                })
+            }),
+            named(dir.path(), "last", || Ok(())),
+        ];
+        let error = run_stages(&mut records, stages, 1, &mut |_, _, _| {})
+            .err()
+            .expect("the broken stage fails");
+        assert!(error.to_string().contains("fails on purpose"), "{error}");
+        assert!(dir.path().join("first.txt").is_file());
+        assert!(!dir.path().join("last.txt").exists());
+        let reopened = Records::open(dir.path()).unwrap();
+        let recorded: Vec<&str> = reopened.stages.keys().map(String::as_str).collect();
+        assert_eq!(recorded, ["first"]);
     }
 }

@@ -1048,7 +1048,6 @@ impl Runner<'_, '_> {
     }
 }
 
-/// VAPO's speed-up over local-SAC at each success threshold.
 /// The training stage of one policy run (to `steps` env steps in all) into `dir`.
 fn policy_stage<'s>(
     progress: &'s Progress,
@@ -1126,6 +1125,7 @@ fn policy_stage<'s>(
     }
 }
 
+/// VAPO's speed-up over local-SAC at each success threshold.
 fn speed_ups(vapo: &MethodResult, local_sac: &MethodResult) -> Vec<SpeedUp> {
     vapo.steps_to
         .iter()

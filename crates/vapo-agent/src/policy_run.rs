@@ -24,7 +24,7 @@ use vapo_affordance::inference::AffordanceDetector;
 use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_sim::control::ActionMode;
 use vapo_sim::env::{Env, EnvConfig, LiftConfig, TaskKind};
-use vapo_sim::lock::DirLock;
+use vapo_sim::lock::{DirLock, LockError};
 use vapo_sim::objects;
 use vapo_sim::scene::SceneKind;
 
@@ -243,8 +243,9 @@ pub struct Summary {
 }
 
 pub struct PolicyRun {
-    /// Held while the run is open: a second writer of the directory is refused.
-    _lock: DirLock,
+    /// Held while the run is open: exclusive for training, shared for using the policy, so
+    /// that evaluations run side by side and none beside training.
+    lock: DirLock,
     dir: PathBuf,
     file: RunFile,
     trainer: Trainer,
@@ -280,7 +281,7 @@ impl PolicyRun {
         let json = serde_json::to_vec_pretty(&file).expect("a run file serialises");
         write(&dir.join("run.json"), &json)?;
         Ok(Self {
-            _lock: lock,
+            lock,
             dir: dir.to_path_buf(),
             file,
             trainer,
@@ -289,11 +290,25 @@ impl PolicyRun {
         })
     }
 
-    /// The run in `dir` at its last checkpoint (or at its start when it has none yet).
+    /// The run in `dir` at its last checkpoint (or at its start when it has none yet), to
+    /// train further.
     pub fn open(dir: &Path) -> Result<Self, AgentError> {
+        Self::open_with(dir, DirLock::acquire)
+    }
+
+    /// The run in `dir` at its last checkpoint, to use its policy beside other readers;
+    /// `train` refuses it.
+    pub fn open_to_read(dir: &Path) -> Result<Self, AgentError> {
+        Self::open_with(dir, DirLock::share)
+    }
+
+    fn open_with(
+        dir: &Path,
+        lock: fn(&Path) -> Result<DirLock, LockError>,
+    ) -> Result<Self, AgentError> {
         let path = dir.join("run.json");
         let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
-        let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
+        let lock = lock(dir).map_err(|e| run_error(dir, e.to_string()))?;
         let file: RunFile =
             serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
         file.config.validate()?;
@@ -327,7 +342,7 @@ impl PolicyRun {
             None => (fresh_trainer(&file, &env)?, Vec::new()),
         };
         Ok(Self {
-            _lock: lock,
+            lock,
             dir: dir.to_path_buf(),
             file,
             trainer,
@@ -365,6 +380,12 @@ impl PolicyRun {
         total_steps: u64,
         progress: &mut dyn FnMut(&Progress),
     ) -> Result<Summary, AgentError> {
+        if self.lock.is_shared() {
+            return Err(run_error(
+                &self.dir,
+                "opened to read its policy, not to train it".into(),
+            ));
+        }
         let config = &self.file.config;
         let (eval_every, checkpoint_every) =
             (config.eval_every_steps, config.checkpoint_every_steps);

@@ -184,7 +184,7 @@ fn models(
 /// Opens a run to use its policy. A run opens at step 0 without a checkpoint; using it would
 /// score the untrained policy's random initial weights as if they were the run's.
 pub fn open_trained(dir: &Path) -> Result<PolicyRun> {
-    let run = PolicyRun::open(dir)?;
+    let run = PolicyRun::open_to_read(dir)?;
     if run.steps() == 0 {
         bail!(
             "{}: no checkpoint of a trained policy yet (0 env steps trained): train it with \

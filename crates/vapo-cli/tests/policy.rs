@@ -197,6 +197,36 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
     tidy_up_on(dir.path(), &run_dir);
 
+    // Evaluations read a run beside other readers, never beside its training.
+    let reader = vapo_sim::lock::DirLock::share(&run_dir).unwrap();
+    let beside_reader = eval_run(&run_dir);
+    assert!(
+        beside_reader.status.success(),
+        "{}",
+        String::from_utf8_lossy(&beside_reader.stderr)
+    );
+    let resumed = run(&[
+        "train-policy",
+        "--resume",
+        path(&run_dir),
+        "--steps",
+        "1000",
+    ]);
+    let message = String::from_utf8_lossy(&resumed.stderr);
+    assert!(
+        !resumed.status.success() && message.contains("is being read"),
+        "{message}"
+    );
+    drop(reader);
+    let writer = vapo_sim::lock::DirLock::acquire(&run_dir).unwrap();
+    let refused = eval_run(&run_dir);
+    let message = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success() && message.contains("in use by another writer"),
+        "{message}"
+    );
+    drop(writer);
+
     // A run with no checkpoint yet is refused by eval and tidy-up, not scored as if its
     // initial weights were trained.
     let created = dir.path().join("created");

@@ -1,9 +1,10 @@
-//! The exclusive lock of a dataset or run folder: one writer at a time.
+//! The lock of a dataset or run folder: one writer, or any number of readers, at a time.
 //!
-//! The lock is an advisory `flock` on `DIR/.vapo.lock`, which also names its holder (pid, host,
-//! command, start time) for the message a refused writer gets. The kernel drops the lock when
-//! its process dies, however it dies, so a dead writer never leaves a stale lock: the file it
-//! leaves behind is taken over by the next writer.
+//! The lock is an advisory `flock` on `DIR/.vapo.lock`, exclusive for a writer and shared for
+//! a reader. A writer names itself in the file (pid, host, command, start time) for the
+//! message a refused process gets; readers, being many, empty it instead. The kernel drops
+//! the lock when its process dies, however it dies, so a dead process never leaves a stale
+//! lock: the file it leaves behind is taken over by the next one.
 
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions, TryLockError};
@@ -58,22 +59,43 @@ pub enum LockError {
          write to another folder"
     )]
     Held { dir: PathBuf, holder: String },
+    #[error(
+        "{dir} is being read by another process (or its writer is still starting); wait for \
+         it to finish or stop it"
+    )]
+    Read { dir: PathBuf },
 }
 
-/// An exclusive lock on a folder, released when dropped.
+/// A lock on a folder, exclusive or shared, released when dropped.
 #[derive(Debug)]
 pub struct DirLock {
     file: File,
     path: PathBuf,
+    shared: bool,
 }
 
 impl DirLock {
-    /// Creates `dir` if needed and locks it, or says who holds it.
+    /// Creates `dir` if needed and locks it for writing, or says who holds it.
     pub fn acquire(dir: &Path) -> Result<DirLock, LockError> {
         std::fs::create_dir_all(dir).map_err(|source| LockError::Io {
             path: dir.to_path_buf(),
             source,
         })?;
+        Self::lock(dir, false)
+    }
+
+    /// Locks the existing folder `dir` for reading beside other readers, or names the writer
+    /// that holds it.
+    pub fn share(dir: &Path) -> Result<DirLock, LockError> {
+        Self::lock(dir, true)
+    }
+
+    /// Whether this is a reader's lock.
+    pub fn is_shared(&self) -> bool {
+        self.shared
+    }
+
+    fn lock(dir: &Path, shared: bool) -> Result<DirLock, LockError> {
         let path = dir.join(LOCK_FILE);
         let io = |source| LockError::Io {
             path: path.clone(),
@@ -87,41 +109,58 @@ impl DirLock {
                 .truncate(false)
                 .open(&path)
                 .map_err(io)?;
-            match file.try_lock() {
+            let locked = if shared {
+                file.try_lock_shared()
+            } else {
+                file.try_lock()
+            };
+            match locked {
                 Ok(()) => {}
                 Err(TryLockError::WouldBlock) => {
                     let mut text = String::new();
-                    let holder = match file.read_to_string(&mut text) {
+                    let writer = match file.read_to_string(&mut text) {
                         Ok(_) => serde_json::from_str::<Holder>(&text)
-                            .map(|h| h.to_string())
-                            .unwrap_or_else(|_| "a process still starting".into()),
-                        Err(_) => "a process whose lock file cannot be read".into(),
+                            .ok()
+                            .map(|h| h.to_string()),
+                        Err(_) => Some("a process whose lock file cannot be read".into()),
                     };
-                    return Err(LockError::Held {
-                        dir: dir.to_path_buf(),
-                        holder,
+                    let dir = dir.to_path_buf();
+                    return Err(match writer {
+                        Some(holder) => LockError::Held { dir, holder },
+                        None if shared => LockError::Held {
+                            dir,
+                            holder: "a process still starting".into(),
+                        },
+                        None => LockError::Read { dir },
                     });
                 }
                 Err(TryLockError::Error(e)) => return Err(io(e)),
             }
-            // A releasing holder unlinks the file before unlocking it: a lock won on an
+            // A releasing writer unlinks the file before unlocking it: a lock won on an
             // unlinked file guards nothing, so take the one now at the path instead.
             if !same_file(&file, &path) {
                 continue;
             }
-            let holder = serde_json::to_vec(&Holder::of_this_process()).expect("plain struct");
+            // While any lock is held the file names a writer or nobody: a reader empties what
+            // a dead writer left, so that a refused writer is not told of it.
             file.set_len(0).map_err(io)?;
-            file.rewind().map_err(io)?;
-            file.write_all(&holder).map_err(io)?;
-            return Ok(DirLock { file, path });
+            if !shared {
+                let holder = serde_json::to_vec(&Holder::of_this_process()).expect("plain struct");
+                file.rewind().map_err(io)?;
+                file.write_all(&holder).map_err(io)?;
+            }
+            return Ok(DirLock { file, path, shared });
         }
     }
 }
 
 impl Drop for DirLock {
     fn drop(&mut self) {
-        // Unlink while still holding the lock (see `acquire`); the lock goes with the handle.
-        let _ = std::fs::remove_file(&self.path);
+        // A writer unlinks while still holding the lock (see `lock`); a reader leaves the
+        // file to the readers beside it. The lock goes with the handle.
+        if !self.shared {
+            let _ = std::fs::remove_file(&self.path);
+        }
         let _ = self.file.unlock();
     }
 }
@@ -175,6 +214,29 @@ mod tests {
     }
 
     #[test]
+    fn readers_share_a_folder_and_keep_a_writer_out_until_the_last_lets_go() {
+        let dir = tempfile::tempdir().unwrap();
+        let first = DirLock::share(dir.path()).unwrap();
+        let second = DirLock::share(dir.path()).unwrap();
+        assert!(first.is_shared() && second.is_shared());
+        let message = DirLock::acquire(dir.path()).unwrap_err().to_string();
+        assert!(message.contains("is being read"), "{message}");
+        drop(first);
+        assert!(DirLock::acquire(dir.path()).is_err());
+        drop(second);
+        let writer = DirLock::acquire(dir.path()).unwrap();
+        assert!(!writer.is_shared());
+        let message = DirLock::share(dir.path()).unwrap_err().to_string();
+        assert!(
+            message.contains("in use by another writer")
+                && message.contains(&format!("pid {}", std::process::id())),
+            "{message}"
+        );
+        drop(writer);
+        assert!(!dir.path().join(LOCK_FILE).exists());
+    }
+
+    #[test]
     fn a_lock_file_left_by_a_dead_process_is_taken_over() {
         let dir = tempfile::tempdir().unwrap();
         let dead = Holder {
@@ -193,5 +255,19 @@ mod tests {
         let holder: Holder = serde_json::from_str(&text).unwrap();
         assert_eq!(holder.pid, std::process::id());
         drop(lock);
+
+        // A reader takes it over too, and a writer it refuses is not told of the dead one.
+        std::fs::write(
+            dir.path().join(LOCK_FILE),
+            serde_json::to_vec(&dead).unwrap(),
+        )
+        .unwrap();
+        let reader = DirLock::share(dir.path()).unwrap();
+        let message = DirLock::acquire(dir.path()).unwrap_err().to_string();
+        assert!(
+            message.contains("is being read") && !message.contains("vapo collect"),
+            "{message}"
+        );
+        drop(reader);
     }
 }

@@ -753,7 +753,7 @@ impl Runner<'_, '_> {
         let run_dir = run.dir.clone();
         let evaluate = move |_| {
             let fail = |e: AgentError| stage_error(name, e);
-            let mut policy = PolicyRun::open(&run_dir).map_err(&fail)?;
+            let mut policy = PolicyRun::open_to_read(&run_dir).map_err(&fail)?;
             let mut on_progress = |done: usize, total: usize| {
                 tell(
                     progress,

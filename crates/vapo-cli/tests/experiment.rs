@@ -247,8 +247,9 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     let trained = &read_json(&dir.join("summary.json"))["lift"][0]["vapo"]["steps_trained"][0];
     assert!(trained.as_u64().unwrap() >= 30, "{trained}");
 
-    // Two runs at once (--jobs 2) train as they would one after another: retrained alone,
-    // a run gives the same files, so its evaluation is reused.
+    // Two runs at once (--jobs 2) train and evaluate as they would one after another:
+    // retrained alone, a run gives the same files, so its evaluation is reused; evaluated
+    // alone, a run gives the same report.
     let changed_policy = ["policy.steps=30", "policy.run.sac.batch_size=8"];
     ok(experiment(
         &dir,
@@ -259,12 +260,16 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     let changed = actions(&read_json(&dir.join("summary.json")));
     let together = files(&dir);
     std::fs::remove_dir_all(dir.join("lift-seen/vapo-seed0")).unwrap();
+    let evaluation = "lift-seen/eval/local-sac-seed0.json";
+    std::fs::remove_file(dir.join(evaluation)).unwrap();
     ok(experiment(&dir, "lift-seen", &changed_policy, &[]));
     let alone = actions(&read_json(&dir.join("summary.json")));
     assert_eq!(alone["lift-seen/vapo-seed0"], "ran");
     assert_eq!(alone["lift-seen/eval/vapo-seed0"], "reused");
+    assert_eq!(alone["lift-seen/eval/local-sac-seed0"], "ran");
     let metrics = "lift-seen/vapo-seed0/metrics.csv";
     assert_eq!(files(&dir)[metrics], together[metrics]);
+    assert_eq!(files(&dir)[evaluation], together[evaluation]);
     for stage in ["play", "labels", "static_model", "gripper_model"] {
         assert_eq!(changed[stage], "reused", "{stage}");
     }

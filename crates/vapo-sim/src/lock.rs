@@ -2,7 +2,8 @@
 //!
 //! The lock is an advisory `flock` on `DIR/.vapo.lock`, exclusive for a writer and shared for
 //! a reader. A writer names itself in the file (pid, host, command, start time) for the
-//! message a refused process gets; readers, being many, empty it instead. The kernel drops
+//! message a refused process gets; readers, being many, empty it instead, and the last
+//! process out removes it. The kernel drops
 //! the lock when its process dies, however it dies, so a dead process never leaves a stale
 //! lock: the file it leaves behind is taken over by the next one.
 
@@ -156,9 +157,10 @@ impl DirLock {
 
 impl Drop for DirLock {
     fn drop(&mut self) {
-        // A writer unlinks while still holding the lock (see `lock`); a reader leaves the
-        // file to the readers beside it. The lock goes with the handle.
-        if !self.shared {
+        // The last one out unlinks the file while holding it exclusively (see `lock`): a
+        // reader that cannot take it so leaves it to the readers beside it. The lock goes
+        // with the handle.
+        if !self.shared || self.file.try_lock().is_ok() {
             let _ = std::fs::remove_file(&self.path);
         }
         let _ = self.file.unlock();
@@ -223,7 +225,9 @@ mod tests {
         assert!(message.contains("is being read"), "{message}");
         drop(first);
         assert!(DirLock::acquire(dir.path()).is_err());
+        assert!(dir.path().join(LOCK_FILE).exists());
         drop(second);
+        assert!(!dir.path().join(LOCK_FILE).exists());
         let writer = DirLock::acquire(dir.path()).unwrap();
         assert!(!writer.is_shared());
         let message = DirLock::share(dir.path()).unwrap_err().to_string();

@@ -423,6 +423,77 @@ fn record_field<T: serde::de::DeserializeOwned>(
     })
 }
 
+/// One final evaluation of a policy run, into `file`: on the lift of the objects of
+/// `selection`, or (None) on `episodes_per_object` drawer scenes.
+struct Evaluation<'r> {
+    name: String,
+    file: PathBuf,
+    run: &'r PolicyOut,
+    selection: Option<String>,
+    episodes_per_object: usize,
+    seed: u64,
+}
+
+impl Evaluation<'_> {
+    fn settings(&self, report: EvalReport) -> EvalFile {
+        EvalFile {
+            selection: self.selection.clone(),
+            episodes_per_object: self.episodes_per_object,
+            seed: self.seed,
+            report,
+        }
+    }
+}
+
+/// The stage that writes `evaluation.file`, or finds it there with the same settings.
+fn evaluation_stage<'s>(progress: &'s Progress, evaluation: &'s Evaluation) -> Stage<'s> {
+    let Evaluation {
+        name, file, run, ..
+    } = evaluation;
+    let check = move || {
+        if !file.exists() {
+            return Ok(Found::Missing);
+        }
+        let recorded: EvalFile = read_json(file)?;
+        Ok(
+            if recorded == evaluation.settings(recorded.report.clone()) {
+                Found::Complete
+            } else {
+                Found::Different("evaluated with other settings".into())
+            },
+        )
+    };
+    let evaluate = move |_| {
+        let fail = |e: AgentError| stage_error(name, e);
+        let mut policy = PolicyRun::open_to_read(&run.dir).map_err(&fail)?;
+        let mut on_progress = |done: usize, total: usize| {
+            tell(
+                progress,
+                &Event::Progress {
+                    stage: name,
+                    done: done as u64,
+                    total: total as u64,
+                },
+            )
+        };
+        let (episodes, seed) = (evaluation.episodes_per_object, evaluation.seed);
+        let report = match &evaluation.selection {
+            Some(selection) => policy.evaluate_objects(selection, episodes, seed, &mut on_progress),
+            None => policy.evaluate_drawer(episodes, seed, &mut on_progress),
+        }
+        .map_err(&fail)?;
+        write_json(file, &evaluation.settings(report))
+    };
+    Stage {
+        name: name.clone(),
+        output: file.clone(),
+        inputs: vec![run.fingerprint.clone()],
+        check: Box::new(check),
+        run: Box::new(evaluate),
+        identity: vec![file.clone()],
+    }
+}
+
 /// A final evaluation's output with the settings it ran with.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -721,67 +792,22 @@ impl Runner<'_, '_> {
         })
     }
 
-    /// Evaluates a policy run into `file`, or reads the evaluation there: on the lift of
-    /// the objects of `selection`, or (None) on `episodes_per_object` drawer scenes.
-    fn evaluation(
+    /// Runs the evaluations not up to date, `jobs` at once (they only read their policy
+    /// runs), and reads every one's report.
+    fn evaluations(
         &mut self,
-        name: &str,
-        file: &Path,
-        run: &PolicyOut,
-        selection: Option<&str>,
-        episodes_per_object: usize,
-        seed: u64,
-    ) -> Result<EvalReport, ExperimentError> {
-        let settings = |report| EvalFile {
-            selection: selection.map(str::to_string),
-            episodes_per_object,
-            seed,
-            report,
-        };
-        let check = || {
-            if !file.exists() {
-                return Ok(Found::Missing);
-            }
-            let recorded: EvalFile = read_json(file)?;
-            Ok(if recorded == settings(recorded.report.clone()) {
-                Found::Complete
-            } else {
-                Found::Different("evaluated with other settings".into())
-            })
-        };
+        evaluations: &[Evaluation],
+    ) -> Result<Vec<EvalReport>, ExperimentError> {
         let progress = self.progress;
-        let run_dir = run.dir.clone();
-        let evaluate = move |_| {
-            let fail = |e: AgentError| stage_error(name, e);
-            let mut policy = PolicyRun::open_to_read(&run_dir).map_err(&fail)?;
-            let mut on_progress = |done: usize, total: usize| {
-                tell(
-                    progress,
-                    &Event::Progress {
-                        stage: name,
-                        done: done as u64,
-                        total: total as u64,
-                    },
-                )
-            };
-            let report = match selection {
-                Some(selection) => {
-                    policy.evaluate_objects(selection, episodes_per_object, seed, &mut on_progress)
-                }
-                None => policy.evaluate_drawer(episodes_per_object, seed, &mut on_progress),
-            }
-            .map_err(&fail)?;
-            write_json(file, &settings(report))
-        };
-        self.stage(Stage {
-            name: name.into(),
-            output: file.to_path_buf(),
-            inputs: vec![run.fingerprint.clone()],
-            check: Box::new(check),
-            run: Box::new(evaluate),
-            identity: vec![file.to_path_buf()],
-        })?;
-        Ok(read_json::<EvalFile>(file)?.report)
+        let stages = evaluations
+            .iter()
+            .map(|e| evaluation_stage(progress, e))
+            .collect();
+        self.stages(stages, self.jobs)?;
+        evaluations
+            .iter()
+            .map(|e| Ok(read_json::<EvalFile>(&e.file)?.report))
+            .collect()
     }
 
     /// Both methods, every seed, on one claim's objects and task: runs, evaluations (of
@@ -854,35 +880,41 @@ impl Runner<'_, '_> {
             })
             .collect();
         let fingerprints = self.stages(stages, self.jobs)?;
+        let runs: Vec<PolicyOut> = planned
+            .iter()
+            .zip(fingerprints)
+            .map(|(p, fingerprint)| PolicyOut {
+                method: p.method,
+                seed: p.seed,
+                dir: p.dir.clone(),
+                fingerprint,
+            })
+            .collect();
+        let evaluations: Vec<Evaluation> = planned
+            .iter()
+            .zip(&runs)
+            .map(|(p, run)| Evaluation {
+                name: format!("{claim}/eval/{}", p.label),
+                file: self
+                    .dir
+                    .join(claim)
+                    .join("eval")
+                    .join(format!("{}.json", p.label)),
+                run,
+                selection: evaluation.0.map(str::to_string),
+                episodes_per_object: evaluation.1,
+                seed: self.config.evaluation.seed,
+            })
+            .collect();
+        let reports = self.evaluations(&evaluations)?;
         let mut results = Vec::new();
-        let mut runs = Vec::new();
         for method in [Method::Vapo, Method::LocalSac] {
             let mut seeds = Vec::new();
-            for (p, fingerprint) in planned.iter().zip(&fingerprints) {
-                if p.method != method {
-                    continue;
+            for (run, report) in runs.iter().zip(&reports) {
+                if run.method == method {
+                    let evals: Vec<EvalPoint> = read_json(&run.dir.join("evals.json"))?;
+                    seeds.push((run.seed, evals, trained_steps(&run.dir)?, report.clone()));
                 }
-                let out = PolicyOut {
-                    method,
-                    seed: p.seed,
-                    dir: p.dir.clone(),
-                    fingerprint: fingerprint.clone(),
-                };
-                let report = self.evaluation(
-                    &format!("{claim}/eval/{}", p.label),
-                    &self
-                        .dir
-                        .join(claim)
-                        .join("eval")
-                        .join(format!("{}.json", p.label)),
-                    &out,
-                    evaluation.0,
-                    evaluation.1,
-                    self.config.evaluation.seed,
-                )?;
-                let evals: Vec<EvalPoint> = read_json(&out.dir.join("evals.json"))?;
-                seeds.push((p.seed, evals, trained_steps(&out.dir)?, report));
-                runs.push(out);
             }
             results.push(MethodResult::new(method, seeds));
         }
@@ -981,21 +1013,26 @@ impl Runner<'_, '_> {
             let objects = vapo_sim::objects::select(&selection)
                 .map_err(|e| stage_error("zero-shot", e))?
                 .len();
+            let evaluations: Vec<Evaluation> = seen_runs
+                .iter()
+                .map(|run| {
+                    let name = format!("{}-seed{}", method_name(run.method), run.seed);
+                    Evaluation {
+                        name: format!("zero-shot/{label}/{name}"),
+                        file: self
+                            .dir
+                            .join("zero-shot")
+                            .join(label)
+                            .join(format!("{name}.json")),
+                        run,
+                        selection: Some(selection.clone()),
+                        episodes_per_object: zero_shot.attempts,
+                        seed: zero_shot.seed,
+                    }
+                })
+                .collect();
             let mut reports: [Vec<EvalReport>; 2] = [Vec::new(), Vec::new()];
-            for run in seen_runs {
-                let name = format!("{}-seed{}", method_name(run.method), run.seed);
-                let report = self.evaluation(
-                    &format!("zero-shot/{label}/{name}"),
-                    &self
-                        .dir
-                        .join("zero-shot")
-                        .join(label)
-                        .join(format!("{name}.json")),
-                    run,
-                    Some(selection.as_str()),
-                    zero_shot.attempts,
-                    zero_shot.seed,
-                )?;
+            for (run, report) in seen_runs.iter().zip(self.evaluations(&evaluations)?) {
                 reports[usize::from(run.method == Method::LocalSac)].push(report);
             }
             let method = |reports: &[EvalReport]| ZeroShotMethod {

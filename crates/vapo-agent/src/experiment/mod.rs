@@ -517,21 +517,16 @@ impl Runner<'_, '_> {
     fn stages(&mut self, stages: Vec<Stage>, jobs: usize) -> Result<Vec<String>, ExperimentError> {
         self.touched.extend(stages.iter().map(|s| s.name.clone()));
         let progress = self.progress;
-        let outcomes = run_stages(
-            &mut self.records,
-            stages,
-            jobs,
-            &mut |name, action, reason| {
-                tell(
-                    progress,
-                    &Event::Stage {
-                        name,
-                        action,
-                        reason,
-                    },
-                )
-            },
-        )?;
+        let outcomes = run_stages(&mut self.records, stages, jobs, &|name, action, reason| {
+            tell(
+                progress,
+                &Event::Stage {
+                    name,
+                    action,
+                    reason,
+                },
+            )
+        })?;
         Ok(outcomes.into_iter().map(|o| o.fingerprint).collect())
     }
 

@@ -112,14 +112,14 @@ pub struct Outcome {
 }
 
 /// Decides every stage of `stages` (whose outputs must not depend on each other), runs those
-/// that need it with at most `jobs` at once, and records them in order. After a failure no
-/// further stage starts; those that finished are recorded, and the first failure in order
-/// is returned.
+/// that need it with at most `jobs` at once, and records them in order; `started` is told of
+/// each as it is reused or begins. After a failure no further stage starts; those that
+/// finished are recorded, and the first failure in order is returned.
 pub fn run_stages(
     records: &mut Records,
     stages: Vec<Stage>,
     jobs: usize,
-    started: &mut dyn FnMut(&str, Action, Option<&str>),
+    started: &(dyn Fn(&str, Action, Option<&str>) + Sync),
 ) -> Result<Vec<Outcome>, ExperimentError> {
     let mut planned = Vec::with_capacity(stages.len());
     let mut work = Vec::new();
@@ -139,10 +139,14 @@ pub fn run_stages(
                 Some("its inputs changed since it ran".to_string()),
             ),
         };
-        started(&stage.name, action, reason.as_deref());
-        if !matches!(action, Action::Reused | Action::Adopted) {
+        if matches!(action, Action::Reused | Action::Adopted) {
+            started(&stage.name, action, reason.as_deref());
+        } else {
             let (output, run) = (stage.output.clone(), stage.run);
+            let (name, why) = (stage.name.clone(), reason.clone());
             work.push((index, move || {
+                // Told when it begins, not when queued behind `jobs` others.
+                started(&name, action, why.as_deref());
                 let began = std::time::Instant::now();
                 if action == Action::Reran {
                     remove_output(&output)?;
@@ -357,7 +361,7 @@ mod tests {
     fn run_stage(
         records: &mut Records,
         stage: Stage,
-        started: &mut dyn FnMut(&str, Action, Option<&str>),
+        started: &(dyn Fn(&str, Action, Option<&str>) + Sync),
     ) -> Result<Outcome, ExperimentError> {
         let mut outcomes = run_stages(records, vec![stage], 1, started)?;
         Ok(outcomes.pop().expect("one stage, one outcome"))
@@ -390,12 +394,12 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut records = Records::open(dir.path()).unwrap();
         let ran = Mutex::new(None);
-        let mut quiet = |_: &str, _: Action, _: Option<&str>| {};
+        let quiet = |_: &str, _: Action, _: Option<&str>| {};
         std::fs::write(dir.path().join("out.txt"), "made by hand").unwrap();
         let adopted = run_stage(
             &mut records,
             stage(dir.path(), "a", Found::Complete, &ran),
-            &mut quiet,
+            &quiet,
         )
         .unwrap();
         assert_eq!(
@@ -406,7 +410,7 @@ mod tests {
         let again = run_stage(
             &mut records,
             stage(dir.path(), "a", Found::Complete, &ran),
-            &mut quiet,
+            &quiet,
         )
         .unwrap();
         assert_eq!(
@@ -439,11 +443,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut records = Records::open(dir.path()).unwrap();
         let ran = Mutex::new(None);
-        let mut quiet = |_: &str, _: Action, _: Option<&str>| {};
+        let quiet = |_: &str, _: Action, _: Option<&str>| {};
         let first = run_stage(
             &mut records,
             stage(dir.path(), "a", Found::Missing, &ran),
-            &mut quiet,
+            &quiet,
         )
         .unwrap();
         assert_eq!(
@@ -454,7 +458,7 @@ mod tests {
         let again = run_stage(
             &mut records,
             stage(dir.path(), "a", Found::Complete, &ran),
-            &mut quiet,
+            &quiet,
         )
         .unwrap();
         assert_eq!(
@@ -466,7 +470,7 @@ mod tests {
         let short = run_stage(
             &mut records,
             stage(dir.path(), "a", Found::Short, &ran),
-            &mut quiet,
+            &quiet,
         )
         .unwrap();
         assert_eq!(
@@ -477,7 +481,7 @@ mod tests {
         let changed = run_stage(
             &mut records,
             stage(dir.path(), "b", Found::Complete, &ran),
-            &mut quiet,
+            &quiet,
         )
         .unwrap();
         assert_eq!(
@@ -534,11 +538,13 @@ mod tests {
             named(dir.path(), "a", meet(to_b, from_b)),
             named(dir.path(), "b", meet(to_a, from_a)),
         ];
-        let mut order = Vec::new();
-        let outcomes = run_stages(&mut records, stages, 2, &mut |name, action, _| {
-            order.push((name.to_string(), action))
+        let order = Mutex::new(Vec::new());
+        let outcomes = run_stages(&mut records, stages, 2, &|name, action, _| {
+            order.lock().unwrap().push((name.to_string(), action))
         })
         .unwrap();
+        let mut order = order.into_inner().unwrap();
+        order.sort_by(|a, b| a.0.cmp(&b.0));
         assert_eq!(
             order,
             [
@@ -573,9 +579,14 @@ mod tests {
             }),
             named(dir.path(), "last", || Ok(())),
         ];
-        let error = run_stages(&mut records, stages, 1, &mut |_, _, _| {})
-            .err()
-            .expect("the broken stage fails");
+        let told = Mutex::new(Vec::new());
+        let error = run_stages(&mut records, stages, 1, &|name, _, _| {
+            told.lock().unwrap().push(name.to_string())
+        })
+        .err()
+        .expect("the broken stage fails");
+        // A stage that never began is never announced.
+        assert_eq!(told.into_inner().unwrap(), ["first", "broken"]);
         assert!(error.to_string().contains("fails on purpose"), "{error}");
         assert!(dir.path().join("first.txt").is_file());
         assert!(!dir.path().join("last.txt").exists());

@@ -3,9 +3,9 @@
 //! The lock is an advisory `flock` on `DIR/.vapo.lock`, exclusive for a writer and shared for
 //! a reader. A writer names itself in the file (pid, host, command, start time) for the
 //! message a refused process gets; readers, being many, empty it instead, and the last
-//! process out removes it. The kernel drops
-//! the lock when its process dies, however it dies, so a dead process never leaves a stale
-//! lock: the file it leaves behind is taken over by the next one.
+//! process out removes it. The kernel drops the lock when its process dies, however it dies,
+//! so a dead process never leaves a stale lock: the file it leaves behind is taken over by
+//! the next one.
 
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions, TryLockError};

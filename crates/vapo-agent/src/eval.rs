@@ -203,23 +203,53 @@ pub fn evaluate_drawer(
     Ok(report(vec![result]))
 }
 
-/// The scripted row: no learning, the affordance alone. From the hover point straight down
-/// until the TCP is `depth` below the target point (a surface point, so the fingers reach
-/// around it) or stops moving down, then close.
+/// Straight down from the hover point until the TCP is `depth` below the target point (a
+/// surface point, so the fingers reach around it) or stops moving down.
 #[derive(Clone, Debug)]
-pub struct ScriptedGrasp {
-    pub depth: f64,
+struct Descent {
+    depth: f64,
     last_z: Option<f64>,
 }
 
-impl ScriptedGrasp {
+impl Descent {
     /// Moves of less than this per step count as stopped.
     const STALL: f64 = 0.002;
 
-    pub fn new(depth: f64) -> Self {
+    fn new(depth: f64) -> Self {
         Self {
             depth,
             last_z: None,
+        }
+    }
+
+    fn begin_episode(&mut self) {
+        self.last_z = None;
+    }
+
+    /// Whether this step still goes down.
+    fn going_down(&mut self, task: &LocalTask, obs: &LocalObs) -> bool {
+        let z = f64::from(obs.state[2]);
+        let stalled = self.last_z.is_some_and(|last| last - z < Self::STALL);
+        self.last_z = Some(z);
+        !stalled
+            && task
+                .target()
+                .is_some_and(|target| z > target.z - self.depth)
+    }
+}
+
+/// The lift's scripted row: no learning, the affordance alone. Straight down onto the target
+/// ([`Descent`]), then close.
+#[derive(Clone, Debug)]
+pub struct ScriptedGrasp {
+    descent: Descent,
+}
+
+impl ScriptedGrasp {
+    /// `depth`: how far below the target point the descent aims.
+    pub fn new(depth: f64) -> Self {
+        Self {
+            descent: Descent::new(depth),
         }
     }
 }
@@ -232,18 +262,68 @@ impl Default for ScriptedGrasp {
 
 impl LocalPolicy for ScriptedGrasp {
     fn begin_episode(&mut self) {
-        self.last_z = None;
+        self.descent.begin_episode();
     }
 
     fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<Action, AgentError> {
         const DOWN: Action = Action::Pickup([0.0, 0.0, -1.0, 0.0, 1.0]);
         const CLOSE: Action = Action::Pickup([0.0, 0.0, 0.0, 0.0, -1.0]);
-        let z = f64::from(obs.state[2]);
-        let stalled = self.last_z.is_some_and(|last| last - z < Self::STALL);
-        self.last_z = Some(z);
-        Ok(match task.target() {
-            Some(target) if z > target.z - self.depth && !stalled => DOWN,
-            _ => CLOSE,
+        Ok(if self.descent.going_down(task, obs) {
+            DOWN
+        } else {
+            CLOSE
+        })
+    }
+}
+
+/// The drawer's scripted row: no learning, the affordance alone. Straight down onto the
+/// target ([`Descent`]), close for `close_steps` (the fingers take 9 to shut on the handle),
+/// then pull straight back along the robot's -x axis, the way the cabinet faces it, at half
+/// the step limit.
+#[derive(Clone, Debug)]
+pub struct ScriptedPull {
+    descent: Descent,
+    close_steps: usize,
+    closed_for: Option<usize>,
+}
+
+impl ScriptedPull {
+    pub fn new(depth: f64, close_steps: usize) -> Self {
+        Self {
+            descent: Descent::new(depth),
+            close_steps,
+            closed_for: None,
+        }
+    }
+}
+
+impl Default for ScriptedPull {
+    fn default() -> Self {
+        Self::new(0.015, 12)
+    }
+}
+
+impl LocalPolicy for ScriptedPull {
+    fn begin_episode(&mut self) {
+        self.descent.begin_episode();
+        self.closed_for = None;
+    }
+
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<Action, AgentError> {
+        const DOWN: Action = Action::Relative([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0]);
+        const CLOSE: Action = Action::Relative([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]);
+        const PULL: Action = Action::Relative([-0.5, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]);
+        // Once the descent has stopped it stays stopped: the pull does not go down again.
+        let closed_for = match self.closed_for {
+            None if self.descent.going_down(task, obs) => return Ok(DOWN),
+            None => 0,
+            Some(steps) => steps + 1,
+        };
+        self.closed_for = Some(closed_for);
+        Ok(if closed_for < self.close_steps {
+            CLOSE
+        } else {
+            PULL
         })
     }
 }
@@ -261,7 +341,7 @@ impl LocalPolicy for SacPolicy<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::task::tests::{local_task, task_of, ScriptedPull, FAST};
+    use crate::task::tests::{local_task, task_of, FAST};
     use crate::task::{Method, TargetSource};
     use vapo_sim::objects;
 

@@ -29,7 +29,7 @@ use vapo_sim::objects;
 use vapo_sim::scene::SceneKind;
 
 use crate::env::Environment;
-use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp};
+use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
 use crate::run::{episode_seed, Trainer};
 use crate::sac::SacConfig;
 use crate::task::{LocalTask, Method, TaskConfig, TrainingTask};
@@ -598,14 +598,7 @@ pub fn evaluate_scripted(
     seed: u64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, AgentError> {
-    config.validate()?;
-    if config.env.task != TaskKind::Lift {
-        return Err(AgentError::Config {
-            field: "env.task",
-            reason: "the scripted row grasps and lifts: it is the lift task's".into(),
-        });
-    }
-    let mut env = build_env(config, models)?;
+    let mut env = scripted_env(config, models, TaskKind::Lift)?;
     let pool = objects::select(selection).map_err(AgentError::env)?;
     evaluate(
         &mut env.task,
@@ -616,6 +609,47 @@ pub fn evaluate_scripted(
         progress,
     )
     .map_err(AgentError::env)
+}
+
+/// The scripted row of the drawer task: the episodes of [`evaluate_drawer`] with
+/// [`ScriptedPull`] acting after the approach, the target refined as for
+/// [`evaluate_scripted`].
+pub fn evaluate_scripted_drawer(
+    config: &PolicyConfig,
+    models: &Models,
+    episodes: usize,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, AgentError> {
+    let mut env = scripted_env(config, models, TaskKind::Drawer)?;
+    evaluate_drawer(
+        &mut env.task,
+        episodes,
+        seed,
+        &mut ScriptedPull::default(),
+        progress,
+    )
+    .map_err(AgentError::env)
+}
+
+/// The env of a scripted row, whose script is `task`'s.
+fn scripted_env(
+    config: &PolicyConfig,
+    models: &Models,
+    task: TaskKind,
+) -> Result<TrainingTask, AgentError> {
+    config.validate()?;
+    if config.env.task != task {
+        return Err(AgentError::Config {
+            field: "env.task",
+            reason: format!(
+                "is {}: this scripted row is the {} task's",
+                task_name(config.env.task),
+                task_name(task)
+            ),
+        });
+    }
+    build_env(config, models)
 }
 
 fn read_record(path: &Path) -> Result<Option<CheckpointRecord>, AgentError> {

@@ -659,6 +659,7 @@ fn tcp_position(obs: &Obs) -> Point3<f64> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::eval::{LocalPolicy, ScriptedPull};
     use tch::Device;
     use vapo_affordance::camera::Camera;
     use vapo_affordance::hough::HoughConfig;
@@ -731,35 +732,6 @@ pub(crate) mod tests {
             Some(detector(Camera::Gripper, 2)),
         )
         .unwrap()
-    }
-
-    /// Down onto the target, close (the fingers take 9 steps), then pull towards the robot at
-    /// 1 cm a step: from the hand-over point above the handle this opens the drawer.
-    #[derive(Default)]
-    pub(crate) struct ScriptedPull {
-        steps: usize,
-    }
-
-    impl ScriptedPull {
-        fn next(&mut self) -> Action {
-            self.steps += 1;
-            let (dx, dz, gripper) = match self.steps {
-                1..=3 => (0.0, -1.0, 1.0),
-                4..=15 => (0.0, 0.0, -1.0),
-                _ => (-0.5, 0.0, -1.0),
-            };
-            Action::Relative([dx, 0.0, dz, 0.0, 0.0, 0.0, gripper])
-        }
-    }
-
-    impl crate::eval::LocalPolicy for ScriptedPull {
-        fn begin_episode(&mut self) {
-            self.steps = 0;
-        }
-
-        fn act(&mut self, _task: &LocalTask, _obs: &LocalObs) -> Result<Action, AgentError> {
-            Ok(self.next())
-        }
     }
 
     /// A still action of the task's mode, gripper open.
@@ -901,9 +873,10 @@ pub(crate) mod tests {
         // the local episode's step limit, and the target follows the handle, so the hand
         // never leaves the neighbourhood.
         let mut pull = ScriptedPull::default();
-        let mut steps = 0;
+        pull.begin_episode();
+        let (mut obs, mut steps) = (obs, 0);
         loop {
-            let step = task.step(&pull.next()).unwrap();
+            let step = task.step(&pull.act(&task, &obs).unwrap()).unwrap();
             steps += 1;
             assert!(!step.left_neighbourhood, "left after {steps} steps");
             if step.terminated || step.truncated {
@@ -911,6 +884,7 @@ pub(crate) mod tests {
                 assert_eq!(step.reward, 200.0);
                 break;
             }
+            obs = step.obs;
         }
         assert!(steps < 40, "{steps}");
         let opening = task.env().world().unwrap().drawer_opening();

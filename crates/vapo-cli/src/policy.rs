@@ -7,7 +7,9 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
-use vapo_agent::policy_run::{evaluate_scripted, Models, PolicyConfig, PolicyRun};
+use vapo_agent::policy_run::{
+    evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
+};
 use vapo_agent::task::Method;
 use vapo_sim::env::TaskKind;
 use vapo_sim::scene::SceneKind;
@@ -65,10 +67,7 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
             config.method = args.agent;
             config.seed = args.seed;
             if let Some(task) = args.task {
-                config.env.task = task;
-                if task == TaskKind::Drawer {
-                    config.env.scene.kind = SceneKind::Drawer;
-                }
+                set_task(&mut config, task);
             }
             if let Some(objects) = &args.objects {
                 if config.env.task == TaskKind::Drawer {
@@ -130,9 +129,14 @@ pub struct EvalArgs {
     #[arg(long, required_unless_present = "scripted")]
     run: Option<PathBuf>,
     /// The scripted row instead of a trained policy: the approach, then straight down onto the
-    /// target and close (no learning; the affordance models alone).
+    /// target and close (the lift), or close and pull straight back (the drawer); no learning,
+    /// the affordance models alone.
     #[arg(long, conflicts_with = "run", requires = "static_model")]
     scripted: bool,
+    /// Scripted row: lift or drawer (the drawer scene, the 7-D relative action); unset: the
+    /// configuration's `env.task`, lift by default. A run is evaluated on its own task.
+    #[arg(long, requires = "scripted")]
+    task: Option<TaskKind>,
     /// Scripted row: the static-camera affordance run.
     #[arg(long, requires = "scripted")]
     static_model: Option<PathBuf>,
@@ -150,7 +154,7 @@ pub struct EvalArgs {
     /// Drawer: episodes, each in a drawer scene of its own (default 100, the paper's count).
     #[arg(
         long,
-        conflicts_with_all = ["objects", "episodes_per_object", "scripted"],
+        conflicts_with_all = ["objects", "episodes_per_object"],
         value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
     )]
     episodes: Option<usize>,
@@ -197,61 +201,53 @@ pub fn open_trained(dir: &Path) -> Result<PolicyRun> {
     Ok(run)
 }
 
+/// The drawer task with its scene.
+fn set_task(config: &mut PolicyConfig, task: TaskKind) {
+    config.env.task = task;
+    if task == TaskKind::Drawer {
+        config.env.scene.kind = SceneKind::Drawer;
+    }
+}
+
 pub fn eval(args: EvalArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
     let objects = args.objects.as_deref().unwrap_or("seen");
     let episodes_per_object = args.episodes_per_object.unwrap_or(3);
-    let lift_bar = || -> Result<_> {
-        let pool_size = vapo_sim::objects::select(objects)?.len();
-        Ok(progress((pool_size * episodes_per_object) as u64, "eval"))
+    let episodes = args.episodes.unwrap_or(100);
+    // What is evaluated, as the errors name it, and its task's arguments checked.
+    let check = |what: &str, task: TaskKind| -> Result<u64> {
+        if task == TaskKind::Drawer {
+            if args.objects.is_some() || args.episodes_per_object.is_some() {
+                bail!("{what} is on the drawer task: its evaluation has no objects; give --episodes N");
+            }
+            return Ok(episodes as u64);
+        }
+        if args.episodes.is_some() {
+            bail!("{what} is on the lift task: give --objects and --episodes-per-object, not --episodes");
+        }
+        Ok((vapo_sim::objects::select(objects)?.len() * episodes_per_object) as u64)
     };
-    let (steps, report_value, bar) = match &args.run {
+    let (task, steps, report_value) = match &args.run {
         Some(dir) => {
             if args.config.is_set() {
                 bail!("a run is evaluated with its own configuration: drop --config and --set");
             }
             let mut run = open_trained(dir)?;
-            if run.config().env.task == TaskKind::Drawer {
-                if args.objects.is_some() || args.episodes_per_object.is_some() {
-                    bail!(
-                        "{} is a drawer run: its evaluation has no objects; give --episodes N",
-                        dir.display()
-                    );
-                }
-                let episodes = args.episodes.unwrap_or(100);
-                let bar = progress(episodes as u64, "eval");
-                let report_value = run.evaluate_drawer(episodes, args.seed, &mut |done, _| {
-                    bar.set_position(done as u64)
-                })?;
-                bar.finish_and_clear();
-                report(
-                    args.json,
-                    &json!({
-                        "policy": "trained",
-                        "task": "drawer",
-                        "steps": run.steps(),
-                        "episodes": report_value.episodes,
-                        "success_rate": report_value.success_rate,
-                        "approach_failures": report_value.approach_failures,
-                    }),
-                );
-                return Ok(());
-            }
-            if args.episodes.is_some() {
-                bail!(
-                    "{} is a lift run: give --objects and --episodes-per-object, not --episodes",
-                    dir.display()
-                );
-            }
-            let bar = lift_bar()?;
-            let report_value =
-                run.evaluate_objects(objects, episodes_per_object, args.seed, &mut |done, _| {
-                    bar.set_position(done as u64)
-                })?;
-            (Some(run.steps()), report_value, bar)
+            let task = run.config().env.task;
+            let bar = progress(check(&dir.display().to_string(), task)?, "eval");
+            let mut advance = |done: usize, _| bar.set_position(done as u64);
+            let report_value = match task {
+                TaskKind::Drawer => run.evaluate_drawer(episodes, args.seed, &mut advance)?,
+                _ => run.evaluate_objects(objects, episodes_per_object, args.seed, &mut advance)?,
+            };
+            bar.finish_and_clear();
+            (task, Some(run.steps()), report_value)
         }
         None => {
             let mut config: PolicyConfig = args.config.load()?;
+            if let Some(task) = args.task {
+                set_task(&mut config, task);
+            }
             config.method = if args.gripper_model.is_some() {
                 Method::Vapo
             } else {
@@ -263,19 +259,41 @@ pub fn eval(args: EvalArgs) -> Result<()> {
                 &args.gripper_model,
                 "--scripted needs --static-model",
             )?;
-            let bar = lift_bar()?;
-            let report_value = evaluate_scripted(
-                &config,
-                &models,
-                objects,
-                episodes_per_object,
-                args.seed,
-                &mut |done, _| bar.set_position(done as u64),
-            )?;
-            (None, report_value, bar)
+            let task = config.env.task;
+            let bar = progress(check("the scripted row", task)?, "eval");
+            let mut advance = |done: usize, _| bar.set_position(done as u64);
+            let report_value = match task {
+                TaskKind::Drawer => {
+                    evaluate_scripted_drawer(&config, &models, episodes, args.seed, &mut advance)?
+                }
+                _ => evaluate_scripted(
+                    &config,
+                    &models,
+                    objects,
+                    episodes_per_object,
+                    args.seed,
+                    &mut advance,
+                )?,
+            };
+            bar.finish_and_clear();
+            (task, None, report_value)
         }
     };
-    bar.finish_and_clear();
+    let policy = if args.scripted { "scripted" } else { "trained" };
+    if task == TaskKind::Drawer {
+        report(
+            args.json,
+            &json!({
+                "policy": policy,
+                "task": "drawer",
+                "steps": steps,
+                "episodes": report_value.episodes,
+                "success_rate": report_value.success_rate,
+                "approach_failures": report_value.approach_failures,
+            }),
+        );
+        return Ok(());
+    }
     let per_object: serde_json::Map<String, serde_json::Value> = report_value
         .per_object
         .iter()
@@ -289,7 +307,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     report(
         args.json,
         &json!({
-            "policy": if args.scripted { "scripted" } else { "trained" },
+            "policy": policy,
             "steps": steps,
             "episodes": report_value.episodes,
             "success_rate": report_value.success_rate,

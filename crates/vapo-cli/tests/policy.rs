@@ -302,14 +302,38 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert!((0.0..=1.0).contains(&rate));
     fails_naming(
         &["eval", "--run", path(&drawer_dir), "--objects", "marker"],
-        &["drawer run", "--episodes"],
+        &["drawer task", "--episodes"],
     );
     fails_naming(
         &["eval", "--run", path(&run_dir), "--episodes", "2"],
-        &["lift run", "--objects"],
+        &["lift task", "--objects"],
+    );
+    // The drawer's scripted row: on the handle's true centre the pull opens every drawer.
+    let static_model = dir.path().join("static");
+    let scripted_drawer = [
+        "eval",
+        "--scripted",
+        "--task",
+        "drawer",
+        "--static-model",
+        path(&static_model),
+        "--set",
+        "task.target_source=ground-truth-ablation",
+        "--device",
+        "cpu",
+    ];
+    let pulled = last_json(&vapo(
+        &[&scripted_drawer[..], &["--episodes", "2", "--json"]].concat(),
+    ));
+    assert_eq!(pulled["policy"], "scripted");
+    assert_eq!(pulled["task"], "drawer");
+    assert_eq!(pulled["episodes"], 2);
+    assert_eq!(pulled["success_rate"], 1.0, "{pulled}");
+    fails_naming(
+        &[&scripted_drawer[..], &["--objects", "marker"]].concat(),
+        &["scripted row", "drawer task", "--episodes"],
     );
     // Lift-only settings on a drawer run are refused by name.
-    let static_model = dir.path().join("static");
     let refused_dir = dir.path().join("refused");
     let new_drawer = |extra: &[&str]| {
         let mut args = vec![

@@ -14,6 +14,7 @@
 pub mod approach;
 pub mod bench;
 pub mod buffer;
+pub mod compare;
 pub mod env;
 pub mod eval;
 pub mod experiment;

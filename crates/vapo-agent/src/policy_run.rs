@@ -336,7 +336,8 @@ impl PolicyRun {
                     env.obs_spec(),
                     env.action_spec(),
                 )?;
-                let evals = checked_records(dir, &records, &trainer)?;
+                let evals =
+                    checked_records(dir, &records, trainer.step(), trainer.episodes().len())?;
                 (trainer, evals)
             }
             None => (fresh_trainer(&file, &env)?, Vec::new()),
@@ -537,10 +538,7 @@ impl PolicyRun {
             }
         }
         let curve = self.dir.join("learning_curve.png");
-        let name = match self.file.config.method {
-            Method::Vapo => "VAPO",
-            Method::LocalSac => "local-SAC",
-        };
+        let name = self.file.config.method.label();
         let seeds = vec![self
             .evals
             .iter()
@@ -632,6 +630,59 @@ pub fn evaluate_scripted_drawer(
     .map_err(AgentError::env)
 }
 
+/// A run's learning curve as its files hold it at its last checkpoint.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunCurve {
+    pub method: Method,
+    pub seed: u64,
+    pub task: TaskKind,
+    pub eval_every_steps: u64,
+    /// Env steps trained to the last checkpoint (0 before the first).
+    pub steps: u64,
+    pub evals: Vec<EvalPoint>,
+}
+
+/// The learning curve of the run in `dir`, read from run.json, checkpoint.json and
+/// evals.json alone: no networks or affordance models are loaded and no lock is taken, so a
+/// run being trained is read at its last checkpoint (its files are written before the
+/// checkpoint record that names them, and checked against it as a resume checks them).
+pub fn read_curve(dir: &Path) -> Result<RunCurve, AgentError> {
+    let path = dir.join("run.json");
+    let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
+    let file: RunFile =
+        serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
+    let (steps, evals) = match read_record(&dir.join(CHECKPOINT_FILE))? {
+        Some(record) => {
+            let episodes = usize::try_from(record.episodes).map_err(|_| {
+                run_error(
+                    &dir.join(CHECKPOINT_FILE),
+                    format!("field `episodes` is {}: too many", record.episodes),
+                )
+            })?;
+            let evals = checked_records(dir, &record.records_sha256, record.step, episodes)?;
+            (record.step, evals)
+        }
+        None if dir.join(UNRECORDED_CHECKPOINT).is_file() => {
+            return Err(run_error(
+                dir,
+                format!(
+                    "{UNRECORDED_CHECKPOINT} has no checkpoint.json to say which evaluations \
+                     it holds; `vapo train-policy --resume` rewrites it"
+                ),
+            ))
+        }
+        None => (0, Vec::new()),
+    };
+    Ok(RunCurve {
+        method: file.config.method,
+        seed: file.config.seed,
+        task: file.config.env.task,
+        eval_every_steps: file.config.eval_every_steps,
+        steps,
+        evals,
+    })
+}
+
 /// The env of a scripted row, whose script is `task`'s.
 fn scripted_env(
     config: &PolicyConfig,
@@ -710,15 +761,17 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<(PathBuf, Checksums)>, Agen
     }
 }
 
-/// The evaluations of the checkpoint `trainer` was loaded from, with evals.json and
-/// metrics.csv checked against the SHA-256 that checkpoint.json records (`recorded`, empty in
-/// runs recorded without them). Both are written before checkpoint.json, so a run stopped
-/// between them holds newer files than its checkpoint: then their part up to the checkpoint
-/// (its evaluations, its episodes' rows) must match instead.
+/// The evaluations of the checkpoint at env step `step` after `episodes` episodes, with
+/// evals.json and metrics.csv checked against the SHA-256 that checkpoint.json records
+/// (`recorded`, empty in runs recorded without them). Both are written before
+/// checkpoint.json, so a run stopped between them, or still training, holds newer files than
+/// its checkpoint: then their part up to the checkpoint (its evaluations, its episodes' rows)
+/// must match instead.
 fn checked_records(
     dir: &Path,
     recorded: &Checksums,
-    trainer: &Trainer,
+    step: u64,
+    episodes: usize,
 ) -> Result<Vec<EvalPoint>, AgentError> {
     let read = |name: &str| {
         let path = dir.join(name);
@@ -742,7 +795,6 @@ fn checked_records(
             result => result.map_err(|e| run_error(&dir.join(name), e.to_string())),
         }
     };
-    let step = trainer.step();
     let (evals_path, bytes) = read(EVALS_FILE)?;
     let parsed = serde_json::from_slice::<Vec<EvalPoint>>(&bytes).map(|mut evals| {
         // Drop any evaluation taken after the checkpoint.
@@ -757,7 +809,7 @@ fn checked_records(
     if recorded.contains_key(METRICS_FILE) {
         let (_, metrics) = read(METRICS_FILE)?;
         // The header and one row per episode of the checkpoint.
-        let rows = 1 + trainer.episodes().len();
+        let rows = 1 + episodes;
         let length: usize = metrics
             .split_inclusive(|&b| b == b'\n')
             .take(rows)

@@ -39,6 +39,16 @@ pub enum Method {
     LocalSac,
 }
 
+impl Method {
+    /// The method's name in plots and reports.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Vapo => "VAPO",
+            Self::LocalSac => "local-SAC",
+        }
+    }
+}
+
 impl std::str::FromStr for Method {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {

@@ -60,6 +60,9 @@ enum Command {
     /// Evaluate a trained policy: every object of a set as the target in turn (lift), or
     /// drawer scenes (drawer).
     Eval(policy::EvalArgs),
+    /// Policy runs side by side: steps to the success thresholds and their ratio, the points
+    /// where VAPO's mean curve is at or above local-SAC's, and a plot with the seeds' spread.
+    Compare(policy::CompareArgs),
     /// The paper's tidy-up experiment in simulation: a trained policy clears tables into a bin.
     TidyUp(tidy::TidyUpArgs),
     /// The paper's claims end to end (play, labels, models, policies, evaluation), resumable,
@@ -83,6 +86,7 @@ fn main() {
         Command::Label(args) => label::run(args),
         Command::TrainPolicy(args) => policy::train(args),
         Command::Eval(args) => policy::eval(args),
+        Command::Compare(args) => policy::compare(args),
         Command::TidyUp(args) => tidy::run(args),
         Command::Experiment(args) => experiment::run(args),
     };

@@ -1,5 +1,5 @@
-//! `vapo train-policy` and `vapo eval`: the VAPO policy and the local-SAC baseline, on the
-//! lift and the drawer task.
+//! `vapo train-policy`, `vapo eval` and `vapo compare`: the VAPO policy and the local-SAC
+//! baseline, on the lift and the drawer task.
 
 use std::path::{Path, PathBuf};
 
@@ -7,6 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
+use vapo_agent::compare::compare_runs;
 use vapo_agent::policy_run::{
     evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
 };
@@ -15,7 +16,7 @@ use vapo_sim::env::TaskKind;
 use vapo_sim::scene::SceneKind;
 
 use crate::config::ConfigArgs;
-use crate::output::{progress, report};
+use crate::output::{check_outside_data, output_extension, progress, report};
 
 #[derive(Args, Debug)]
 pub struct TrainPolicyArgs {
@@ -316,5 +317,72 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             "per_object": per_object,
         }),
     );
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// Runs of `vapo train-policy` on one task, VAPO's and local-SAC's, any number of seeds
+    /// each (a run still training is read at its last checkpoint).
+    #[arg(required = true, num_args = 1..)]
+    runs: Vec<PathBuf>,
+    /// Writes the learning curves here: each method's mean over seeds, the band between its
+    /// lowest and highest seed.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn compare(args: CompareArgs) -> Result<()> {
+    if let Some(plot) = &args.plot {
+        output_extension(plot, &["png"])?;
+        check_outside_data(plot)?;
+    }
+    let comparison = compare_runs(&args.runs, args.plot.as_deref())?;
+    if args.json {
+        report(true, &serde_json::to_value(&comparison)?);
+        return Ok(());
+    }
+    for m in &comparison.methods {
+        println!(
+            "{}: {} runs (seeds {:?}), env steps trained {:?}",
+            m.method.label(),
+            m.runs.len(),
+            m.seeds,
+            m.steps_trained
+        );
+        for steps in &m.steps_to {
+            println!("  steps to {:.1}: {}", steps.threshold, steps.text());
+        }
+        let mean: Vec<String> = m.mean.iter().map(|(_, s)| format!("{s:.2}")).collect();
+        println!("  mean curve: {}", mean.join(" "));
+    }
+    for speed_up in &comparison.speed_up {
+        println!(
+            "local-SAC's steps over VAPO's to {:.1}: {}",
+            speed_up.threshold, speed_up.text
+        );
+    }
+    if let Some(standing) = &comparison.standing {
+        let behind: Vec<String> = standing
+            .behind
+            .iter()
+            .map(|(step, vapo, local)| format!("{step:.0} ({vapo:.2} against {local:.2})"))
+            .collect();
+        println!(
+            "VAPO's mean at or above local-SAC's at {} of {} points{}",
+            standing.at_or_above,
+            standing.points,
+            if behind.is_empty() {
+                String::new()
+            } else {
+                format!("; behind at {}", behind.join(", "))
+            }
+        );
+    }
+    if let Some(plot) = &args.plot {
+        println!("plot: {}", plot.display());
+    }
     Ok(())
 }

@@ -473,6 +473,45 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "{}",
         String::from_utf8_lossy(&stopped.stderr)
     );
+    // `vapo compare` reads such a run (or one still training) at its checkpoint too.
+    let compared = last_json(&vapo(&["compare", path(&behind), "--json"]));
+    let method = &compared["methods"][0];
+    assert_eq!(method["method"], "vapo");
+    let trained = method["steps_trained"][0].as_u64().unwrap();
+    let later: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(run_dir.join("evals.json")).unwrap()).unwrap();
+    let committed: Vec<f64> = later
+        .iter()
+        .filter(|e| e["step"].as_u64().unwrap() <= trained)
+        .map(|e| e["success_rate"].as_f64().unwrap())
+        .collect();
+    assert!(committed.len() < later.len(), "{compared}");
+    let mean: Vec<f64> = method["mean"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|point| point[1].as_f64().unwrap())
+        .collect();
+    assert_eq!(mean, committed);
+    assert!(compared["standing"].is_null(), "one method: {compared}");
+    let plot = dir.path().join("curves.png");
+    vapo(&[
+        "compare",
+        path(&run_dir),
+        path(&behind),
+        "--plot",
+        path(&plot),
+    ]);
+    assert!(image::open(&plot).is_ok());
+    fails_naming(
+        &["compare", path(&run_dir), path(&drawer_dir)],
+        &[path(&run_dir), path(&drawer_dir), "one task"],
+    );
+    let inside = run_dir.join("curves.png");
+    fails_naming(
+        &["compare", path(&run_dir), "--plot", path(&inside)],
+        &["refusing to write inside"],
+    );
     // A checkpoint.json written before it recorded them still opens.
     let mut old: serde_json::Value = serde_json::from_slice(&saved).unwrap();
     old.as_object_mut()

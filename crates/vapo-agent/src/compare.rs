@@ -1,0 +1,250 @@
+//! Policy runs side by side, as the experiment reports its own: the runs grouped by method,
+//! each method's steps to the evaluation success thresholds over its seeds and local-SAC's
+//! over VAPO's, each method's mean curve over its seeds, and the evaluation points at which
+//! VAPO's mean is at or above local-SAC's; one plot with the spread over seeds.
+//!
+//! Curves are read from the runs' files ([`read_curve`]), so runs still training are compared
+//! at their last checkpoints. The mean curves pair the seeds' evaluations by their index:
+//! every run must evaluate at the same interval.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use vapo_affordance::plot::{write_seed_curves, SeedCurves};
+use vapo_sim::env::TaskKind;
+
+use crate::experiment::report::{SpeedUp, StepsToThreshold, THRESHOLDS};
+use crate::policy_run::{read_curve, task_name, RunCurve};
+use crate::task::Method;
+use crate::AgentError;
+
+/// One method's runs.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MethodCurves {
+    pub method: Method,
+    pub runs: Vec<PathBuf>,
+    pub seeds: Vec<u64>,
+    pub steps_trained: Vec<u64>,
+    pub steps_to: Vec<StepsToThreshold>,
+    /// The mean over seeds of each evaluation all of them have: (mean env step, success).
+    pub mean: Vec<(f64, f64)>,
+}
+
+/// VAPO's mean curve against local-SAC's, at the evaluations both have.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Standing {
+    pub points: usize,
+    pub at_or_above: usize,
+    /// Where VAPO's mean is below: (local-SAC's mean env step, VAPO's, local-SAC's success).
+    pub behind: Vec<(f64, f64, f64)>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Comparison {
+    pub task: String,
+    /// VAPO's, then local-SAC's, each where some run has it.
+    pub methods: Vec<MethodCurves>,
+    /// Per threshold, with both methods.
+    pub speed_up: Vec<SpeedUp>,
+    /// With both methods.
+    pub standing: Option<Standing>,
+}
+
+/// Compares the runs in `dirs` (one task, one evaluation interval) and, with `plot`, writes
+/// their learning curves there as a PNG.
+pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison, AgentError> {
+    let bad = |reason: String| AgentError::Config {
+        field: "runs",
+        reason,
+    };
+    let curves = dirs
+        .iter()
+        .map(|dir| read_curve(dir).map(|curve| (dir.clone(), curve)))
+        .collect::<Result<Vec<(PathBuf, RunCurve)>, _>>()?;
+    let Some((first_dir, first)) = curves.first() else {
+        return Err(bad("no run to compare".into()));
+    };
+    for (dir, curve) in &curves[1..] {
+        if (curve.task, curve.eval_every_steps) != (first.task, first.eval_every_steps) {
+            return Err(bad(format!(
+                "{} is a {} run evaluated every {} steps, {} a {} run evaluated every {}: \
+                 compare runs of one task and one evaluation interval",
+                dir.display(),
+                task_name(curve.task),
+                curve.eval_every_steps,
+                first_dir.display(),
+                task_name(first.task),
+                first.eval_every_steps
+            )));
+        }
+    }
+    let methods: Vec<MethodCurves> = [Method::Vapo, Method::LocalSac]
+        .into_iter()
+        .filter_map(|method| method_curves(method, &curves))
+        .collect();
+    let (speed_up, standing) = match methods.as_slice() {
+        [vapo, local_sac] => (
+            vapo.steps_to
+                .iter()
+                .zip(&local_sac.steps_to)
+                .map(|(v, l)| SpeedUp::new(v, l))
+                .collect(),
+            Some(standing(&vapo.mean, &local_sac.mean)),
+        ),
+        _ => (Vec::new(), None),
+    };
+    if let Some(path) = plot {
+        plot_curves(path, first.task, &methods, &curves)?;
+    }
+    Ok(Comparison {
+        task: task_name(first.task).to_string(),
+        methods,
+        speed_up,
+        standing,
+    })
+}
+
+fn method_curves(method: Method, curves: &[(PathBuf, RunCurve)]) -> Option<MethodCurves> {
+    let runs: Vec<&(PathBuf, RunCurve)> =
+        curves.iter().filter(|(_, c)| c.method == method).collect();
+    if runs.is_empty() {
+        return None;
+    }
+    let with_steps: Vec<_> = runs
+        .iter()
+        .map(|(_, c)| (c.evals.clone(), c.steps))
+        .collect();
+    let common = runs.iter().map(|(_, c)| c.evals.len()).min().unwrap_or(0);
+    let n = runs.len() as f64;
+    let mean = (0..common)
+        .map(|i| {
+            let (step, success) = runs.iter().fold((0.0, 0.0), |(s, r), (_, c)| {
+                (s + c.evals[i].step as f64, r + c.evals[i].success_rate)
+            });
+            (step / n, success / n)
+        })
+        .collect();
+    Some(MethodCurves {
+        method,
+        runs: runs.iter().map(|(dir, _)| dir.clone()).collect(),
+        seeds: runs.iter().map(|(_, c)| c.seed).collect(),
+        steps_trained: runs.iter().map(|(_, c)| c.steps).collect(),
+        steps_to: THRESHOLDS
+            .iter()
+            .map(|&t| StepsToThreshold::new(t, &with_steps))
+            .collect(),
+        mean,
+    })
+}
+
+fn standing(vapo: &[(f64, f64)], local_sac: &[(f64, f64)]) -> Standing {
+    let pairs: Vec<_> = vapo.iter().zip(local_sac).collect();
+    let behind: Vec<(f64, f64, f64)> = pairs
+        .iter()
+        .filter(|((_, v), (_, l))| v < l)
+        .map(|((_, v), (step, l))| (*step, *v, *l))
+        .collect();
+    Standing {
+        points: pairs.len(),
+        at_or_above: pairs.len() - behind.len(),
+        behind,
+    }
+}
+
+fn plot_curves(
+    path: &Path,
+    task: TaskKind,
+    methods: &[MethodCurves],
+    curves: &[(PathBuf, RunCurve)],
+) -> Result<(), AgentError> {
+    let series: Vec<SeedCurves> = methods
+        .iter()
+        .map(|m| SeedCurves {
+            name: m.method.label(),
+            seeds: curves
+                .iter()
+                .filter(|(_, c)| c.method == m.method)
+                .map(|(_, c)| {
+                    c.evals
+                        .iter()
+                        .map(|e| (e.step as f64, e.success_rate))
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect();
+    write_seed_curves(
+        path,
+        &format!("{}: evaluation success", task_name(task)),
+        "env steps",
+        "success rate",
+        (0.0, 1.0),
+        &series,
+    )
+    .map_err(|reason| AgentError::Checkpoint {
+        path: path.to_path_buf(),
+        reason,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy_run::EvalPoint;
+
+    fn run(method: Method, seed: u64, rates: &[f64]) -> (PathBuf, RunCurve) {
+        let evals: Vec<EvalPoint> = rates
+            .iter()
+            .enumerate()
+            .map(|(i, &success_rate)| EvalPoint {
+                step: 1000 * i as u64 + seed,
+                episode: i as u64,
+                success_rate,
+                approach_failures: 0,
+            })
+            .collect();
+        let curve = RunCurve {
+            method,
+            seed,
+            task: TaskKind::Lift,
+            eval_every_steps: 1000,
+            steps: 1000 * rates.len() as u64,
+            evals,
+        };
+        (PathBuf::from(format!("{}-{seed}", method.label())), curve)
+    }
+
+    #[test]
+    fn seeds_are_averaged_by_evaluation_and_vapo_is_placed_against_local_sac_point_by_point() {
+        let curves = [
+            run(Method::Vapo, 0, &[0.0, 0.75, 0.5, 0.75]),
+            run(Method::Vapo, 1, &[0.0, 0.25, 0.5]),
+            run(Method::LocalSac, 0, &[0.0, 0.0, 0.5, 0.75]),
+            run(Method::LocalSac, 1, &[0.0, 0.25, 0.75, 0.75]),
+        ];
+        let vapo = method_curves(Method::Vapo, &curves).unwrap();
+        let local_sac = method_curves(Method::LocalSac, &curves).unwrap();
+        // Up to the shortest seed's evaluations, at the seeds' mean step.
+        assert_eq!(vapo.mean, [(0.5, 0.0), (1000.5, 0.5), (2000.5, 0.5)]);
+        assert_eq!(vapo.seeds, [0, 1]);
+        assert_eq!(vapo.steps_trained, [4000, 3000]);
+        // 0.5 first at 1 000 and 2 001 (VAPO), 2 000 and 2 001 (local-SAC).
+        assert_eq!(vapo.steps_to[0].mean, Some(1500.5));
+        assert_eq!(local_sac.steps_to[0].mean, Some(2000.5));
+        let standing = standing(&vapo.mean, &local_sac.mean);
+        assert_eq!((standing.points, standing.at_or_above), (3, 2));
+        assert_eq!(standing.behind, [(2000.5, 0.5, 0.625)]);
+        assert!(method_curves(Method::LocalSac, &curves[..2]).is_none());
+    }
+
+    #[test]
+    fn no_runs_and_a_missing_run_are_refused_by_name() {
+        assert!(matches!(
+            compare_runs(&[], None),
+            Err(AgentError::Config { field: "runs", .. })
+        ));
+        let missing = PathBuf::from("/nonexistent/vapo-run");
+        let error = compare_runs(&[missing.clone()], None).unwrap_err();
+        assert!(error.to_string().contains("run.json"), "{error}");
+    }
+}

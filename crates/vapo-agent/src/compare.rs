@@ -243,8 +243,8 @@ mod tests {
             compare_runs(&[], None),
             Err(AgentError::Config { field: "runs", .. })
         ));
-        let missing = PathBuf::from("/nonexistent/vapo-run");
-        let error = compare_runs(&[missing.clone()], None).unwrap_err();
+        let missing = [PathBuf::from("/nonexistent/vapo-run")];
+        let error = compare_runs(&missing, None).unwrap_err();
         assert!(error.to_string().contains("run.json"), "{error}");
     }
 }

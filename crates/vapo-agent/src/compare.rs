@@ -14,7 +14,7 @@ use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_sim::env::TaskKind;
 
 use crate::experiment::report::{SpeedUp, StepsToThreshold, THRESHOLDS};
-use crate::policy_run::{read_curve, task_name, RunCurve};
+use crate::policy_run::{read_curve, task_name, EvalPoint, RunCurve};
 use crate::task::Method;
 use crate::AgentError;
 
@@ -37,6 +37,25 @@ pub struct Standing {
     pub at_or_above: usize,
     /// Where VAPO's mean is below: (local-SAC's mean env step, VAPO's, local-SAC's success).
     pub behind: Vec<(f64, f64, f64)>,
+}
+
+impl Standing {
+    /// `at or above local-SAC's at 14 of 16 evaluations; behind at 8003 (0.40 against 0.47)`.
+    pub fn text(&self) -> String {
+        let behind: Vec<String> = self
+            .behind
+            .iter()
+            .map(|(step, vapo, local)| format!("{step:.0} ({vapo:.2} against {local:.2})"))
+            .collect();
+        let mut text = format!(
+            "at or above local-SAC's at {} of {} evaluations",
+            self.at_or_above, self.points
+        );
+        if !behind.is_empty() {
+            text.push_str(&format!("; behind at {}", behind.join(", ")));
+        }
+        text
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -114,16 +133,12 @@ fn method_curves(method: Method, curves: &[(PathBuf, RunCurve)]) -> Option<Metho
         .iter()
         .map(|(_, c)| (c.evals.clone(), c.steps))
         .collect();
-    let common = runs.iter().map(|(_, c)| c.evals.len()).min().unwrap_or(0);
-    let n = runs.len() as f64;
-    let mean = (0..common)
-        .map(|i| {
-            let (step, success) = runs.iter().fold((0.0, 0.0), |(s, r), (_, c)| {
-                (s + c.evals[i].step as f64, r + c.evals[i].success_rate)
-            });
-            (step / n, success / n)
-        })
-        .collect();
+    let mean = mean_curve(
+        &runs
+            .iter()
+            .map(|(_, c)| c.evals.as_slice())
+            .collect::<Vec<_>>(),
+    );
     Some(MethodCurves {
         method,
         runs: runs.iter().map(|(dir, _)| dir.clone()).collect(),
@@ -137,7 +152,22 @@ fn method_curves(method: Method, curves: &[(PathBuf, RunCurve)]) -> Option<Metho
     })
 }
 
-fn standing(vapo: &[(f64, f64)], local_sac: &[(f64, f64)]) -> Standing {
+/// The mean over seeds of each evaluation every seed has: (mean env step, mean success).
+pub fn mean_curve(seeds: &[&[EvalPoint]]) -> Vec<(f64, f64)> {
+    let common = seeds.iter().map(|evals| evals.len()).min().unwrap_or(0);
+    let n = seeds.len() as f64;
+    (0..common)
+        .map(|i| {
+            let (step, success) = seeds.iter().fold((0.0, 0.0), |(s, r), evals| {
+                (s + evals[i].step as f64, r + evals[i].success_rate)
+            });
+            (step / n, success / n)
+        })
+        .collect()
+}
+
+/// VAPO's mean curve against local-SAC's, point by point ([`mean_curve`]).
+pub fn standing(vapo: &[(f64, f64)], local_sac: &[(f64, f64)]) -> Standing {
     let pairs: Vec<_> = vapo.iter().zip(local_sac).collect();
     let behind: Vec<(f64, f64, f64)> = pairs
         .iter()
@@ -190,7 +220,6 @@ fn plot_curves(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy_run::EvalPoint;
 
     fn run(method: Method, seed: u64, rates: &[f64]) -> (PathBuf, RunCurve) {
         let evals: Vec<EvalPoint> = rates
@@ -234,6 +263,10 @@ mod tests {
         let standing = standing(&vapo.mean, &local_sac.mean);
         assert_eq!((standing.points, standing.at_or_above), (3, 2));
         assert_eq!(standing.behind, [(2000.5, 0.5, 0.625)]);
+        assert_eq!(
+            standing.text(),
+            "at or above local-SAC's at 2 of 3 evaluations; behind at 2000 (0.50 against 0.62)"
+        );
         assert!(method_curves(Method::LocalSac, &curves[..2]).is_none());
     }
 

@@ -365,21 +365,7 @@ pub fn compare(args: CompareArgs) -> Result<()> {
         );
     }
     if let Some(standing) = &comparison.standing {
-        let behind: Vec<String> = standing
-            .behind
-            .iter()
-            .map(|(step, vapo, local)| format!("{step:.0} ({vapo:.2} against {local:.2})"))
-            .collect();
-        println!(
-            "VAPO's mean at or above local-SAC's at {} of {} points{}",
-            standing.at_or_above,
-            standing.points,
-            if behind.is_empty() {
-                String::new()
-            } else {
-                format!("; behind at {}", behind.join(", "))
-            }
-        );
+        println!("VAPO's mean curve: {}", standing.text());
     }
     if let Some(plot) = &args.plot {
         println!("plot: {}", plot.display());

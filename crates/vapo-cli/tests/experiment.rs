@@ -146,6 +146,25 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     };
     assert_eq!(lift["vapo"]["steps_to"][0]["per_seed"][0], first_at(0.5));
     assert_eq!(lift["vapo"]["steps_to"][1]["per_seed"][0], first_at(0.6));
+    // VAPO's curve against local-SAC's, evaluation by evaluation (one seed each).
+    let rates = |method: &str| -> Vec<f64> {
+        read_json(&dir.join(format!("lift-seen/{method}-seed0/evals.json")))
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["success_rate"].as_f64().unwrap())
+            .collect()
+    };
+    let (vapo_rates, local_rates) = (rates("vapo"), rates("local-sac"));
+    let points = vapo_rates.len().min(local_rates.len());
+    let at_or_above = (0..points)
+        .filter(|&i| vapo_rates[i] >= local_rates[i])
+        .count();
+    assert!(points > 1, "{vapo_rates:?}");
+    assert_eq!(lift["standing"]["points"], points);
+    assert_eq!(lift["standing"]["at_or_above"], at_or_above);
+    let standing_text = format!("at or above local-SAC's at {at_or_above} of {points} evaluations");
+    assert!(report.contains(&standing_text), "{report}");
     let final_eval = read_json(&dir.join("lift-seen/eval/vapo-seed0.json"));
     assert_eq!(
         lift["vapo"]["success"]["mean"],

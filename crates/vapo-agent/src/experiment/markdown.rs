@@ -141,6 +141,13 @@ fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
         paper,
     );
     line(out, "");
+    line(
+        out,
+        format!(
+            "VAPO's mean curve over seeds is {}.\n",
+            lift.standing.text()
+        ),
+    );
     let paper_ratio = lift.paper.steps_to_0_6.map(|_| (0.6, "4x"));
     speed_up_and_curves(
         out,

@@ -45,6 +45,7 @@ use stages::{
 };
 pub use stages::{Action, StageRecord};
 
+use crate::compare::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
 use crate::policy_run::{EvalPoint, Models, PolicyConfig, PolicyRun};
 use crate::task::Method;
@@ -162,6 +163,8 @@ pub struct LiftResult {
     pub vapo: MethodResult,
     pub local_sac: MethodResult,
     pub speed_up: Vec<SpeedUp>,
+    /// VAPO's mean curve against local-SAC's.
+    pub standing: Standing,
     pub per_object: Vec<ObjectRow>,
     pub learning_curves: PathBuf,
 }
@@ -983,6 +986,9 @@ impl Runner<'_, '_> {
         let (v, l) = (finals(&vapo, &runs)?, finals(&local_sac, &runs)?);
         let per_object = object_table(&v.iter().collect::<Vec<_>>(), &l.iter().collect::<Vec<_>>());
         let speed_up = speed_ups(&vapo, &local_sac);
+        let mean =
+            |m: &MethodResult| mean_curve(&m.curves.iter().map(Vec::as_slice).collect::<Vec<_>>());
+        let standing = standing(&mean(&vapo), &mean(&local_sac));
         let result = LiftResult {
             claim,
             objects,
@@ -991,6 +997,7 @@ impl Runner<'_, '_> {
             vapo,
             local_sac,
             speed_up,
+            standing,
             per_object,
             learning_curves: curves,
         };

@@ -288,6 +288,7 @@ pub struct ScriptedPull {
 }
 
 impl ScriptedPull {
+    /// `depth` as for [`ScriptedGrasp::new`]; `close_steps` closing before the pull begins.
     pub fn new(depth: f64, close_steps: usize) -> Self {
         Self {
             descent: Descent::new(depth),

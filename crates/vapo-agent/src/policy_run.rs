@@ -924,6 +924,26 @@ mod tests {
     }
 
     #[test]
+    fn a_scripted_row_of_the_other_task_is_refused_before_a_model_loads() {
+        let models = Models {
+            static_model: PathBuf::from("/nonexistent/static_model"),
+            gripper_model: None,
+        };
+        let lift = evaluate_scripted(&drawer(), &models, "seen", 1, 0, &mut |_, _| {});
+        let pull =
+            evaluate_scripted_drawer(&PolicyConfig::default(), &models, 1, 0, &mut |_, _| {});
+        for (result, task) in [(lift, "drawer"), (pull, "lift")] {
+            match result {
+                Err(AgentError::Config { field, reason }) => {
+                    assert_eq!(field, "env.task");
+                    assert!(reason.starts_with(&format!("is {task}")), "{reason}");
+                }
+                other => panic!("not refused by env.task: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
     fn a_drawer_config_names_each_lift_only_setting_it_refuses() {
         drawer().validate().unwrap();
         let mut config = drawer();

@@ -6,6 +6,7 @@ use std::path::Path;
 use super::report::{line, object_table_markdown, or_dash, table, SpeedUp, Spread};
 use super::{DrawerResult, ExperimentConfig, LiftResult, Summary, ZeroShotResult};
 use crate::experiment::report::MethodResult;
+use crate::task::Method;
 
 /// The report of a finished run.
 pub fn report(summary: &Summary, config: &ExperimentConfig) -> String {
@@ -114,7 +115,17 @@ fn methods_table(
         per_seed(&vapo.steps_trained),
         per_seed(&local_sac.steps_trained),
     ]);
-    table(out, &["figure", "paper", "VAPO", "local-SAC"], &rows);
+    table(out, &figure_header(), &rows);
+}
+
+/// The header of a table that sets the paper's figure beside each method's.
+fn figure_header() -> [&'static str; 4] {
+    [
+        "figure",
+        "paper",
+        Method::Vapo.label(),
+        Method::LocalSac.label(),
+    ]
 }
 
 fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
@@ -224,7 +235,7 @@ fn zero_shot_section(out: &mut String, zero_shot: &ZeroShotResult) {
                 spread(&set.local_sac.success, 2),
             ],
         ];
-        table(out, &["figure", "paper", "VAPO", "local-SAC"], &rows);
+        table(out, &figure_header(), &rows);
         line(out, "");
         object_table_markdown(
             out,

@@ -933,11 +933,11 @@ impl Runner<'_, '_> {
             (0.0, 1.0),
             &[
                 SeedCurves {
-                    name: "VAPO",
+                    name: Method::Vapo.label(),
                     seeds: seeds(&vapo),
                 },
                 SeedCurves {
-                    name: "local-SAC",
+                    name: Method::LocalSac.label(),
                     seeds: seeds(&local_sac),
                 },
             ],

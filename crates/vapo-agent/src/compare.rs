@@ -10,11 +10,10 @@
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
-use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_sim::env::TaskKind;
 
 use crate::experiment::report::{SpeedUp, StepsToThreshold, THRESHOLDS};
-use crate::policy_run::{read_curve, task_name, EvalPoint, RunCurve};
+use crate::policy_run::{read_curve, task_name, write_success_curves, EvalPoint, RunCurve};
 use crate::task::Method;
 use crate::AgentError;
 
@@ -187,28 +186,20 @@ fn plot_curves(
     methods: &[MethodCurves],
     curves: &[(PathBuf, RunCurve)],
 ) -> Result<(), AgentError> {
-    let series: Vec<SeedCurves> = methods
+    let series: Vec<(Method, Vec<&[EvalPoint]>)> = methods
         .iter()
-        .map(|m| SeedCurves {
-            name: m.method.label(),
-            seeds: curves
+        .map(|m| {
+            let seeds = curves
                 .iter()
                 .filter(|(_, c)| c.method == m.method)
-                .map(|(_, c)| {
-                    c.evals
-                        .iter()
-                        .map(|e| (e.step as f64, e.success_rate))
-                        .collect()
-                })
-                .collect(),
+                .map(|(_, c)| c.evals.as_slice())
+                .collect();
+            (m.method, seeds)
         })
         .collect();
-    write_seed_curves(
+    write_success_curves(
         path,
         &format!("{}: evaluation success", task_name(task)),
-        "env steps",
-        "success rate",
-        (0.0, 1.0),
         &series,
     )
     .map_err(|reason| AgentError::Checkpoint {

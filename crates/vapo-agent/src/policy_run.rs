@@ -222,6 +222,38 @@ pub struct EvalPoint {
     pub approach_failures: usize,
 }
 
+/// Writes evaluation-success curves over env steps as a PNG: for each method, the mean and
+/// spread of its seeds' evaluations. A run's own curve, `vapo compare`'s and the experiment's.
+pub fn write_success_curves(
+    path: &Path,
+    title: &str,
+    methods: &[(Method, Vec<&[EvalPoint]>)],
+) -> Result<(), String> {
+    let series: Vec<SeedCurves> = methods
+        .iter()
+        .map(|(method, seeds)| SeedCurves {
+            name: method.label(),
+            seeds: seeds
+                .iter()
+                .map(|evals| {
+                    evals
+                        .iter()
+                        .map(|e| (e.step as f64, e.success_rate))
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect();
+    write_seed_curves(
+        path,
+        title,
+        "env steps",
+        "success rate",
+        (0.0, 1.0),
+        &series,
+    )
+}
+
 /// Where a run stands, for progress reports.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Progress {
@@ -538,19 +570,10 @@ impl PolicyRun {
             }
         }
         let curve = self.dir.join("learning_curve.png");
-        let name = self.file.config.method.label();
-        let seeds = vec![self
-            .evals
-            .iter()
-            .map(|e| (e.step as f64, e.success_rate))
-            .collect()];
-        write_seed_curves(
+        write_success_curves(
             &curve,
             "evaluation success",
-            "env steps",
-            "success rate",
-            (0.0, 1.0),
-            &[SeedCurves { name, seeds }],
+            &[(self.file.config.method, vec![self.evals.as_slice()])],
         )
         .map_err(|reason| run_error(&curve, reason))
     }

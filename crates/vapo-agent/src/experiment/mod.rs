@@ -30,7 +30,6 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 use vapo_affordance::labels::{self, label_play_data, read_split, Split};
-use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_affordance::run::{run_config, DataInfo, TrainingRun, CHECKPOINT_FILE, RUN_FILE};
 use vapo_play::reader::{read_manifest, Dataset};
 use vapo_play::recorder::{collect, CollectConfig};
@@ -47,7 +46,7 @@ pub use stages::{Action, StageRecord};
 
 use crate::compare::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
-use crate::policy_run::{EvalPoint, Models, PolicyConfig, PolicyRun};
+use crate::policy_run::{write_success_curves, EvalPoint, Models, PolicyConfig, PolicyRun};
 use crate::task::Method;
 use crate::AgentError;
 
@@ -919,27 +918,15 @@ impl Runner<'_, '_> {
         let local_sac = results.pop().expect("two methods");
         let vapo = results.pop().expect("two methods");
         let curves = self.dir.join(claim).join("learning_curves.png");
-        let seeds = |m: &MethodResult| {
-            m.curves
-                .iter()
-                .map(|c| c.iter().map(|e| (e.step as f64, e.success_rate)).collect())
-                .collect()
-        };
-        write_seed_curves(
+        fn seeds(m: &MethodResult) -> Vec<&[EvalPoint]> {
+            m.curves.iter().map(Vec::as_slice).collect()
+        }
+        write_success_curves(
             &curves,
             &format!("{claim}: evaluation success"),
-            "env steps",
-            "success rate",
-            (0.0, 1.0),
             &[
-                SeedCurves {
-                    name: Method::Vapo.label(),
-                    seeds: seeds(&vapo),
-                },
-                SeedCurves {
-                    name: Method::LocalSac.label(),
-                    seeds: seeds(&local_sac),
-                },
+                (Method::Vapo, seeds(&vapo)),
+                (Method::LocalSac, seeds(&local_sac)),
             ],
         )
         .map_err(|reason| ExperimentError::Record {

@@ -74,9 +74,9 @@ pub struct SeedCurves<'a> {
     pub seeds: Vec<Vec<(f64, f64)>>,
 }
 
-/// Writes a PNG of each method's mean over seeds at every x that any seed has, with the band
-/// between the lowest and the highest seed shaded, through a temporary file. `y_range` is the
-/// vertical axis.
+/// Writes a PNG of each method's mean over seeds, over the span of steps all its seeds cover,
+/// with the band between the lowest and the highest seed shaded, through a temporary file.
+/// `y_range` is the vertical axis.
 pub fn write_seed_curves(
     path: &Path,
     title: &str,
@@ -139,11 +139,24 @@ pub fn write_seed_curves(
     })
 }
 
-/// (x, mean, lowest, highest) at every x any seed has, in x order, over the seeds whose
-/// curve spans x: each is read there by linear interpolation between its own points, since
-/// seeds evaluate at slightly different steps (an evaluation waits for the episode's end).
+/// (x, mean, lowest, highest) in x order at every x any seed has within the span every seed
+/// covers: each seed is read there by linear interpolation between its own points, since
+/// seeds evaluate at slightly different steps (an evaluation waits for the episode's end). A
+/// mean over fewer seeds past that span would jump to one seed's value at the ends.
 fn seed_summary(seeds: &[Vec<(f64, f64)>]) -> Vec<(f64, f64, f64, f64)> {
-    let mut xs: Vec<f64> = seeds.iter().flatten().map(|&(x, _)| x).collect();
+    let ends = |pick: fn(&[(f64, f64)]) -> Option<&(f64, f64)>| {
+        seeds
+            .iter()
+            .filter_map(move |curve| pick(curve).map(|&(x, _)| x))
+    };
+    let start = ends(<[_]>::first).fold(f64::NEG_INFINITY, f64::max);
+    let end = ends(<[_]>::last).fold(f64::INFINITY, f64::min);
+    let mut xs: Vec<f64> = seeds
+        .iter()
+        .flatten()
+        .map(|&(x, _)| x)
+        .filter(|x| (start..=end).contains(x))
+        .collect();
     xs.sort_by(f64::total_cmp);
     xs.dedup();
     xs.into_iter()
@@ -276,18 +289,21 @@ mod tests {
     }
 
     #[test]
-    fn the_seed_summary_gives_the_mean_and_the_range_at_every_step() {
+    fn the_seed_summary_gives_the_mean_and_the_range_where_every_seed_has_a_curve() {
         let seeds = vec![
             vec![(0.0, 0.0), (10.0, 0.2), (20.0, 0.6)],
             vec![(0.0, 0.0), (10.0, 0.4)],
         ];
         let summary = seed_summary(&seeds);
-        assert_eq!(summary.len(), 3);
+        assert_eq!(
+            summary.len(),
+            2,
+            "the first seed's 20 is past the second's curve"
+        );
         assert_eq!(summary[0], (0.0, 0.0, 0.0, 0.0));
         let (x, mean, low, high) = summary[1];
         assert_eq!((x, low, high), (10.0, 0.2, 0.4));
         assert!((mean - 0.3).abs() < 1e-12);
-        assert_eq!(summary[2], (20.0, 0.6, 0.6, 0.6));
     }
 
     #[test]
@@ -298,14 +314,13 @@ mod tests {
         ];
         let summary = seed_summary(&seeds);
         let xs: Vec<f64> = summary.iter().map(|s| s.0).collect();
-        assert_eq!(xs, [0.0, 2005.0, 2075.0, 4028.0, 4094.0]);
+        // The curves end at 4028, where the second seed's last evaluation is.
+        assert_eq!(xs, [0.0, 2005.0, 2075.0, 4028.0]);
         // At 4028 the first seed lies between its 2005 and 4094 points.
         let first = 0.4 * (4028.0 - 2005.0) / (4094.0 - 2005.0);
         let (_, mean, low, high) = summary[3];
         assert!((mean - (first + 0.2) / 2.0).abs() < 1e-12);
         assert_eq!((low, high), (0.2, first));
-        // Past the second seed's last evaluation only the first seed counts.
-        assert_eq!(summary[4], (4094.0, 0.4, 0.4, 0.4));
     }
 
     #[test]

@@ -144,13 +144,14 @@ pub fn write_seed_curves(
 /// seeds evaluate at slightly different steps (an evaluation waits for the episode's end). A
 /// mean over fewer seeds past that span would jump to one seed's value at the ends.
 fn seed_summary(seeds: &[Vec<(f64, f64)>]) -> Vec<(f64, f64, f64, f64)> {
-    let ends = |pick: fn(&[(f64, f64)]) -> Option<&(f64, f64)>| {
-        seeds
-            .iter()
-            .filter_map(move |curve| pick(curve).map(|&(x, _)| x))
-    };
-    let start = ends(<[_]>::first).fold(f64::NEG_INFINITY, f64::max);
-    let end = ends(<[_]>::last).fold(f64::INFINITY, f64::min);
+    let start = seeds
+        .iter()
+        .filter_map(|curve| curve.first())
+        .fold(f64::NEG_INFINITY, |start, &(x, _)| start.max(x));
+    let end = seeds
+        .iter()
+        .filter_map(|curve| curve.last())
+        .fold(f64::INFINITY, |end, &(x, _)| end.min(x));
     let mut xs: Vec<f64> = seeds
         .iter()
         .flatten()

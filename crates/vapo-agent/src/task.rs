@@ -74,6 +74,28 @@ pub enum TargetSource {
     GroundTruthAblation,
 }
 
+/// Which of the static camera's centres a training episode approaches (evaluation always
+/// takes the most robust, or the one nearest the named object).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrainingTarget {
+    /// Uniformly at random, as the authors train: every afforded region gets tried.
+    Random,
+    /// The most robust, as evaluation chooses: for a scene whose task has one region that a
+    /// binary model cannot tell from the rest (the drawer's handle beside the objects that
+    /// its play also grasped), so that training episodes start where evaluation's do.
+    MostRobust,
+}
+
+impl TrainingTarget {
+    fn choice(self) -> TargetChoice {
+        match self {
+            Self::Random => TargetChoice::Random,
+            Self::MostRobust => TargetChoice::MostRobust,
+        }
+    }
+}
+
 /// Settings of the local task around the env.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -81,6 +103,7 @@ pub struct TaskConfig {
     pub approach: ApproachConfig,
     pub reward: RewardConfig,
     pub target_source: TargetSource,
+    pub training_target: TrainingTarget,
     /// Radius of the sphere around the target the local policy acts in (the authors' 0.10 m).
     pub neighbourhood_radius: f64,
     /// Local-policy steps per episode (the paper's 100).
@@ -93,6 +116,7 @@ impl Default for TaskConfig {
             approach: ApproachConfig::default(),
             reward: RewardConfig::default(),
             target_source: TargetSource::Affordance,
+            training_target: TrainingTarget::Random,
             neighbourhood_radius: 0.1,
             max_policy_steps: 100,
         }
@@ -565,8 +589,8 @@ pub fn env_action(action: &HybridAction, mode: ActionMode) -> Result<Action, Age
 }
 
 /// The local task as the training loop's [`Environment`]: a reset draws scenes until an
-/// approach succeeds (each failed one counted), targets picked at random among the static
-/// camera's centres.
+/// approach succeeds (each failed one counted), targets picked among the static camera's
+/// centres as `task.training_target` says.
 pub struct TrainingTask {
     pub task: LocalTask,
     failed_starts: u32,
@@ -601,11 +625,12 @@ impl Environment for TrainingTask {
 
     fn reset(&mut self, seed: u64) -> Result<Observation, AgentError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let choice = self.task.config.training_target.choice();
         for _ in 0..Self::MAX_ATTEMPTS {
             let scene_seed = rng.next_u64();
             match self
                 .task
-                .reset(scene_seed, TargetChoice::Random, &mut rng)
+                .reset(scene_seed, choice, &mut rng)
                 .map_err(AgentError::env)?
             {
                 Start::Ready { obs, .. } => return obs.to_observation(),
@@ -852,6 +877,43 @@ pub(crate) mod tests {
             }
         }
         assert!(checked > 0, "no episode got past the approach");
+    }
+
+    #[test]
+    fn a_training_reset_approaches_the_most_robust_centre_when_the_config_says_so() {
+        let targets = |training_target| {
+            let config = TaskConfig {
+                max_policy_steps: FAST,
+                training_target,
+                ..TaskConfig::default()
+            };
+            let mut training =
+                TrainingTask::new(task_with(TaskKind::Lift, Method::LocalSac, config.clone()));
+            let mut replay = task_with(TaskKind::Lift, Method::LocalSac, config);
+            (0..4)
+                .map(|seed| {
+                    training.reset(seed).unwrap();
+                    // The same scenes and generator, with the choice spelt out.
+                    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                    let replayed = loop {
+                        let scene = rng.next_u64();
+                        let start = replay
+                            .reset(scene, training_target.choice(), &mut rng)
+                            .unwrap();
+                        if let Start::Ready { .. } = start {
+                            break replay.target().unwrap();
+                        }
+                    };
+                    assert_eq!(training.task.target(), Some(replayed));
+                    replayed
+                })
+                .collect::<Vec<_>>()
+        };
+        let (random, most_robust) = (
+            targets(TrainingTarget::Random),
+            targets(TrainingTarget::MostRobust),
+        );
+        assert_ne!(random, most_robust, "the setting changed no target");
     }
 
     #[test]

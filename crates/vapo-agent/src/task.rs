@@ -881,7 +881,7 @@ pub(crate) mod tests {
 
     #[test]
     fn a_training_reset_approaches_the_most_robust_centre_when_the_config_says_so() {
-        let targets = |training_target| {
+        let targets = |training_target, choice| {
             let config = TaskConfig {
                 max_policy_steps: FAST,
                 training_target,
@@ -897,9 +897,7 @@ pub(crate) mod tests {
                     let mut rng = ChaCha8Rng::seed_from_u64(seed);
                     let replayed = loop {
                         let scene = rng.next_u64();
-                        let start = replay
-                            .reset(scene, training_target.choice(), &mut rng)
-                            .unwrap();
+                        let start = replay.reset(scene, choice, &mut rng).unwrap();
                         if let Start::Ready { .. } = start {
                             break replay.target().unwrap();
                         }
@@ -910,8 +908,8 @@ pub(crate) mod tests {
                 .collect::<Vec<_>>()
         };
         let (random, most_robust) = (
-            targets(TrainingTarget::Random),
-            targets(TrainingTarget::MostRobust),
+            targets(TrainingTarget::Random, TargetChoice::Random),
+            targets(TrainingTarget::MostRobust, TargetChoice::MostRobust),
         );
         assert_ne!(random, most_robust, "the setting changed no target");
     }

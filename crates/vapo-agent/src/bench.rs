@@ -1,6 +1,7 @@
 //! Timing of SAC's update, of one action and of one step of the policy's training loop, for
 //! `vapo bench nn` (speed is measured there, never in tests).
 
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
@@ -17,9 +18,12 @@ use crate::env::{EnvStep, Environment};
 use crate::obs::{ActionSpec, Gripper, HybridAction, ObsSpec, Observation};
 use crate::policy_run::{build_task, PolicyConfig};
 use crate::run::Trainer;
-use crate::sac::{Sac, SacConfig};
+use crate::sac::{Sac, SacConfig, UpdatePart};
 use crate::task::{Method, TargetSource};
 use crate::AgentError;
+use vapo_sim::control::Action;
+use vapo_sim::env::{Cameras, Env};
+use vapo_sim::render::Camera as RenderCamera;
 
 /// The paper's observation (RGB, depth, affordance mask; robot state and target distance)
 /// and action (4 continuous and the gripper).
@@ -41,20 +45,37 @@ fn random_observation(spec: &ObsSpec, rng: &mut ChaCha8Rng) -> Observation {
     }
 }
 
-/// Milliseconds of one update (batch sampling excluded) averaged over `reps` after one
-/// warm-up, and of one deterministic action, for an agent under `config` with random weights
-/// and a buffer of random transitions.
+/// One update and what surrounds it, in milliseconds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UpdateTiming {
+    /// One update, batch sampling excluded.
+    pub update_ms: f64,
+    /// Each part of an update ([`UpdatePart`]), timed within the same updates.
+    pub parts_ms: Vec<(UpdatePart, f64)>,
+    /// One transition pushed into the replay.
+    pub replay_push_ms: f64,
+    /// One batch sampled (with the random shift) onto the device.
+    pub replay_sample_ms: f64,
+    /// One deterministic action (evaluation), and one sampled (training).
+    pub act_ms: f64,
+    pub act_sample_ms: f64,
+}
+
+/// [`UpdateTiming`] for an agent under `config` with random weights and a buffer of random
+/// transitions, averaged over `reps` updates after one warm-up.
 pub fn bench_update(
     config: &SacConfig,
     obs_spec: ObsSpec,
     action_spec: ActionSpec,
     reps: usize,
-) -> Result<(f64, f64), AgentError> {
+) -> Result<UpdateTiming, AgentError> {
+    let reps = reps.max(1);
     let mut sac = Sac::new(config.clone(), obs_spec, action_spec, 0)?;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let transitions = 2 * config.batch_size;
     let mut buffer = ReplayBuffer::new(obs_spec, action_spec, transitions, config.shift_px, 0)?;
     let mut obs = random_observation(&obs_spec, &mut rng);
+    let mut push_s = 0.0;
     for step in 0..transitions {
         let next = random_observation(&obs_spec, &mut rng);
         let action = HybridAction {
@@ -63,27 +84,56 @@ pub fn bench_update(
                 .collect(),
             gripper: action_spec.gripper.then(|| Gripper::from_index(step % 2)),
         };
-        buffer.push(&obs, &action, rng.random(), &next, step % 50 == 49, false)?;
+        let reward = rng.random();
+        let start = Instant::now();
+        buffer.push(&obs, &action, reward, &next, step % 50 == 49, false)?;
+        push_s += start.elapsed().as_secs_f64();
         obs = next;
     }
-    let mut total = 0.0;
+    let (mut update_s, mut sample_s) = (0.0, 0.0);
+    let mut parts_s: BTreeMap<UpdatePart, f64> = BTreeMap::new();
     for rep in 0..=reps {
+        let start = Instant::now();
         let batch = buffer.sample(config.batch_size, sac.device())?;
+        let sampled = start.elapsed().as_secs_f64();
         let start = Instant::now();
         sac.update(&batch);
+        let updated = start.elapsed().as_secs_f64();
+        let mut last = Instant::now();
+        let mut parts = Vec::with_capacity(UpdatePart::ALL.len());
+        sac.update_marked(&batch, &mut |part| {
+            parts.push((part, last.elapsed().as_secs_f64()));
+            last = Instant::now();
+        });
         if rep > 0 {
-            total += start.elapsed().as_secs_f64();
+            sample_s += sampled;
+            update_s += updated;
+            for (part, seconds) in parts {
+                *parts_s.entry(part).or_default() += seconds;
+            }
         }
     }
-    let update_ms = 1000.0 * total / reps as f64;
-    let act_reps = 10 * reps;
-    sac.act(&obs, true)?;
-    let start = Instant::now();
-    for _ in 0..act_reps {
-        sac.act(&obs, true)?;
-    }
-    let act_ms = 1000.0 * start.elapsed().as_secs_f64() / act_reps as f64;
-    Ok((update_ms, act_ms))
+    let ms = |seconds: f64, n: usize| 1000.0 * seconds / n as f64;
+    let act_ms = |sac: &mut Sac, deterministic: bool| -> Result<f64, AgentError> {
+        let act_reps = 10 * reps;
+        sac.act(&obs, deterministic)?;
+        let start = Instant::now();
+        for _ in 0..act_reps {
+            sac.act(&obs, deterministic)?;
+        }
+        Ok(ms(start.elapsed().as_secs_f64(), act_reps))
+    };
+    Ok(UpdateTiming {
+        update_ms: ms(update_s, reps),
+        parts_ms: parts_s
+            .into_iter()
+            .map(|(part, seconds)| (part, ms(seconds, reps)))
+            .collect(),
+        replay_push_ms: ms(push_s, transitions),
+        replay_sample_ms: ms(sample_s, reps),
+        act_ms: act_ms(&mut sac, true)?,
+        act_sample_ms: act_ms(&mut sac, false)?,
+    })
 }
 
 /// Milliseconds of the policy's training loop on the lift task, measured after the first
@@ -97,6 +147,12 @@ pub struct AgentStepTiming {
     pub start_ms: f64,
     pub steps: u64,
     pub episodes: u64,
+    /// Parts of a step timed on their own in the task's env, in a scene of the run: one
+    /// control step's physics and control with no camera rendered, and one render of each
+    /// camera.
+    pub physics_ms: f64,
+    pub render_static_ms: f64,
+    pub render_gripper_ms: f64,
 }
 
 /// Times `steps` steps of `method`'s training loop under `config` (its batch, layout and
@@ -148,12 +204,52 @@ pub fn bench_agent_step(
     }
     let total_s = started.elapsed().as_secs_f64();
     let timed = trainer.step() - first;
+    let parts = bench_env_parts(env.inner.task.env_mut(), steps.max(1) as usize)?;
     Ok(AgentStepTiming {
         step_ms: 1e3 * (total_s - env.reset_s) / timed as f64,
         start_ms: 1e3 * env.reset_s / env.resets.max(1) as f64,
         steps: timed,
         episodes: env.resets,
+        physics_ms: parts[0],
+        render_static_ms: parts[1],
+        render_gripper_ms: parts[2],
     })
+}
+
+/// Milliseconds of one control step without rendering (random pickup motions with the
+/// gripper open, so that no lift ends the episode), and of one render of the static and of
+/// the gripper camera, in a fresh scene of `env` after those steps.
+fn bench_env_parts(env: &mut Env, reps: usize) -> Result<[f64; 3], AgentError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    env.set_rendered(Cameras::NONE).map_err(AgentError::env)?;
+    env.reset(0).map_err(AgentError::env)?;
+    let mut physics_s = 0.0;
+    for _ in 0..reps {
+        let mut values: [f64; 5] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+        values[4] = 1.0;
+        let start = Instant::now();
+        let step = env.step(&Action::Pickup(values)).map_err(AgentError::env)?;
+        physics_s += start.elapsed().as_secs_f64();
+        if step.terminated || step.truncated {
+            env.reset(rng.random()).map_err(AgentError::env)?;
+        }
+    }
+    let configured = Cameras::configured(&env.config().render);
+    env.set_rendered(configured).map_err(AgentError::env)?;
+    let world = env.world().expect("reset");
+    let items = world.render_items();
+    let rig = env.camera_rig();
+    let gripper_camera = rig.gripper_camera(&world.tcp_pose());
+    let render_ms = |camera: &RenderCamera| {
+        let start = Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(env.renderer().render(camera, &items));
+        }
+        1e3 * start.elapsed().as_secs_f64() / reps as f64
+    };
+    let render_static_ms = render_ms(&rig.static_camera);
+    let render_gripper_ms = render_ms(&gripper_camera);
+    Ok([1e3 * physics_s / reps as f64, render_static_ms, render_gripper_ms])
 }
 
 /// An env whose resets are timed apart from its steps.

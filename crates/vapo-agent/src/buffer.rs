@@ -220,16 +220,25 @@ impl ReplayBuffer {
             images.copy_from_slice(source);
             return;
         }
+        // The shift crops a window displaced by (shift - pad) from the edge-padded image: row
+        // by row, a run of the clamped first column, a contiguous slice, a run of the last.
         let pad = self.shift_px as isize;
         let last = IMAGE_SIZE as isize - 1;
         let plane = IMAGE_SIZE * IMAGE_SIZE;
+        let dx = shift.1 as isize - pad;
+        let (left, right) = (
+            (-dx).clamp(0, IMAGE_SIZE as isize) as usize,
+            dx.clamp(0, IMAGE_SIZE as isize) as usize,
+        );
+        let middle = IMAGE_SIZE - left - right;
+        let from = (dx + left as isize) as usize;
         for (out, input) in images.chunks_mut(plane).zip(source.chunks(plane)) {
-            for y in 0..IMAGE_SIZE {
+            for (y, row) in out.chunks_mut(IMAGE_SIZE).enumerate() {
                 let sy = (y as isize + shift.0 as isize - pad).clamp(0, last) as usize;
-                for x in 0..IMAGE_SIZE {
-                    let sx = (x as isize + shift.1 as isize - pad).clamp(0, last) as usize;
-                    out[y * IMAGE_SIZE + x] = input[sy * IMAGE_SIZE + sx];
-                }
+                let source_row = &input[sy * IMAGE_SIZE..(sy + 1) * IMAGE_SIZE];
+                row[..left].fill(source_row[0]);
+                row[left..left + middle].copy_from_slice(&source_row[from..from + middle]);
+                row[left + middle..].fill(source_row[IMAGE_SIZE - 1]);
             }
         }
     }
@@ -588,5 +597,35 @@ mod tests {
         buffer.copy_frame(0, (2, 0), &mut out, &mut state);
         assert_eq!(out[0], 0);
         assert_eq!(out[5], 3);
+    }
+
+    #[test]
+    fn every_shift_is_the_edge_padded_crop() {
+        let (obs_spec, action_spec) = spec();
+        let pad = 4;
+        let mut buffer = ReplayBuffer::new(obs_spec, action_spec, 4, pad, 0).unwrap();
+        let mut image = obs(0);
+        for (i, p) in image.images.iter_mut().enumerate() {
+            *p = (i * 7 % 251) as u8;
+        }
+        buffer
+            .push(&image, &action(0), 0.0, &image, true, false)
+            .unwrap();
+        let (mut out, mut state) = (vec![0u8; image.images.len()], [0f32]);
+        let clamp = |v: usize, d: usize| (v + d).saturating_sub(pad).min(IMAGE_SIZE - 1);
+        for dy in 0..=2 * pad {
+            for dx in 0..=2 * pad {
+                buffer.copy_frame(0, (dy, dx), &mut out, &mut state);
+                for (c, plane) in out.chunks(IMAGE_SIZE * IMAGE_SIZE).enumerate() {
+                    for (i, &value) in plane.iter().enumerate() {
+                        let (y, x) = (i / IMAGE_SIZE, i % IMAGE_SIZE);
+                        let source = c * IMAGE_SIZE * IMAGE_SIZE
+                            + clamp(y, dy) * IMAGE_SIZE
+                            + clamp(x, dx);
+                        assert_eq!(value, image.images[source], "shift ({dy}, {dx}) at {c}, {y}, {x}");
+                    }
+                }
+            }
+        }
     }
 }

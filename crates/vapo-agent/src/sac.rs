@@ -181,6 +181,47 @@ pub struct Losses {
     pub entropy: f64,
 }
 
+/// The parts of one update, in the order [`Sac::update_marked`] ends them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UpdatePart {
+    /// The critic's encoder on s, with gradient (the shared layout; both critics' encoders
+    /// in the paper's).
+    Encoder,
+    /// The TD target without gradient: s' encoded, the actor's sample at s', the target
+    /// critics.
+    Target,
+    /// Q1 and Q2 at the batch's actions and the critic loss.
+    CriticForward,
+    /// Its backward pass, through the trunks and the encoder.
+    CriticBackward,
+    CriticAdam,
+    /// The actor's trunk and heads, its sample and the frozen critic at it (both gripper
+    /// values).
+    ActorForward,
+    ActorBackward,
+    ActorAdam,
+    /// The temperature's loss, backward and Adam step.
+    Alpha,
+    /// The target critics' Polyak step.
+    Polyak,
+}
+
+impl UpdatePart {
+    pub const ALL: [UpdatePart; 10] = [
+        UpdatePart::Encoder,
+        UpdatePart::Target,
+        UpdatePart::CriticForward,
+        UpdatePart::CriticBackward,
+        UpdatePart::CriticAdam,
+        UpdatePart::ActorForward,
+        UpdatePart::ActorBackward,
+        UpdatePart::ActorAdam,
+        UpdatePart::Alpha,
+        UpdatePart::Polyak,
+    ];
+}
+
 /// The architecture a checkpoint must match, stored beside its tensors.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Architecture {
@@ -441,10 +482,17 @@ impl Sac {
     /// One gradient step of the critics, the actor and the temperature, then the Polyak
     /// update of the target critics.
     pub fn update(&mut self, batch: &Batch) -> Losses {
+        self.update_marked(batch, &mut |_| {})
+    }
+
+    /// [`update`](Self::update), calling `mark` as each of its parts ends (`vapo bench nn`
+    /// times the parts apart; on the CPU every tensor operation has finished when it returns).
+    pub fn update_marked(&mut self, batch: &Batch, mark: &mut dyn FnMut(UpdatePart)) -> Losses {
         let alpha = self.log_alpha.exp().detach();
 
         // Critic: y = r + gamma (1 - terminated) E_g[min Q'(s', a') - alpha log pi(a' | s')].
         let features = self.critic.features(&batch.obs);
+        mark(UpdatePart::Encoder);
         let target = tch::no_grad(|| {
             let online_next =
                 (!self.target.has_encoders()).then(|| self.critic.features(&batch.next_obs));
@@ -463,10 +511,16 @@ impl Sac {
             );
             &batch.reward + (1.0 - &batch.terminated) * self.config.gamma * next_value
         });
+        mark(UpdatePart::Target);
         let [q1, q2] = self.critic.q_values(&features, &batch.action);
         let critic_loss =
             q1.mse_loss(&target, tch::Reduction::Mean) + q2.mse_loss(&target, tch::Reduction::Mean);
-        self.critic_optimizer.backward_step(&critic_loss);
+        mark(UpdatePart::CriticForward);
+        self.critic_optimizer.zero_grad();
+        critic_loss.backward();
+        mark(UpdatePart::CriticBackward);
+        self.critic_optimizer.step();
+        mark(UpdatePart::CriticAdam);
 
         // Actor: maximise E_g[min Q(s, a) - alpha log pi(a | s)] through the reparameterised
         // continuous sample and the gripper probabilities. The critic is frozen: its
@@ -487,16 +541,23 @@ impl Sac {
             &alpha,
         )
         .mean(Kind::Float);
-        self.actor_optimizer.backward_step(&actor_loss);
+        mark(UpdatePart::ActorForward);
+        self.actor_optimizer.zero_grad();
+        actor_loss.backward();
+        mark(UpdatePart::ActorBackward);
+        self.actor_optimizer.step();
+        mark(UpdatePart::ActorAdam);
         self.critic_vs.unfreeze();
 
         // Temperature: alpha loss = -log alpha (E log pi + target entropy).
         let log_prob = Self::expected_log_prob(&sample).detach();
         let alpha_loss = -(&self.log_alpha * (&log_prob + self.target_entropy)).mean(Kind::Float);
         self.alpha_optimizer.backward_step(&alpha_loss);
+        mark(UpdatePart::Alpha);
 
         nets::polyak(&self.target_vs, &self.critic_vs, self.config.tau);
         self.updates += 1;
+        mark(UpdatePart::Polyak);
         Losses {
             critic: critic_loss.double_value(&[]),
             actor: actor_loss.double_value(&[]),

@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use vapo_affordance::inference::{AffordanceDetector, DetectedCentre, InferenceError};
 use vapo_sim::control::{tcp_yaw, Action, ActionMode};
-use vapo_sim::env::{Env, EnvError, Obs, RobotState, TaskKind};
+use vapo_sim::env::{Cameras, Env, EnvError, Obs, RobotState, TaskKind};
 use vapo_sim::math::UnitQuaternion;
 
 use crate::approach::{approach, choose_target, ApproachConfig, ApproachFailure, TargetChoice};
@@ -244,6 +244,21 @@ const HELD_WIDTH: f64 = 0.005;
 /// 6.7 mm a step).
 const STALLED_CLOSING: f64 = 0.001;
 
+/// Runs `f` with `env` rendering only those of `cameras` that it is configured to render,
+/// then restores the configured cameras, so that a caller's own resets and steps of the
+/// task's env render them all.
+fn with_cameras<T>(
+    env: &mut Env,
+    cameras: Cameras,
+    f: impl FnOnce(&mut Env) -> Result<T, TaskError>,
+) -> Result<T, TaskError> {
+    let configured = Cameras::configured(&env.config().render);
+    env.set_rendered(cameras.and(configured))?;
+    let result = f(env);
+    env.set_rendered(configured)?;
+    result
+}
+
 /// Whether the gripper is closed on something, from proprioception alone: commanded closed,
 /// its fingers stopped apart.
 fn holds_something(robot: &RobotState, previous_width: f64) -> bool {
@@ -375,7 +390,7 @@ impl LocalTask {
         rng: &mut impl Rng,
     ) -> Result<Start, TaskError> {
         self.episode = None;
-        let obs = self.env.reset(seed)?;
+        let obs = with_cameras(&mut self.env, Cameras::STATIC, |env| Ok(env.reset(seed)?))?;
         self.start(obs, choice, rng)
     }
 
@@ -404,25 +419,26 @@ impl LocalTask {
             return Ok(Start::Failed(ApproachFailure::NoCentre));
         };
         let orientation = obs.robot.tcp_pose().rotation;
-        let approached = match approach(
-            &mut self.env,
-            obs,
-            &target,
-            orientation,
-            &self.config.approach,
-        )? {
+        // The approach reads proprioception only; the policy's first view is rendered after it.
+        let approach_config = &self.config.approach;
+        let approached = match with_cameras(&mut self.env, Cameras::NONE, |env| {
+            Ok(approach(env, obs, &target, orientation, approach_config)?)
+        })? {
             Ok(approached) => approached,
             Err(failure) => return Ok(Start::Failed(failure)),
         };
+        let handover = with_cameras(&mut self.env, Cameras::GRIPPER, |env| {
+            Ok(env.observation()?)
+        })?;
         let mut episode = Episode {
             target,
             steps: 0,
             last_gripper: 1.0,
-            tcp: tcp_position(&approached.obs),
-            gripper_width: approached.obs.robot.gripper_width,
-            handover_rotation: approached.obs.robot.tcp_pose().rotation,
+            tcp: tcp_position(&handover),
+            gripper_width: handover.robot.gripper_width,
+            handover_rotation: handover.robot.tcp_pose().rotation,
         };
-        let obs = self.observe(&approached.obs, &mut episode)?;
+        let obs = self.observe(&handover, &mut episode)?;
         self.episode = Some(episode);
         Ok(Start::Ready {
             obs,
@@ -438,7 +454,7 @@ impl LocalTask {
     pub fn step(&mut self, action: &Action) -> Result<TaskStep, TaskError> {
         let mut episode = self.episode.take().ok_or(TaskError::NotInEpisode)?;
         let before = (episode.tcp - episode.target).norm();
-        let step = self.env.step(action)?;
+        let step = with_cameras(&mut self.env, Cameras::GRIPPER, |env| Ok(env.step(action)?))?;
         episode.steps += 1;
         episode.last_gripper = if action.close_gripper() { -1.0 } else { 1.0 };
         let tcp = tcp_position(&step.obs);

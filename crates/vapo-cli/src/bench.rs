@@ -1,5 +1,6 @@
 //! `vapo bench`: speed measurements. Timings here are the only place speed is measured.
 
+use crate::config::ConfigArgs;
 use crate::output::report;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
@@ -31,6 +32,10 @@ pub struct BenchArgs {
     threads: i32,
     #[arg(long)]
     json: bool,
+    /// `nn` only: overrides of the CPU layout's SAC settings (`SacConfig` keys, e.g. `--set
+    /// hidden_dim=128`), so that a candidate layout is timed beside the default.
+    #[command(flatten)]
+    sac: ConfigArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -47,7 +52,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut out = Map::new();
     match args.target {
         BenchTarget::Sim => bench_sim(args.scale, &mut out)?,
-        BenchTarget::Nn => bench_nn(args.scale, args.threads, &mut out)?,
+        BenchTarget::Nn => bench_nn(args.scale, args.threads, &args.sac, &mut out)?,
         BenchTarget::Play => bench_play(args.scale, &mut out)?,
     }
     report(args.json, &Value::Object(out));
@@ -161,13 +166,22 @@ fn bench_sim(scale: f64, out: &mut Map<String, Value>) -> Result<()> {
 /// `python bench/pytorch_reference.py unet`), and per camera the detection of one image
 /// (`affordance_*_ms` = model + Hough voting, with both parts); then SAC on 5 x 64 x 64 images
 /// and a 7-value state (`sac_update_ms`: one full critic, actor and temperature update in the
-/// paper's layout at batch 256; `sac_update_ms_cpu`: the CPU default layout and batch; `act_ms`:
-/// one deterministic action; compare with `python bench/pytorch_reference.py sac`); and the
-/// policy's training loop on the lift task in the CPU layout (`agent_env_step_ms`: one VAPO
-/// step with both cameras rendered, the gripper model, acting and one update;
-/// `agent_episode_start_ms`: a reset, the static detection and the approach; the same for
-/// local-SAC with `_local_sac`).
-fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()> {
+/// paper's layout at batch 256; `act_ms`: one deterministic action in it; compare with
+/// `python bench/pytorch_reference.py sac`); the CPU layout (`SacConfig::default()` with the
+/// `--set` overrides): `sac_update_ms_cpu`, its parts `sac_update_parts_ms_cpu` (each
+/// `UpdatePart` timed within the same updates), `replay_push_ms_cpu`, `replay_sample_ms_cpu`,
+/// `act_ms_cpu` and `act_sample_ms_cpu`; and the policy's training loop on the lift task in
+/// the CPU layout (`agent_env_step_ms`: one VAPO step, rendering the gripper camera, the
+/// gripper model, acting, the env step and one update; `agent_episode_start_ms`: a reset with
+/// the static camera, the static detection and the approach; the same for local-SAC with
+/// `_local_sac`), with the env's parts on their own (`agent_physics_ms`: one control step
+/// rendering nothing; `agent_render_static_ms`, `agent_render_gripper_ms`: one render).
+fn bench_nn(
+    scale: f64,
+    threads: i32,
+    sac: &ConfigArgs,
+    out: &mut Map<String, Value>,
+) -> Result<()> {
     crate::torch::configure(threads)?;
     let n = |base: f64| ((base * scale).ceil() as usize).max(1);
     let static_model = ModelConfig::for_camera(Camera::Static);
@@ -189,16 +203,27 @@ fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()
         device: DeviceChoice::Cpu,
         ..SacConfig::paper()
     };
-    let (update_ms, act_ms) = bench_update(&paper, PAPER_OBS, PAPER_ACTION, n(3.0))?;
-    out.insert("sac_update_ms".into(), json!(update_ms));
-    out.insert("act_ms".into(), json!(act_ms));
+    let timing = bench_update(&paper, PAPER_OBS, PAPER_ACTION, n(3.0))?;
+    out.insert("sac_update_ms".into(), json!(timing.update_ms));
+    out.insert("act_ms".into(), json!(timing.act_ms));
     let cpu = SacConfig {
         device: DeviceChoice::Cpu,
-        ..SacConfig::default()
+        ..sac.load::<SacConfig>()?
     };
-    let (cpu_update_ms, _) = bench_update(&cpu, PAPER_OBS, PAPER_ACTION, n(3.0))?;
-    out.insert("sac_update_ms_cpu".into(), json!(cpu_update_ms));
+    cpu.validate()?;
+    let timing = bench_update(&cpu, PAPER_OBS, PAPER_ACTION, n(3.0))?;
+    out.insert("sac_update_ms_cpu".into(), json!(timing.update_ms));
     out.insert("sac_batch_cpu".into(), json!(cpu.batch_size));
+    let parts: Map<String, Value> = timing
+        .parts_ms
+        .iter()
+        .map(|(part, ms)| (json!(part).as_str().unwrap_or_default().to_string(), json!(ms)))
+        .collect();
+    out.insert("sac_update_parts_ms_cpu".into(), Value::Object(parts));
+    out.insert("replay_push_ms_cpu".into(), json!(timing.replay_push_ms));
+    out.insert("replay_sample_ms_cpu".into(), json!(timing.replay_sample_ms));
+    out.insert("act_ms_cpu".into(), json!(timing.act_ms));
+    out.insert("act_sample_ms_cpu".into(), json!(timing.act_sample_ms));
     for (method, suffix) in [(Method::Vapo, ""), (Method::LocalSac, "_local_sac")] {
         let timing = bench_agent_step(&cpu, method, n(30.0) as u64)?;
         out.insert(format!("agent_env_step_ms{suffix}"), json!(timing.step_ms));
@@ -206,6 +231,11 @@ fn bench_nn(scale: f64, threads: i32, out: &mut Map<String, Value>) -> Result<()
             format!("agent_episode_start_ms{suffix}"),
             json!(timing.start_ms),
         );
+        if method == Method::Vapo {
+            out.insert("agent_physics_ms".into(), json!(timing.physics_ms));
+            out.insert("agent_render_static_ms".into(), json!(timing.render_static_ms));
+            out.insert("agent_render_gripper_ms".into(), json!(timing.render_gripper_ms));
+        }
     }
     Ok(())
 }

@@ -80,6 +80,44 @@ impl Default for LiftConfig {
     }
 }
 
+/// A choice of the two cameras.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Cameras {
+    pub static_camera: bool,
+    pub gripper_camera: bool,
+}
+
+impl Cameras {
+    pub const NONE: Cameras = Cameras {
+        static_camera: false,
+        gripper_camera: false,
+    };
+    pub const STATIC: Cameras = Cameras {
+        static_camera: true,
+        gripper_camera: false,
+    };
+    pub const GRIPPER: Cameras = Cameras {
+        static_camera: false,
+        gripper_camera: true,
+    };
+
+    /// The cameras a render config renders.
+    pub fn configured(render: &RenderConfig) -> Self {
+        Self {
+            static_camera: render.static_camera,
+            gripper_camera: render.gripper_camera,
+        }
+    }
+
+    /// The cameras both choices hold.
+    pub fn and(self, other: Cameras) -> Self {
+        Self {
+            static_camera: self.static_camera && other.static_camera,
+            gripper_camera: self.gripper_camera && other.gripper_camera,
+        }
+    }
+}
+
 /// Which cameras are rendered into each observation (RL renders only the gripper camera;
 /// play-data collection both).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -313,6 +351,8 @@ pub struct Env {
     cfg: EnvConfig,
     rig: CameraRig,
     renderer: Renderer,
+    /// The configured cameras that observations render now ([`Env::set_rendered`]).
+    rendered: Cameras,
     pool: Vec<ObjectSpec>,
     world: Option<World>,
     /// The seed the current scene was built from (see [`layout_seed`]).
@@ -331,6 +371,7 @@ impl Env {
         let renderer = Renderer::new(cfg.render.renderer.clone())?;
         Ok(Self {
             observer: None,
+            rendered: Cameras::configured(&cfg.render),
             cfg,
             rig,
             renderer,
@@ -463,10 +504,40 @@ impl Env {
         &self.rig
     }
 
+    /// Restricts the cameras that observations render to `cameras`, a subset of the
+    /// configured ones (an error otherwise): a task that reads the static camera only at a
+    /// reset skips its rendering at the steps in between. [`Cameras::configured`] restores
+    /// them all.
+    pub fn set_rendered(&mut self, cameras: Cameras) -> Result<(), EnvError> {
+        let configured = Cameras::configured(&self.cfg.render);
+        if (cameras.static_camera && !configured.static_camera)
+            || (cameras.gripper_camera && !configured.gripper_camera)
+        {
+            return Err(EnvError::Config(format!(
+                "cannot render {cameras:?}: the config renders {configured:?} (render.static_camera, render.gripper_camera)"
+            )));
+        }
+        self.rendered = cameras;
+        Ok(())
+    }
+
+    /// The cameras observations render now.
+    pub fn rendered(&self) -> Cameras {
+        self.rendered
+    }
+
+    /// The current observation, rendered anew with the cameras of [`Env::rendered`].
+    pub fn observation(&self) -> Result<Obs, EnvError> {
+        if self.world.is_none() {
+            return Err(EnvError::NotReset);
+        }
+        Ok(self.observe())
+    }
+
     fn observe(&self) -> Obs {
         let world = self.world.as_ref().expect("reset");
         let robot = RobotState::of(world);
-        let render = &self.cfg.render;
+        let render = &self.rendered;
         let items = if render.static_camera || render.gripper_camera {
             world.render_items()
         } else {

@@ -1,7 +1,8 @@
 //! The training loop over any [`Environment`], its exact checkpoints, and evaluation.
 //!
-//! One env step, one transition pushed, then `gradient_steps` updates once `learning_starts`
-//! transitions have been collected (uniform random actions before that). Each episode's reset
+//! One env step, one transition pushed, then `gradient_steps` updates every `update_every`
+//! steps once `learning_starts` transitions have been collected (uniform random actions before
+//! that). Each episode's reset
 //! seed follows from the run's seed and the episode's index, so the environment holds no state
 //! a checkpoint must keep; checkpoints are taken between episodes. A checkpoint is one
 //! safetensors file (agent, replay, loop counters and episode records), written atomically:
@@ -130,7 +131,9 @@ impl Trainer {
             length += 1;
             episode_return += f64::from(out.reward);
             success |= out.success;
-            if self.step >= config.learning_starts {
+            if self.step >= config.learning_starts
+                && (self.step - config.learning_starts) % config.update_every == 0
+            {
                 for _ in 0..config.gradient_steps {
                     let batch = self.buffer.sample(config.batch_size, self.sac.device())?;
                     losses = Some(self.sac.update(&batch));

@@ -58,8 +58,11 @@ pub struct SacConfig {
     pub buffer_size: usize,
     /// Env steps of uniform random actions before the first update.
     pub learning_starts: u64,
-    /// Gradient steps per env step once learning has started.
+    /// Gradient steps per round of updates once learning has started.
     pub gradient_steps: usize,
+    /// Env steps between rounds of updates (Stable-Baselines3's `train_freq` in steps): 1
+    /// updates after every step, 2 after every second one, halving the updates per step.
+    pub update_every: u64,
     /// D2RL trunk width and depth (actor and each critic).
     pub hidden_dim: usize,
     pub layers: usize,
@@ -91,6 +94,7 @@ impl Default for SacConfig {
             buffer_size: 100_000,
             learning_starts: 1000,
             gradient_steps: 1,
+            update_every: 1,
             hidden_dim: 256,
             layers: 4,
             latent_dim: 16,
@@ -149,6 +153,9 @@ impl SacConfig {
             if value == 0 {
                 return bad(field, "must be at least 1".into());
             }
+        }
+        if self.update_every == 0 {
+            return bad("update_every", "must be at least 1".into());
         }
         if self.shift_px >= crate::obs::IMAGE_SIZE {
             return bad(

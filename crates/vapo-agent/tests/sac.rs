@@ -43,6 +43,19 @@ fn the_same_seed_gives_bit_identical_weights_and_another_seed_does_not() {
 }
 
 #[test]
+fn updates_run_every_update_every_steps_from_learning_starts() {
+    for (every, steps, updates) in [(1, 100, 41), (2, 100, 21), (3, 100, 14)] {
+        let config = SacConfig {
+            update_every: every,
+            ..small(EncoderLayout::Shared)
+        };
+        let run = train(&config, &mut ReachTarget::new(), 3, steps);
+        assert_eq!(run.step(), steps);
+        assert_eq!(run.sac.updates(), updates, "update_every = {every}");
+    }
+}
+
+#[test]
 fn a_saved_agent_acts_exactly_as_the_original() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.safetensors");

@@ -17,7 +17,7 @@ die() {
 }
 
 if [[ ${1:-} == -h || ${1:-} == --help ]]; then
-    sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'
     exit 0
 fi
 [[ $# -ge 2 ]] || die "expected BASE_VAPO NEW_VAPO (or --help)"

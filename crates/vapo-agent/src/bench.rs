@@ -249,7 +249,11 @@ fn bench_env_parts(env: &mut Env, reps: usize) -> Result<[f64; 3], AgentError> {
     };
     let render_static_ms = render_ms(&rig.static_camera);
     let render_gripper_ms = render_ms(&gripper_camera);
-    Ok([1e3 * physics_s / reps as f64, render_static_ms, render_gripper_ms])
+    Ok([
+        1e3 * physics_s / reps as f64,
+        render_static_ms,
+        render_gripper_ms,
+    ])
 }
 
 /// An env whose resets are timed apart from its steps.

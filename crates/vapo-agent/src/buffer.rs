@@ -619,10 +619,12 @@ mod tests {
                 for (c, plane) in out.chunks(IMAGE_SIZE * IMAGE_SIZE).enumerate() {
                     for (i, &value) in plane.iter().enumerate() {
                         let (y, x) = (i / IMAGE_SIZE, i % IMAGE_SIZE);
-                        let source = c * IMAGE_SIZE * IMAGE_SIZE
-                            + clamp(y, dy) * IMAGE_SIZE
-                            + clamp(x, dx);
-                        assert_eq!(value, image.images[source], "shift ({dy}, {dx}) at {c}, {y}, {x}");
+                        let source =
+                            c * IMAGE_SIZE * IMAGE_SIZE + clamp(y, dy) * IMAGE_SIZE + clamp(x, dx);
+                        assert_eq!(
+                            value, image.images[source],
+                            "shift ({dy}, {dx}) at {c}, {y}, {x}"
+                        );
                     }
                 }
             }

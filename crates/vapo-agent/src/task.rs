@@ -427,9 +427,11 @@ impl LocalTask {
             Ok(approached) => approached,
             Err(failure) => return Ok(Start::Failed(failure)),
         };
-        let handover = with_cameras(&mut self.env, Cameras::GRIPPER, |env| {
-            Ok(env.observation()?)
-        })?;
+        let handover = with_cameras(
+            &mut self.env,
+            Cameras::GRIPPER,
+            |env| Ok(env.observation()?),
+        )?;
         let mut episode = Episode {
             target,
             steps: 0,

@@ -217,11 +217,19 @@ fn bench_nn(
     let parts: Map<String, Value> = timing
         .parts_ms
         .iter()
-        .map(|(part, ms)| (json!(part).as_str().unwrap_or_default().to_string(), json!(ms)))
+        .map(|(part, ms)| {
+            (
+                json!(part).as_str().unwrap_or_default().to_string(),
+                json!(ms),
+            )
+        })
         .collect();
     out.insert("sac_update_parts_ms_cpu".into(), Value::Object(parts));
     out.insert("replay_push_ms_cpu".into(), json!(timing.replay_push_ms));
-    out.insert("replay_sample_ms_cpu".into(), json!(timing.replay_sample_ms));
+    out.insert(
+        "replay_sample_ms_cpu".into(),
+        json!(timing.replay_sample_ms),
+    );
     out.insert("act_ms_cpu".into(), json!(timing.act_ms));
     out.insert("act_sample_ms_cpu".into(), json!(timing.act_sample_ms));
     for (method, suffix) in [(Method::Vapo, ""), (Method::LocalSac, "_local_sac")] {
@@ -233,8 +241,14 @@ fn bench_nn(
         );
         if method == Method::Vapo {
             out.insert("agent_physics_ms".into(), json!(timing.physics_ms));
-            out.insert("agent_render_static_ms".into(), json!(timing.render_static_ms));
-            out.insert("agent_render_gripper_ms".into(), json!(timing.render_gripper_ms));
+            out.insert(
+                "agent_render_static_ms".into(),
+                json!(timing.render_static_ms),
+            );
+            out.insert(
+                "agent_render_gripper_ms".into(),
+                json!(timing.render_gripper_ms),
+            );
         }
     }
     Ok(())

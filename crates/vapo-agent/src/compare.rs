@@ -1,6 +1,7 @@
-//! Policy runs side by side, as the experiment reports its own: the runs grouped by method,
-//! each method's steps to the evaluation success thresholds over its seeds and local-SAC's
-//! over VAPO's, each method's mean curve over its seeds, and the evaluation points at which
+//! Policy runs side by side, as the experiment reports its own: the runs grouped by method and
+//! configuration (runs whose settings differ only in the seed are one group), each group's
+//! steps to the evaluation success thresholds over its seeds and its mean curve, and with one
+//! group of each method local-SAC's steps over VAPO's and the evaluation points at which
 //! VAPO's mean is at or above local-SAC's; one plot with the spread over seeds.
 //!
 //! Curves are read from the runs' files ([`read_curve`]), so runs still training are compared
@@ -17,10 +18,14 @@ use crate::policy_run::{read_curve, task_name, write_success_curves, EvalPoint, 
 use crate::task::Method;
 use crate::AgentError;
 
-/// One method's runs.
+/// The runs of one method under one configuration.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MethodCurves {
     pub method: Method,
+    /// The method's label; where the method has more than one configuration among the runs,
+    /// followed by the settings in which this one differs from the others:
+    /// `VAPO (sac.batch_size=64, sac.hidden_dim=128)`.
+    pub label: String,
     pub runs: Vec<PathBuf>,
     pub seeds: Vec<u64>,
     pub steps_trained: Vec<u64>,
@@ -60,11 +65,11 @@ impl Standing {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Comparison {
     pub task: String,
-    /// VAPO's, then local-SAC's, each where some run has it.
+    /// VAPO's groups, then local-SAC's, each in the order of its first run.
     pub methods: Vec<MethodCurves>,
-    /// Per threshold, with both methods.
+    /// Per threshold, with one group of each method.
     pub speed_up: Vec<SpeedUp>,
-    /// With both methods.
+    /// With one group of each method.
     pub standing: Option<Standing>,
 }
 
@@ -96,12 +101,13 @@ pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison,
             )));
         }
     }
-    let methods: Vec<MethodCurves> = [Method::Vapo, Method::LocalSac]
-        .into_iter()
-        .filter_map(|method| method_curves(method, &curves))
+    let groups = groups(&curves);
+    let methods: Vec<MethodCurves> = groups
+        .iter()
+        .map(|(method, label, runs)| method_curves(*method, label.clone(), runs))
         .collect();
     let (speed_up, standing) = match methods.as_slice() {
-        [vapo, local_sac] => (
+        [vapo, local_sac] if vapo.method != local_sac.method => (
             vapo.steps_to
                 .iter()
                 .zip(&local_sac.steps_to)
@@ -112,7 +118,7 @@ pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison,
         _ => (Vec::new(), None),
     };
     if let Some(path) = plot {
-        plot_curves(path, first.task, &methods, &curves)?;
+        plot_curves(path, first.task, &groups)?;
     }
     Ok(Comparison {
         task: task_name(first.task).to_string(),
@@ -122,12 +128,63 @@ pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison,
     })
 }
 
-fn method_curves(method: Method, curves: &[(PathBuf, RunCurve)]) -> Option<MethodCurves> {
-    let runs: Vec<&(PathBuf, RunCurve)> =
-        curves.iter().filter(|(_, c)| c.method == method).collect();
-    if runs.is_empty() {
-        return None;
+/// A method, a group's label ([`MethodCurves::label`]) and its runs.
+type Group<'a> = (Method, String, Vec<&'a (PathBuf, RunCurve)>);
+
+/// The runs grouped by method (VAPO's first) and, within a method, by settings, each group
+/// labelled by what sets it apart from the method's other groups.
+fn groups(curves: &[(PathBuf, RunCurve)]) -> Vec<Group<'_>> {
+    let mut out = Vec::new();
+    for method in [Method::Vapo, Method::LocalSac] {
+        let mut configurations: Vec<Vec<&(PathBuf, RunCurve)>> = Vec::new();
+        for run in curves.iter().filter(|(_, c)| c.method == method) {
+            match configurations
+                .iter_mut()
+                .find(|group| group[0].1.settings == run.1.settings)
+            {
+                Some(group) => group.push(run),
+                None => configurations.push(vec![run]),
+            }
+        }
+        let differing: Vec<&String> = match configurations.first() {
+            Some(first) if configurations.len() > 1 => {
+                let first = &first[0].1.settings;
+                let mut keys: Vec<&String> = configurations
+                    .iter()
+                    .flat_map(|group| group[0].1.settings.keys())
+                    .filter(|key| {
+                        configurations
+                            .iter()
+                            .any(|group| group[0].1.settings.get(*key) != first.get(*key))
+                    })
+                    .collect();
+                keys.sort();
+                keys.dedup();
+                keys
+            }
+            _ => Vec::new(),
+        };
+        for runs in configurations {
+            let settings = &runs[0].1.settings;
+            let label = if differing.is_empty() {
+                method.label().to_string()
+            } else {
+                let values: Vec<String> = differing
+                    .iter()
+                    .map(|key| {
+                        let value = settings.get(*key).map_or("unset", String::as_str);
+                        format!("{key}={value}")
+                    })
+                    .collect();
+                format!("{} ({})", method.label(), values.join(", "))
+            };
+            out.push((method, label, runs));
+        }
     }
+    out
+}
+
+fn method_curves(method: Method, label: String, runs: &[&(PathBuf, RunCurve)]) -> MethodCurves {
     let with_steps: Vec<_> = runs
         .iter()
         .map(|(_, c)| (c.evals.clone(), c.steps))
@@ -138,8 +195,9 @@ fn method_curves(method: Method, curves: &[(PathBuf, RunCurve)]) -> Option<Metho
             .map(|(_, c)| c.evals.as_slice())
             .collect::<Vec<_>>(),
     );
-    Some(MethodCurves {
+    MethodCurves {
         method,
+        label,
         runs: runs.iter().map(|(dir, _)| dir.clone()).collect(),
         seeds: runs.iter().map(|(_, c)| c.seed).collect(),
         steps_trained: runs.iter().map(|(_, c)| c.steps).collect(),
@@ -148,7 +206,7 @@ fn method_curves(method: Method, curves: &[(PathBuf, RunCurve)]) -> Option<Metho
             .map(|&t| StepsToThreshold::new(t, &with_steps))
             .collect(),
         mean,
-    })
+    }
 }
 
 /// The mean over seeds of each evaluation every seed has: (mean env step, mean success).
@@ -180,21 +238,12 @@ pub fn standing(vapo: &[(f64, f64)], local_sac: &[(f64, f64)]) -> Standing {
     }
 }
 
-fn plot_curves(
-    path: &Path,
-    task: TaskKind,
-    methods: &[MethodCurves],
-    curves: &[(PathBuf, RunCurve)],
-) -> Result<(), AgentError> {
-    let series: Vec<(Method, Vec<&[EvalPoint]>)> = methods
+fn plot_curves(path: &Path, task: TaskKind, groups: &[Group<'_>]) -> Result<(), AgentError> {
+    let series: Vec<(&str, Vec<&[EvalPoint]>)> = groups
         .iter()
-        .map(|m| {
-            let seeds = curves
-                .iter()
-                .filter(|(_, c)| c.method == m.method)
-                .map(|(_, c)| c.evals.as_slice())
-                .collect();
-            (m.method, seeds)
+        .map(|(_, label, runs)| {
+            let seeds = runs.iter().map(|(_, c)| c.evals.as_slice()).collect();
+            (label.as_str(), seeds)
         })
         .collect();
     write_success_curves(
@@ -228,6 +277,7 @@ mod tests {
             seed,
             task: TaskKind::Lift,
             eval_every_steps: 1000,
+            settings: [("method".to_string(), format!("{method:?}"))].into(),
             steps: 1000 * rates.len() as u64,
             evals,
         };
@@ -242,8 +292,17 @@ mod tests {
             run(Method::LocalSac, 0, &[0.0, 0.0, 0.5, 0.75]),
             run(Method::LocalSac, 1, &[0.0, 0.25, 0.75, 0.75]),
         ];
-        let vapo = method_curves(Method::Vapo, &curves).unwrap();
-        let local_sac = method_curves(Method::LocalSac, &curves).unwrap();
+        let methods: Vec<MethodCurves> = groups(&curves)
+            .iter()
+            .map(|(method, label, runs)| method_curves(*method, label.clone(), runs))
+            .collect();
+        let [vapo, local_sac] = methods.as_slice() else {
+            panic!("{methods:?}")
+        };
+        assert_eq!(
+            (vapo.label.as_str(), local_sac.label.as_str()),
+            ("VAPO", "local-SAC")
+        );
         // Up to the shortest seed's evaluations, at the seeds' mean step.
         assert_eq!(vapo.mean, [(0.5, 0.0), (1000.5, 0.5), (2000.5, 0.5)]);
         assert_eq!(vapo.seeds, [0, 1]);
@@ -258,7 +317,43 @@ mod tests {
             standing.text(),
             "at or above local-SAC's at 2 of 3 evaluations; behind at 2000 (0.50 against 0.62)"
         );
-        assert!(method_curves(Method::LocalSac, &curves[..2]).is_none());
+        assert!(groups(&curves[..2])
+            .iter()
+            .all(|(method, ..)| *method == Method::Vapo));
+    }
+
+    #[test]
+    fn runs_that_differ_in_more_than_the_seed_are_separate_groups_named_by_the_difference() {
+        let with = |seed, hidden: &str, batch: &str| {
+            let mut run = run(Method::Vapo, seed, &[0.0, 0.5]);
+            run.1
+                .settings
+                .insert("sac.hidden_dim".into(), hidden.into());
+            run.1.settings.insert("sac.batch_size".into(), batch.into());
+            run.1.settings.insert("sac.gamma".into(), "0.99".into());
+            run
+        };
+        let curves = [
+            with(0, "256", "128"),
+            with(1, "128", "64"),
+            with(2, "256", "128"),
+            with(3, "128", "128"),
+            run(Method::LocalSac, 0, &[0.0, 0.25]),
+        ];
+        let groups = groups(&curves);
+        let summary: Vec<(&str, Vec<u64>)> = groups
+            .iter()
+            .map(|(_, label, runs)| (label.as_str(), runs.iter().map(|(_, c)| c.seed).collect()))
+            .collect();
+        assert_eq!(
+            summary,
+            [
+                ("VAPO (sac.batch_size=128, sac.hidden_dim=256)", vec![0, 2]),
+                ("VAPO (sac.batch_size=64, sac.hidden_dim=128)", vec![1]),
+                ("VAPO (sac.batch_size=128, sac.hidden_dim=128)", vec![3]),
+                ("local-SAC", vec![0]),
+            ]
+        );
     }
 
     #[test]

@@ -227,12 +227,12 @@ pub struct EvalPoint {
 pub fn write_success_curves(
     path: &Path,
     title: &str,
-    methods: &[(Method, Vec<&[EvalPoint]>)],
+    series: &[(&str, Vec<&[EvalPoint]>)],
 ) -> Result<(), String> {
-    let series: Vec<SeedCurves> = methods
+    let series: Vec<SeedCurves> = series
         .iter()
-        .map(|(method, seeds)| SeedCurves {
-            name: method.label(),
+        .map(|(name, seeds)| SeedCurves {
+            name,
             seeds: seeds
                 .iter()
                 .map(|evals| {
@@ -573,7 +573,7 @@ impl PolicyRun {
         write_success_curves(
             &curve,
             "evaluation success",
-            &[(self.file.config.method, vec![self.evals.as_slice()])],
+            &[(self.file.config.method.label(), vec![self.evals.as_slice()])],
         )
         .map_err(|reason| run_error(&curve, reason))
     }
@@ -660,9 +660,42 @@ pub struct RunCurve {
     pub seed: u64,
     pub task: TaskKind,
     pub eval_every_steps: u64,
+    /// The run's configuration but its seed, flattened to dotted keys and their JSON values
+    /// (`sac.hidden_dim` = `128`): runs with equal settings are seeds of one configuration.
+    pub settings: BTreeMap<String, String>,
     /// Env steps trained to the last checkpoint (0 before the first).
     pub steps: u64,
     pub evals: Vec<EvalPoint>,
+}
+
+/// `config` but its seed as dotted keys and JSON values ([`RunCurve::settings`]).
+fn settings(config: &PolicyConfig) -> BTreeMap<String, String> {
+    fn flatten(prefix: String, value: &serde_json::Value, out: &mut BTreeMap<String, String>) {
+        match value {
+            serde_json::Value::Object(fields) => {
+                for (key, value) in fields {
+                    let key = if prefix.is_empty() {
+                        key.clone()
+                    } else {
+                        format!("{prefix}.{key}")
+                    };
+                    flatten(key, value, out);
+                }
+            }
+            leaf => {
+                out.insert(prefix, leaf.to_string());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    let value = serde_json::to_value(PolicyConfig {
+        seed: 0,
+        ..config.clone()
+    })
+    .expect("a config serialises");
+    flatten(String::new(), &value, &mut out);
+    out.remove("seed");
+    out
 }
 
 /// The learning curve of the run in `dir`, read from run.json, checkpoint.json and
@@ -701,6 +734,7 @@ pub fn read_curve(dir: &Path) -> Result<RunCurve, AgentError> {
         seed: file.config.seed,
         task: file.config.env.task,
         eval_every_steps: file.config.eval_every_steps,
+        settings: settings(&file.config),
         steps,
         evals,
     })

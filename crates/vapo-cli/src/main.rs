@@ -60,8 +60,9 @@ enum Command {
     /// Evaluate a trained policy: every object of a set as the target in turn (lift), or
     /// drawer scenes (drawer).
     Eval(policy::EvalArgs),
-    /// Policy runs side by side: steps to the success thresholds and their ratio, the points
-    /// where VAPO's mean curve is at or above local-SAC's, and a plot with the seeds' spread.
+    /// Policy runs side by side, grouped by method and settings (runs that differ only in the
+    /// seed are one group): steps to the success thresholds and their ratio, the points where
+    /// VAPO's mean curve is at or above local-SAC's, and a plot with the seeds' spread.
     Compare(policy::CompareArgs),
     /// The paper's tidy-up experiment in simulation: a trained policy clears tables into a bin.
     TidyUp(tidy::TidyUpArgs),

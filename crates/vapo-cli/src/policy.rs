@@ -323,7 +323,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
 #[derive(Args, Debug)]
 pub struct CompareArgs {
     /// Runs of `vapo train-policy` on one task, VAPO's and local-SAC's, any number of seeds
-    /// each (a run still training is read at its last checkpoint).
+    /// and settings each (a run still training is read at its last checkpoint).
     #[arg(required = true, num_args = 1..)]
     runs: Vec<PathBuf>,
     /// Writes the learning curves here: each method's mean over seeds, the band between its
@@ -347,7 +347,7 @@ pub fn compare(args: CompareArgs) -> Result<()> {
     for m in &comparison.methods {
         println!(
             "{}: {} runs (seeds {:?}), env steps trained {:?}",
-            m.method.label(),
+            m.label,
             m.runs.len(),
             m.seeds,
             m.steps_trained

@@ -925,8 +925,8 @@ impl Runner<'_, '_> {
             &curves,
             &format!("{claim}: evaluation success"),
             &[
-                (Method::Vapo, seeds(&vapo)),
-                (Method::LocalSac, seeds(&local_sac)),
+                (Method::Vapo.label(), seeds(&vapo)),
+                (Method::LocalSac.label(), seeds(&local_sac)),
             ],
         )
         .map_err(|reason| ExperimentError::Record {

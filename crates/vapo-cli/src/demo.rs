@@ -7,8 +7,9 @@
 //! their predictions are drawn on fresh frames of seen and unseen objects; then VAPO trains
 //! briefly and is evaluated beside the scripted row. A few minutes of play cannot give a
 //! static model that finds objects (that takes hundreds of scenes), so the policy stage uses
-//! the affordance models the repository ships (assets/pretrained, made by the commands in its
-//! README), and says so. DIR/report.md lists every figure and file.
+//! the affordance models shipped inside the binary (assets/pretrained, made by the commands in
+//! its README, written out to DIR/pretrained), and says so. DIR/report.md lists every figure
+//! and file.
 
 use crate::output::report;
 use anyhow::{bail, Context, Result};
@@ -36,9 +37,10 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 1000)]
     policy_steps: u64,
     /// The static and gripper affordance runs the policy stage uses (`static_model` and
-    /// `gripper_model` inside).
-    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/pretrained"))]
-    pretrained: PathBuf,
+    /// `gripper_model` inside); by default the models shipped inside `vapo`, written out to
+    /// DIR/pretrained.
+    #[arg(long)]
+    pretrained: Option<PathBuf>,
     #[arg(long)]
     json: bool,
 }
@@ -162,7 +164,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let policy = if args.policy_steps > 0 {
         Some(policy_stage(
             out,
-            &args.pretrained,
+            args.pretrained.as_deref(),
             args.policy_steps,
             &seed,
         )?)
@@ -216,9 +218,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
         println!("  overlays:        {}", out.join("overlays").display());
         if let Some(policy) = &policy {
             println!(
-                "  VAPO after {} env steps (affordance models shipped in {}): evaluation success {:.2}; the scripted row {:.2}",
+                "  VAPO after {} env steps (affordance models in {}): evaluation success {:.2}; the scripted row {:.2}",
                 policy["train"]["steps"],
-                args.pretrained.display(),
+                policy["pretrained"].as_str().unwrap_or_default(),
                 policy["eval"]["success_rate"].as_f64().unwrap_or(0.0),
                 policy["scripted"]["success_rate"].as_f64().unwrap_or(0.0)
             );
@@ -235,22 +237,32 @@ pub fn run(args: DemoArgs) -> Result<()> {
     Ok(())
 }
 
-/// A brief VAPO training on the shipped affordance models, its evaluation on every seen
-/// object, and the scripted row on the same objects.
-fn policy_stage(out: &Path, pretrained: &Path, steps: u64, seed: &str) -> Result<Value> {
-    let (static_model, gripper_model) = (
-        pretrained.join("static_model"),
-        pretrained.join("gripper_model"),
-    );
-    for model in [&static_model, &gripper_model] {
-        if !model.join("checkpoint.json").exists() {
-            bail!(
-                "{} holds no trained affordance run: the policy stage needs the repository's \
-                 assets/pretrained (or --pretrained DIR, or --policy-steps 0 to skip it)",
-                model.display()
-            );
+/// A brief VAPO training on the affordance models in `pretrained` (by default the shipped ones,
+/// written to DIR/pretrained), its evaluation on every seen object, and the scripted row on the
+/// same objects.
+fn policy_stage(out: &Path, pretrained: Option<&Path>, steps: u64, seed: &str) -> Result<Value> {
+    let (pretrained, static_model, gripper_model) = match pretrained {
+        Some(dir) => {
+            let (static_model, gripper_model) =
+                (dir.join("static_model"), dir.join("gripper_model"));
+            for model in [&static_model, &gripper_model] {
+                if !model.join("checkpoint.json").exists() {
+                    bail!(
+                        "--pretrained {}: {} holds no trained affordance run (checkpoint.json); \
+                         leave --pretrained out to use the models shipped inside vapo",
+                        dir.display(),
+                        model.display()
+                    );
+                }
+            }
+            (dir.to_path_buf(), static_model, gripper_model)
         }
-    }
+        None => {
+            let dir = out.join("pretrained");
+            let models = crate::pretrained::write(&dir)?;
+            (dir, models.static_model, models.gripper_model)
+        }
+    };
     let run = out.join("policy");
     if run.exists() {
         std::fs::remove_dir_all(&run).with_context(|| format!("clearing {}", run.display()))?;
@@ -289,7 +301,7 @@ fn policy_stage(out: &Path, pretrained: &Path, steps: u64, seed: &str) -> Result
     scripted.extend_from_slice(&models);
     let scripted = evaluate(&scripted)?;
     Ok(json!({
-        "pretrained": path(pretrained),
+        "pretrained": path(&pretrained),
         "train": train,
         "eval": eval,
         "scripted": scripted,
@@ -345,8 +357,9 @@ fn report_md(out: &Path, summary: &Value) -> String {
         None => md.push_str("Skipped (`--policy-steps 0`).\n"),
         Some(policy) => {
             md.push_str(&format!(
-                "VAPO trained for {} env steps ({} episodes) on the affordance models shipped in \
-                 `{}` (the brief models above cannot yet find objects from the static camera). \
+                "VAPO trained for {} env steps ({} episodes) on the affordance models in \
+                 `{}` (those shipped with vapo unless `--pretrained` named others; the brief \
+                 models above cannot yet find objects from the static camera). \
                  A brief run shows the loop working, not the method's result: see \
                  docs/agent.md for full runs.\n\n\
                  | policy | evaluation success on the 15 seen objects (1 episode each) |\n|---|---|\n\
@@ -354,7 +367,7 @@ fn report_md(out: &Path, summary: &Value) -> String {
                  ![learning curve]({})\n",
                 policy["train"]["steps"],
                 policy["train"]["episodes"],
-                policy["pretrained"].as_str().unwrap_or_default(),
+                rel(&policy["pretrained"]),
                 policy["train"]["steps"],
                 policy["eval"]["success_rate"].as_f64().unwrap_or(f64::NAN),
                 policy["scripted"]["success_rate"].as_f64().unwrap_or(f64::NAN),

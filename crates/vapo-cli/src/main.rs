@@ -12,6 +12,7 @@ mod label;
 mod output;
 mod play;
 mod policy;
+mod pretrained;
 mod render;
 mod sim;
 mod tidy;

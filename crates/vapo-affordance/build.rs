@@ -6,14 +6,14 @@
 //! Linking it with `--no-as-needed` keeps its CUDA hooks registered. The flag is only emitted
 //! when the libtorch in use ships libtorch_cuda, so CPU-only libtorch builds are unaffected.
 //! Cargo applies `rustc-link-arg` to the running package's own binaries only, which is why
-//! vapo-cli runs this same script.
+//! vapo-cli's build script calls this one's `main` too.
 //!
 //! Untested on a real GPU: no GPU machine was available when this was written.
 
 use std::env;
 use std::path::PathBuf;
 
-fn main() {
+pub fn main() {
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     println!("cargo:rerun-if-env-changed=LIBTORCH_LIB");
     let lib_dir = match (env::var_os("LIBTORCH_LIB"), env::var_os("LIBTORCH")) {

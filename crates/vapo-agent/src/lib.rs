@@ -8,8 +8,9 @@
 //! motion above it), [`reward`] (the local policy's reward and the gripper camera's target
 //! refinement), [`task`] (one episode of the local task: approach, hand-over, neighbourhood,
 //! for VAPO and local-SAC alike), [`eval`] (every object of a set as the target in turn),
-//! [`tidy`] (the paper's tidy-up protocol: a table cleared into a bin) and [`experiment`] (the
-//! paper's claims end to end, with the report).
+//! [`tidy`] (the paper's tidy-up protocol: a table cleared into a bin), [`experiment`] (the
+//! paper's claims end to end, with the report), [`policy_run`] (a training run's directory)
+//! and [`exported`] (a trained policy's networks on their own, to ship).
 
 pub mod approach;
 pub mod bench;
@@ -18,6 +19,7 @@ pub mod compare;
 pub mod env;
 pub mod eval;
 pub mod experiment;
+pub mod exported;
 pub mod nets;
 pub mod obs;
 pub mod pendulum;

@@ -31,7 +31,7 @@ use vapo_sim::scene::SceneKind;
 use crate::env::Environment;
 use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
 use crate::run::{episode_seed, Trainer};
-use crate::sac::SacConfig;
+use crate::sac::{Sac, SacConfig};
 use crate::task::{LocalTask, Method, TaskConfig, TrainingTask};
 use crate::AgentError;
 
@@ -302,7 +302,7 @@ impl PolicyRun {
             models,
             model_sha256: BTreeMap::new(),
         };
-        file.model_sha256 = model_checksums(&file)?;
+        file.model_sha256 = model_checksums(file.config.method, &file.models)?;
         let env = build_env(&file.config, &file.models)?;
         let trainer = fresh_trainer(&file, &env)?;
         std::fs::create_dir_all(dir).map_err(|e| run_error(dir, e.to_string()))?;
@@ -344,7 +344,7 @@ impl PolicyRun {
         let file: RunFile =
             serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
         file.config.validate()?;
-        let current = model_checksums(&file)?;
+        let current = model_checksums(file.config.method, &file.models)?;
         if let Some((field, recorded)) = file
             .model_sha256
             .iter()
@@ -485,16 +485,14 @@ impl PolicyRun {
         seed: u64,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<EvalReport, AgentError> {
-        let pool = objects::select(selection).map_err(AgentError::env)?;
-        evaluate(
-            &mut self.env.task,
-            &pool,
+        evaluate_lift_with(
+            &mut self.env,
+            &mut self.trainer.sac,
+            selection,
             episodes_per_object,
             seed,
-            &mut SacPolicy(&mut self.trainer.sac),
             progress,
         )
-        .map_err(AgentError::env)
     }
 
     /// Evaluates the deterministic policy on `episodes` drawer scenes.
@@ -504,14 +502,26 @@ impl PolicyRun {
         seed: u64,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<EvalReport, AgentError> {
-        evaluate_drawer(
-            &mut self.env.task,
-            episodes,
-            seed,
-            &mut SacPolicy(&mut self.trainer.sac),
-            progress,
+        evaluate_drawer_with(&mut self.env, &mut self.trainer.sac, episodes, seed, progress)
+    }
+
+    /// Writes the policy of the last checkpoint, without what only training reads, into `dir`
+    /// (see [`crate::exported`]); returns its record's path.
+    pub fn export(&self, dir: &Path) -> Result<PathBuf, AgentError> {
+        if self.trainer.step() == 0 {
+            return Err(run_error(
+                &self.dir,
+                "no checkpoint of a trained policy yet (0 env steps trained)".into(),
+            ));
+        }
+        crate::exported::export(
+            dir,
+            &self.dir,
+            &self.file.config,
+            (self.trainer.step(), self.trainer.episodes().len() as u64),
+            model_checksums(self.file.config.method, &self.file.models)?,
+            &self.trainer.sac,
         )
-        .map_err(AgentError::env)
     }
 
     fn evaluate_now(&mut self) -> Result<(), AgentError> {
@@ -605,6 +615,39 @@ impl PolicyRun {
         }
         csv
     }
+}
+
+/// `sac`'s deterministic policy on the lift of every object of `selection` in `env`.
+pub(crate) fn evaluate_lift_with(
+    env: &mut TrainingTask,
+    sac: &mut Sac,
+    selection: &str,
+    episodes_per_object: usize,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, AgentError> {
+    let pool = objects::select(selection).map_err(AgentError::env)?;
+    evaluate(
+        &mut env.task,
+        &pool,
+        episodes_per_object,
+        seed,
+        &mut SacPolicy(sac),
+        progress,
+    )
+    .map_err(AgentError::env)
+}
+
+/// `sac`'s deterministic policy on `episodes` drawer scenes of `env`.
+pub(crate) fn evaluate_drawer_with(
+    env: &mut TrainingTask,
+    sac: &mut Sac,
+    episodes: usize,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, AgentError> {
+    evaluate_drawer(&mut env.task, episodes, seed, &mut SacPolicy(sac), progress)
+        .map_err(AgentError::env)
 }
 
 /// The scripted row of the lift task: no learning, the affordance alone. The episodes of
@@ -843,14 +886,17 @@ fn checked_records(
     parsed.map_err(|e| run_error(&evals_path, e.to_string()))
 }
 
-/// The SHA-256 of the weights of each affordance model the run loads.
-fn model_checksums(file: &RunFile) -> Result<BTreeMap<String, String>, AgentError> {
-    let mut models = vec![("static_model", &file.models.static_model)];
-    if let (Method::Vapo, Some(dir)) = (file.config.method, &file.models.gripper_model) {
-        models.push(("gripper_model", dir));
+/// The SHA-256 of the weights of each affordance model a run of `method` loads, by `Models`
+/// field.
+pub(crate) fn model_checksums(
+    method: Method,
+    models: &Models,
+) -> Result<BTreeMap<String, String>, AgentError> {
+    let mut dirs = vec![("static_model", &models.static_model)];
+    if let (Method::Vapo, Some(dir)) = (method, &models.gripper_model) {
+        dirs.push(("gripper_model", dir));
     }
-    models
-        .into_iter()
+    dirs.into_iter()
         .map(|(field, dir)| {
             vapo_affordance::run::trained_weights_sha256(dir)
                 .map(|digest| (field.to_string(), digest))
@@ -917,11 +963,11 @@ pub fn build_task(
     Ok(TrainingTask::new(task))
 }
 
-fn write(path: &Path, bytes: &[u8]) -> Result<(), AgentError> {
+pub(crate) fn write(path: &Path, bytes: &[u8]) -> Result<(), AgentError> {
     vapo_sim::io::write_atomic(path, bytes).map_err(|e| run_error(path, e.to_string()))
 }
 
-fn run_error(path: &Path, reason: String) -> AgentError {
+pub(crate) fn run_error(path: &Path, reason: String) -> AgentError {
     AgentError::Checkpoint {
         path: path.to_path_buf(),
         reason,

@@ -32,7 +32,8 @@ use vapo_sim::world::World;
 
 use crate::approach::{move_through, ApproachConfig, Moved, TargetChoice};
 use crate::eval::LocalPolicy;
-use crate::policy_run::{build_env, PolicyRun};
+use crate::exported::ExportedPolicy;
+use crate::policy_run::{build_env, Models, PolicyConfig, PolicyRun};
 use crate::run::episode_seed;
 use crate::task::{LocalObs, LocalTask, Method, Start, TargetSource};
 use crate::AgentError;
@@ -218,22 +219,77 @@ pub fn tidy_up_run(
     video_dir: Option<&Path>,
     progress: &mut dyn FnMut(&TidyProgress),
 ) -> Result<TidyReport, AgentError> {
-    config.validate()?;
-    let mut policy_config = run.config().clone();
-    policy_config.objects = Some(objects.to_string());
-    policy_config.env.scene.n_objects = config.objects_per_scene;
-    policy_config.env.scene.bin = Some(config.bin);
-    policy_config.task.target_source = TargetSource::Affordance;
-    let mut task = build_env(&policy_config, run.models())?.task;
-    tidy_up(
-        &mut task,
-        &mut run.policy(),
+    let (policy_config, models) = (run.config().clone(), run.models().clone());
+    let setting = TidySetting {
+        policy_config: &policy_config,
+        models: &models,
+        objects,
         scenes,
         seed,
         config,
         video_dir,
-        progress,
-    )
+    };
+    setting.run(&mut run.policy(), progress)
+}
+
+/// [`tidy_up_run`] with an exported policy.
+pub fn tidy_up_exported(
+    policy: &mut ExportedPolicy,
+    objects: &str,
+    scenes: usize,
+    seed: u64,
+    config: &TidyConfig,
+    video_dir: Option<&Path>,
+    progress: &mut dyn FnMut(&TidyProgress),
+) -> Result<TidyReport, AgentError> {
+    let (policy_config, models) = (policy.config().clone(), policy.models().clone());
+    let setting = TidySetting {
+        policy_config: &policy_config,
+        models: &models,
+        objects,
+        scenes,
+        seed,
+        config,
+        video_dir,
+    };
+    setting.run(&mut policy.policy(), progress)
+}
+
+/// What [`tidy_up_run`] and [`tidy_up_exported`] share: the policy's configuration and models
+/// and the protocol's arguments.
+struct TidySetting<'a> {
+    policy_config: &'a PolicyConfig,
+    models: &'a Models,
+    objects: &'a str,
+    scenes: usize,
+    seed: u64,
+    config: &'a TidyConfig,
+    video_dir: Option<&'a Path>,
+}
+
+impl TidySetting<'_> {
+    fn run(
+        &self,
+        policy: &mut dyn LocalPolicy,
+        progress: &mut dyn FnMut(&TidyProgress),
+    ) -> Result<TidyReport, AgentError> {
+        self.config.validate()?;
+        let mut policy_config = self.policy_config.clone();
+        policy_config.objects = Some(self.objects.to_string());
+        policy_config.env.scene.n_objects = self.config.objects_per_scene;
+        policy_config.env.scene.bin = Some(self.config.bin);
+        policy_config.task.target_source = TargetSource::Affordance;
+        let mut task = build_env(&policy_config, self.models)?.task;
+        tidy_up(
+            &mut task,
+            policy,
+            self.scenes,
+            self.seed,
+            self.config,
+            self.video_dir,
+            progress,
+        )
+    }
 }
 
 /// The protocol on `scenes` tables of `task`'s env, which must have a bin; `policy` acts in

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 /// The `--config FILE` and `--set key=value` options every configurable command takes.
 #[derive(Args, Debug, Default)]
 pub struct ConfigArgs {
-    /// Config file (TOML) over the command's defaults (see README for the sections).
+    /// Config file (TOML) over the command's defaults; its keys are those of --set.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Overrides one key, e.g. `--set physics.solver_iterations=8`; repeatable.

@@ -4,14 +4,17 @@
 //!
 //! Stages: the ground-truth oracle checks the physics; scripted play is collected; it is
 //! labelled from gripper events; the static and gripper affordance models train briefly;
-//! their predictions are drawn on fresh frames of seen and unseen objects; then VAPO trains
-//! briefly and is evaluated beside the scripted row. A few minutes of play cannot give a
-//! static model that finds objects (that takes hundreds of scenes), so the policy stage uses
-//! the affordance models shipped inside the binary (assets/pretrained, made by the commands in
-//! its README, written out to DIR/pretrained), and says so. DIR/report.md lists every figure
-//! and file.
+//! their predictions, and the shipped static model's, are drawn on fresh frames of seen and
+//! unseen objects; then VAPO trains briefly on the shipped affordance models, and it, the
+//! shipped VAPO policy (when the binary ships one) and the scripted row are evaluated on the
+//! seen and the unseen objects, and the shipped policy clears a table in a GIF. A few minutes
+//! of play cannot give a static model that finds objects (that takes hundreds of scenes), so
+//! the policy stage uses the models shipped inside the binary (assets/pretrained, made by the
+//! commands in its README), written out to DIR/pretrained, and says so. DIR/report.md lists
+//! every figure and file.
 
 use crate::output::report;
+use crate::pretrained::Pretrained;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::{json, Value};
@@ -29,15 +32,27 @@ pub struct DemoArgs {
     /// Play episodes to collect (300 frames each; a quarter of them validate).
     #[arg(long, default_value_t = 4)]
     episodes: usize,
-    /// Training epochs of the static model (about 2 minutes each here); the gripper model,
-    /// thirty times cheaper, gets four times as many.
+    /// Training epochs of the static model (about 2 minutes each on one core); the gripper
+    /// model, thirty times cheaper, gets four times as many. 0 skips training them (the
+    /// shipped models' detections are still drawn).
     #[arg(long, default_value_t = 3)]
     epochs: usize,
-    /// Env steps of the brief VAPO training (0 skips the policy stage).
+    /// Env steps of the brief VAPO training (0 skips it; the shipped policy and the scripted
+    /// row are still evaluated).
     #[arg(long, default_value_t = 1000)]
     policy_steps: u64,
-    /// The static and gripper affordance runs the policy stage uses (`static_model` and
-    /// `gripper_model` inside); by default the models shipped inside `vapo`, written out to
+    /// The seen objects: of the oracle, the brief training and the first evaluation column (a
+    /// comma list of names makes a quicker demo; the play always has every seen object).
+    #[arg(long, default_value = "seen")]
+    seen_objects: String,
+    /// The unseen objects of the second evaluation column.
+    #[arg(long, default_value = "unseen")]
+    unseen_objects: String,
+    /// Tables the shipped policy clears in its GIF (0: no GIF).
+    #[arg(long, default_value_t = 1)]
+    video_scenes: usize,
+    /// The pretrained artefacts the policy stage uses (`static_model`, `gripper_model` and, if
+    /// present, `lift_policy` inside); by default those shipped inside `vapo`, written out to
     /// DIR/pretrained.
     #[arg(long)]
     pretrained: Option<PathBuf>,
@@ -75,11 +90,22 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let started = Instant::now();
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let pretrained = match &args.pretrained {
+        Some(dir) => Pretrained::at(dir)?,
+        None => crate::pretrained::write(&out.join("pretrained"))?,
+    };
     let seed = args.seed.to_string();
     let (play, labels) = (out.join("play"), out.join("labels"));
     let (static_run, gripper_run) = (out.join("static_model"), out.join("gripper_model"));
 
-    let oracle = vapo(&s(&["sim", "oracle", "--objects", "seen", "--seed", &seed]))?;
+    let oracle = vapo(&s(&[
+        "sim",
+        "oracle",
+        "--objects",
+        &args.seen_objects,
+        "--seed",
+        &seed,
+    ]))?;
     let drawer = vapo(&s(&[
         "sim",
         "oracle",
@@ -116,10 +142,11 @@ pub fn run(args: DemoArgs) -> Result<()> {
         "4",
     ]))?;
     let mut trained = serde_json::Map::new();
-    for (camera, run, epochs) in [
+    let cameras = [
         ("static", &static_run, args.epochs),
         ("gripper", &gripper_run, 4 * args.epochs),
-    ] {
+    ];
+    for (camera, run, epochs) in cameras.into_iter().filter(|_| args.epochs > 0) {
         if run.exists() {
             std::fs::remove_dir_all(run).with_context(|| format!("clearing {}", run.display()))?;
         }
@@ -138,14 +165,21 @@ pub fn run(args: DemoArgs) -> Result<()> {
         ]))?;
         trained.insert(camera.into(), summary);
     }
+    let trained = Value::Object(trained);
     let mut overlays = serde_json::Map::new();
-    for (objects, model) in [
-        ("seen", &static_run),
-        ("unseen", &static_run),
-        ("unseen", &gripper_run),
-    ] {
-        let name = format!("{}_{objects}", model.file_name().unwrap().to_string_lossy());
-        let dir = out.join("overlays").join(&name);
+    let shipped_static = pretrained.static_model();
+    let brief_models = [
+        ("static_model_seen", "seen", &static_run),
+        ("static_model_unseen", "unseen", &static_run),
+        ("gripper_model_unseen", "unseen", &gripper_run),
+    ];
+    let shipped_models = [
+        ("shipped_static_model_seen", "seen", &shipped_static),
+        ("shipped_static_model_unseen", "unseen", &shipped_static),
+    ];
+    let brief_models = brief_models.into_iter().filter(|_| args.epochs > 0);
+    for (name, objects, model) in brief_models.chain(shipped_models) {
+        let dir = out.join("overlays").join(name);
         let summary = vapo(&s(&[
             "predict-affordance",
             "--model",
@@ -159,21 +193,19 @@ pub fn run(args: DemoArgs) -> Result<()> {
             "--out",
             &path(&dir),
         ]))?;
-        overlays.insert(name, json!({ "dir": path(&dir), "summary": summary }));
+        overlays.insert(name.into(), json!({ "dir": path(&dir), "summary": summary }));
     }
-    let policy = if args.policy_steps > 0 {
-        Some(policy_stage(
-            out,
-            args.pretrained.as_deref(),
-            args.policy_steps,
-            &seed,
-        )?)
+    let policy = policy_stage(out, &pretrained, &args, &seed)?;
+    let success = |row: &str, column: &str| policy[row][column]["success_rate"].clone();
+    let pretrained_success_rate = if policy["shipped"].is_null() {
+        Value::Null
     } else {
-        None
+        json!({ "seen": success("shipped", "seen"), "unseen": success("shipped", "unseen") })
     };
     let summary = json!({
         "seconds": started.elapsed().as_secs_f64(),
-        "success_rate": policy.as_ref().map(|p| p["eval"]["success_rate"].clone()),
+        "success_rate": success("brief", "seen"),
+        "pretrained_success_rate": pretrained_success_rate,
         "policy": policy,
         "oracle_lift": { "objects": oracle["objects"], "successes": oracle["successes"] },
         "oracle_drawer": drawer,
@@ -185,10 +217,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
             "play_data": path(&play),
             "labels": path(&labels),
             "label_figures": path(&labels.join("viz")),
-            "static_model": path(&static_run),
-            "gripper_model": path(&gripper_run),
+            "static_model": (args.epochs > 0).then(|| path(&static_run)),
+            "gripper_model": (args.epochs > 0).then(|| path(&gripper_run)),
             "overlays": path(&out.join("overlays")),
-            "policy_run": policy.as_ref().map(|_| path(&out.join("policy"))),
+            "pretrained": path(&pretrained.dir),
+            "policy_run": policy["brief"]["run"].clone(),
+            "shipped_policy_video": policy["shipped"]["video"].clone(),
             "report": path(&out.join("report.md")),
         },
     });
@@ -198,114 +232,151 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let report_file = out.join("report.md");
     vapo_sim::io::write_atomic(&report_file, report_md(out, &summary).as_bytes())
         .with_context(|| format!("writing {}", report_file.display()))?;
-    if !args.json {
-        println!(
-            "demo finished in {:.0} s; summary in {}",
-            started.elapsed().as_secs_f64(),
-            file.display()
-        );
-        println!("  play data:       {}", play.display());
-        println!(
-            "  labels:          {} (figures in {})",
-            labels.display(),
-            labels.join("viz").display()
-        );
-        println!(
-            "  models:          {}, {} (metrics.csv and a plot each)",
-            static_run.display(),
-            gripper_run.display()
-        );
-        println!("  overlays:        {}", out.join("overlays").display());
-        if let Some(policy) = &policy {
-            println!(
-                "  VAPO after {} env steps (affordance models in {}): evaluation success {:.2}; the scripted row {:.2}",
-                policy["train"]["steps"],
-                policy["pretrained"].as_str().unwrap_or_default(),
-                policy["eval"]["success_rate"].as_f64().unwrap_or(0.0),
-                policy["scripted"]["success_rate"].as_f64().unwrap_or(0.0)
-            );
-        }
-        println!("  report:          {}", report_file.display());
-        println!(
-            "  oracle lifted {}/{} seen objects; play: {} grasps held of {}; static model val_iou {}, centre_recall {}",
-            oracle["successes"], oracle["objects"], collect["grasps_held"], collect["grasp_attempts"],
-            trained["static"]["val_iou"], trained["static"]["centre_recall"]
-        );
+    if args.json {
+        report(true, &summary);
         return Ok(());
     }
-    report(true, &summary);
+    println!(
+        "demo finished in {:.0} s; summary in {}",
+        started.elapsed().as_secs_f64(),
+        file.display()
+    );
+    println!(
+        "  oracle lifted {}/{} seen objects; play: {} grasps held of {}; static model val_iou {}, centre_recall {}",
+        oracle["successes"], oracle["objects"], collect["grasps_held"], collect["grasp_attempts"],
+        trained["static"]["val_iou"], trained["static"]["centre_recall"]
+    );
+    println!("  evaluation success (seen / unseen objects):");
+    for (row, label) in rows(&policy) {
+        println!(
+            "    {label}: {} / {}",
+            rate(&policy[row]["seen"]),
+            rate(&policy[row]["unseen"])
+        );
+    }
+    println!("  report:          {}", report_file.display());
     Ok(())
 }
 
-/// A brief VAPO training on the affordance models in `pretrained` (by default the shipped ones,
-/// written to DIR/pretrained), its evaluation on every seen object, and the scripted row on the
-/// same objects.
-fn policy_stage(out: &Path, pretrained: Option<&Path>, steps: u64, seed: &str) -> Result<Value> {
-    let (pretrained, static_model, gripper_model) = match pretrained {
-        Some(dir) => {
-            let (static_model, gripper_model) =
-                (dir.join("static_model"), dir.join("gripper_model"));
-            for model in [&static_model, &gripper_model] {
-                if !model.join("checkpoint.json").exists() {
-                    bail!(
-                        "--pretrained {}: {} holds no trained affordance run (checkpoint.json); \
-                         leave --pretrained out to use the models shipped inside vapo",
-                        dir.display(),
-                        model.display()
-                    );
-                }
-            }
-            (dir.to_path_buf(), static_model, gripper_model)
+/// The policy rows present in `policy`, by key, with their labels.
+fn rows(policy: &Value) -> Vec<(&'static str, String)> {
+    let mut rows = Vec::new();
+    if !policy["brief"].is_null() {
+        rows.push((
+            "brief",
+            format!("VAPO trained here, {} env steps", policy["brief"]["train"]["steps"]),
+        ));
+    }
+    if !policy["shipped"].is_null() {
+        rows.push((
+            "shipped",
+            format!("VAPO shipped, {} env steps", policy["shipped"]["steps"]),
+        ));
+    }
+    rows.push((
+        "scripted",
+        "scripted row (approach, straight down, close)".to_string(),
+    ));
+    rows
+}
+
+/// An evaluation's success rate and its count, as `0.40 (6 of 15)`.
+fn rate(eval: &Value) -> String {
+    let rate = eval["success_rate"].as_f64().unwrap_or(f64::NAN);
+    let episodes = eval["episodes"].as_u64().unwrap_or(0);
+    format!(
+        "{rate:.2} ({} of {episodes})",
+        (rate * episodes as f64).round()
+    )
+}
+
+/// The policy rows: a brief VAPO training on the pretrained affordance models (unless
+/// `--policy-steps 0`), the shipped lift policy when there is one, and the scripted row, each
+/// evaluated on the seen and the unseen objects (one episode per object, the same scenes for
+/// every row); the shipped policy also clears tables for the GIF.
+fn policy_stage(out: &Path, pretrained: &Pretrained, args: &DemoArgs, seed: &str) -> Result<Value> {
+    let models = s(&[
+        "--static-model",
+        &path(&pretrained.static_model()),
+        "--gripper-model",
+        &path(&pretrained.gripper_model()),
+    ]);
+    let evaluate = |policy: &[String]| -> Result<Value> {
+        let mut both = serde_json::Map::new();
+        for (column, objects) in [("seen", &args.seen_objects), ("unseen", &args.unseen_objects)] {
+            let mut eval = s(&["eval", "--objects", objects, "--episodes-per-object", "1"]);
+            eval.extend_from_slice(&s(&["--seed", seed]));
+            eval.extend_from_slice(policy);
+            both.insert(column.into(), vapo(&eval)?);
         }
-        None => {
-            let dir = out.join("pretrained");
-            let models = crate::pretrained::write(&dir)?;
-            (dir, models.static_model, models.gripper_model)
-        }
+        Ok(Value::Object(both))
     };
     let run = out.join("policy");
     if run.exists() {
         std::fs::remove_dir_all(&run).with_context(|| format!("clearing {}", run.display()))?;
     }
-    let models = [
-        "--static-model".to_string(),
-        path(&static_model),
-        "--gripper-model".to_string(),
-        path(&gripper_model),
-    ];
-    let every = (steps / 2).max(1).to_string();
-    let mut train = s(&[
-        "train-policy",
-        "--agent",
-        "vapo",
-        "--steps",
-        &steps.to_string(),
-        "--seed",
-        seed,
-        "--out",
-        &path(&run),
-        "--set",
-        &format!("eval_every_steps={every}"),
-    ]);
-    train.extend_from_slice(&models);
-    let train = vapo(&train)?;
-    // Both rows on the same objects and scenes.
-    let evaluate = |policy: &[String]| {
-        let mut args = s(&["eval", "--objects", "seen", "--episodes-per-object", "1"]);
-        args.extend_from_slice(&s(&["--seed", seed]));
-        args.extend_from_slice(policy);
-        vapo(&args)
+    let brief = if args.policy_steps > 0 {
+        let every = (args.policy_steps / 2).max(1).to_string();
+        let mut train = s(&[
+            "train-policy",
+            "--agent",
+            "vapo",
+            "--objects",
+            &args.seen_objects,
+            "--steps",
+            &args.policy_steps.to_string(),
+            "--seed",
+            seed,
+            "--out",
+            &path(&run),
+            "--set",
+            &format!("eval_every_steps={every}"),
+        ]);
+        train.extend_from_slice(&models);
+        let train = vapo(&train)?;
+        let mut row = evaluate(&s(&["--run", &path(&run)]))?;
+        row["train"] = train;
+        row["run"] = json!(path(&run));
+        row["learning_curve"] = json!(path(&run.join("learning_curve.png")));
+        row
+    } else {
+        Value::Null
     };
-    let eval = evaluate(&s(&["--run", &path(&run)]))?;
+    let shipped = match pretrained.lift_policy() {
+        None => Value::Null,
+        Some(dir) => {
+            let mut policy = s(&["--policy", &path(&dir)]);
+            policy.extend_from_slice(&models);
+            let mut row = evaluate(&policy)?;
+            row["dir"] = json!(path(&dir));
+            row["steps"] = row["seen"]["steps"].clone();
+            if args.video_scenes > 0 {
+                let video = out.join("shipped_policy_video");
+                let mut tidy = s(&[
+                    "tidy-up",
+                    "--objects",
+                    &args.seen_objects,
+                    "--scenes",
+                    &args.video_scenes.to_string(),
+                    "--seed",
+                    seed,
+                    "--video",
+                    &path(&video),
+                ]);
+                tidy.extend_from_slice(&policy);
+                row["tidy_up"] = vapo(&tidy)?;
+                row["video"] = json!(path(&video));
+            }
+            row
+        }
+    };
     let mut scripted = s(&["--scripted"]);
     scripted.extend_from_slice(&models);
-    let scripted = evaluate(&scripted)?;
     Ok(json!({
-        "pretrained": path(&pretrained),
-        "train": train,
-        "eval": eval,
-        "scripted": scripted,
-        "learning_curve": path(&run.join("learning_curve.png")),
+        "pretrained": path(&pretrained.dir),
+        "brief": brief,
+        "shipped": shipped,
+        "scripted": evaluate(&scripted)?,
     }))
 }
 
@@ -333,16 +404,23 @@ fn report_md(out: &Path, summary: &Value) -> String {
         summary["collect"]["grasps_held"],
         summary["collect"]["grasp_attempts"],
     ));
-    md.push_str("## Affordance models trained here\n\n| camera | val_iou | centre_recall |\n|---|---|---|\n");
-    for camera in ["static", "gripper"] {
-        let t = &summary["train"][camera];
+    md.push_str("## Affordance models trained by the demo\n\n");
+    if summary["train"].as_object().is_none_or(|t| t.is_empty()) {
+        md.push_str("Skipped (`--epochs 0`).\n");
+    } else {
+        md.push_str("| camera | val_iou | centre_recall |\n|---|---|---|\n");
+    }
+    for (camera, t) in summary["train"].as_object().into_iter().flatten() {
         md.push_str(&format!(
             "| {camera} | {:.3} | {:.3} |\n",
             t["val_iou"].as_f64().unwrap_or(f64::NAN),
             t["centre_recall"].as_f64().unwrap_or(f64::NAN)
         ));
     }
-    md.push_str("\nTheir detections on fresh scenes:\n\n");
+    md.push_str(
+        "\nDetections on fresh scenes, by the models above and by the shipped static model \
+         (`shipped_static_model_*`, trained on 360 play scenes), the same scenes for each:\n\n",
+    );
     if let Some(overlays) = summary["overlays"].as_object() {
         for (name, overlay) in overlays {
             for file in overlay["summary"]["files"].as_array().into_iter().flatten() {
@@ -352,28 +430,41 @@ fn report_md(out: &Path, summary: &Value) -> String {
             }
         }
     }
-    md.push_str("\n## Policy\n\n");
-    match summary["policy"].as_object() {
-        None => md.push_str("Skipped (`--policy-steps 0`).\n"),
-        Some(policy) => {
-            md.push_str(&format!(
-                "VAPO trained for {} env steps ({} episodes) on the affordance models in \
-                 `{}` (those shipped with vapo unless `--pretrained` named others; the brief \
-                 models above cannot yet find objects from the static camera). \
-                 A brief run shows the loop working, not the method's result: see \
-                 docs/agent.md for full runs.\n\n\
-                 | policy | evaluation success on the 15 seen objects (1 episode each) |\n|---|---|\n\
-                 | VAPO, {} steps | {:.2} |\n| scripted row (approach, straight down, close) | {:.2} |\n\n\
-                 ![learning curve]({})\n",
-                policy["train"]["steps"],
-                policy["train"]["episodes"],
-                rel(&policy["pretrained"]),
-                policy["train"]["steps"],
-                policy["eval"]["success_rate"].as_f64().unwrap_or(f64::NAN),
-                policy["scripted"]["success_rate"].as_f64().unwrap_or(f64::NAN),
-                rel(&policy["learning_curve"]),
-            ));
-        }
+    let policy = &summary["policy"];
+    md.push_str(&format!(
+        "\n## Policy\n\nEvery row on the affordance models in `{}` (those shipped with vapo \
+         unless `--pretrained` named others; the brief models above cannot yet find objects \
+         from the static camera), one deterministic episode per object, the same scenes for \
+         every row. A brief training shows the loop working, not the method's result; the \
+         shipped policy is a full run's (docs/results.md).\n\n\
+         | policy | seen objects | unseen objects |\n|---|---|---|\n",
+        rel(&policy["pretrained"])
+    ));
+    for (row, label) in rows(policy) {
+        md.push_str(&format!(
+            "| {label} | {} | {} |\n",
+            rate(&policy[row]["seen"]),
+            rate(&policy[row]["unseen"])
+        ));
+    }
+    if policy["shipped"].is_null() {
+        md.push_str("\nThis vapo ships no trained policy.\n");
+    }
+    if !policy["brief"].is_null() {
+        md.push_str(&format!(
+            "\n![learning curve of the brief training]({})\n",
+            rel(&policy["brief"]["learning_curve"])
+        ));
+    }
+    let tidy = &policy["shipped"]["tidy_up"];
+    for scene in tidy["scenes"].as_array().into_iter().flatten() {
+        md.push_str(&format!(
+            "\nThe shipped policy clearing a table (static camera, the current target marked): \
+             {} of {} objects into the bin.\n\n![shipped policy]({})\n",
+            scene["cleared"],
+            scene["placed"],
+            rel(&scene["video"])
+        ));
     }
     md.push_str("\n## Files\n\n");
     if let Some(files) = summary["files"].as_object() {

@@ -61,6 +61,9 @@ enum Command {
     /// Evaluate a trained policy: every object of a set as the target in turn (lift), or
     /// drawer scenes (drawer).
     Eval(policy::EvalArgs),
+    /// A trained policy's networks on their own (a few MB, without the replay and optimiser
+    /// state), to ship or to evaluate with `vapo eval --policy`.
+    ExportPolicy(policy::ExportPolicyArgs),
     /// Policy runs side by side: steps to the success thresholds and their ratio, the points
     /// where VAPO's mean curve is at or above local-SAC's, and a plot with the seeds' spread.
     Compare(policy::CompareArgs),
@@ -87,6 +90,7 @@ fn main() {
         Command::Label(args) => label::run(args),
         Command::TrainPolicy(args) => policy::train(args),
         Command::Eval(args) => policy::eval(args),
+        Command::ExportPolicy(args) => policy::export(args),
         Command::Compare(args) => policy::compare(args),
         Command::TidyUp(args) => tidy::run(args),
         Command::Experiment(args) => experiment::run(args),

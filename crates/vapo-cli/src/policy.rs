@@ -1,5 +1,5 @@
-//! `vapo train-policy`, `vapo eval` and `vapo compare`: the VAPO policy and the local-SAC
-//! baseline, on the lift and the drawer task.
+//! `vapo train-policy`, `vapo eval`, `vapo export-policy` and `vapo compare`: the VAPO policy
+//! and the local-SAC baseline, on the lift and the drawer task.
 
 use std::path::{Path, PathBuf};
 
@@ -8,6 +8,7 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
+use vapo_agent::exported::ExportedPolicy;
 use vapo_agent::policy_run::{
     evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
 };
@@ -127,23 +128,30 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
 pub struct EvalArgs {
     /// A run of `vapo train-policy`, at its last checkpoint (a run with no trained steps yet is
     /// refused).
-    #[arg(long, required_unless_present = "scripted")]
+    #[arg(long, required_unless_present_any = ["scripted", "policy"])]
     run: Option<PathBuf>,
+    /// A policy exported by `vapo export-policy` (such as the lift policy `vapo demo` writes
+    /// to DIR/pretrained/lift_policy), on the affordance models it was trained with, given by
+    /// --static-model and --gripper-model.
+    #[arg(long, conflicts_with = "run", requires = "static_model")]
+    policy: Option<PathBuf>,
     /// The scripted row instead of a trained policy: the approach, then straight down onto the
     /// target and close (the lift), or close and pull straight back (the drawer); no learning,
     /// the affordance models alone.
-    #[arg(long, conflicts_with = "run", requires = "static_model")]
+    #[arg(long, conflicts_with_all = ["run", "policy"], requires = "static_model")]
     scripted: bool,
     /// Scripted row: lift or drawer (the drawer scene, the 7-D relative action); unset: the
-    /// configuration's `env.task`, lift by default. A run is evaluated on its own task.
+    /// configuration's `env.task`, lift by default. A run or an exported policy is evaluated
+    /// on its own task.
     #[arg(long, requires = "scripted")]
     task: Option<TaskKind>,
-    /// Scripted row: the static-camera affordance run.
-    #[arg(long, requires = "scripted")]
+    /// Scripted row or exported policy: the static-camera affordance run (a run uses its own).
+    #[arg(long, conflicts_with = "run")]
     static_model: Option<PathBuf>,
-    /// Scripted row: the gripper-camera affordance run; with it the target is refined as VAPO
-    /// refines it, without it the static camera's target is used alone.
-    #[arg(long, requires = "scripted")]
+    /// Scripted row or exported policy: the gripper-camera affordance run; the scripted row
+    /// with it refines the target as VAPO does, without it uses the static camera's target
+    /// alone.
+    #[arg(long, conflicts_with = "run")]
     gripper_model: Option<PathBuf>,
     /// Lift: the objects, each the target in turn (default seen).
     #[arg(long)]
@@ -161,8 +169,8 @@ pub struct EvalArgs {
     episodes: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Scripted row: where the affordance models run (cpu, cuda, or auto).
-    #[arg(long, default_value = "auto", requires = "scripted")]
+    /// Scripted row or exported policy: where the networks run (cpu, cuda, or auto).
+    #[arg(long, default_value = "auto", conflicts_with = "run")]
     device: DeviceChoice,
     #[arg(long, default_value_t = 1)]
     threads: i32,
@@ -228,8 +236,28 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         }
         Ok((vapo_sim::objects::select(objects)?.len() * episodes_per_object) as u64)
     };
-    let (task, steps, report_value) = match &args.run {
-        Some(dir) => {
+    let (task, steps, report_value) = match (&args.run, &args.policy) {
+        (None, Some(dir)) => {
+            if args.config.is_set() {
+                bail!("an exported policy is evaluated with its own configuration: drop --config and --set");
+            }
+            let models = models(
+                &args.static_model,
+                &args.gripper_model,
+                "--policy needs --static-model",
+            )?;
+            let mut policy = ExportedPolicy::open(dir, &models, args.device)?;
+            let task = policy.config().env.task;
+            let bar = progress(check(&dir.display().to_string(), task)?, "eval");
+            let mut advance = |done: usize, _| bar.set_position(done as u64);
+            let report_value = match task {
+                TaskKind::Drawer => policy.evaluate_drawer(episodes, args.seed, &mut advance)?,
+                _ => policy.evaluate_objects(objects, episodes_per_object, args.seed, &mut advance)?,
+            };
+            bar.finish_and_clear();
+            (task, Some(policy.steps()), report_value)
+        }
+        (Some(dir), _) => {
             if args.config.is_set() {
                 bail!("a run is evaluated with its own configuration: drop --config and --set");
             }
@@ -244,7 +272,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             bar.finish_and_clear();
             (task, Some(run.steps()), report_value)
         }
-        None => {
+        (None, None) => {
             let mut config: PolicyConfig = args.config.load()?;
             if let Some(task) = args.task {
                 set_task(&mut config, task);
@@ -315,6 +343,39 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             "objects_lifted": report_value.objects_lifted,
             "approach_failures": report_value.approach_failures,
             "per_object": per_object,
+        }),
+    );
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct ExportPolicyArgs {
+    /// A run of `vapo train-policy`, at its last checkpoint.
+    #[arg(long)]
+    run: PathBuf,
+    /// A new directory for the policy: policy.json (configuration, step, the affordance
+    /// models' SHA-256, the weights' SHA-256), policy.safetensors, and the run's records.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn export(args: ExportPolicyArgs) -> Result<()> {
+    let run = open_trained(&args.run)?;
+    let record = run.export(&args.out)?;
+    let weights = args.out.join(vapo_agent::exported::WEIGHTS_FILE);
+    let bytes = std::fs::metadata(&weights)
+        .with_context(|| format!("reading {}", weights.display()))?
+        .len();
+    report(
+        args.json,
+        &json!({
+            "steps": run.steps(),
+            "record": record.display().to_string(),
+            "weights": weights.display().to_string(),
+            "weights_bytes": bytes,
+            "weights_sha256": vapo_sim::io::sha256_file(&weights)?,
         }),
     );
     Ok(())

@@ -1,11 +1,15 @@
-//! `vapo tidy-up`: the paper's tidy-up experiment in simulation, with a trained policy run.
+//! `vapo tidy-up`: the paper's tidy-up experiment in simulation, with a trained policy run or
+//! an exported policy.
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use serde_json::json;
-use vapo_agent::tidy::{tidy_up_run, TidyConfig};
+use vapo_affordance::model::DeviceChoice;
+use vapo_agent::exported::ExportedPolicy;
+use vapo_agent::policy_run::Models;
+use vapo_agent::tidy::{tidy_up_exported, tidy_up_run, TidyConfig};
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, progress, report};
@@ -14,8 +18,21 @@ use crate::policy::open_trained;
 #[derive(Args, Debug)]
 pub struct TidyUpArgs {
     /// A run of `vapo train-policy` (VAPO or local-SAC).
-    #[arg(long)]
-    run: PathBuf,
+    #[arg(long, required_unless_present = "policy")]
+    run: Option<PathBuf>,
+    /// A policy exported by `vapo export-policy`, on the affordance models it was trained with
+    /// (--static-model, --gripper-model).
+    #[arg(long, conflicts_with = "run", requires = "static_model")]
+    policy: Option<PathBuf>,
+    /// Exported policy: the static-camera affordance run.
+    #[arg(long, requires = "policy")]
+    static_model: Option<PathBuf>,
+    /// Exported policy: the gripper-camera affordance run (VAPO).
+    #[arg(long, requires = "policy")]
+    gripper_model: Option<PathBuf>,
+    /// Exported policy: where the networks run (cpu, cuda, or auto).
+    #[arg(long, default_value = "auto", requires = "policy")]
+    device: DeviceChoice,
     /// The objects the tables are drawn from: seen, unseen, or a comma list of names.
     #[arg(long, default_value = "seen")]
     objects: String,
@@ -47,24 +64,49 @@ pub fn run(args: TidyUpArgs) -> Result<()> {
     if let Some(dir) = &args.video {
         check_outside_data(&dir.join("scene_00.gif"))?;
     }
-    let mut run = open_trained(&args.run)?;
     let bar = progress(args.scenes as u64, "tidy-up");
     let started = std::time::Instant::now();
-    let tidy = tidy_up_run(
-        &mut run,
-        &args.objects,
-        args.scenes,
-        args.seed,
-        &config,
-        args.video.as_deref(),
-        &mut |p| {
-            bar.set_position(p.scene as u64);
-            bar.set_message(format!("attempt {}, {} steps", p.attempts, p.policy_steps));
-        },
-    )?;
+    let mut advance = |p: &vapo_agent::tidy::TidyProgress| {
+        bar.set_position(p.scene as u64);
+        bar.set_message(format!("attempt {}, {} steps", p.attempts, p.policy_steps));
+    };
+    let video = args.video.as_deref();
+    let (tidy, steps) = match (&args.run, &args.policy) {
+        (Some(dir), _) => {
+            let mut run = open_trained(dir)?;
+            let tidy = tidy_up_run(
+                &mut run,
+                &args.objects,
+                args.scenes,
+                args.seed,
+                &config,
+                video,
+                &mut advance,
+            )?;
+            (tidy, run.steps())
+        }
+        (None, policy) => {
+            let dir = policy.as_ref().context("give --run RUN or --policy DIR")?;
+            let models = Models {
+                static_model: args.static_model.clone().context("--policy needs --static-model")?,
+                gripper_model: args.gripper_model.clone(),
+            };
+            let mut policy = ExportedPolicy::open(dir, &models, args.device)?;
+            let tidy = tidy_up_exported(
+                &mut policy,
+                &args.objects,
+                args.scenes,
+                args.seed,
+                &config,
+                video,
+                &mut advance,
+            )?;
+            (tidy, policy.steps())
+        }
+    };
     bar.finish_and_clear();
     let mut value = serde_json::to_value(&tidy)?;
-    value["policy_run_steps"] = json!(run.steps());
+    value["policy_run_steps"] = json!(steps);
     value["wall_s"] = json!(started.elapsed().as_secs_f64());
     report(args.json, &value);
     Ok(())

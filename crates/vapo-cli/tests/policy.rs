@@ -196,6 +196,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert_eq!(per_object.len(), 2);
     assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
     tidy_up_on(dir.path(), &run_dir);
+    exported_policy_on(dir.path(), &run_dir, &evaluated);
 
     // Evaluations read a run beside other readers, never beside its training.
     let reader = vapo_sim::lock::DirLock::share(&run_dir).unwrap();
@@ -618,4 +619,99 @@ fn tidy_up_on(dir: &Path, run_dir: &Path) {
         tidy_only(&["--objects", "no_such_object"]),
         "no_such_object",
     );
+}
+
+/// `vapo export-policy` of the tiny run: the exported policy scores as the run does in `vapo
+/// eval` (`run_eval`, its summary on hammer_1 and marker) and in `vapo tidy-up`, on the run's
+/// models only, and a damaged weights file or a second export into the same folder is refused.
+fn exported_policy_on(dir: &Path, run_dir: &Path, run_eval: &serde_json::Value) {
+    let exported = dir.join("exported");
+    let summary = last_json(&vapo(&[
+        "export-policy",
+        "--run",
+        path(run_dir),
+        "--out",
+        path(&exported),
+        "--json",
+    ]));
+    assert_eq!(summary["steps"], run_eval["steps"]);
+    let checkpoint = std::fs::metadata(run_dir.join(current_checkpoint(run_dir)))
+        .unwrap()
+        .len();
+    assert!(
+        summary["weights_bytes"].as_u64().unwrap() * 4 < checkpoint,
+        "{summary}, checkpoint {checkpoint} bytes"
+    );
+    for file in ["policy.json", "policy.safetensors", "run.json", "metrics.csv"] {
+        assert!(exported.join(file).is_file(), "{file}");
+    }
+    let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
+    let eval = |static_model: &Path| {
+        run(&[
+            "eval",
+            "--policy",
+            path(&exported),
+            "--static-model",
+            path(static_model),
+            "--gripper-model",
+            path(&gripper_model),
+            "--objects",
+            "hammer_1,marker",
+            "--episodes-per-object",
+            "1",
+            "--device",
+            "cpu",
+            "--json",
+        ])
+    };
+    let out = eval(&static_model);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(&last_json(&out), run_eval);
+
+    let tidy = |policy: &[&str]| {
+        let mut args = vec![
+            "tidy-up",
+            "--objects",
+            "hammer_1,marker,flashlight",
+            "--scenes",
+            "1",
+            "--seed",
+            "3",
+            "--set",
+            "objects_per_scene=2",
+            "--set",
+            "policy_steps_per_object=5",
+            "--json",
+        ];
+        args.extend_from_slice(policy);
+        let mut report = last_json(&vapo(&args));
+        report.as_object_mut().unwrap().remove("wall_s");
+        report
+    };
+    assert_eq!(
+        tidy(&[
+            "--policy",
+            path(&exported),
+            "--static-model",
+            path(&static_model),
+            "--gripper-model",
+            path(&gripper_model),
+        ]),
+        tidy(&["--run", path(run_dir)])
+    );
+
+    let refused = |out: std::process::Output, needles: &[&str]| {
+        let message = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!out.status.success(), "{needles:?}: {message}");
+        for needle in needles {
+            assert!(message.contains(needle), "{needle}: {message}");
+        }
+    };
+    refused(eval(&gripper_model), &["static_model", "SHA-256"]);
+    refused(
+        run(&["export-policy", "--run", path(run_dir), "--out", path(&exported)]),
+        &["exported policy already"],
+    );
+    common::flip_64_bytes(&exported.join("policy.safetensors"));
+    refused(eval(&static_model), &["policy.safetensors", "SHA-256"]);
 }

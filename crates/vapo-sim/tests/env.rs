@@ -76,7 +76,7 @@ fn env_checker_covers_rendered_observations() {
     }
 }
 
-/// The protocol of `vapo sim oracle --objects all` (README: 30 of 30).
+/// The protocol of `vapo sim oracle --objects all` (docs/performance.md: 30 of 30).
 #[test]
 fn oracle_lifts_at_least_27_of_30_objects() {
     let cfg = config(SceneKind::Tabletop, TaskKind::Lift);

@@ -1,0 +1,132 @@
+//! docs/cli.md against the binary: a section per command, and in it a table of exactly the
+//! flags that the command's `--help` lists.
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use common::vapo;
+
+/// `vapo ARGS --help`.
+fn help(args: &[&str]) -> String {
+    let mut args = args.to_vec();
+    args.push("--help");
+    String::from_utf8(vapo(&args).stdout).expect("help is UTF-8")
+}
+
+/// The lines of the `title:` section of a help text (up to the next blank line).
+fn section<'a>(help: &'a str, title: &str) -> Vec<&'a str> {
+    help.lines()
+        .skip_while(|line| *line != title)
+        .skip(1)
+        .take_while(|line| !line.trim().is_empty())
+        .collect()
+}
+
+/// The subcommands a help text lists (without clap's own `help`).
+fn subcommands(help: &str) -> Vec<String> {
+    section(help, "Commands:")
+        .into_iter()
+        .filter(|line| line.starts_with("  ") && !line.starts_with("   "))
+        .filter_map(|line| line.split_whitespace().next())
+        .filter(|name| *name != "help")
+        .map(str::to_string)
+        .collect()
+}
+
+/// The long flags a help text lists (without `--help` and `--version`): clap indents a flag
+/// line by 2 spaces (`  -j, --json`) or 6 (`      --joints <JOINTS>`), its help further.
+fn flags(help: &str) -> BTreeSet<String> {
+    section(help, "Options:")
+        .into_iter()
+        .filter_map(|line| {
+            let long = match line.strip_prefix("  -") {
+                Some(short) if !short.starts_with('-') => short.split_once(", ")?.1,
+                _ => line.strip_prefix("      ").filter(|l| l.starts_with("--"))?,
+            };
+            let name = long.strip_prefix("--")?.split([' ', '=', '<']).next()?;
+            Some(format!("--{name}"))
+        })
+        .filter(|flag| flag != "--help" && flag != "--version")
+        .collect()
+}
+
+/// Every leaf command (`sim fk`, `demo`, ...) with the flags of its help.
+fn commands() -> BTreeMap<String, BTreeSet<String>> {
+    let mut leaves = BTreeMap::new();
+    let mut pending: Vec<Vec<String>> = subcommands(&help(&[]))
+        .into_iter()
+        .map(|c| vec![c])
+        .collect();
+    while let Some(command) = pending.pop() {
+        let args: Vec<&str> = command.iter().map(String::as_str).collect();
+        let text = help(&args);
+        let children = subcommands(&text);
+        if children.is_empty() {
+            leaves.insert(command.join(" "), flags(&text));
+        } else {
+            pending.extend(children.into_iter().map(|child| {
+                let mut path = command.clone();
+                path.push(child);
+                path
+            }));
+        }
+    }
+    leaves
+}
+
+/// docs/cli.md's sections (`## vapo COMMAND`) with the flags of their tables (rows that start
+/// with `` | `--flag ``).
+fn documented() -> BTreeMap<String, BTreeSet<String>> {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/cli.md"))
+        .expect("docs/cli.md");
+    let mut sections: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    let mut current = None;
+    for line in text.lines() {
+        if let Some(command) = line.strip_prefix("## vapo ") {
+            current = Some(command.trim().to_string());
+            sections.entry(command.trim().to_string()).or_default();
+        } else if line.starts_with("## ") {
+            current = None;
+        } else if let (Some(command), Some(row)) = (&current, line.strip_prefix("| `--")) {
+            let name = row.split([' ', '`', '=']).next().unwrap_or_default();
+            sections
+                .get_mut(command)
+                .expect("a section")
+                .insert(format!("--{name}"));
+        }
+    }
+    sections
+}
+
+#[test]
+fn the_help_parser_reads_flags_and_subcommands() {
+    let text = "Usage: vapo x\n\nCommands:\n  fk      forward\n          kinematics\n  help  Print\n\n\
+                Options:\n      --joints <JOINTS>\n          the joints, as\n          --joints 1,2\n\
+                \x20 -j, --json\n  -h, --help\n";
+    assert_eq!(subcommands(text), ["fk"]);
+    assert_eq!(
+        flags(text),
+        BTreeSet::from(["--joints".to_string(), "--json".to_string()])
+    );
+}
+
+#[test]
+fn docs_cli_md_lists_every_command_with_exactly_its_flags() {
+    let (binary, doc) = (commands(), documented());
+    assert!(binary.contains_key("sim fk") && binary.contains_key("demo"), "{binary:?}");
+    let missing: Vec<&String> = binary.keys().filter(|c| !doc.contains_key(*c)).collect();
+    assert!(missing.is_empty(), "docs/cli.md has no section for {missing:?}");
+    let unknown: Vec<&String> = doc.keys().filter(|c| !binary.contains_key(*c)).collect();
+    assert!(unknown.is_empty(), "docs/cli.md documents commands vapo lacks: {unknown:?}");
+    for (command, flags) in &binary {
+        let listed = &doc[command];
+        let undocumented: Vec<&String> = flags.difference(listed).collect();
+        let stale: Vec<&String> = listed.difference(flags).collect();
+        assert!(
+            undocumented.is_empty() && stale.is_empty(),
+            "vapo {command}: flags missing from docs/cli.md {undocumented:?}, flags docs/cli.md \
+             lists that `vapo {command} --help` does not {stale:?}"
+        );
+    }
+}

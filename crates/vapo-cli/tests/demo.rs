@@ -1,13 +1,63 @@
 //! `vapo demo` from a copy of the binary in a folder of its own, run from another working
 //! directory: everything it needs (the shipped models, the policy when one is shipped) comes
-//! from the binary itself.
+//! from the binary itself. Then the demo of a pretrained directory that holds a lift policy,
+//! exported from the first demo's brief training: its row, its summary field and its GIF.
 
 mod common;
 
 use std::path::Path;
 use std::process::Command;
 
-use common::path;
+use common::{last_json, path, vapo};
+
+/// `vapo demo` with small settings (two play episodes, no affordance training, one seen and
+/// one unseen object) and `extra` flags; returns its summary, checked to be summary.json's.
+fn small_demo(exe: &Path, cwd: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "demo",
+        "--out",
+        path(out),
+        "--episodes",
+        "2",
+        "--epochs",
+        "0",
+        "--seen-objects",
+        "marker",
+        "--unseen-objects",
+        "flashlight",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let run = Command::new(exe)
+        .current_dir(cwd)
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(last_json(&run), summary);
+    summary
+}
+
+/// A copy of the directory `from` (one level of subdirectories) at `to`.
+fn copy_tree(from: &Path, to: &Path) {
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.path().is_dir() {
+            std::fs::create_dir_all(&target).unwrap();
+            for file in std::fs::read_dir(entry.path()).unwrap() {
+                let file = file.unwrap();
+                std::fs::copy(file.path(), target.join(file.file_name())).unwrap();
+            }
+        }
+    }
+}
 
 #[test]
 fn a_copied_binary_runs_the_demo_from_another_working_directory() {
@@ -22,36 +72,12 @@ fn a_copied_binary_runs_the_demo_from_another_working_directory() {
     }
     let exe = bin.join("vapo");
     std::fs::copy(env!("CARGO_BIN_EXE_vapo"), &exe).unwrap();
-    let run = Command::new(&exe)
-        .current_dir(&cwd)
-        .args([
-            "demo",
-            "--out",
-            path(&out),
-            "--episodes",
-            "2",
-            "--epochs",
-            "0",
-            "--policy-steps",
-            "20",
-            "--seen-objects",
-            "marker",
-            "--unseen-objects",
-            "flashlight",
-            "--video-scenes",
-            "0",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    let summary = small_demo(
+        &exe,
+        &cwd,
+        &out,
+        &["--policy-steps", "20", "--video-scenes", "0"],
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(common::last_json(&run), summary);
     let pretrained = out.join("pretrained");
     assert_eq!(summary["policy"]["pretrained"], path(&pretrained));
     for model in ["static_model", "gripper_model"] {
@@ -82,4 +108,60 @@ fn a_copied_binary_runs_the_demo_from_another_working_directory() {
     assert!(summary["overlays"]["shipped_static_model_unseen"].is_object());
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("| scripted row"), "{report}");
+
+    shipped_policy_demo(dir.path(), &exe, &cwd, &summary);
+}
+
+/// The demo of a copy of the first demo's pretrained directory with its brief run exported
+/// as `lift_policy`: the shipped row scores as the brief row did (the same policy, objects and
+/// scenes), `pretrained_success_rate` holds it, and the GIF of it clearing a table is written
+/// and shown in report.md.
+fn shipped_policy_demo(dir: &Path, exe: &Path, cwd: &Path, first: &serde_json::Value) {
+    let first_out = dir.join("demo");
+    let pretrained = dir.join("pretrained");
+    std::fs::create_dir_all(&pretrained).unwrap();
+    copy_tree(&first_out.join("pretrained"), &pretrained);
+    vapo(&[
+        "export-policy",
+        "--run",
+        path(&first_out.join("policy")),
+        "--out",
+        path(&pretrained.join("lift_policy")),
+    ]);
+    let out = dir.join("shipped");
+    let summary = small_demo(
+        exe,
+        cwd,
+        &out,
+        &[
+            "--policy-steps",
+            "0",
+            "--video-scenes",
+            "1",
+            "--pretrained",
+            path(&pretrained),
+        ],
+    );
+    let policy = &summary["policy"];
+    assert!(policy["brief"].is_null(), "--policy-steps 0 trains none");
+    assert_eq!(policy["shipped"]["seen"], first["policy"]["brief"]["seen"]);
+    assert_eq!(policy["shipped"]["unseen"], first["policy"]["brief"]["unseen"]);
+    assert_eq!(policy["scripted"], first["policy"]["scripted"]);
+    for column in ["seen", "unseen"] {
+        assert_eq!(
+            summary["pretrained_success_rate"][column],
+            policy["shipped"][column]["success_rate"],
+            "{column}"
+        );
+    }
+    assert_eq!(summary["success_rate"], serde_json::Value::Null);
+    let video = policy["shipped"]["tidy_up"]["scenes"][0]["video"]
+        .as_str()
+        .expect("a GIF of the scene");
+    assert!(video.starts_with(path(&out)), "{video}");
+    assert!(std::fs::read(video).unwrap().starts_with(b"GIF89a"));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| VAPO shipped, "), "{report}");
+    assert!(report.contains("shipped_policy_video/scene_00.gif"), "{report}");
+    assert!(!report.contains("ships no trained policy"), "{report}");
 }

@@ -26,7 +26,7 @@ use vapo_affordance::labels::viz::mark;
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, Obs};
 use vapo_sim::math::Iso;
-use vapo_sim::render::{Camera, GifWriter, Projection, RgbView};
+use vapo_sim::render::{Camera, Frame, GifWriter, Projection, RgbView};
 use vapo_sim::tidy::BinConfig;
 use vapo_sim::world::World;
 
@@ -604,10 +604,12 @@ fn flush(
     }
 }
 
-/// A scene's GIF: the static camera every [`FRAME_EVERY`] control steps, rendered by the env's
-/// observer and held until the loop knows the target to mark on them.
+/// A scene's GIF: the static camera, the gripper camera beside it, every [`FRAME_EVERY`]
+/// control steps, rendered by the env's observer and held until the loop knows the target to
+/// mark on the static view.
 struct Recorder {
-    frames: Arc<Mutex<Vec<Vec<u8>>>>,
+    /// The static view's RGB, the gripper view's RGB, the gripper view's width and height.
+    frames: Arc<Mutex<Vec<(Vec<u8>, Vec<u8>, usize, usize)>>>,
     camera: Camera,
     gif: GifWriter,
 }
@@ -615,17 +617,20 @@ struct Recorder {
 impl Recorder {
     fn install(env: &mut Env, path: &Path) -> Result<Self, AgentError> {
         let gif = GifWriter::new(path, VIDEO_FPS).map_err(AgentError::env)?;
-        let camera = env.camera_rig().static_camera.clone();
+        let rig = env.camera_rig().clone();
+        let camera = rig.static_camera.clone();
         let frames = Arc::new(Mutex::new(Vec::new()));
-        let (sink, renderer, view) = (frames.clone(), env.renderer().clone(), camera.clone());
+        let (sink, renderer) = (frames.clone(), env.renderer().clone());
         let mut steps = 0usize;
         env.set_observer(Some(Box::new(move |world: &World| {
             steps += 1;
             if steps.is_multiple_of(FRAME_EVERY) {
-                let frame = renderer.render(&view, &world.render_items());
+                let items = world.render_items();
+                let still = renderer.render(&rig.static_camera, &items);
+                let gripper = renderer.render(&rig.gripper_camera(&world.tcp_pose()), &items);
                 sink.lock()
                     .expect("the observer runs on this thread")
-                    .push(frame.rgb);
+                    .push(panels(still, gripper));
             }
         })));
         Ok(Self {
@@ -637,16 +642,16 @@ impl Recorder {
 
     /// The scene as the episode starts (a scene may end before the arm moves).
     fn push_still(&mut self, obs: &Obs) -> Result<(), AgentError> {
-        if let Some(frame) = &obs.images.static_cam {
+        if let (Some(still), Some(gripper)) = (&obs.images.static_cam, &obs.images.gripper_cam) {
             self.frames
                 .lock()
                 .expect("the observer runs on this thread")
-                .push(frame.rgb.clone());
+                .push(panels(still.clone(), gripper.clone()));
         }
         self.flush(None)
     }
 
-    /// Appends the frames held so far, `target` marked on them when it is in view.
+    /// Appends the frames held so far, `target` marked on the static view when it is in view.
     fn flush(&mut self, target: Option<Point3<f64>>) -> Result<(), AgentError> {
         let frames = std::mem::take(
             &mut *self
@@ -659,14 +664,18 @@ impl Recorder {
             Projection::InImage { u, v, .. } => Some((u as f32, v as f32)),
             _ => None,
         });
-        for rgb in frames {
-            let mut image = RgbImage::from_raw(w as u32, h as u32, rgb)
+        for (still, gripper, gw, gh) in frames {
+            let mut image = RgbImage::from_raw(w as u32, h as u32, still)
                 .expect("frames have the static camera's size");
             if let Some((u, v)) = pixel {
                 mark(&mut image, u, v, 0..w as u32);
             }
+            let panels = [
+                RgbView::new(image.as_raw(), w, h).map_err(AgentError::env)?,
+                RgbView::new(&gripper, gw, gh).map_err(AgentError::env)?,
+            ];
             self.gif
-                .push(RgbView::new(image.as_raw(), w, h).map_err(AgentError::env)?)
+                .push_side_by_side(&panels, h)
                 .map_err(AgentError::env)?;
         }
         Ok(())
@@ -675,6 +684,11 @@ impl Recorder {
     fn finish(self) -> Result<PathBuf, AgentError> {
         self.gif.finish().map_err(AgentError::env)
     }
+}
+
+/// What a video frame keeps of the two views: [`Recorder::frames`]' entry.
+fn panels(still: Frame, gripper: Frame) -> (Vec<u8>, Vec<u8>, usize, usize) {
+    (still.rgb, gripper.rgb, gripper.width, gripper.height)
 }
 
 #[cfg(test)]
@@ -763,6 +777,7 @@ mod tests {
             },
         );
         let dir = tempfile::tempdir().unwrap();
+        let still = task.env().camera_rig().static_camera.clone();
         let mut run = |video: Option<&Path>| {
             let mut calls = 0;
             let report = tidy_up(
@@ -785,7 +800,9 @@ mod tests {
             assert_eq!((scene.attempts, scene.detection_failures), (3, 3));
             assert_eq!(scene.policy_steps, 0);
             let video = scene.video.as_ref().expect("a video per scene");
-            assert!(std::fs::metadata(video).unwrap().len() > 0);
+            // The static view and the square gripper view scaled to its height, side by side.
+            let (h, w) = (still.height() as u32, still.width() as u32);
+            assert_eq!(image::image_dimensions(video).unwrap(), (w + h, h));
         }
         assert_eq!(calls, 6);
         assert_eq!(report.totals.detection_failures, 6);

@@ -459,7 +459,7 @@ fn report_md(out: &Path, summary: &Value) -> String {
     let tidy = &policy["shipped"]["tidy_up"];
     for scene in tidy["scenes"].as_array().into_iter().flatten() {
         md.push_str(&format!(
-            "\nThe shipped policy clearing a table (static camera, the current target marked): \
+            "\nThe shipped policy clearing a table (the static camera, the current target marked, and the gripper camera): \
              {} of {} objects into the bin.\n\n![shipped policy]({})\n",
             scene["cleared"],
             scene["placed"],

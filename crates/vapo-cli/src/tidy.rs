@@ -45,7 +45,8 @@ pub struct TidyUpArgs {
     scenes: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// A GIF per scene in this folder: the static camera, the current target marked.
+    /// A GIF per scene in this folder: the static camera (the current target marked) and the
+    /// gripper camera side by side.
     #[arg(long)]
     video: Option<PathBuf>,
     #[arg(long, default_value_t = 1)]

@@ -242,10 +242,15 @@ pub fn run(args: DemoArgs) -> Result<()> {
         file.display()
     );
     println!(
-        "  oracle lifted {}/{} seen objects; play: {} grasps held of {}; static model val_iou {}, centre_recall {}",
+        "  oracle lifted {}/{} seen objects; play: {} grasps held of {}",
         oracle["successes"], oracle["objects"], collect["grasps_held"], collect["grasp_attempts"],
-        trained["static"]["val_iou"], trained["static"]["centre_recall"]
     );
+    if !trained["static"].is_null() {
+        println!(
+            "  static model trained here: val_iou {}, centre_recall {}",
+            trained["static"]["val_iou"], trained["static"]["centre_recall"]
+        );
+    }
     println!("  evaluation success (seen / unseen objects):");
     for (row, label) in rows(&policy) {
         println!(

@@ -8,11 +8,13 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
+use vapo_agent::eval::EvalReport;
 use vapo_agent::exported::ExportedPolicy;
 use vapo_agent::policy_run::{
     evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
 };
 use vapo_agent::task::Method;
+use vapo_agent::tidy::{tidy_up_exported, tidy_up_run, TidyConfig, TidyProgress, TidyReport};
 use vapo_sim::env::TaskKind;
 use vapo_sim::scene::SceneKind;
 
@@ -210,6 +212,93 @@ pub fn open_trained(dir: &Path) -> Result<PolicyRun> {
     Ok(run)
 }
 
+/// A trained policy as `vapo eval` and `vapo tidy-up` take it: a run at its last checkpoint
+/// (`--run`), or an exported policy on the affordance models it was trained with (`--policy`,
+/// `--static-model`, `--gripper-model`).
+pub enum Trained {
+    Run(PolicyRun),
+    Exported(ExportedPolicy),
+}
+
+impl Trained {
+    /// The run `run`, else the exported policy `policy` on the models given, its networks on
+    /// `device` (a run uses its own models and device).
+    pub fn open(
+        run: Option<&Path>,
+        policy: Option<&Path>,
+        static_model: &Option<PathBuf>,
+        gripper_model: &Option<PathBuf>,
+        device: DeviceChoice,
+    ) -> Result<Self> {
+        match (run, policy) {
+            (Some(dir), _) => Ok(Self::Run(open_trained(dir)?)),
+            (None, Some(dir)) => {
+                let models = models(static_model, gripper_model, "--policy needs --static-model")?;
+                Ok(Self::Exported(ExportedPolicy::open(dir, &models, device)?))
+            }
+            (None, None) => bail!("give --run RUN or --policy DIR"),
+        }
+    }
+
+    pub fn config(&self) -> &PolicyConfig {
+        match self {
+            Self::Run(run) => run.config(),
+            Self::Exported(policy) => policy.config(),
+        }
+    }
+
+    /// Env steps its run had trained.
+    pub fn steps(&self) -> u64 {
+        match self {
+            Self::Run(run) => run.steps(),
+            Self::Exported(policy) => policy.steps(),
+        }
+    }
+
+    /// The deterministic policy on its own task: every object of `objects`
+    /// `episodes_per_object` times (the lift), or `episodes` drawer scenes.
+    pub fn evaluate(
+        &mut self,
+        objects: &str,
+        episodes_per_object: usize,
+        episodes: usize,
+        seed: u64,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<EvalReport> {
+        let drawer = self.config().env.task == TaskKind::Drawer;
+        Ok(match (self, drawer) {
+            (Self::Run(run), true) => run.evaluate_drawer(episodes, seed, progress)?,
+            (Self::Run(run), false) => {
+                run.evaluate_objects(objects, episodes_per_object, seed, progress)?
+            }
+            (Self::Exported(policy), true) => policy.evaluate_drawer(episodes, seed, progress)?,
+            (Self::Exported(policy), false) => {
+                policy.evaluate_objects(objects, episodes_per_object, seed, progress)?
+            }
+        })
+    }
+
+    /// The tidy-up protocol with it (see [`tidy_up_run`]).
+    pub fn tidy_up(
+        &mut self,
+        objects: &str,
+        scenes: usize,
+        seed: u64,
+        config: &TidyConfig,
+        video_dir: Option<&Path>,
+        progress: &mut dyn FnMut(&TidyProgress),
+    ) -> Result<TidyReport> {
+        Ok(match self {
+            Self::Run(run) => {
+                tidy_up_run(run, objects, scenes, seed, config, video_dir, progress)?
+            }
+            Self::Exported(policy) => {
+                tidy_up_exported(policy, objects, scenes, seed, config, video_dir, progress)?
+            }
+        })
+    }
+}
+
 /// The drawer task with its scene.
 fn set_task(config: &mut PolicyConfig, task: TaskKind) {
     config.env.task = task;
@@ -236,77 +325,67 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         }
         Ok((vapo_sim::objects::select(objects)?.len() * episodes_per_object) as u64)
     };
-    let (task, steps, report_value) = match (&args.run, &args.policy) {
-        (None, Some(dir)) => {
-            if args.config.is_set() {
-                bail!("an exported policy is evaluated with its own configuration: drop --config and --set");
-            }
-            let models = models(
-                &args.static_model,
-                &args.gripper_model,
-                "--policy needs --static-model",
-            )?;
-            let mut policy = ExportedPolicy::open(dir, &models, args.device)?;
-            let task = policy.config().env.task;
-            let bar = progress(check(&dir.display().to_string(), task)?, "eval");
-            let mut advance = |done: usize, _| bar.set_position(done as u64);
-            let report_value = match task {
-                TaskKind::Drawer => policy.evaluate_drawer(episodes, args.seed, &mut advance)?,
-                _ => policy.evaluate_objects(objects, episodes_per_object, args.seed, &mut advance)?,
-            };
-            bar.finish_and_clear();
-            (task, Some(policy.steps()), report_value)
+    let (task, steps, report_value) = if args.run.is_none() && args.policy.is_none() {
+        let mut config: PolicyConfig = args.config.load()?;
+        if let Some(task) = args.task {
+            set_task(&mut config, task);
         }
-        (Some(dir), _) => {
-            if args.config.is_set() {
-                bail!("a run is evaluated with its own configuration: drop --config and --set");
+        config.method = if args.gripper_model.is_some() {
+            Method::Vapo
+        } else {
+            Method::LocalSac
+        };
+        config.sac.device = args.device;
+        let models = models(
+            &args.static_model,
+            &args.gripper_model,
+            "--scripted needs --static-model",
+        )?;
+        let task = config.env.task;
+        let bar = progress(check("the scripted row", task)?, "eval");
+        let mut advance = |done: usize, _| bar.set_position(done as u64);
+        let report_value = match task {
+            TaskKind::Drawer => {
+                evaluate_scripted_drawer(&config, &models, episodes, args.seed, &mut advance)?
             }
-            let mut run = open_trained(dir)?;
-            let task = run.config().env.task;
-            let bar = progress(check(&dir.display().to_string(), task)?, "eval");
-            let mut advance = |done: usize, _| bar.set_position(done as u64);
-            let report_value = match task {
-                TaskKind::Drawer => run.evaluate_drawer(episodes, args.seed, &mut advance)?,
-                _ => run.evaluate_objects(objects, episodes_per_object, args.seed, &mut advance)?,
-            };
-            bar.finish_and_clear();
-            (task, Some(run.steps()), report_value)
+            _ => evaluate_scripted(
+                &config,
+                &models,
+                objects,
+                episodes_per_object,
+                args.seed,
+                &mut advance,
+            )?,
+        };
+        bar.finish_and_clear();
+        (task, None, report_value)
+    } else {
+        if args.config.is_set() {
+            bail!("a trained policy is evaluated with its own configuration: drop --config and --set");
         }
-        (None, None) => {
-            let mut config: PolicyConfig = args.config.load()?;
-            if let Some(task) = args.task {
-                set_task(&mut config, task);
-            }
-            config.method = if args.gripper_model.is_some() {
-                Method::Vapo
-            } else {
-                Method::LocalSac
-            };
-            config.sac.device = args.device;
-            let models = models(
-                &args.static_model,
-                &args.gripper_model,
-                "--scripted needs --static-model",
-            )?;
-            let task = config.env.task;
-            let bar = progress(check("the scripted row", task)?, "eval");
-            let mut advance = |done: usize, _| bar.set_position(done as u64);
-            let report_value = match task {
-                TaskKind::Drawer => {
-                    evaluate_scripted_drawer(&config, &models, episodes, args.seed, &mut advance)?
-                }
-                _ => evaluate_scripted(
-                    &config,
-                    &models,
-                    objects,
-                    episodes_per_object,
-                    args.seed,
-                    &mut advance,
-                )?,
-            };
-            bar.finish_and_clear();
-            (task, None, report_value)
-        }
+        let what = (args.run.as_ref().or(args.policy.as_ref()))
+            .expect("--run or --policy is given")
+            .display()
+            .to_string();
+        let mut trained = Trained::open(
+            args.run.as_deref(),
+            args.policy.as_deref(),
+            &args.static_model,
+            &args.gripper_model,
+            args.device,
+        )?;
+        let task = trained.config().env.task;
+        let bar = progress(check(&what, task)?, "eval");
+        let mut advance = |done: usize, _| bar.set_position(done as u64);
+        let report_value = trained.evaluate(
+            objects,
+            episodes_per_object,
+            episodes,
+            args.seed,
+            &mut advance,
+        )?;
+        bar.finish_and_clear();
+        (task, Some(trained.steps()), report_value)
     };
     let policy = if args.scripted { "scripted" } else { "trained" };
     if task == TaskKind::Drawer {

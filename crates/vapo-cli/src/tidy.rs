@@ -3,17 +3,15 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
-use vapo_agent::exported::ExportedPolicy;
-use vapo_agent::policy_run::Models;
-use vapo_agent::tidy::{tidy_up_exported, tidy_up_run, TidyConfig};
+use vapo_agent::tidy::TidyConfig;
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, progress, report};
-use crate::policy::open_trained;
+use crate::policy::Trained;
 
 #[derive(Args, Debug)]
 pub struct TidyUpArgs {
@@ -71,43 +69,24 @@ pub fn run(args: TidyUpArgs) -> Result<()> {
         bar.set_position(p.scene as u64);
         bar.set_message(format!("attempt {}, {} steps", p.attempts, p.policy_steps));
     };
-    let video = args.video.as_deref();
-    let (tidy, steps) = match (&args.run, &args.policy) {
-        (Some(dir), _) => {
-            let mut run = open_trained(dir)?;
-            let tidy = tidy_up_run(
-                &mut run,
-                &args.objects,
-                args.scenes,
-                args.seed,
-                &config,
-                video,
-                &mut advance,
-            )?;
-            (tidy, run.steps())
-        }
-        (None, policy) => {
-            let dir = policy.as_ref().context("give --run RUN or --policy DIR")?;
-            let models = Models {
-                static_model: args.static_model.clone().context("--policy needs --static-model")?,
-                gripper_model: args.gripper_model.clone(),
-            };
-            let mut policy = ExportedPolicy::open(dir, &models, args.device)?;
-            let tidy = tidy_up_exported(
-                &mut policy,
-                &args.objects,
-                args.scenes,
-                args.seed,
-                &config,
-                video,
-                &mut advance,
-            )?;
-            (tidy, policy.steps())
-        }
-    };
+    let mut trained = Trained::open(
+        args.run.as_deref(),
+        args.policy.as_deref(),
+        &args.static_model,
+        &args.gripper_model,
+        args.device,
+    )?;
+    let tidy = trained.tidy_up(
+        &args.objects,
+        args.scenes,
+        args.seed,
+        &config,
+        args.video.as_deref(),
+        &mut advance,
+    )?;
     bar.finish_and_clear();
     let mut value = serde_json::to_value(&tidy)?;
-    value["policy_run_steps"] = json!(steps);
+    value["policy_run_steps"] = json!(trained.steps());
     value["wall_s"] = json!(started.elapsed().as_secs_f64());
     report(args.json, &value);
     Ok(())

@@ -1,5 +1,5 @@
 //! Keeps libtorch_cuda in the binaries of the package running it (vapo-affordance's tests and
-//! examples, and vapo-cli's `vapo`, whose Cargo.toml points `build` here).
+//! examples, and vapo-cli's `vapo`, whose build script calls this `main`).
 //!
 //! torch-sys asks for `-ltorch_cuda`, but the linker's default `--as-needed` drops it because no
 //! symbol of it is referenced directly, and then tch reports no CUDA even on a GPU machine.

@@ -16,6 +16,8 @@ use std::path::{Path, PathBuf};
 
 fn main() {
     link_torch::main();
+    // The included script is not this package's, so cargo does not watch it by itself.
+    println!("cargo:rerun-if-changed=../vapo-affordance/build.rs");
     let manifest = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("set by cargo"));
     let assets = manifest.join("../../assets/pretrained");
     println!("cargo:rerun-if-changed={}", assets.display());

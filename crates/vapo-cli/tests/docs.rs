@@ -14,12 +14,14 @@ fn help(args: &[&str]) -> String {
     String::from_utf8(vapo(&args).stdout).expect("help is UTF-8")
 }
 
-/// The lines of the `title:` section of a help text (up to the next blank line).
+/// The lines of the `title:` section of a help text: up to the next unindented line (the long
+/// help, which clap prints when an option has a long description, puts blank lines between
+/// options).
 fn section<'a>(help: &'a str, title: &str) -> Vec<&'a str> {
     help.lines()
         .skip_while(|line| *line != title)
         .skip(1)
-        .take_while(|line| !line.trim().is_empty())
+        .take_while(|line| line.is_empty() || line.starts_with(' '))
         .collect()
 }
 
@@ -102,8 +104,8 @@ fn documented() -> BTreeMap<String, BTreeSet<String>> {
 #[test]
 fn the_help_parser_reads_flags_and_subcommands() {
     let text = "Usage: vapo x\n\nCommands:\n  fk      forward\n          kinematics\n  help  Print\n\n\
-                Options:\n      --joints <JOINTS>\n          the joints, as\n          --joints 1,2\n\
-                \x20 -j, --json\n  -h, --help\n";
+                Options:\n      --joints <JOINTS>\n          the joints, as\n          --joints 1,2\n\n\
+                \x20 -j, --json\n  -h, --help\n\nExamples:\n      --not-a-flag\n";
     assert_eq!(subcommands(text), ["fk"]);
     assert_eq!(
         flags(text),

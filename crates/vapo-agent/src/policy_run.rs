@@ -502,7 +502,13 @@ impl PolicyRun {
         seed: u64,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<EvalReport, AgentError> {
-        evaluate_drawer_with(&mut self.env, &mut self.trainer.sac, episodes, seed, progress)
+        evaluate_drawer_with(
+            &mut self.env,
+            &mut self.trainer.sac,
+            episodes,
+            seed,
+            progress,
+        )
     }
 
     /// Writes the policy of the last checkpoint, without what only training reads, into `dir`

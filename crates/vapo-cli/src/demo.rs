@@ -193,7 +193,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
             "--out",
             &path(&dir),
         ]))?;
-        overlays.insert(name.into(), json!({ "dir": path(&dir), "summary": summary }));
+        overlays.insert(
+            name.into(),
+            json!({ "dir": path(&dir), "summary": summary }),
+        );
     }
     let policy = policy_stage(out, &pretrained, &args, &seed)?;
     let success = |row: &str, column: &str| policy[row][column]["success_rate"].clone();
@@ -269,7 +272,10 @@ fn rows(policy: &Value) -> Vec<(&'static str, String)> {
     if !policy["brief"].is_null() {
         rows.push((
             "brief",
-            format!("VAPO trained here, {} env steps", policy["brief"]["train"]["steps"]),
+            format!(
+                "VAPO trained here, {} env steps",
+                policy["brief"]["train"]["steps"]
+            ),
         ));
     }
     if !policy["shipped"].is_null() {
@@ -308,7 +314,10 @@ fn policy_stage(out: &Path, pretrained: &Pretrained, args: &DemoArgs, seed: &str
     ]);
     let evaluate = |policy: &[String]| -> Result<Value> {
         let mut both = serde_json::Map::new();
-        for (column, objects) in [("seen", &args.seen_objects), ("unseen", &args.unseen_objects)] {
+        for (column, objects) in [
+            ("seen", &args.seen_objects),
+            ("unseen", &args.unseen_objects),
+        ] {
             let mut eval = s(&["eval", "--objects", objects, "--episodes-per-object", "1"]);
             eval.extend_from_slice(&s(&["--seed", seed]));
             eval.extend_from_slice(policy);

@@ -289,9 +289,7 @@ impl Trained {
         progress: &mut dyn FnMut(&TidyProgress),
     ) -> Result<TidyReport> {
         Ok(match self {
-            Self::Run(run) => {
-                tidy_up_run(run, objects, scenes, seed, config, video_dir, progress)?
-            }
+            Self::Run(run) => tidy_up_run(run, objects, scenes, seed, config, video_dir, progress)?,
             Self::Exported(policy) => {
                 tidy_up_exported(policy, objects, scenes, seed, config, video_dir, progress)?
             }
@@ -361,7 +359,9 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         (task, None, report_value)
     } else {
         if args.config.is_set() {
-            bail!("a trained policy is evaluated with its own configuration: drop --config and --set");
+            bail!(
+                "a trained policy is evaluated with its own configuration: drop --config and --set"
+            );
         }
         let what = (args.run.as_ref().or(args.policy.as_ref()))
             .expect("--run or --policy is given")

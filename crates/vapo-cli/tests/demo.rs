@@ -81,7 +81,10 @@ fn a_copied_binary_runs_the_demo_from_another_working_directory() {
     let pretrained = out.join("pretrained");
     assert_eq!(summary["policy"]["pretrained"], path(&pretrained));
     for model in ["static_model", "gripper_model"] {
-        assert!(pretrained.join(model).join("checkpoint.json").is_file(), "{model}");
+        assert!(
+            pretrained.join(model).join("checkpoint.json").is_file(),
+            "{model}"
+        );
     }
     for row in ["brief", "scripted"] {
         for column in ["seen", "unseen"] {
@@ -91,7 +94,10 @@ fn a_copied_binary_runs_the_demo_from_another_working_directory() {
     }
     assert!(summary["policy"]["brief"]["seen"]["per_object"]["marker"].is_object());
     assert!(summary["policy"]["scripted"]["unseen"]["per_object"]["flashlight"].is_object());
-    assert_eq!(summary["success_rate"], summary["policy"]["brief"]["seen"]["success_rate"]);
+    assert_eq!(
+        summary["success_rate"],
+        summary["policy"]["brief"]["seen"]["success_rate"]
+    );
     let shipped = pretrained.join("lift_policy").join("policy.json").is_file();
     assert_eq!(summary["pretrained_success_rate"].is_null(), !shipped);
     if shipped {
@@ -104,7 +110,10 @@ fn a_copied_binary_runs_the_demo_from_another_working_directory() {
     let source = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let text = serde_json::to_string(&summary).unwrap();
     assert!(!text.contains(path(source)), "{text}");
-    assert!(summary["files"]["static_model"].is_null(), "--epochs 0 trains none");
+    assert!(
+        summary["files"]["static_model"].is_null(),
+        "--epochs 0 trains none"
+    );
     assert!(summary["overlays"]["shipped_static_model_unseen"].is_object());
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("| scripted row"), "{report}");
@@ -145,12 +154,14 @@ fn shipped_policy_demo(dir: &Path, exe: &Path, cwd: &Path, first: &serde_json::V
     let policy = &summary["policy"];
     assert!(policy["brief"].is_null(), "--policy-steps 0 trains none");
     assert_eq!(policy["shipped"]["seen"], first["policy"]["brief"]["seen"]);
-    assert_eq!(policy["shipped"]["unseen"], first["policy"]["brief"]["unseen"]);
+    assert_eq!(
+        policy["shipped"]["unseen"],
+        first["policy"]["brief"]["unseen"]
+    );
     assert_eq!(policy["scripted"], first["policy"]["scripted"]);
     for column in ["seen", "unseen"] {
         assert_eq!(
-            summary["pretrained_success_rate"][column],
-            policy["shipped"][column]["success_rate"],
+            summary["pretrained_success_rate"][column], policy["shipped"][column]["success_rate"],
             "{column}"
         );
     }
@@ -162,6 +173,9 @@ fn shipped_policy_demo(dir: &Path, exe: &Path, cwd: &Path, first: &serde_json::V
     assert!(std::fs::read(video).unwrap().starts_with(b"GIF89a"));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("| VAPO shipped, "), "{report}");
-    assert!(report.contains("shipped_policy_video/scene_00.gif"), "{report}");
+    assert!(
+        report.contains("shipped_policy_video/scene_00.gif"),
+        "{report}"
+    );
     assert!(!report.contains("ships no trained policy"), "{report}");
 }

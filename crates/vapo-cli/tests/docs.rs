@@ -44,7 +44,9 @@ fn flags(help: &str) -> BTreeSet<String> {
         .filter_map(|line| {
             let long = match line.strip_prefix("  -") {
                 Some(short) if !short.starts_with('-') => short.split_once(", ")?.1,
-                _ => line.strip_prefix("      ").filter(|l| l.starts_with("--"))?,
+                _ => line
+                    .strip_prefix("      ")
+                    .filter(|l| l.starts_with("--"))?,
             };
             let name = long.strip_prefix("--")?.split([' ', '=', '<']).next()?;
             Some(format!("--{name}"))
@@ -116,11 +118,20 @@ fn the_help_parser_reads_flags_and_subcommands() {
 #[test]
 fn docs_cli_md_lists_every_command_with_exactly_its_flags() {
     let (binary, doc) = (commands(), documented());
-    assert!(binary.contains_key("sim fk") && binary.contains_key("demo"), "{binary:?}");
+    assert!(
+        binary.contains_key("sim fk") && binary.contains_key("demo"),
+        "{binary:?}"
+    );
     let missing: Vec<&String> = binary.keys().filter(|c| !doc.contains_key(*c)).collect();
-    assert!(missing.is_empty(), "docs/cli.md has no section for {missing:?}");
+    assert!(
+        missing.is_empty(),
+        "docs/cli.md has no section for {missing:?}"
+    );
     let unknown: Vec<&String> = doc.keys().filter(|c| !binary.contains_key(*c)).collect();
-    assert!(unknown.is_empty(), "docs/cli.md documents commands vapo lacks: {unknown:?}");
+    assert!(
+        unknown.is_empty(),
+        "docs/cli.md documents commands vapo lacks: {unknown:?}"
+    );
     for (command, flags) in &binary {
         let listed = &doc[command];
         let undocumented: Vec<&String> = flags.difference(listed).collect();

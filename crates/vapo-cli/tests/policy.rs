@@ -642,7 +642,12 @@ fn exported_policy_on(dir: &Path, run_dir: &Path, run_eval: &serde_json::Value) 
         summary["weights_bytes"].as_u64().unwrap() * 4 < checkpoint,
         "{summary}, checkpoint {checkpoint} bytes"
     );
-    for file in ["policy.json", "policy.safetensors", "run.json", "metrics.csv"] {
+    for file in [
+        "policy.json",
+        "policy.safetensors",
+        "run.json",
+        "metrics.csv",
+    ] {
         assert!(exported.join(file).is_file(), "{file}");
     }
     let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
@@ -665,7 +670,11 @@ fn exported_policy_on(dir: &Path, run_dir: &Path, run_eval: &serde_json::Value) 
         ])
     };
     let out = eval(&static_model);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(&last_json(&out), run_eval);
 
     let tidy = |policy: &[&str]| {
@@ -709,7 +718,13 @@ fn exported_policy_on(dir: &Path, run_dir: &Path, run_eval: &serde_json::Value) 
     };
     refused(eval(&gripper_model), &["static_model", "SHA-256"]);
     refused(
-        run(&["export-policy", "--run", path(run_dir), "--out", path(&exported)]),
+        run(&[
+            "export-policy",
+            "--run",
+            path(run_dir),
+            "--out",
+            path(&exported),
+        ]),
         &["exported policy already"],
     );
     common::flip_64_bytes(&exported.join("policy.safetensors"));

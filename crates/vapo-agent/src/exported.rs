@@ -36,10 +36,20 @@ const PROVENANCE: [&str; 5] = [
     "metrics.csv",
     "learning_curve.png",
 ];
-/// The parts of an agent's state (after its prefix) that only training reads: the target
-/// critics, the Adam moments, the noise generator and the update count. A loaded policy takes
-/// them from a fresh agent.
-const TRAINING_ONLY: [&str; 4] = ["target.", "adam.", "rng", "updates"];
+/// The parts of an agent's state (after its prefix) that only training reads: the critic's Q
+/// networks and its per-network encoders (acting reads only the encoder the actor shares with
+/// the critic in the CPU layout), the target critics, the Adam moments, the noise generator and
+/// the update count. A loaded policy takes them from a fresh agent.
+const TRAINING_ONLY: [&str; 8] = [
+    "critic.q1.",
+    "critic.q2.",
+    "critic.q1_encoder.",
+    "critic.q2_encoder.",
+    "target.",
+    "adam.",
+    "rng",
+    "updates",
+];
 const PREFIX: &str = "agent.";
 
 /// `DIR/policy.json`.

@@ -1,19 +1,19 @@
 //! Keeps libtorch_cuda in the binaries of the package running it (vapo-affordance's tests and
-//! examples, and vapo-cli's `vapo`, whose Cargo.toml points `build` here).
+//! examples, and vapo-cli's `vapo`, whose build script calls this `main`).
 //!
 //! torch-sys asks for `-ltorch_cuda`, but the linker's default `--as-needed` drops it because no
 //! symbol of it is referenced directly, and then tch reports no CUDA even on a GPU machine.
 //! Linking it with `--no-as-needed` keeps its CUDA hooks registered. The flag is only emitted
 //! when the libtorch in use ships libtorch_cuda, so CPU-only libtorch builds are unaffected.
 //! Cargo applies `rustc-link-arg` to the running package's own binaries only, which is why
-//! vapo-cli runs this same script.
+//! vapo-cli's build script calls this one's `main` too.
 //!
 //! Untested on a real GPU: no GPU machine was available when this was written.
 
 use std::env;
 use std::path::PathBuf;
 
-fn main() {
+pub fn main() {
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     println!("cargo:rerun-if-env-changed=LIBTORCH_LIB");
     let lib_dir = match (env::var_os("LIBTORCH_LIB"), env::var_os("LIBTORCH")) {

@@ -26,13 +26,14 @@ use vapo_affordance::labels::viz::mark;
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, Obs};
 use vapo_sim::math::Iso;
-use vapo_sim::render::{Camera, GifWriter, Projection, RgbView};
+use vapo_sim::render::{Camera, Frame, GifWriter, Projection, RgbView};
 use vapo_sim::tidy::BinConfig;
 use vapo_sim::world::World;
 
 use crate::approach::{move_through, ApproachConfig, Moved, TargetChoice};
 use crate::eval::LocalPolicy;
-use crate::policy_run::{build_env, PolicyRun};
+use crate::exported::ExportedPolicy;
+use crate::policy_run::{build_env, Models, PolicyConfig, PolicyRun};
 use crate::run::episode_seed;
 use crate::task::{LocalObs, LocalTask, Method, Start, TargetSource};
 use crate::AgentError;
@@ -218,22 +219,77 @@ pub fn tidy_up_run(
     video_dir: Option<&Path>,
     progress: &mut dyn FnMut(&TidyProgress),
 ) -> Result<TidyReport, AgentError> {
-    config.validate()?;
-    let mut policy_config = run.config().clone();
-    policy_config.objects = Some(objects.to_string());
-    policy_config.env.scene.n_objects = config.objects_per_scene;
-    policy_config.env.scene.bin = Some(config.bin);
-    policy_config.task.target_source = TargetSource::Affordance;
-    let mut task = build_env(&policy_config, run.models())?.task;
-    tidy_up(
-        &mut task,
-        &mut run.policy(),
+    let (policy_config, models) = (run.config().clone(), run.models().clone());
+    let setting = TidySetting {
+        policy_config: &policy_config,
+        models: &models,
+        objects,
         scenes,
         seed,
         config,
         video_dir,
-        progress,
-    )
+    };
+    setting.run(&mut run.policy(), progress)
+}
+
+/// [`tidy_up_run`] with an exported policy.
+pub fn tidy_up_exported(
+    policy: &mut ExportedPolicy,
+    objects: &str,
+    scenes: usize,
+    seed: u64,
+    config: &TidyConfig,
+    video_dir: Option<&Path>,
+    progress: &mut dyn FnMut(&TidyProgress),
+) -> Result<TidyReport, AgentError> {
+    let (policy_config, models) = (policy.config().clone(), policy.models().clone());
+    let setting = TidySetting {
+        policy_config: &policy_config,
+        models: &models,
+        objects,
+        scenes,
+        seed,
+        config,
+        video_dir,
+    };
+    setting.run(&mut policy.policy(), progress)
+}
+
+/// What [`tidy_up_run`] and [`tidy_up_exported`] share: the policy's configuration and models
+/// and the protocol's arguments.
+struct TidySetting<'a> {
+    policy_config: &'a PolicyConfig,
+    models: &'a Models,
+    objects: &'a str,
+    scenes: usize,
+    seed: u64,
+    config: &'a TidyConfig,
+    video_dir: Option<&'a Path>,
+}
+
+impl TidySetting<'_> {
+    fn run(
+        &self,
+        policy: &mut dyn LocalPolicy,
+        progress: &mut dyn FnMut(&TidyProgress),
+    ) -> Result<TidyReport, AgentError> {
+        self.config.validate()?;
+        let mut policy_config = self.policy_config.clone();
+        policy_config.objects = Some(self.objects.to_string());
+        policy_config.env.scene.n_objects = self.config.objects_per_scene;
+        policy_config.env.scene.bin = Some(self.config.bin);
+        policy_config.task.target_source = TargetSource::Affordance;
+        let mut task = build_env(&policy_config, self.models)?.task;
+        tidy_up(
+            &mut task,
+            policy,
+            self.scenes,
+            self.seed,
+            self.config,
+            self.video_dir,
+            progress,
+        )
+    }
 }
 
 /// The protocol on `scenes` tables of `task`'s env, which must have a bin; `policy` acts in
@@ -548,10 +604,12 @@ fn flush(
     }
 }
 
-/// A scene's GIF: the static camera every [`FRAME_EVERY`] control steps, rendered by the env's
-/// observer and held until the loop knows the target to mark on them.
+/// A scene's GIF: the static camera, the gripper camera beside it, every [`FRAME_EVERY`]
+/// control steps, rendered by the env's observer and held until the loop knows the target to
+/// mark on the static view.
 struct Recorder {
-    frames: Arc<Mutex<Vec<Vec<u8>>>>,
+    /// The static view's RGB, the gripper view's RGB, the gripper view's width and height.
+    frames: Arc<Mutex<Vec<(Vec<u8>, Vec<u8>, usize, usize)>>>,
     camera: Camera,
     gif: GifWriter,
 }
@@ -559,17 +617,20 @@ struct Recorder {
 impl Recorder {
     fn install(env: &mut Env, path: &Path) -> Result<Self, AgentError> {
         let gif = GifWriter::new(path, VIDEO_FPS).map_err(AgentError::env)?;
-        let camera = env.camera_rig().static_camera.clone();
+        let rig = env.camera_rig().clone();
+        let camera = rig.static_camera.clone();
         let frames = Arc::new(Mutex::new(Vec::new()));
-        let (sink, renderer, view) = (frames.clone(), env.renderer().clone(), camera.clone());
+        let (sink, renderer) = (frames.clone(), env.renderer().clone());
         let mut steps = 0usize;
         env.set_observer(Some(Box::new(move |world: &World| {
             steps += 1;
             if steps.is_multiple_of(FRAME_EVERY) {
-                let frame = renderer.render(&view, &world.render_items());
+                let items = world.render_items();
+                let still = renderer.render(&rig.static_camera, &items);
+                let gripper = renderer.render(&rig.gripper_camera(&world.tcp_pose()), &items);
                 sink.lock()
                     .expect("the observer runs on this thread")
-                    .push(frame.rgb);
+                    .push(panels(still, gripper));
             }
         })));
         Ok(Self {
@@ -581,16 +642,16 @@ impl Recorder {
 
     /// The scene as the episode starts (a scene may end before the arm moves).
     fn push_still(&mut self, obs: &Obs) -> Result<(), AgentError> {
-        if let Some(frame) = &obs.images.static_cam {
+        if let (Some(still), Some(gripper)) = (&obs.images.static_cam, &obs.images.gripper_cam) {
             self.frames
                 .lock()
                 .expect("the observer runs on this thread")
-                .push(frame.rgb.clone());
+                .push(panels(still.clone(), gripper.clone()));
         }
         self.flush(None)
     }
 
-    /// Appends the frames held so far, `target` marked on them when it is in view.
+    /// Appends the frames held so far, `target` marked on the static view when it is in view.
     fn flush(&mut self, target: Option<Point3<f64>>) -> Result<(), AgentError> {
         let frames = std::mem::take(
             &mut *self
@@ -603,14 +664,18 @@ impl Recorder {
             Projection::InImage { u, v, .. } => Some((u as f32, v as f32)),
             _ => None,
         });
-        for rgb in frames {
-            let mut image = RgbImage::from_raw(w as u32, h as u32, rgb)
+        for (still, gripper, gw, gh) in frames {
+            let mut image = RgbImage::from_raw(w as u32, h as u32, still)
                 .expect("frames have the static camera's size");
             if let Some((u, v)) = pixel {
                 mark(&mut image, u, v, 0..w as u32);
             }
+            let panels = [
+                RgbView::new(image.as_raw(), w, h).map_err(AgentError::env)?,
+                RgbView::new(&gripper, gw, gh).map_err(AgentError::env)?,
+            ];
             self.gif
-                .push(RgbView::new(image.as_raw(), w, h).map_err(AgentError::env)?)
+                .push_side_by_side(&panels, h)
                 .map_err(AgentError::env)?;
         }
         Ok(())
@@ -619,6 +684,11 @@ impl Recorder {
     fn finish(self) -> Result<PathBuf, AgentError> {
         self.gif.finish().map_err(AgentError::env)
     }
+}
+
+/// What a video frame keeps of the two views: [`Recorder::frames`]' entry.
+fn panels(still: Frame, gripper: Frame) -> (Vec<u8>, Vec<u8>, usize, usize) {
+    (still.rgb, gripper.rgb, gripper.width, gripper.height)
 }
 
 #[cfg(test)]
@@ -707,6 +777,7 @@ mod tests {
             },
         );
         let dir = tempfile::tempdir().unwrap();
+        let still = task.env().camera_rig().static_camera.clone();
         let mut run = |video: Option<&Path>| {
             let mut calls = 0;
             let report = tidy_up(
@@ -729,7 +800,9 @@ mod tests {
             assert_eq!((scene.attempts, scene.detection_failures), (3, 3));
             assert_eq!(scene.policy_steps, 0);
             let video = scene.video.as_ref().expect("a video per scene");
-            assert!(std::fs::metadata(video).unwrap().len() > 0);
+            // The static view and the square gripper view scaled to its height, side by side.
+            let (h, w) = (still.height() as u32, still.width() as u32);
+            assert_eq!(image::image_dimensions(video).unwrap(), (w + h, h));
         }
         assert_eq!(calls, 6);
         assert_eq!(report.totals.detection_failures, 6);

@@ -12,6 +12,7 @@ mod label;
 mod output;
 mod play;
 mod policy;
+mod pretrained;
 mod render;
 mod sim;
 mod tidy;
@@ -60,6 +61,9 @@ enum Command {
     /// Evaluate a trained policy: every object of a set as the target in turn (lift), or
     /// drawer scenes (drawer).
     Eval(policy::EvalArgs),
+    /// A trained policy's networks on their own (a few MB, without the replay and optimiser
+    /// state), to ship or to evaluate with `vapo eval --policy`.
+    ExportPolicy(policy::ExportPolicyArgs),
     /// Policy runs side by side, grouped by method and settings (runs that differ only in the
     /// seed are one group): steps to the success thresholds and their ratio, the points where
     /// VAPO's mean curve is at or above local-SAC's, and a plot with the seeds' spread.
@@ -87,6 +91,7 @@ fn main() {
         Command::Label(args) => label::run(args),
         Command::TrainPolicy(args) => policy::train(args),
         Command::Eval(args) => policy::eval(args),
+        Command::ExportPolicy(args) => policy::export(args),
         Command::Compare(args) => policy::compare(args),
         Command::TidyUp(args) => tidy::run(args),
         Command::Experiment(args) => experiment::run(args),

@@ -1,5 +1,5 @@
-//! `vapo train-policy`, `vapo eval` and `vapo compare`: the VAPO policy and the local-SAC
-//! baseline, on the lift and the drawer task.
+//! `vapo train-policy`, `vapo eval`, `vapo export-policy` and `vapo compare`: the VAPO policy
+//! and the local-SAC baseline, on the lift and the drawer task.
 
 use std::path::{Path, PathBuf};
 
@@ -8,10 +8,13 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
+use vapo_agent::eval::EvalReport;
+use vapo_agent::exported::ExportedPolicy;
 use vapo_agent::policy_run::{
     evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
 };
 use vapo_agent::task::Method;
+use vapo_agent::tidy::{tidy_up_exported, tidy_up_run, TidyConfig, TidyProgress, TidyReport};
 use vapo_sim::env::TaskKind;
 use vapo_sim::scene::SceneKind;
 
@@ -127,23 +130,30 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
 pub struct EvalArgs {
     /// A run of `vapo train-policy`, at its last checkpoint (a run with no trained steps yet is
     /// refused).
-    #[arg(long, required_unless_present = "scripted")]
+    #[arg(long, required_unless_present_any = ["scripted", "policy"])]
     run: Option<PathBuf>,
+    /// A policy exported by `vapo export-policy` (such as the lift policy `vapo demo` writes
+    /// to DIR/pretrained/lift_policy), on the affordance models it was trained with, given by
+    /// --static-model and --gripper-model.
+    #[arg(long, conflicts_with = "run", requires = "static_model")]
+    policy: Option<PathBuf>,
     /// The scripted row instead of a trained policy: the approach, then straight down onto the
     /// target and close (the lift), or close and pull straight back (the drawer); no learning,
     /// the affordance models alone.
-    #[arg(long, conflicts_with = "run", requires = "static_model")]
+    #[arg(long, conflicts_with_all = ["run", "policy"], requires = "static_model")]
     scripted: bool,
     /// Scripted row: lift or drawer (the drawer scene, the 7-D relative action); unset: the
-    /// configuration's `env.task`, lift by default. A run is evaluated on its own task.
+    /// configuration's `env.task`, lift by default. A run or an exported policy is evaluated
+    /// on its own task.
     #[arg(long, requires = "scripted")]
     task: Option<TaskKind>,
-    /// Scripted row: the static-camera affordance run.
-    #[arg(long, requires = "scripted")]
+    /// Scripted row or exported policy: the static-camera affordance run (a run uses its own).
+    #[arg(long, conflicts_with = "run")]
     static_model: Option<PathBuf>,
-    /// Scripted row: the gripper-camera affordance run; with it the target is refined as VAPO
-    /// refines it, without it the static camera's target is used alone.
-    #[arg(long, requires = "scripted")]
+    /// Scripted row or exported policy: the gripper-camera affordance run; the scripted row
+    /// with it refines the target as VAPO does, without it uses the static camera's target
+    /// alone.
+    #[arg(long, conflicts_with = "run")]
     gripper_model: Option<PathBuf>,
     /// Lift: the objects, each the target in turn (default seen).
     #[arg(long)]
@@ -161,8 +171,8 @@ pub struct EvalArgs {
     episodes: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Scripted row: where the affordance models run (cpu, cuda, or auto).
-    #[arg(long, default_value = "auto", requires = "scripted")]
+    /// Scripted row or exported policy: where the networks run (cpu, cuda, or auto).
+    #[arg(long, default_value = "auto", conflicts_with = "run")]
     device: DeviceChoice,
     #[arg(long, default_value_t = 1)]
     threads: i32,
@@ -202,6 +212,91 @@ pub fn open_trained(dir: &Path) -> Result<PolicyRun> {
     Ok(run)
 }
 
+/// A trained policy as `vapo eval` and `vapo tidy-up` take it: a run at its last checkpoint
+/// (`--run`), or an exported policy on the affordance models it was trained with (`--policy`,
+/// `--static-model`, `--gripper-model`).
+pub enum Trained {
+    Run(PolicyRun),
+    Exported(ExportedPolicy),
+}
+
+impl Trained {
+    /// The run `run`, else the exported policy `policy` on the models given, its networks on
+    /// `device` (a run uses its own models and device).
+    pub fn open(
+        run: Option<&Path>,
+        policy: Option<&Path>,
+        static_model: &Option<PathBuf>,
+        gripper_model: &Option<PathBuf>,
+        device: DeviceChoice,
+    ) -> Result<Self> {
+        match (run, policy) {
+            (Some(dir), _) => Ok(Self::Run(open_trained(dir)?)),
+            (None, Some(dir)) => {
+                let models = models(static_model, gripper_model, "--policy needs --static-model")?;
+                Ok(Self::Exported(ExportedPolicy::open(dir, &models, device)?))
+            }
+            (None, None) => bail!("give --run RUN or --policy DIR"),
+        }
+    }
+
+    pub fn config(&self) -> &PolicyConfig {
+        match self {
+            Self::Run(run) => run.config(),
+            Self::Exported(policy) => policy.config(),
+        }
+    }
+
+    /// Env steps its run had trained.
+    pub fn steps(&self) -> u64 {
+        match self {
+            Self::Run(run) => run.steps(),
+            Self::Exported(policy) => policy.steps(),
+        }
+    }
+
+    /// The deterministic policy on its own task: every object of `objects`
+    /// `episodes_per_object` times (the lift), or `episodes` drawer scenes.
+    pub fn evaluate(
+        &mut self,
+        objects: &str,
+        episodes_per_object: usize,
+        episodes: usize,
+        seed: u64,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<EvalReport> {
+        let drawer = self.config().env.task == TaskKind::Drawer;
+        Ok(match (self, drawer) {
+            (Self::Run(run), true) => run.evaluate_drawer(episodes, seed, progress)?,
+            (Self::Run(run), false) => {
+                run.evaluate_objects(objects, episodes_per_object, seed, progress)?
+            }
+            (Self::Exported(policy), true) => policy.evaluate_drawer(episodes, seed, progress)?,
+            (Self::Exported(policy), false) => {
+                policy.evaluate_objects(objects, episodes_per_object, seed, progress)?
+            }
+        })
+    }
+
+    /// The tidy-up protocol with it (see [`tidy_up_run`]).
+    pub fn tidy_up(
+        &mut self,
+        objects: &str,
+        scenes: usize,
+        seed: u64,
+        config: &TidyConfig,
+        video_dir: Option<&Path>,
+        progress: &mut dyn FnMut(&TidyProgress),
+    ) -> Result<TidyReport> {
+        Ok(match self {
+            Self::Run(run) => tidy_up_run(run, objects, scenes, seed, config, video_dir, progress)?,
+            Self::Exported(policy) => {
+                tidy_up_exported(policy, objects, scenes, seed, config, video_dir, progress)?
+            }
+        })
+    }
+}
+
 /// The drawer task with its scene.
 fn set_task(config: &mut PolicyConfig, task: TaskKind) {
     config.env.task = task;
@@ -228,57 +323,69 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         }
         Ok((vapo_sim::objects::select(objects)?.len() * episodes_per_object) as u64)
     };
-    let (task, steps, report_value) = match &args.run {
-        Some(dir) => {
-            if args.config.is_set() {
-                bail!("a run is evaluated with its own configuration: drop --config and --set");
-            }
-            let mut run = open_trained(dir)?;
-            let task = run.config().env.task;
-            let bar = progress(check(&dir.display().to_string(), task)?, "eval");
-            let mut advance = |done: usize, _| bar.set_position(done as u64);
-            let report_value = match task {
-                TaskKind::Drawer => run.evaluate_drawer(episodes, args.seed, &mut advance)?,
-                _ => run.evaluate_objects(objects, episodes_per_object, args.seed, &mut advance)?,
-            };
-            bar.finish_and_clear();
-            (task, Some(run.steps()), report_value)
+    let (task, steps, report_value) = if args.run.is_none() && args.policy.is_none() {
+        let mut config: PolicyConfig = args.config.load()?;
+        if let Some(task) = args.task {
+            set_task(&mut config, task);
         }
-        None => {
-            let mut config: PolicyConfig = args.config.load()?;
-            if let Some(task) = args.task {
-                set_task(&mut config, task);
+        config.method = if args.gripper_model.is_some() {
+            Method::Vapo
+        } else {
+            Method::LocalSac
+        };
+        config.sac.device = args.device;
+        let models = models(
+            &args.static_model,
+            &args.gripper_model,
+            "--scripted needs --static-model",
+        )?;
+        let task = config.env.task;
+        let bar = progress(check("the scripted row", task)?, "eval");
+        let mut advance = |done: usize, _| bar.set_position(done as u64);
+        let report_value = match task {
+            TaskKind::Drawer => {
+                evaluate_scripted_drawer(&config, &models, episodes, args.seed, &mut advance)?
             }
-            config.method = if args.gripper_model.is_some() {
-                Method::Vapo
-            } else {
-                Method::LocalSac
-            };
-            config.sac.device = args.device;
-            let models = models(
-                &args.static_model,
-                &args.gripper_model,
-                "--scripted needs --static-model",
-            )?;
-            let task = config.env.task;
-            let bar = progress(check("the scripted row", task)?, "eval");
-            let mut advance = |done: usize, _| bar.set_position(done as u64);
-            let report_value = match task {
-                TaskKind::Drawer => {
-                    evaluate_scripted_drawer(&config, &models, episodes, args.seed, &mut advance)?
-                }
-                _ => evaluate_scripted(
-                    &config,
-                    &models,
-                    objects,
-                    episodes_per_object,
-                    args.seed,
-                    &mut advance,
-                )?,
-            };
-            bar.finish_and_clear();
-            (task, None, report_value)
+            _ => evaluate_scripted(
+                &config,
+                &models,
+                objects,
+                episodes_per_object,
+                args.seed,
+                &mut advance,
+            )?,
+        };
+        bar.finish_and_clear();
+        (task, None, report_value)
+    } else {
+        if args.config.is_set() {
+            bail!(
+                "a trained policy is evaluated with its own configuration: drop --config and --set"
+            );
         }
+        let what = (args.run.as_ref().or(args.policy.as_ref()))
+            .expect("--run or --policy is given")
+            .display()
+            .to_string();
+        let mut trained = Trained::open(
+            args.run.as_deref(),
+            args.policy.as_deref(),
+            &args.static_model,
+            &args.gripper_model,
+            args.device,
+        )?;
+        let task = trained.config().env.task;
+        let bar = progress(check(&what, task)?, "eval");
+        let mut advance = |done: usize, _| bar.set_position(done as u64);
+        let report_value = trained.evaluate(
+            objects,
+            episodes_per_object,
+            episodes,
+            args.seed,
+            &mut advance,
+        )?;
+        bar.finish_and_clear();
+        (task, Some(trained.steps()), report_value)
     };
     let policy = if args.scripted { "scripted" } else { "trained" };
     if task == TaskKind::Drawer {
@@ -315,6 +422,39 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             "objects_lifted": report_value.objects_lifted,
             "approach_failures": report_value.approach_failures,
             "per_object": per_object,
+        }),
+    );
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct ExportPolicyArgs {
+    /// A run of `vapo train-policy`, at its last checkpoint.
+    #[arg(long)]
+    run: PathBuf,
+    /// A new directory for the policy: policy.json (configuration, step, the affordance
+    /// models' SHA-256, the weights' SHA-256), policy.safetensors, and the run's records.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn export(args: ExportPolicyArgs) -> Result<()> {
+    let run = open_trained(&args.run)?;
+    let record = run.export(&args.out)?;
+    let weights = args.out.join(vapo_agent::exported::WEIGHTS_FILE);
+    let bytes = std::fs::metadata(&weights)
+        .with_context(|| format!("reading {}", weights.display()))?
+        .len();
+    report(
+        args.json,
+        &json!({
+            "steps": run.steps(),
+            "record": record.display().to_string(),
+            "weights": weights.display().to_string(),
+            "weights_bytes": bytes,
+            "weights_sha256": vapo_sim::io::sha256_file(&weights)?,
         }),
     );
     Ok(())

@@ -1,21 +1,36 @@
-//! `vapo tidy-up`: the paper's tidy-up experiment in simulation, with a trained policy run.
+//! `vapo tidy-up`: the paper's tidy-up experiment in simulation, with a trained policy run or
+//! an exported policy.
 
 use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
-use vapo_agent::tidy::{tidy_up_run, TidyConfig};
+use vapo_affordance::model::DeviceChoice;
+use vapo_agent::tidy::TidyConfig;
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, progress, report};
-use crate::policy::open_trained;
+use crate::policy::Trained;
 
 #[derive(Args, Debug)]
 pub struct TidyUpArgs {
     /// A run of `vapo train-policy` (VAPO or local-SAC).
-    #[arg(long)]
-    run: PathBuf,
+    #[arg(long, required_unless_present = "policy")]
+    run: Option<PathBuf>,
+    /// A policy exported by `vapo export-policy`, on the affordance models it was trained with
+    /// (--static-model, --gripper-model).
+    #[arg(long, conflicts_with = "run", requires = "static_model")]
+    policy: Option<PathBuf>,
+    /// Exported policy: the static-camera affordance run.
+    #[arg(long, requires = "policy")]
+    static_model: Option<PathBuf>,
+    /// Exported policy: the gripper-camera affordance run (VAPO).
+    #[arg(long, requires = "policy")]
+    gripper_model: Option<PathBuf>,
+    /// Exported policy: where the networks run (cpu, cuda, or auto).
+    #[arg(long, default_value = "auto", requires = "policy")]
+    device: DeviceChoice,
     /// The objects the tables are drawn from: seen, unseen, or a comma list of names.
     #[arg(long, default_value = "seen")]
     objects: String,
@@ -28,7 +43,8 @@ pub struct TidyUpArgs {
     scenes: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// A GIF per scene in this folder: the static camera, the current target marked.
+    /// A GIF per scene in this folder: the static camera (the current target marked) and the
+    /// gripper camera side by side.
     #[arg(long)]
     video: Option<PathBuf>,
     #[arg(long, default_value_t = 1)]
@@ -47,24 +63,30 @@ pub fn run(args: TidyUpArgs) -> Result<()> {
     if let Some(dir) = &args.video {
         check_outside_data(&dir.join("scene_00.gif"))?;
     }
-    let mut run = open_trained(&args.run)?;
     let bar = progress(args.scenes as u64, "tidy-up");
     let started = std::time::Instant::now();
-    let tidy = tidy_up_run(
-        &mut run,
+    let mut advance = |p: &vapo_agent::tidy::TidyProgress| {
+        bar.set_position(p.scene as u64);
+        bar.set_message(format!("attempt {}, {} steps", p.attempts, p.policy_steps));
+    };
+    let mut trained = Trained::open(
+        args.run.as_deref(),
+        args.policy.as_deref(),
+        &args.static_model,
+        &args.gripper_model,
+        args.device,
+    )?;
+    let tidy = trained.tidy_up(
         &args.objects,
         args.scenes,
         args.seed,
         &config,
         args.video.as_deref(),
-        &mut |p| {
-            bar.set_position(p.scene as u64);
-            bar.set_message(format!("attempt {}, {} steps", p.attempts, p.policy_steps));
-        },
+        &mut advance,
     )?;
     bar.finish_and_clear();
     let mut value = serde_json::to_value(&tidy)?;
-    value["policy_run_steps"] = json!(run.steps());
+    value["policy_run_steps"] = json!(trained.steps());
     value["wall_s"] = json!(started.elapsed().as_secs_f64());
     report(args.json, &value);
     Ok(())

@@ -128,6 +128,10 @@ pub struct ModelConfig {
     pub decoder_channels: [i64; 3],
 }
 
+/// The largest image side and channel count a model may have.
+const MAX_SIDE: usize = 2048;
+const MAX_CHANNELS: i64 = 1024;
+
 impl ModelConfig {
     /// The default model of a camera: the authors' input sizes (static 200x200, gripper
     /// 64x64) and layout, narrowed to encoder 8-16-32-64 and decoder (16, 16, 8) so that it
@@ -149,22 +153,24 @@ impl ModelConfig {
     /// Checks that the network can be built and accepts the input size.
     pub fn validate(&self) -> Result<(), ModelError> {
         for (field, side) in [("height", self.height), ("width", self.width)] {
-            if side == 0 || side % 8 != 0 {
+            if side == 0 || side % 8 != 0 || side > MAX_SIDE {
                 return Err(ModelError::InvalidConfig {
                     field,
                     reason: format!(
-                        "must be a positive multiple of 8 (three x2 downsamplings), got {side}"
+                        "must be a positive multiple of 8 (three x2 downsamplings) up to \
+                         {MAX_SIDE}, got {side}"
                     ),
                 });
             }
         }
+        // The upper bound keeps the network and its activations within a machine's memory.
         let channels_positive = |field, channels: &[i64]| {
-            if channels.iter().all(|&c| c > 0) {
+            if channels.iter().all(|&c| (1..=MAX_CHANNELS).contains(&c)) {
                 Ok(())
             } else {
                 Err(ModelError::InvalidConfig {
                     field,
-                    reason: format!("must all be positive, got {channels:?}"),
+                    reason: format!("must all be in 1..={MAX_CHANNELS}, got {channels:?}"),
                 })
             }
         };

@@ -330,6 +330,15 @@ impl TrainingRun {
         device: Device,
     ) -> Result<Self, TrainError> {
         config.validate()?;
+        vapo_sim::artifact::check_output(dir, vapo_sim::artifact::Artifact::AffordanceRun, &[])
+            .map_err(|reason| TrainError::Run {
+                path: dir.to_path_buf(),
+                reason,
+            })?;
+        // The model is made before anything is written, so that one that cannot be made
+        // leaves nothing behind.
+        let model = AffordanceModel::new(config.model.clone(), device, config.seed)?;
+        let trainer = Trainer::new(&model, config.optimizer)?;
         let lock = DirLock::acquire(dir)?;
         let run_path = dir.join(RUN_FILE);
         if run_path.exists() {
@@ -343,8 +352,6 @@ impl TrainingRun {
             data: data.clone(),
         };
         write_json(&run_path, &run_file)?;
-        let model = AffordanceModel::new(config.model.clone(), device, config.seed)?;
-        let trainer = Trainer::new(&model, config.optimizer)?;
         Ok(Self {
             _lock: lock,
             dir: dir.to_path_buf(),

@@ -50,31 +50,31 @@ impl Default for ApproachConfig {
     }
 }
 
+/// The most control steps of one approach leg (bounded so that the approach's step count
+/// cannot overflow).
+pub const MAX_STEPS_PER_LEG: usize = 100_000;
+
 impl ApproachConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let positive = [
-            ("travel_height", self.travel_height),
-            ("travel_clearance", self.travel_clearance),
-            ("tolerance", self.tolerance),
-            ("min_progress", self.min_progress),
-            ("max_final_error", self.max_final_error),
-        ];
-        for (field, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(format!(
-                    "approach.{field} must be finite and positive, got {value}"
-                ));
-            }
+        use vapo_sim::range::{above, closed, count};
+        // Lengths in metres: within the robot's reach, so a unit mistake is caught here and
+        // not as a failed approach.
+        for (field, value) in [
+            ("approach.travel_height", self.travel_height),
+            ("approach.travel_clearance", self.travel_clearance),
+            ("approach.tolerance", self.tolerance),
+            ("approach.min_progress", self.min_progress),
+            ("approach.max_final_error", self.max_final_error),
+        ] {
+            above(field, value, 0.0, 1.0)?;
         }
-        if !(self.hover_height.is_finite() && self.hover_height >= 0.0) {
-            return Err(format!(
-                "approach.hover_height must be finite and >= 0, got {}",
-                self.hover_height
-            ));
-        }
-        if self.max_steps_per_leg == 0 {
-            return Err("approach.max_steps_per_leg must be at least 1".into());
-        }
+        closed("approach.hover_height", self.hover_height, 0.0, 1.0)?;
+        count(
+            "approach.max_steps_per_leg",
+            self.max_steps_per_leg,
+            1,
+            MAX_STEPS_PER_LEG,
+        )?;
         if self.max_final_error < self.tolerance {
             return Err(format!(
                 "approach.max_final_error ({}) must be at least approach.tolerance ({})",

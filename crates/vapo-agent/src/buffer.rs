@@ -61,6 +61,49 @@ pub struct ReplayBuffer {
     rng: ChaCha8Rng,
 }
 
+/// Checks that a buffer's arrays fit the machine's memory (RAM and swap, where the system
+/// tells it), computed without overflow, so that a buffer too large is an error saying how
+/// much it needs rather than an allocation abort.
+fn check_memory(
+    capacity: usize,
+    frame_capacity: usize,
+    obs_spec: &ObsSpec,
+    action_dim: usize,
+) -> Result<(), AgentError> {
+    let (frames, transitions) = (frame_capacity as u128, capacity as u128);
+    // Images are bytes, states, actions and rewards f32, frame indices u64, flags bytes.
+    let per_frame = obs_spec.image_len() as u128 + 4 * obs_spec.state_dim as u128;
+    let per_transition = 8 + 8 + 4 * action_dim as u128 + 4 + 1 + 1;
+    let bytes = frames * per_frame + transitions * per_transition;
+    let available = system_memory();
+    if usize::try_from(bytes).is_ok() && available.is_none_or(|a| bytes <= a) {
+        return Ok(());
+    }
+    let gib = |b: u128| b as f64 / f64::from(1 << 30);
+    Err(AgentError::Config {
+        field: "buffer_size",
+        reason: format!(
+            "a replay of {capacity} transitions of these observations needs {:.1} GiB{}: \
+             lower it",
+            gib(bytes),
+            available.map_or(String::new(), |a| format!(
+                ", more than the {:.1} GiB of memory and swap",
+                gib(a)
+            ))
+        ),
+    })
+}
+
+/// RAM and swap in bytes, from /proc/meminfo where there is one.
+fn system_memory() -> Option<u128> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kib = |key: &str| -> Option<u128> {
+        let line = text.lines().find(|l| l.starts_with(key))?;
+        line.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some((kib("MemTotal:")? + kib("SwapTotal:").unwrap_or(0)) * 1024)
+}
+
 impl ReplayBuffer {
     /// An empty buffer of `capacity` transitions; `shift_px` 0 turns augmentation off.
     pub fn new(
@@ -82,8 +125,9 @@ impl ReplayBuffer {
                 reason: format!("must be below {IMAGE_SIZE}, got {shift_px}"),
             });
         }
-        let frame_capacity = capacity + capacity / 16 + 1;
+        let frame_capacity = capacity.saturating_add(capacity / 16 + 1);
         let action_dim = action_spec.dim();
+        check_memory(capacity, frame_capacity, &obs_spec, action_dim)?;
         Ok(Self {
             obs_spec,
             action_dim,
@@ -448,6 +492,25 @@ mod tests {
                 gripper: true,
             },
         )
+    }
+
+    #[test]
+    fn a_buffer_larger_than_memory_is_an_error_saying_how_much_it_needs() {
+        let (_, action_spec) = spec();
+        let huge = ObsSpec {
+            image_channels: 1000,
+            state_dim: 1,
+        };
+        for capacity in [10_000_000, usize::MAX] {
+            let error = ReplayBuffer::new(huge, action_spec, capacity, 0, 0)
+                .err()
+                .expect("refused");
+            let message = error.to_string();
+            assert!(
+                message.contains("buffer_size") && message.contains("GiB"),
+                "{message}"
+            );
+        }
     }
 
     /// Observation `k`: every pixel and the state hold k.

@@ -55,6 +55,13 @@ pub enum AgentError {
     Checkpoint { path: PathBuf, reason: String },
     #[error("environment: {0}")]
     Env(Box<dyn std::error::Error + Send + Sync>),
+    #[error(
+        "{}: training diverged at step {step} (a loss or weight is not finite: lower the \
+         learning rates); nothing of it was saved, the run stays at its last good \
+         checkpoint, step {kept}",
+        dir.display()
+    )]
+    Diverged { dir: PathBuf, step: u64, kept: u64 },
 }
 
 impl AgentError {

@@ -20,6 +20,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use vapo_affordance::camera::Camera;
 use vapo_affordance::inference::AffordanceDetector;
 use vapo_affordance::plot::{write_seed_curves, SeedCurves};
 use vapo_sim::control::ActionMode;
@@ -40,6 +41,7 @@ const EVAL_STREAM: u64 = 5;
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 /// The one trainer file of runs written before checkpoint.json.
 const UNRECORDED_CHECKPOINT: &str = "checkpoint.safetensors";
+const RUN_FILE: &str = "run.json";
 const EVALS_FILE: &str = "evals.json";
 const METRICS_FILE: &str = "metrics.csv";
 /// SHA-256 by file name.
@@ -149,6 +151,12 @@ impl PolicyConfig {
                 );
             }
         }
+        if self.env.task == TaskKind::Lift && self.env.scene.n_objects == 0 {
+            return bad(
+                "env.scene.n_objects",
+                "is 0, but the lift task needs an object in the scene to lift".into(),
+            );
+        }
         if self.eval_every_steps == 0 {
             return bad("eval_every_steps", "must be at least 1".into());
         }
@@ -196,6 +204,80 @@ struct RunFile {
     /// replaced since.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     model_sha256: BTreeMap<String, String>,
+    /// Whether a relative path in `models` is relative to the run directory (runs recorded
+    /// before it was hold them relative to where the training ran).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    models_relative_to_run: bool,
+}
+
+impl RunFile {
+    fn read(dir: &Path) -> Result<Self, AgentError> {
+        let path = dir.join(RUN_FILE);
+        let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
+        let mut file: RunFile =
+            serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
+        if file.models_relative_to_run {
+            file.models = Models {
+                static_model: dir.join(&file.models.static_model),
+                gripper_model: file.models.gripper_model.as_ref().map(|m| dir.join(m)),
+            };
+        }
+        Ok(file)
+    }
+
+    /// This run's record in `dir`: a model inside the run directory's grandparent (a
+    /// sibling folder, or the experiment folder holding both) recorded relative to the run,
+    /// so the two move together; any other absolute, so the run is read from anywhere.
+    fn recorded(&self, dir: &Path) -> Result<Self, AgentError> {
+        let run = dir
+            .canonicalize()
+            .map_err(|e| run_error(dir, e.to_string()))?;
+        let stored = |model: &Path| -> Result<PathBuf, AgentError> {
+            let model = model
+                .canonicalize()
+                .map_err(|e| run_error(model, e.to_string()))?;
+            Ok(relative_within(&model, &run, 2).unwrap_or(model))
+        };
+        Ok(Self {
+            models: Models {
+                static_model: stored(&self.models.static_model)?,
+                gripper_model: self.models.gripper_model.as_deref().map(stored).transpose()?,
+            },
+            models_relative_to_run: true,
+            ..self.clone()
+        })
+    }
+}
+
+/// `path` relative to `base` (both canonical) when they share an ancestor at most `ups`
+/// levels above `base` that is not the filesystem root.
+fn relative_within(path: &Path, base: &Path, ups: usize) -> Option<PathBuf> {
+    let (path_parts, base_parts): (Vec<_>, Vec<_>) =
+        (path.components().collect(), base.components().collect());
+    let common = path_parts
+        .iter()
+        .zip(&base_parts)
+        .take_while(|(a, b)| a == b)
+        .count();
+    let up = base_parts.len() - common;
+    // The root (and a Windows prefix) are not a shared folder.
+    let shared_folders = base_parts[..common]
+        .iter()
+        .filter(|c| matches!(c, std::path::Component::Normal(_)))
+        .count();
+    if up > ups || shared_folders == 0 {
+        return None;
+    }
+    let mut relative: PathBuf = std::iter::repeat_n(std::path::Component::ParentDir, up).collect();
+    relative.extend(&path_parts[common..]);
+    Some(relative)
+}
+
+/// The configuration and affordance models recorded in the policy run in `dir`, its model
+/// paths resolved as the run resolves them.
+pub fn recorded_setup(dir: &Path) -> Result<(PolicyConfig, Models), AgentError> {
+    let file = RunFile::read(dir)?;
+    Ok((file.config, file.models))
 }
 
 /// `RUN/checkpoint.json`: the commit point of a run.
@@ -289,7 +371,9 @@ impl PolicyRun {
     /// A new run in `dir`, which must not hold a run already.
     pub fn create(dir: &Path, config: PolicyConfig, models: Models) -> Result<Self, AgentError> {
         config.validate()?;
-        if dir.join("run.json").exists() {
+        vapo_sim::artifact::check_output(dir, vapo_sim::artifact::Artifact::PolicyRun, &[])
+            .map_err(|reason| run_error(dir, reason))?;
+        if dir.join(RUN_FILE).exists() {
             return Err(run_error(
                 dir,
                 "holds a run already: resume it, or choose another directory".into(),
@@ -301,17 +385,18 @@ impl PolicyRun {
             config,
             models,
             model_sha256: BTreeMap::new(),
+            models_relative_to_run: false,
         };
         file.model_sha256 = model_checksums(&file)?;
         let env = build_env(&file.config, &file.models)?;
         let trainer = fresh_trainer(&file, &env)?;
         std::fs::create_dir_all(dir).map_err(|e| run_error(dir, e.to_string()))?;
         let lock = DirLock::acquire(dir).map_err(|e| run_error(dir, e.to_string()))?;
-        if dir.join("run.json").exists() {
+        if dir.join(RUN_FILE).exists() {
             return Err(run_error(dir, "another process created a run here".into()));
         }
-        let json = serde_json::to_vec_pretty(&file).expect("a run file serialises");
-        write(&dir.join("run.json"), &json)?;
+        let json = serde_json::to_vec_pretty(&file.recorded(dir)?).expect("a run file serialises");
+        write(&dir.join(RUN_FILE), &json)?;
         Ok(Self {
             lock,
             dir: dir.to_path_buf(),
@@ -338,11 +423,10 @@ impl PolicyRun {
         dir: &Path,
         lock: fn(&Path) -> Result<DirLock, LockError>,
     ) -> Result<Self, AgentError> {
-        let path = dir.join("run.json");
-        let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
+        let path = dir.join(RUN_FILE);
+        std::fs::metadata(&path).map_err(|e| run_error(&path, e.to_string()))?;
         let lock = lock(dir).map_err(|e| run_error(dir, e.to_string()))?;
-        let file: RunFile =
-            serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
+        let file = RunFile::read(dir)?;
         file.config.validate()?;
         let current = model_checksums(&file)?;
         if let Some((field, recorded)) = file
@@ -427,7 +511,16 @@ impl PolicyRun {
         }
         while self.trainer.step() < total_steps {
             let before = self.trainer.step();
-            self.trainer.run_episode(&mut self.env, u64::MAX)?;
+            let episode = self.trainer.run_episode(&mut self.env, u64::MAX);
+            // A diverged agent acts with NaN (an env error) or records non-finite losses.
+            let losses_finite = self.trainer.episodes().last().is_none_or(|e| {
+                e.losses
+                    .is_none_or(|l| [l.critic, l.actor, l.alpha_loss, l.alpha].iter().all(|v| v.is_finite()))
+            });
+            if !losses_finite || (episode.is_err() && !self.trainer.sac.weights_finite()) {
+                return Err(self.diverged());
+            }
+            episode?;
             let after = self.trainer.step();
             let last_eval = self.evals.last().map_or(0, |e| e.step / eval_every);
             if after / eval_every > last_eval {
@@ -534,8 +627,24 @@ impl PolicyRun {
         Ok(())
     }
 
-    /// Evaluations, the trainer and metrics.csv, then their record, then the curve.
+    fn diverged(&self) -> AgentError {
+        let kept = read_record(&self.dir.join(CHECKPOINT_FILE))
+            .ok()
+            .flatten()
+            .map_or(0, |r| r.step);
+        AgentError::Diverged {
+            dir: self.dir.clone(),
+            step: self.trainer.step(),
+            kept,
+        }
+    }
+
+    /// Evaluations, the trainer and metrics.csv, then their record, then the curve; nothing
+    /// of a diverged agent.
     fn checkpoint(&self) -> Result<(), AgentError> {
+        if !self.trainer.sac.weights_finite() {
+            return Err(self.diverged());
+        }
         let evals = serde_json::to_vec_pretty(&self.evals).expect("evaluations serialise");
         write(&self.dir.join(EVALS_FILE), &evals)?;
         let episodes = self.trainer.episodes().len() as u64;
@@ -545,7 +654,9 @@ impl PolicyRun {
         let metrics = self.metrics_csv();
         write(&self.dir.join(METRICS_FILE), metrics.as_bytes())?;
         let record_path = self.dir.join(CHECKPOINT_FILE);
-        let previous = read_record(&record_path)?;
+        let run_path = self.dir.join(RUN_FILE);
+        let run_sha256 =
+            vapo_sim::io::sha256_file(&run_path).map_err(|e| run_error(&run_path, e.to_string()))?;
         let record = CheckpointRecord {
             episodes,
             step: self.trainer.step(),
@@ -558,17 +669,13 @@ impl PolicyRun {
                     METRICS_FILE.to_string(),
                     vapo_sim::io::sha256_hex(metrics.as_bytes()),
                 ),
+                (RUN_FILE.to_string(), run_sha256),
             ]),
         };
         let json = serde_json::to_vec_pretty(&record).expect("a checkpoint record serialises");
         write(&record_path, &json)?;
-        let superseded = previous.map(|p| p.file).into_iter();
-        for old in superseded.chain([UNRECORDED_CHECKPOINT.to_string()]) {
-            if old != record.file {
-                // Best effort: a leftover older checkpoint harms nothing.
-                let _ = std::fs::remove_file(self.dir.join(old));
-            }
-        }
+        self.remove_leftovers(&record.file)
+            .map_err(|e| run_error(&self.dir, e.to_string()))?;
         let curve = self.dir.join("learning_curve.png");
         write_success_curves(
             &curve,
@@ -576,6 +683,22 @@ impl PolicyRun {
             &[(self.file.config.method, vec![self.evals.as_slice()])],
         )
         .map_err(|reason| run_error(&curve, reason))
+    }
+
+    /// Removes the trainer files other than `current` and the temporary files of writes
+    /// that never finished (an interrupted run's); the run's exclusive lock means no other
+    /// process is writing them.
+    fn remove_leftovers(&self, current: &str) -> std::io::Result<()> {
+        for entry in std::fs::read_dir(&self.dir)? {
+            let entry = entry?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let trainer = name == UNRECORDED_CHECKPOINT
+                || (name.starts_with("checkpoint_") && name.ends_with(".safetensors"));
+            if (trainer && name != current) || vapo_sim::io::is_temporary(&name) {
+                std::fs::remove_file(entry.path())?;
+            }
+        }
+        Ok(())
     }
 
     /// One row per episode; the evaluation columns are filled on the episode after which an
@@ -670,10 +793,7 @@ pub struct RunCurve {
 /// run being trained is read at its last checkpoint (its files are written before the
 /// checkpoint record that names them, and checked against it as a resume checks them).
 pub fn read_curve(dir: &Path) -> Result<RunCurve, AgentError> {
-    let path = dir.join("run.json");
-    let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
-    let file: RunFile =
-        serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
+    let file = RunFile::read(dir)?;
     let (steps, evals) = match read_record(&dir.join(CHECKPOINT_FILE))? {
         Some(record) => {
             let episodes = usize::try_from(record.episodes).map_err(|_| {
@@ -829,6 +949,10 @@ fn checked_records(
         .ok()
         .map(|evals| serde_json::to_vec_pretty(evals).expect("evaluations serialise"));
     check(EVALS_FILE, &bytes, committed)?;
+    if recorded.contains_key(RUN_FILE) {
+        let (_, run) = read(RUN_FILE)?;
+        check(RUN_FILE, &run, None)?;
+    }
     if recorded.contains_key(METRICS_FILE) {
         let (_, metrics) = read(METRICS_FILE)?;
         // The header and one row per episode of the checkpoint.
@@ -874,15 +998,27 @@ fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentErr
 /// The training env of `config` with the affordance models of `models` loaded.
 pub fn build_env(config: &PolicyConfig, models: &Models) -> Result<TrainingTask, AgentError> {
     let device = config.sac.device.resolve()?;
-    let load = |field: &'static str, dir: &Path| {
-        AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Config {
-            field,
-            reason: e.to_string(),
-        })
+    let load = |field: &'static str, dir: &Path, camera: Camera| {
+        let detector =
+            AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Config {
+                field,
+                reason: e.to_string(),
+            })?;
+        let found = detector.model().config().camera;
+        if found != camera {
+            return Err(AgentError::Config {
+                field,
+                reason: format!(
+                    "{} holds a {found}-camera model: give the {camera}-camera affordance run",
+                    dir.display()
+                ),
+            });
+        }
+        Ok(detector)
     };
-    let static_detector = load("static_model", &models.static_model)?;
+    let static_detector = load("static_model", &models.static_model, Camera::Static)?;
     let gripper_detector = match (config.method, &models.gripper_model) {
-        (Method::Vapo, Some(dir)) => Some(load("gripper_model", dir)?),
+        (Method::Vapo, Some(dir)) => Some(load("gripper_model", dir, Camera::Gripper)?),
         (Method::Vapo, None) => {
             return Err(AgentError::Config {
                 field: "gripper_model",

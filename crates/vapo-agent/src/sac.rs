@@ -36,6 +36,11 @@ pub enum EncoderLayout {
     Shared,
 }
 
+/// The largest replay capacity, in transitions.
+pub const MAX_BUFFER_SIZE: usize = 10_000_000;
+/// The most weights `hidden_dim² × layers` of one D2RL trunk (256 MiB of f32).
+const MAX_TRUNK_WEIGHTS: usize = 1 << 26;
+
 /// SAC's settings. Defaults are the paper's and the authors' code's, except the encoder
 /// layout and the batch size, whose defaults are the CPU layout ([`SacConfig::paper`] has the
 /// paper's).
@@ -138,17 +143,29 @@ impl SacConfig {
         if let Some(entropy) = self.target_entropy.filter(|e| !e.is_finite()) {
             return bad("target_entropy", format!("must be finite, got {entropy}"));
         }
-        for (field, value) in [
-            ("batch_size", self.batch_size),
-            ("buffer_size", self.buffer_size),
-            ("gradient_steps", self.gradient_steps),
-            ("hidden_dim", self.hidden_dim),
-            ("layers", self.layers),
-            ("latent_dim", self.latent_dim),
+        // The upper bounds keep the networks and the replay within a machine's memory.
+        for (field, value, most) in [
+            ("batch_size", self.batch_size, 1 << 16),
+            ("buffer_size", self.buffer_size, MAX_BUFFER_SIZE),
+            ("gradient_steps", self.gradient_steps, 1000),
+            ("hidden_dim", self.hidden_dim, 1 << 13),
+            ("layers", self.layers, 64),
+            ("latent_dim", self.latent_dim, 1 << 12),
         ] {
-            if value == 0 {
-                return bad(field, "must be at least 1".into());
+            if !(1..=most).contains(&value) {
+                return bad(field, format!("must be in 1..={most}, got {value}"));
             }
+        }
+        let trunk = self.hidden_dim * self.hidden_dim * self.layers;
+        if trunk > MAX_TRUNK_WEIGHTS {
+            return bad(
+                "hidden_dim",
+                format!(
+                    "hidden_dim² × layers is {trunk}, above {MAX_TRUNK_WEIGHTS}: each of the \
+                     five trunks would hold {:.1} GiB of weights",
+                    trunk as f64 * 4.0 / f64::from(1 << 30)
+                ),
+            );
         }
         if self.shift_px >= crate::obs::IMAGE_SIZE {
             return bad(
@@ -344,6 +361,14 @@ impl Sac {
     /// Gradient steps taken.
     pub fn updates(&self) -> u64 {
         self.updates
+    }
+
+    /// Whether every weight and the temperature are finite: false once training diverged.
+    pub fn weights_finite(&self) -> bool {
+        [&self.actor_vs, &self.critic_vs, &self.target_vs, &self.alpha_vs]
+            .iter()
+            .flat_map(|vs| vs.variables().into_values())
+            .all(|t| t.isfinite().all().int64_value(&[]) != 0)
     }
 
     pub fn alpha(&self) -> f64 {

@@ -133,9 +133,7 @@ impl TaskConfig {
                 self.neighbourhood_radius
             ));
         }
-        if self.max_policy_steps == 0 {
-            return Err("max_policy_steps must be at least 1".into());
-        }
+        vapo_sim::range::count("max_policy_steps", self.max_policy_steps, 1, 1_000_000)?;
         Ok(())
     }
 

@@ -171,7 +171,16 @@ fn ratio(value: Option<f64>) -> String {
     value.map_or("-".into(), |v| format!("{v:.3}"))
 }
 
+/// The most `--minutes` a training run may be given (about two years).
+const MAX_MINUTES: f64 = 1e6;
+
 pub fn train(args: TrainArgs) -> Result<()> {
+    let budget = match args.minutes {
+        Some(minutes) if !(minutes > 0.0 && minutes <= MAX_MINUTES) => {
+            bail!("--minutes must be in (0, {MAX_MINUTES}], got {minutes}")
+        }
+        minutes => minutes.map(|m| Duration::from_secs_f64(m * 60.0)),
+    };
     let device = args.torch.device()?;
     let (dir, config) = match (&args.resume, &args.out) {
         (Some(dir), _) => {
@@ -216,9 +225,6 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let bar = progress((missing * batches_per_epoch) as u64, "train");
     let started = Instant::now();
     let mut plot_warned = false;
-    let budget = args
-        .minutes
-        .map(|minutes| Duration::from_secs_f64(minutes * 60.0));
     let on_step = |step: StepReport| {
         bar.inc(1);
         bar.set_message(format!("epoch {} loss {:.3}", step.epoch, step.loss.total));

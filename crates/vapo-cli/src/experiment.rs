@@ -7,7 +7,9 @@ use anyhow::Result;
 use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
-use vapo_agent::experiment::{self, Action, Claim, Event, ExperimentConfig, Options, Scale};
+use vapo_agent::experiment::{
+    self, Action, Claim, Event, ExperimentConfig, Options, Reruns, Scale,
+};
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, progress, report};
@@ -35,6 +37,14 @@ pub struct ExperimentArgs {
     /// those of one at a time).
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Lets an out-of-date stage (`play`, `lift-seen/vapo-seed0`, or a claim's every stage:
+    /// `lift-seen`) be removed and made again though it took more than a minute to make;
+    /// without it the experiment says which stages would be rerun and why, and stops.
+    #[arg(long, value_name = "STAGE")]
+    rerun: Vec<String>,
+    /// Lets every out-of-date stage be removed and made again.
+    #[arg(long)]
+    force: bool,
     /// OBJ meshes (`PATH.obj[@SCALE],...`) the zero-shot evaluation adds to the unseen set.
     #[arg(long)]
     objects: Option<String>,
@@ -65,6 +75,10 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
         config,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         jobs: args.jobs,
+        reruns: Reruns {
+            stages: args.rerun,
+            all: args.force,
+        },
     };
     // One bar per stage in progress: with --jobs several policy runs train at once.
     let bars = indicatif::MultiProgress::new();

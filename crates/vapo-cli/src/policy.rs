@@ -21,7 +21,7 @@ use crate::output::{check_outside_data, output_extension, progress, report};
 #[derive(Args, Debug)]
 pub struct TrainPolicyArgs {
     /// vapo or local-sac.
-    #[arg(long, default_value = "vapo")]
+    #[arg(long, default_value = "vapo", conflicts_with = "resume")]
     agent: Method,
     /// lift or drawer (the drawer scene, the 7-D relative action); unset: the
     /// configuration's `env.task`, lift by default.
@@ -32,15 +32,15 @@ pub struct TrainPolicyArgs {
     #[arg(long, conflicts_with = "resume")]
     objects: Option<String>,
     /// The static-camera affordance run (`vapo train-affordance --camera static`).
-    #[arg(long, required_unless_present = "resume")]
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
     static_model: Option<PathBuf>,
     /// The gripper-camera affordance run (VAPO only).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     gripper_model: Option<PathBuf>,
     /// Train until the first episode end at or after this many env steps in total.
     #[arg(long)]
     steps: u64,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "resume")]
     seed: u64,
     /// A new run directory.
     #[arg(long, conflicts_with = "resume", required_unless_present = "resume")]

@@ -189,7 +189,11 @@ pub fn import(
         cameras,
         scene: serde_json::json!({ "kind": "real" }),
         seed: None,
-        config: serde_json::json!({ "imported_episodes": names, "compression": compression }),
+        config: serde_json::json!({
+            "imported_episodes": names,
+            "compression": compression,
+            "input_sha256": input_sha256(input, &episode_dirs)?,
+        }),
         episodes: Vec::new(),
     };
     let created = !out.exists();
@@ -218,6 +222,40 @@ pub fn import(
     })
 }
 
+/// SHA-256 of what an import reads: the calibration, then each episode folder's files
+/// (hidden ones aside) by relative name and bytes, so that a rerun is known to be the same
+/// import by content, not by folder names.
+fn input_sha256(input: &Path, episode_dirs: &[PathBuf]) -> Result<String, ImportError> {
+    let mut hasher = vapo_sim::io::Sha256::default();
+    let mut add = |name: &str, path: &Path| -> Result<(), ImportError> {
+        let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
+        for part in [name.as_bytes(), &bytes] {
+            hasher.update(&(part.len() as u64).to_le_bytes());
+            hasher.update(part);
+        }
+        Ok(())
+    };
+    add(CALIBRATION_FILE, &input.join(CALIBRATION_FILE))?;
+    for dir in episode_dirs {
+        let mut stack = vec![dir.clone()];
+        while let Some(folder) = stack.pop() {
+            for path in sorted_entries(&folder)?.into_iter().rev() {
+                let name = path.file_name().unwrap_or_default().to_string_lossy();
+                if name.starts_with('.') {
+                    continue;
+                }
+                if path.is_dir() {
+                    stack.push(path);
+                } else {
+                    let relative = path.strip_prefix(input).unwrap_or(&path);
+                    add(&relative.to_string_lossy(), &path)?;
+                }
+            }
+        }
+    }
+    Ok(hasher.finish())
+}
+
 /// `out` may be empty (its lock file aside) or hold an earlier run of this same import.
 fn check_output(out: &Path, fresh: &Manifest) -> Result<(), ImportError> {
     let others: Vec<PathBuf> = sorted_entries(out)?
@@ -237,9 +275,16 @@ fn check_output(out: &Path, fresh: &Manifest) -> Result<(), ImportError> {
     if same_import {
         return Ok(());
     }
+    let holds = vapo_sim::artifact::artifact_at(out).map_or_else(
+        || "is not empty".to_string(),
+        |found| format!("holds {found}"),
+    );
     Err(layout(
         out,
-        "is not empty and does not hold this same import: import into a new folder",
+        format!(
+            "{holds} and not this same import (same calibration, compression and episode \
+             files): import into a new folder"
+        ),
     ))
 }
 

@@ -16,6 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, EnvError, Obs, TaskKind};
+use vapo_sim::artifact::{check_output, Artifact};
 use vapo_sim::lock::{DirLock, LockError};
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::render::Frame;
@@ -584,6 +585,12 @@ pub fn collect(
     progress: &mut dyn FnMut(&CollectProgress),
 ) -> Result<CollectSummary, CollectError> {
     cfg.validate()?;
+    check_output(out, Artifact::Play, &[EPISODES_DIR, GROUND_TRUTH_DIR]).map_err(|reason| {
+        CollectError::Mismatch {
+            path: out.to_path_buf(),
+            reason,
+        }
+    })?;
     let _lock = DirLock::acquire(out)?;
     let mut envs = Envs {
         cfg: cfg.clone(),

@@ -10,6 +10,7 @@
 //! the tidy-up bin's geometry), [`world`] (the rapier world), [`scene`], [`env`] (the
 //! Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
 
+pub mod artifact;
 pub mod bench;
 pub mod check;
 pub mod config;

@@ -75,14 +75,24 @@ impl Default for PhysicsConfig {
     }
 }
 
+/// The most physics steps one control step may take.
+pub const MAX_SUBSTEPS: usize = 1000;
+
 impl PhysicsConfig {
     /// Checks every setting's range (`physics.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
         use crate::range::{above, closed, count};
-        above("physics.control_hz", self.control_hz, 0.0, 1000.0)?;
+        // Below 1 Hz one control step is thousands of physics steps, and a run looks hung.
+        closed("physics.control_hz", self.control_hz, 1.0, 1000.0)?;
         // Above 20 kHz a control step costs minutes and a run looks hung.
         above("physics.physics_hz", self.physics_hz, 0.0, 20_000.0)?;
-        self.substeps().map_err(|e| e.to_string())?;
+        let substeps = self.substeps().map_err(|e| e.to_string())?;
+        count(
+            "physics.physics_hz / physics.control_hz",
+            substeps,
+            1,
+            MAX_SUBSTEPS,
+        )?;
         count("physics.solver_iterations", self.solver_iterations, 1, 100)?;
         above(
             "physics.contact_natural_frequency",
@@ -846,4 +856,32 @@ pub fn pose_xy_yaw(x: f64, y: f64, z: f64, yaw: f64) -> Iso {
         Translation3::new(x, y, z),
         UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_control_rate_below_one_hertz_or_too_many_substeps_is_refused_by_name() {
+        for (control_hz, physics_hz, named) in [
+            (0.001, 240.0, "physics.control_hz"),
+            (f64::NAN, 240.0, "physics.control_hz"),
+            (1.0, 20_000.0, "physics.physics_hz / physics.control_hz"),
+        ] {
+            let config = PhysicsConfig {
+                control_hz,
+                physics_hz,
+                ..PhysicsConfig::default()
+            };
+            let message = config.validate().unwrap_err();
+            assert!(message.starts_with(named), "{message}");
+        }
+        let fine = PhysicsConfig {
+            control_hz: 20.0,
+            physics_hz: 20_000.0,
+            ..PhysicsConfig::default()
+        };
+        assert!(fine.validate().is_ok());
+    }
 }

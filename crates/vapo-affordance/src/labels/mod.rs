@@ -88,6 +88,8 @@ pub enum LabelError {
     Render(#[from] vapo_sim::render::RenderError),
     #[error(transparent)]
     Lock(#[from] vapo_sim::lock::LockError),
+    #[error("{}: {reason}", path.display())]
+    Output { path: PathBuf, reason: String },
 }
 
 /// Figures of one labelling run (`vapo label --json`).
@@ -144,9 +146,47 @@ where
     I: IntoIterator<Item = Result<Episode, E>>,
     E: Into<Box<dyn std::error::Error + Send + Sync>>,
 {
+    label_into(episodes, out_dir, cfg, None, progress)
+}
+
+/// [`label_dataset`], recording `play_sha256` (the play data's manifest checksum): labels
+/// of other play data in `out_dir` are refused, not replaced.
+fn label_into<I, E>(
+    episodes: I,
+    out_dir: &Path,
+    cfg: &LabelConfig,
+    play_sha256: Option<String>,
+    progress: &mut dyn FnMut(LabelProgress),
+) -> Result<LabelSummary, LabelError>
+where
+    I: IntoIterator<Item = Result<Episode, E>>,
+    E: Into<Box<dyn std::error::Error + Send + Sync>>,
+{
     cfg.validate()?;
     let start = Instant::now();
+    let refuse = |reason: String| LabelError::Output {
+        path: out_dir.to_path_buf(),
+        reason,
+    };
+    vapo_sim::artifact::check_output(
+        out_dir,
+        vapo_sim::artifact::Artifact::Labels,
+        // `vapo label --viz` draws its pictures into `viz`.
+        &[Camera::Static.name(), Camera::Gripper.name(), "viz"],
+    )
+    .map_err(refuse)?;
     let _lock = vapo_sim::lock::DirLock::acquire(out_dir)?;
+    if out_dir.join(MANIFEST_FILE).is_file() {
+        let existing = read_manifest(out_dir)?;
+        if let (Some(was), Some(now)) = (&existing.play_sha256, &play_sha256) {
+            if was != now {
+                return Err(refuse(format!(
+                    "holds the labels of other play data (whose manifest.json has SHA-256 \
+                     {was}, this play data's {now}): choose another folder"
+                )));
+            }
+        }
+    }
     store::begin_dataset(out_dir)?;
     let mut entries = Vec::new();
     let mut seen = BTreeSet::new();
@@ -222,6 +262,7 @@ where
 
     let indices: Vec<usize> = entries.iter().map(|e| e.index).collect();
     let (training, validation) = split_episodes(&indices, cfg.validation_fraction, cfg.split_seed)?;
+    store::remove_other_episodes(out_dir, &indices)?;
     let [(static_h, static_w), (gripper_h, gripper_w)] =
         image_sizes.expect("at least two episodes were labelled");
     summary.training_episodes = training.len();
@@ -245,6 +286,7 @@ where
             validation,
             episodes: entries,
             config: cfg.clone(),
+            play_sha256,
         },
     )?;
     summary.label_precision_static = truth_counts[0].precision();
@@ -272,5 +314,10 @@ pub fn label_play_data(
         }
         Ok::<_, FormatError>(episode)
     });
-    label_dataset(episodes, out_dir, cfg, progress)
+    let manifest = play.dir().join(vapo_play::format::MANIFEST_FILE);
+    let play_sha256 = vapo_sim::io::sha256_file(&manifest).map_err(|source| LabelError::Io {
+        path: manifest,
+        source,
+    })?;
+    label_into(episodes, out_dir, cfg, Some(play_sha256), progress)
 }

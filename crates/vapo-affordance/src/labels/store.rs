@@ -39,6 +39,10 @@ pub struct LabelManifest {
     pub episodes: Vec<EpisodeEntry>,
     /// The configuration the labels were made with.
     pub config: LabelConfig,
+    /// SHA-256 of the labelled play data's manifest.json (absent in labels written before it
+    /// was, and in labels of episodes given one by one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub play_sha256: Option<String>,
 }
 
 /// Image size of one camera's labelled frames and the label radius they were made with.
@@ -133,6 +137,32 @@ pub(super) fn begin_dataset(dir: &Path) -> Result<(), LabelError> {
         }),
         _ => Ok(()),
     }
+}
+
+/// Removes the episode files of `dir` that are not of `episodes` (left by an earlier
+/// labelling of more episodes), so that the folder holds what its manifest says.
+pub(super) fn remove_other_episodes(dir: &Path, episodes: &[usize]) -> Result<(), LabelError> {
+    for kind in Camera::BOTH {
+        let sub = dir.join(kind.name());
+        let keep: Vec<PathBuf> = episodes.iter().map(|&e| episode_path(dir, kind, e)).collect();
+        let entries = fs::read_dir(&sub).map_err(|source| LabelError::Io {
+            path: sub.clone(),
+            source,
+        })?;
+        for entry in entries {
+            let path = entry
+                .map_err(|source| LabelError::Io {
+                    path: sub.clone(),
+                    source,
+                })?
+                .path();
+            let name = path.file_name().unwrap_or_default().to_string_lossy();
+            if name.starts_with("episode_") && name.ends_with(".npz") && !keep.contains(&path) {
+                fs::remove_file(&path).map_err(|source| LabelError::Io { path, source })?;
+            }
+        }
+    }
+    Ok(())
 }
 
 pub(super) fn write_manifest(dir: &Path, manifest: &LabelManifest) -> Result<(), LabelError> {

@@ -40,13 +40,16 @@ pub use config::{
 };
 use report::{object_table, MethodResult, ObjectRow, SpeedUp, Spread};
 use stages::{
-    read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records, Stage,
+    read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records,
+    Refusal, Stage,
 };
-pub use stages::{Action, StageRecord};
+pub use stages::{Action, Reruns, StageRecord};
 
 use crate::compare::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
-use crate::policy_run::{write_success_curves, EvalPoint, Models, PolicyConfig, PolicyRun};
+use crate::policy_run::{
+    read_curve, recorded_setup, write_success_curves, EvalPoint, Models, PolicyConfig, PolicyRun,
+};
 use crate::task::Method;
 use crate::AgentError;
 
@@ -66,6 +69,30 @@ pub enum ExperimentError {
         stage: String,
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    #[error("{}", would_rerun(.0))]
+    WouldRerun(Vec<Refusal>),
+}
+
+/// The message of [`ExperimentError::WouldRerun`].
+fn would_rerun(refused: &[Refusal]) -> String {
+    let stages: Vec<String> = refused
+        .iter()
+        .map(|r| {
+            let made = r.wall_s.map_or(
+                "not made by the experiment, or its time is not known".to_string(),
+                |s| format!("made in {:.0} min", s / 60.0),
+            );
+            format!("{} ({}; {made})", r.stage, r.reason)
+        })
+        .collect();
+    let names: Vec<&str> = refused.iter().map(|r| r.stage.as_str()).collect();
+    format!(
+        "stopped, nothing changed: rerunning would remove outputs that took more than a minute \
+         to make: {}. Allow it with `--rerun {}` (or a claim, such as `--rerun lift-seen`; \
+         `--force` for every stage), or set the experiment's settings back to theirs",
+        stages.join(", "),
+        names.join(" --rerun ")
+    )
 }
 
 /// Which of the paper's claims to run.
@@ -142,6 +169,9 @@ pub struct Options {
     /// Policy runs of a claim trained at once (each on its own thread); the results are those
     /// of one at a time.
     pub jobs: usize,
+    /// Out-of-date stages whose outputs may be removed though they took more than a minute to
+    /// make.
+    pub reruns: Reruns,
 }
 
 /// The figures the paper reports for a lift claim.
@@ -268,7 +298,6 @@ pub fn run(
         reason: e.to_string(),
     })?;
     let config_file = dir.join("experiment.toml");
-    write_file(&config_file, toml.as_bytes())?;
     let progress = Mutex::new(progress);
     let mut runner = Runner {
         records: Records::open(&dir)?,
@@ -277,6 +306,7 @@ pub fn run(
         config: &options.config,
         progress: &progress,
         jobs: options.jobs,
+        reruns: &options.reruns,
     };
     let claim = options.claim;
     let mut lift = Vec::new();
@@ -332,6 +362,8 @@ pub fn run(
         rerun,
         report: dir.join("report.md"),
     };
+    // Written last: a stopped experiment leaves the settings of its last finished invocation.
+    write_file(&config_file, toml.as_bytes())?;
     write_json(&dir.join("summary.json"), &summary)?;
     write_file(
         &summary.report,
@@ -374,6 +406,7 @@ struct Runner<'a, 'p> {
     config: &'a ExperimentConfig,
     progress: &'a Progress<'p>,
     jobs: usize,
+    reruns: &'a Reruns,
 }
 
 fn stage_error<E: std::error::Error + Send + Sync + 'static>(
@@ -411,18 +444,6 @@ fn trained_steps(run: &Path) -> Result<u64, ExperimentError> {
             path,
             reason: format!("the last row does not start with a step: {last:?}"),
         })
-}
-
-/// Field `key` of a JSON record read from `path`.
-fn record_field<T: serde::de::DeserializeOwned>(
-    value: &serde_json::Value,
-    key: &str,
-    path: &Path,
-) -> Result<T, ExperimentError> {
-    serde_json::from_value(value[key].clone()).map_err(|e| ExperimentError::Record {
-        path: path.to_path_buf(),
-        reason: format!("`{key}`: {e}"),
-    })
 }
 
 /// One final evaluation of a policy run, into `file`: on the lift of the objects of
@@ -519,16 +540,22 @@ impl Runner<'_, '_> {
     fn stages(&mut self, stages: Vec<Stage>, jobs: usize) -> Result<Vec<String>, ExperimentError> {
         self.touched.extend(stages.iter().map(|s| s.name.clone()));
         let progress = self.progress;
-        let outcomes = run_stages(&mut self.records, stages, jobs, &|name, action, reason| {
-            tell(
-                progress,
-                &Event::Stage {
-                    name,
-                    action,
-                    reason,
-                },
-            )
-        })?;
+        let outcomes = run_stages(
+            &mut self.records,
+            stages,
+            jobs,
+            self.reruns,
+            &|name, action, reason| {
+                tell(
+                    progress,
+                    &Event::Stage {
+                        name,
+                        action,
+                        reason,
+                    },
+                )
+            },
+        )?;
         Ok(outcomes.into_iter().map(|o| o.fingerprint).collect())
     }
 
@@ -703,7 +730,13 @@ impl Runner<'_, '_> {
         labels_fp: String,
         stage: &ModelStage,
     ) -> Result<String, ExperimentError> {
-        let source = labels_dir.display().to_string();
+        // Recorded relative to the experiment, which is then reused where it is copied or moved.
+        let experiment = self.dir.clone();
+        let source = labels_dir
+            .strip_prefix(&experiment)
+            .unwrap_or(labels_dir)
+            .display()
+            .to_string();
         let check = {
             let source = source.clone();
             move || {
@@ -720,8 +753,12 @@ impl Runner<'_, '_> {
                     return Ok(Found::Different("trained with other settings".into()));
                 }
                 let run_file: serde_json::Value = read_json(&run_path)?;
-                let recorded_source = run_file["data"]["source"].as_str();
-                if !recorded_source.is_some_and(|s| same_path(Path::new(s), labels_dir)) {
+                let recorded_source = run_file["data"]["source"].as_str().map(Path::new);
+                // An adopted run records its source as its command was given it.
+                let same_source = recorded_source.is_some_and(|s| {
+                    same_path(&experiment.join(s), labels_dir) || same_path(s, labels_dir)
+                });
+                if !same_source {
                     return Ok(Found::Different(format!(
                         "trained on {}, not {source}",
                         run_file["data"]["source"]
@@ -1095,9 +1132,11 @@ fn policy_stage<'s>(
                     Found::Missing
                 });
             }
-            let value: serde_json::Value = read_json(&run_path)?;
-            let recorded: PolicyConfig = record_field(&value, "config", &run_path)?;
-            let recorded_models: Models = record_field(&value, "models", &run_path)?;
+            let fail = |e: AgentError| stage_error(name, e);
+            let (recorded, recorded_models) = recorded_setup(dir).map_err(fail)?;
+            // Its evaluations and metrics are checked against their checkpoint record before
+            // any stage after it reads them.
+            read_curve(dir).map_err(fail)?;
             if !same_settings(&recorded, &config) {
                 return Ok(Found::Different("trained with other settings".into()));
             }

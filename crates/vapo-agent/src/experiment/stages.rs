@@ -111,23 +111,69 @@ pub struct Outcome {
     pub reason: Option<String>,
 }
 
+/// Wall time above which a stage's output is only removed when the user says so.
+pub const KEPT_AFTER_S: f64 = 60.0;
+
+/// Which out-of-date outputs that took longer than [`KEPT_AFTER_S`] to make (or whose time is
+/// not known) may be removed and made again.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Reruns {
+    /// Stage names, or a prefix of them ending before a `/` (`lift-seen` names every stage of
+    /// the claim).
+    pub stages: Vec<String>,
+    /// Every stage.
+    pub all: bool,
+}
+
+impl Reruns {
+    pub fn allows(&self, stage: &str) -> bool {
+        self.all
+            || self.stages.iter().any(|s| {
+                let s = s.trim_end_matches('/');
+                stage == s || stage.strip_prefix(s).is_some_and(|r| r.starts_with('/'))
+            })
+    }
+}
+
+/// A stage that would be removed and made again without leave: its name and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refusal {
+    pub stage: String,
+    pub reason: String,
+    /// Seconds it took to make, when known.
+    pub wall_s: Option<f64>,
+}
+
 /// Decides every stage of `stages` (whose outputs must not depend on each other), runs those
 /// that need it with at most `jobs` at once, and records them in order; `started` is told of
-/// each as it is reused or begins. After a failure no further stage starts; those that
-/// finished are recorded, and the first failure in order is returned.
+/// each as it is reused or begins. Every stage is checked before any runs: when one would
+/// remove an output `reruns` does not allow, or one reached through a link, none runs and
+/// the error names them. After a failure no further stage starts; those that finished are
+/// recorded, and the first failure in order is returned.
 pub fn run_stages(
     records: &mut Records,
     stages: Vec<Stage>,
     jobs: usize,
+    reruns: &Reruns,
     started: &(dyn Fn(&str, Action, Option<&str>) + Sync),
 ) -> Result<Vec<Outcome>, ExperimentError> {
     let mut planned = Vec::with_capacity(stages.len());
     let mut work = Vec::new();
+    let mut refused = Vec::new();
     for (index, stage) in stages.into_iter().enumerate() {
         let input = hash_strings(&stage.inputs);
         let known = records.stages.get(&stage.name).cloned();
         let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
-        let found = (stage.check)()?;
+        let mut found = (stage.check)()?;
+        // A finished output whose records are not those the experiment noted is not trusted
+        // by the stages after it.
+        if let (Found::Complete, Some(k)) = (&found, &known) {
+            if !inputs_changed && hash_files(&stage.identity)? != k.output {
+                found = Found::Different(
+                    "its records changed since the experiment made or adopted it".into(),
+                );
+            }
+        }
         let (action, reason) = match found {
             Found::Complete if known.is_none() => (Action::Adopted, None),
             Found::Complete if !inputs_changed => (Action::Reused, None),
@@ -139,7 +185,30 @@ pub fn run_stages(
                 Some("its inputs changed since it ran".to_string()),
             ),
         };
-        if matches!(action, Action::Reused | Action::Adopted) {
+        if action == Action::Reran {
+            let why = reason.clone().unwrap_or_default();
+            if is_link(&stage.output) {
+                return Err(ExperimentError::Record {
+                    path: stage.output,
+                    reason: format!(
+                        "is a link to data of other settings than the experiment's ({why}): \
+                         remove the link, or set the experiment's settings to the data's"
+                    ),
+                });
+            }
+            let wall_s = known.as_ref().and_then(|k| k.wall_s);
+            let quick = wall_s.is_some_and(|w| w <= KEPT_AFTER_S);
+            if stage.output.exists() && !quick && !reruns.allows(&stage.name) {
+                refused.push(Refusal {
+                    stage: stage.name.clone(),
+                    reason: why,
+                    wall_s,
+                });
+            }
+        }
+        if !refused.is_empty() {
+            // Only the refusals matter now: nothing of this batch runs.
+        } else if matches!(action, Action::Reused | Action::Adopted) {
             started(&stage.name, action, reason.as_deref());
         } else {
             let (output, run) = (stage.output.clone(), stage.run);
@@ -156,6 +225,9 @@ pub fn run_stages(
             }));
         }
         planned.push((stage.name, stage.identity, input, known, action, reason));
+    }
+    if !refused.is_empty() {
+        return Err(ExperimentError::WouldRerun(refused));
     }
     let mut elapsed = run_at_most(jobs, work);
     let mut outcomes = Vec::with_capacity(planned.len());
@@ -239,20 +311,16 @@ where
     results.into_inner().expect("the workers have ended")
 }
 
-/// Removes a stage's earlier output; one reached through a symbolic link (data placed in the
-/// experiment by hand) is never removed.
+fn is_link(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink())
+}
+
+/// Removes a stage's earlier output ([`run_stages`] has refused one reached through a
+/// symbolic link, data placed in the experiment by hand).
 fn remove_output(path: &Path) -> Result<(), ExperimentError> {
     let Ok(meta) = std::fs::symlink_metadata(path) else {
         return Ok(());
     };
-    if meta.file_type().is_symlink() {
-        return Err(ExperimentError::Record {
-            path: path.to_path_buf(),
-            reason: "is a link to data of other settings than the experiment's: remove the \
-                     link, or set the experiment's settings to the data's"
-                .into(),
-        });
-    }
     let removed = if meta.is_dir() {
         std::fs::remove_dir_all(path)
     } else {
@@ -363,7 +431,7 @@ mod tests {
         stage: Stage,
         started: &(dyn Fn(&str, Action, Option<&str>) + Sync),
     ) -> Result<Outcome, ExperimentError> {
-        let mut outcomes = run_stages(records, vec![stage], 1, started)?;
+        let mut outcomes = run_stages(records, vec![stage], 1, &Reruns::default(), started)?;
         Ok(outcomes.pop().expect("one stage, one outcome"))
     }
 
@@ -418,6 +486,82 @@ mod tests {
             (Action::Reused, None)
         );
         assert_eq!(Records::open(dir.path()).unwrap().stages["s"].wall_s, None);
+    }
+
+    #[test]
+    fn an_out_of_date_output_that_took_over_a_minute_is_kept_until_a_rerun_allows_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let ran = Mutex::new(None);
+        let quiet = |_: &str, _: Action, _: Option<&str>| {};
+        run_stage(&mut records, stage(dir.path(), "a", Found::Missing, &ran), &quiet).unwrap();
+        records.stages.get_mut("s").unwrap().wall_s = Some(KEPT_AFTER_S + 1.0);
+        ran.lock().unwrap().take();
+        let different = || Found::Different("made with other settings".into());
+        let error = run_stages(
+            &mut records,
+            vec![stage(dir.path(), "a", different(), &ran)],
+            1,
+            &Reruns::default(),
+            &quiet,
+        )
+        .err()
+        .expect("refused");
+        let message = error.to_string();
+        assert!(
+            message.contains("s (made with other settings; made in 1 min)")
+                && message.contains("--rerun s"),
+            "{message}"
+        );
+        assert_eq!(*ran.lock().unwrap(), None);
+        assert_eq!(std::fs::read_to_string(dir.path().join("out.txt")).unwrap(), "a");
+        // Allowed by name, by a prefix of it, or by --force.
+        assert!(Reruns { stages: vec!["s".into()], all: false }.allows("s"));
+        assert!(Reruns { stages: vec!["lift".into()], all: false }.allows("lift/vapo-seed0"));
+        assert!(!Reruns { stages: vec!["lift".into()], all: false }.allows("lift-seen/x"));
+        let rerun = run_stages(
+            &mut records,
+            vec![stage(dir.path(), "b", different(), &ran)],
+            1,
+            &Reruns { stages: vec!["s".into()], all: false },
+            &quiet,
+        )
+        .unwrap();
+        assert_eq!(rerun[0].action, Action::Reran);
+        assert_eq!(std::fs::read_to_string(dir.path().join("out.txt")).unwrap(), "b");
+    }
+
+    #[test]
+    fn an_output_of_unknown_making_time_is_never_removed_unasked() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let ran = Mutex::new(None);
+        let quiet = |_: &str, _: Action, _: Option<&str>| {};
+        std::fs::write(dir.path().join("out.txt"), "made by hand").unwrap();
+        let found = Found::Different("other settings".into());
+        let error = run_stage(&mut records, stage(dir.path(), "a", found, &ran), &quiet)
+            .err()
+            .expect("refused");
+        assert!(matches!(error, ExperimentError::WouldRerun(_)), "{error}");
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("out.txt")).unwrap(),
+            "made by hand"
+        );
+    }
+
+    #[test]
+    fn a_finished_output_whose_records_changed_is_made_again_not_reused() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let ran = Mutex::new(None);
+        let quiet = |_: &str, _: Action, _: Option<&str>| {};
+        run_stage(&mut records, stage(dir.path(), "a", Found::Missing, &ran), &quiet).unwrap();
+        std::fs::write(dir.path().join("out.txt"), "damaged").unwrap();
+        let again =
+            run_stage(&mut records, stage(dir.path(), "a", Found::Complete, &ran), &quiet).unwrap();
+        assert_eq!(again.action, Action::Reran);
+        assert!(again.reason.unwrap().contains("records changed"));
+        assert_eq!(std::fs::read_to_string(dir.path().join("out.txt")).unwrap(), "a");
     }
 
     #[cfg(unix)]
@@ -539,7 +683,7 @@ mod tests {
             named(dir.path(), "b", meet(to_a, from_a)),
         ];
         let order = Mutex::new(Vec::new());
-        let outcomes = run_stages(&mut records, stages, 2, &|name, action, _| {
+        let outcomes = run_stages(&mut records, stages, 2, &Reruns::default(), &|name, action, _| {
             order.lock().unwrap().push((name.to_string(), action))
         })
         .unwrap();
@@ -580,7 +724,7 @@ mod tests {
             named(dir.path(), "last", || Ok(())),
         ];
         let told = Mutex::new(Vec::new());
-        let error = run_stages(&mut records, stages, 1, &|name, _, _| {
+        let error = run_stages(&mut records, stages, 1, &Reruns::default(), &|name, _, _| {
             told.lock().unwrap().push(name.to_string())
         })
         .err()

@@ -284,7 +284,7 @@ fn import_refuses_a_folder_holding_other_data_and_rewrites_its_own_import() {
 
     let message = import_error(&input, &data, 0);
     assert!(
-        message.contains("does not hold this same import"),
+        message.contains("holds play data (manifest.json) and not this same import"),
         "{message}"
     );
     let other = out.join("other");
@@ -294,5 +294,28 @@ fn import_refuses_a_folder_holding_other_data_and_rewrites_its_own_import() {
     assert!(message.contains("not empty"), "{message}");
     assert_eq!(std::fs::read(other.join("notes.txt")).unwrap(), b"mine");
     assert!(!other.join("episodes").exists());
+    assert_eq!(std::fs::read(data.join("manifest.json")).unwrap(), manifest);
+}
+
+#[test]
+fn import_refuses_other_recordings_under_the_same_folder_names() {
+    let (input, shorter) = (scratch_dir("import-names"), scratch_dir("import-names-short"));
+    let out = scratch_dir("import-names-out");
+    write_plain_layout(&input, &small_cameras());
+    write_plain_layout(&shorter, &small_cameras());
+    // The same folder names and calibration, one frame fewer in run_b.
+    let last = FRAMES - 1;
+    for cam in ["static", "gripper"] {
+        std::fs::remove_file(shorter.join(format!("run_b/{cam}_rgb/{last:04}.png"))).unwrap();
+    }
+    let jsonl = shorter.join("run_b/robot.jsonl");
+    let text = std::fs::read_to_string(&jsonl).unwrap();
+    let kept: Vec<&str> = text.lines().take(last).collect();
+    std::fs::write(&jsonl, kept.join("\n")).unwrap();
+    let data = out.join("data");
+    import(&input, &data, Compression::default(), &mut |_, _| {}).unwrap();
+    let manifest = std::fs::read(data.join("manifest.json")).unwrap();
+    let message = import_error(&shorter, &data, Compression::default().level);
+    assert!(message.contains("not this same import"), "{message}");
     assert_eq!(std::fs::read(data.join("manifest.json")).unwrap(), manifest);
 }

@@ -228,8 +228,8 @@ struct CheckpointFile {
     /// File names inside the run directory.
     model: String,
     optimizer: String,
-    /// SHA-256 of the model's weights and config and of the optimiser state, by file name
-    /// (absent in checkpoints written before it was recorded: those load unchecked).
+    /// SHA-256 of the model's weights and config and of the optimiser state, by file name;
+    /// a file without one is refused.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     sha256: BTreeMap<String, String>,
     history: Vec<EpochRecord>,
@@ -249,20 +249,30 @@ impl CheckpointFile {
     /// the recorded checksum.
     fn verified(&self, dir: &Path, name: &str) -> Result<PathBuf, TrainError> {
         let path = dir.join(name);
-        if let Some(expected) = self.sha256.get(name) {
-            let bytes = std::fs::read(&path).map_err(|source| TrainError::Io {
+        let expected = self.recorded_sha256(dir, name)?;
+        let bytes = std::fs::read(&path).map_err(|source| TrainError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let record = dir.join(CHECKPOINT_FILE);
+        vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy()).map_err(
+            |source| TrainError::Checksum {
                 path: path.clone(),
                 source,
-            })?;
-            let record = dir.join(CHECKPOINT_FILE);
-            vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy()).map_err(
-                |source| TrainError::Checksum {
-                    path: path.clone(),
-                    source,
-                },
-            )?;
-        }
+            },
+        )?;
         Ok(path)
+    }
+
+    /// The SHA-256 recorded of `name`; a record without one cannot vouch for the file.
+    fn recorded_sha256(&self, dir: &Path, name: &str) -> Result<&String, TrainError> {
+        self.sha256.get(name).ok_or_else(|| TrainError::Run {
+            path: dir.join(CHECKPOINT_FILE),
+            reason: format!(
+                "records no SHA-256 of {name} under `sha256`, so the file cannot be checked: \
+                 restore the record, or train the run again"
+            ),
+        })
     }
 
     /// The model of this checkpoint, its files checked first.
@@ -339,6 +349,7 @@ impl TrainingRun {
         // leaves nothing behind.
         let model = AffordanceModel::new(config.model.clone(), device, config.seed)?;
         let trainer = Trainer::new(&model, config.optimizer)?;
+        let voter = HoughVoter::new(config.hough.clone())?;
         let lock = DirLock::acquire(dir)?;
         let run_path = dir.join(RUN_FILE);
         if run_path.exists() {
@@ -355,7 +366,7 @@ impl TrainingRun {
         Ok(Self {
             _lock: lock,
             dir: dir.to_path_buf(),
-            voter: HoughVoter::new(config.hough.clone())?,
+            voter,
             config,
             data,
             model,
@@ -713,29 +724,42 @@ pub fn load_trained(
     dir: &Path,
     device: Device,
 ) -> Result<(RunConfig, AffordanceModel), TrainError> {
+    let checkpoint = finished_checkpoint(dir)?;
     let config = run_config(dir)?;
-    let checkpoint = committed_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
-        path: dir.join(CHECKPOINT_FILE),
-        reason: "missing: no epoch of this run has finished yet".into(),
-    })?;
     let model = checkpoint.load_model(dir, config.model.camera, device)?;
     Ok((config, model))
+}
+
+/// The committed checkpoint of the run in `dir`; an error says what `dir` holds when it is
+/// no affordance run, or that no epoch has finished.
+fn finished_checkpoint(dir: &Path) -> Result<CheckpointFile, TrainError> {
+    use vapo_sim::artifact::{artifact_at, Artifact};
+    let holds = match artifact_at(dir) {
+        Some(Artifact::AffordanceRun) => None,
+        Some(found) => Some(format!("holds {found}")),
+        None if !dir.join(RUN_FILE).is_file() => Some(format!("holds no {RUN_FILE}")),
+        // A run.json that does not parse: reading it names the damage.
+        None => None,
+    };
+    if let Some(holds) = holds {
+        return Err(TrainError::Run {
+            path: dir.to_path_buf(),
+            reason: format!("{holds}, not an affordance training run"),
+        });
+    }
+    committed_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
+        path: dir.join(CHECKPOINT_FILE),
+        reason: "missing: no epoch of this run has finished yet".into(),
+    })
 }
 
 /// The SHA-256 of the weights [`load_trained`] loads: what identifies a trained model to the
 /// runs that use it.
 pub fn trained_weights_sha256(dir: &Path) -> Result<String, TrainError> {
-    let checkpoint = committed_checkpoint(dir)?.ok_or_else(|| TrainError::Run {
-        path: dir.join(CHECKPOINT_FILE),
-        reason: "missing: no epoch of this run has finished yet".into(),
-    })?;
-    match checkpoint.sha256.get(&checkpoint.model) {
-        Some(digest) => Ok(digest.clone()),
-        None => {
-            let path = dir.join(&checkpoint.model);
-            vapo_sim::io::sha256_file(&path).map_err(|source| TrainError::Io { path, source })
-        }
-    }
+    let checkpoint = finished_checkpoint(dir)?;
+    checkpoint
+        .recorded_sha256(dir, &checkpoint.model)
+        .cloned()
 }
 
 impl AffordanceDetector {
@@ -1160,9 +1184,8 @@ mod tests {
             .unwrap();
         assert!(error.to_string().contains("4 training"), "{error}");
 
-        // A checkpoint whose weights do not fit the run's network (recorded without checksums,
-        // which would refuse the replaced file before its shapes are read).
-        std::fs::write(dir.join(CHECKPOINT_FILE), without_checksums(&dir)).unwrap();
+        // A checkpoint whose weights do not fit the run's network (recorded with the
+        // replaced file's checksum, so that its shapes are read).
         let checkpoint: CheckpointFile = read_json(&dir.join(CHECKPOINT_FILE)).unwrap();
         let wider = ModelConfig {
             decoder_channels: [32, 16, 12],
@@ -1173,6 +1196,7 @@ mod tests {
             .save(&dir.join("other.safetensors"))
             .unwrap();
         std::fs::copy(dir.join("other.safetensors"), dir.join(&checkpoint.model)).unwrap();
+        std::fs::write(dir.join(CHECKPOINT_FILE), rerecorded(&dir)).unwrap();
         let error = TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu)
             .err()
             .unwrap();
@@ -1197,27 +1221,27 @@ mod tests {
         (dir, info)
     }
 
-    /// checkpoint.json as written before checksums were recorded.
-    fn without_checksums(dir: &Path) -> Vec<u8> {
+    /// checkpoint.json with the checksums of the files now in `dir`.
+    fn rerecorded(dir: &Path) -> Vec<u8> {
         let mut checkpoint: CheckpointFile = read_json(&dir.join(CHECKPOINT_FILE)).unwrap();
-        checkpoint.sha256.clear();
+        for name in checkpoint.files() {
+            let digest = vapo_sim::io::sha256_file(&dir.join(&name)).unwrap();
+            checkpoint.sha256.insert(name, digest);
+        }
         serde_json::to_vec_pretty(&checkpoint).unwrap()
     }
 
     /// Byte mutations of the files a trained model is loaded from (checkpoint JSON with its
     /// checksums, the weights' safetensors header, the model JSON): loading gives a model or
-    /// an error naming the damaged file, never a panic. Half the cases strip the checksums
-    /// first (a checkpoint of a run recorded before them), so that the damage reaches the
-    /// parsers.
+    /// an error naming the damaged file, never a panic. Half the cases record the damaged
+    /// file's checksum (as if it were written so), so that the damage reaches the parsers.
     #[test]
     fn mutated_checkpoint_files_load_or_fail_naming_the_file() {
         let (dir, _) = one_epoch_run("fuzz");
         let checkpoint_path = dir.run.join(CHECKPOINT_FILE);
         let recorded = std::fs::read(&checkpoint_path).unwrap();
-        let unrecorded = without_checksums(&dir);
         let mut rng = ChaCha8Rng::seed_from_u64(17);
-        for checkpoint in [recorded, unrecorded] {
-            std::fs::write(&checkpoint_path, &checkpoint).unwrap();
+        for rechecksum in [false, true] {
             for name in [CHECKPOINT_FILE, "epoch_0001.json", "epoch_0001.safetensors"] {
                 let path = dir.run.join(name);
                 let pristine = std::fs::read(&path).unwrap();
@@ -1241,11 +1265,15 @@ mod tests {
                         }
                     }
                     std::fs::write(&path, &bytes).unwrap();
+                    if rechecksum && name != CHECKPOINT_FILE {
+                        std::fs::write(&checkpoint_path, rerecorded(&dir.run)).unwrap();
+                    }
                     if let Err(e) = load_trained(&dir.run, Device::Cpu) {
                         assert!(e.to_string().contains(name), "{name} case {case}: {e}");
                     }
                 }
                 std::fs::write(&path, &pristine).unwrap();
+                std::fs::write(&checkpoint_path, &recorded).unwrap();
             }
         }
     }
@@ -1303,11 +1331,47 @@ mod tests {
             "epoch_0001.adam.safetensors",
         );
 
-        // A checkpoint recorded without checksums loads unchecked.
-        std::fs::write(dir.run.join(CHECKPOINT_FILE), without_checksums(&dir)).unwrap();
+        // A checkpoint that records no checksum of the weights is refused, naming them.
+        let record = dir.run.join(CHECKPOINT_FILE);
+        let mut checkpoint: CheckpointFile = read_json(&record).unwrap();
+        checkpoint.sha256.remove("epoch_0001.safetensors");
+        std::fs::write(&record, serde_json::to_vec_pretty(&checkpoint).unwrap()).unwrap();
         std::fs::write(&weights, &bytes).unwrap();
-        assert!(load_trained(&dir, Device::Cpu).is_ok());
-        assert!(TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu).is_ok());
+        for error in [
+            load_trained(&dir, Device::Cpu).err().unwrap(),
+            TrainingRun::resume(&dir, Camera::Gripper, &info, Device::Cpu)
+                .err()
+                .unwrap(),
+        ] {
+            let message = error.to_string();
+            assert!(
+                message.contains("records no SHA-256 of epoch_0001.safetensors"),
+                "{message}"
+            );
+        }
+    }
+
+    /// The shipped models record their checksums: a flipped copy is refused.
+    #[test]
+    fn a_flipped_copy_of_a_shipped_model_is_refused() {
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/pretrained");
+        for name in ["static_model", "gripper_model"] {
+            let copy = tempfile::tempdir().unwrap();
+            for entry in std::fs::read_dir(shipped.join(name)).unwrap() {
+                let path = entry.unwrap().path();
+                std::fs::copy(&path, copy.path().join(path.file_name().unwrap())).unwrap();
+            }
+            assert!(load_trained(copy.path(), Device::Cpu).is_ok(), "{name}");
+            let checkpoint: CheckpointFile =
+                read_json(&copy.path().join(CHECKPOINT_FILE)).unwrap();
+            let weights = copy.path().join(&checkpoint.model);
+            let mut bytes = std::fs::read(&weights).unwrap();
+            let middle = bytes.len() / 2;
+            bytes[middle] ^= 0x5a;
+            std::fs::write(&weights, bytes).unwrap();
+            let error = load_trained(copy.path(), Device::Cpu).err().unwrap();
+            assert!(matches!(error, TrainError::Checksum { .. }), "{name}: {error}");
+        }
     }
 
     #[test]

@@ -75,27 +75,24 @@ pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison,
         field: "runs",
         reason,
     };
+    // One run given twice (another spelling, a link) would count as two seeds.
+    let mut seen = std::collections::BTreeMap::new();
+    for dir in dirs {
+        let resolved = dir.canonicalize().unwrap_or_else(|_| dir.clone());
+        if let Some(earlier) = seen.insert(resolved, dir) {
+            return Err(bad(format!(
+                "{} and {} are the same run: give each run once",
+                earlier.display(),
+                dir.display()
+            )));
+        }
+    }
     let curves = dirs
         .iter()
         .map(|dir| read_curve(dir).map(|curve| (dir.clone(), curve)))
         .collect::<Result<Vec<(PathBuf, RunCurve)>, _>>()?;
-    let Some((first_dir, first)) = curves.first() else {
-        return Err(bad("no run to compare".into()));
-    };
-    for (dir, curve) in &curves[1..] {
-        if (curve.task, curve.eval_every_steps) != (first.task, first.eval_every_steps) {
-            return Err(bad(format!(
-                "{} is a {} run evaluated every {} steps, {} a {} run evaluated every {}: \
-                 compare runs of one task and one evaluation interval",
-                dir.display(),
-                task_name(curve.task),
-                curve.eval_every_steps,
-                first_dir.display(),
-                task_name(first.task),
-                first.eval_every_steps
-            )));
-        }
-    }
+    check_comparable(&curves)?;
+    let (_, first) = &curves[0];
     let methods: Vec<MethodCurves> = [Method::Vapo, Method::LocalSac]
         .into_iter()
         .filter_map(|method| method_curves(method, &curves))
@@ -120,6 +117,51 @@ pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison,
         speed_up,
         standing,
     })
+}
+
+/// Runs pool into one figure only when they were trained to one protocol: one task and
+/// evaluation interval, the same lift objects, evaluation episodes and target source; each
+/// has a checkpoint to read.
+fn check_comparable(curves: &[(PathBuf, RunCurve)]) -> Result<(), AgentError> {
+    let bad = |reason: String| AgentError::Config {
+        field: "runs",
+        reason,
+    };
+    let Some((first_dir, first)) = curves.first() else {
+        return Err(bad("no run to compare".into()));
+    };
+    for (dir, curve) in curves {
+        if curve.steps == 0 {
+            return Err(bad(format!(
+                "{} has no checkpoint yet (0 env steps trained): train it further, or leave it \
+                 out",
+                dir.display()
+            )));
+        }
+    }
+    let describe = |c: &RunCurve| {
+        [
+            format!("the {} task", task_name(c.task)),
+            format!("evaluated every {} steps", c.eval_every_steps),
+            c.objects
+                .as_ref()
+                .map_or("no lift objects".into(), |o| format!("objects {o}")),
+            format!("{} evaluation episodes per object", c.eval_episodes_per_object),
+            format!("target source {:?}", c.target_source),
+        ]
+    };
+    let expected = describe(first);
+    for (dir, curve) in &curves[1..] {
+        let found = describe(curve);
+        if let Some((a, b)) = found.iter().zip(&expected).find(|(a, b)| a != b) {
+            return Err(bad(format!(
+                "{} has {a}, {} has {b}: compare runs trained and evaluated alike",
+                dir.display(),
+                first_dir.display(),
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn method_curves(method: Method, curves: &[(PathBuf, RunCurve)]) -> Option<MethodCurves> {
@@ -211,6 +253,7 @@ fn plot_curves(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::task::TargetSource;
 
     fn run(method: Method, seed: u64, rates: &[f64]) -> (PathBuf, RunCurve) {
         let evals: Vec<EvalPoint> = rates
@@ -228,6 +271,9 @@ mod tests {
             seed,
             task: TaskKind::Lift,
             eval_every_steps: 1000,
+            objects: Some("seen".into()),
+            eval_episodes_per_object: 1,
+            target_source: TargetSource::Affordance,
             steps: 1000 * rates.len() as u64,
             evals,
         };
@@ -270,5 +316,38 @@ mod tests {
         let missing = [PathBuf::from("/nonexistent/vapo-run")];
         let error = compare_runs(&missing, None).unwrap_err();
         assert!(error.to_string().contains("run.json"), "{error}");
+    }
+
+    #[test]
+    fn one_run_given_twice_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run");
+        std::fs::create_dir(&run).unwrap();
+        let spellings = [run.clone(), dir.path().join("run/"), dir.path().join("./run")];
+        let error = compare_runs(&spellings, None).unwrap_err().to_string();
+        assert!(error.contains("are the same run"), "{error}");
+    }
+
+    #[test]
+    fn runs_of_other_objects_episodes_or_target_source_or_untrained_are_not_pooled() {
+        let base = || run(Method::Vapo, 0, &[0.0, 0.5]);
+        assert!(check_comparable(&[base(), run(Method::LocalSac, 1, &[0.5])]).is_ok());
+        let mut unseen = run(Method::LocalSac, 1, &[0.5]);
+        unseen.1.objects = Some("unseen".into());
+        let mut episodes = run(Method::Vapo, 1, &[0.5]);
+        episodes.1.eval_episodes_per_object = 3;
+        let mut ablation = run(Method::Vapo, 2, &[0.5]);
+        ablation.1.target_source = TargetSource::GroundTruthAblation;
+        let mut untrained = run(Method::Vapo, 3, &[]);
+        untrained.1.steps = 0;
+        for (other, named) in [
+            (unseen, "objects unseen"),
+            (episodes, "3 evaluation episodes per object"),
+            (ablation, "GroundTruthAblation"),
+            (untrained, "no checkpoint yet"),
+        ] {
+            let error = check_comparable(&[base(), other]).unwrap_err().to_string();
+            assert!(error.contains(named), "{error}");
+        }
     }
 }

@@ -55,13 +55,9 @@ pub enum AgentError {
     Checkpoint { path: PathBuf, reason: String },
     #[error("environment: {0}")]
     Env(Box<dyn std::error::Error + Send + Sync>),
-    #[error(
-        "{}: training diverged at step {step} (a loss or weight is not finite: lower the \
-         learning rates); nothing of it was saved, the run stays at its last good \
-         checkpoint, step {kept}",
-        dir.display()
-    )]
-    Diverged { dir: PathBuf, step: u64, kept: u64 },
+    /// A loss, an action or a weight became NaN or infinite: nothing of it is saved.
+    #[error("training diverged at step {step}: {what} (lower the learning rates)")]
+    Diverged { step: u64, what: &'static str },
 }
 
 impl AgentError {

@@ -33,7 +33,7 @@ use crate::env::Environment;
 use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
 use crate::run::{episode_seed, Trainer};
 use crate::sac::SacConfig;
-use crate::task::{LocalTask, Method, TaskConfig, TrainingTask};
+use crate::task::{LocalTask, Method, TargetSource, TaskConfig, TrainingTask};
 use crate::AgentError;
 
 /// The seed stream of the periodic evaluations.
@@ -106,6 +106,10 @@ impl PolicyConfig {
         self.sac.validate()?;
         if let Err(reason) = self.task.validate() {
             return bad("task", reason);
+        }
+        // Checked here too, so that a bad env setting is refused before a model is read.
+        if let Err(e) = self.env.validate() {
+            return bad("env", e.to_string());
         }
         let mode = match self.env.task {
             TaskKind::Lift => ActionMode::Pickup,
@@ -214,6 +218,13 @@ impl RunFile {
     fn read(dir: &Path) -> Result<Self, AgentError> {
         let path = dir.join(RUN_FILE);
         let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
+        use vapo_sim::artifact::{artifact_at, Artifact};
+        if let Some(found) = artifact_at(dir).filter(|&a| a != Artifact::PolicyRun) {
+            return Err(run_error(
+                dir,
+                format!("holds {found}, not a policy run of `vapo train-policy`"),
+            ));
+        }
         let mut file: RunFile =
             serde_json::from_slice(&text).map_err(|e| run_error(&path, e.to_string()))?;
         if file.models_relative_to_run {
@@ -511,27 +522,24 @@ impl PolicyRun {
         }
         while self.trainer.step() < total_steps {
             let before = self.trainer.step();
-            let episode = self.trainer.run_episode(&mut self.env, u64::MAX);
-            // A diverged agent acts with NaN (an env error) or records non-finite losses.
-            let losses_finite = self.trainer.episodes().last().is_none_or(|e| {
-                e.losses
-                    .is_none_or(|l| [l.critic, l.actor, l.alpha_loss, l.alpha].iter().all(|v| v.is_finite()))
-            });
-            if !losses_finite || (episode.is_err() && !self.trainer.sac.weights_finite()) {
-                return Err(self.diverged());
-            }
-            episode?;
+            self.trainer
+                .run_episode(&mut self.env, u64::MAX)
+                .map_err(|e| self.keep_last_good(e))?;
             let after = self.trainer.step();
             let last_eval = self.evals.last().map_or(0, |e| e.step / eval_every);
             if after / eval_every > last_eval {
+                // A diverged agent's evaluation would fail on its actions.
+                self.trainer
+                    .check_finite()
+                    .map_err(|e| self.keep_last_good(e))?;
                 self.evaluate_now()?;
             }
             if after / checkpoint_every > before / checkpoint_every {
-                self.checkpoint()?;
+                self.checkpoint().map_err(|e| self.keep_last_good(e))?;
             }
             progress(&self.progress());
         }
-        self.checkpoint()?;
+        self.checkpoint().map_err(|e| self.keep_last_good(e))?;
         let progress = self.progress();
         Ok(Summary {
             steps: progress.step,
@@ -627,24 +635,26 @@ impl PolicyRun {
         Ok(())
     }
 
-    fn diverged(&self) -> AgentError {
+    /// `error`, and for a divergence the checkpoint the run keeps.
+    fn keep_last_good(&self, error: AgentError) -> AgentError {
+        if !matches!(error, AgentError::Diverged { .. }) {
+            return error;
+        }
         let kept = read_record(&self.dir.join(CHECKPOINT_FILE))
             .ok()
             .flatten()
             .map_or(0, |r| r.step);
-        AgentError::Diverged {
-            dir: self.dir.clone(),
-            step: self.trainer.step(),
-            kept,
-        }
+        run_error(
+            &self.dir,
+            format!(
+                "{error}; nothing of it was saved: the run stays at its last good checkpoint, \
+                 step {kept}"
+            ),
+        )
     }
 
-    /// Evaluations, the trainer and metrics.csv, then their record, then the curve; nothing
-    /// of a diverged agent.
+    /// Evaluations, the trainer and metrics.csv, then their record, then the curve.
     fn checkpoint(&self) -> Result<(), AgentError> {
-        if !self.trainer.sac.weights_finite() {
-            return Err(self.diverged());
-        }
         let evals = serde_json::to_vec_pretty(&self.evals).expect("evaluations serialise");
         write(&self.dir.join(EVALS_FILE), &evals)?;
         let episodes = self.trainer.episodes().len() as u64;
@@ -783,6 +793,10 @@ pub struct RunCurve {
     pub seed: u64,
     pub task: TaskKind,
     pub eval_every_steps: u64,
+    /// The lift's objects (none for the drawer).
+    pub objects: Option<String>,
+    pub eval_episodes_per_object: usize,
+    pub target_source: TargetSource,
     /// Env steps trained to the last checkpoint (0 before the first).
     pub steps: u64,
     pub evals: Vec<EvalPoint>,
@@ -814,13 +828,21 @@ pub fn read_curve(dir: &Path) -> Result<RunCurve, AgentError> {
                 ),
             ))
         }
-        None => (0, Vec::new()),
+        None => {
+            // Trainer files without their record are an error, not an untrained run.
+            committed_checkpoint(dir)?;
+            (0, Vec::new())
+        }
     };
+    let config = &file.config;
     Ok(RunCurve {
-        method: file.config.method,
-        seed: file.config.seed,
-        task: file.config.env.task,
-        eval_every_steps: file.config.eval_every_steps,
+        method: config.method,
+        seed: config.seed,
+        task: config.env.task,
+        eval_every_steps: config.eval_every_steps,
+        objects: (config.env.task == TaskKind::Lift).then(|| config.lift_objects().to_string()),
+        eval_episodes_per_object: config.eval_episodes_per_object,
+        target_source: config.task.target_source,
         steps,
         evals,
     })

@@ -117,6 +117,9 @@ impl Trainer {
             } else {
                 self.sac.act(&obs, false)?
             };
+            if !action.continuous.iter().all(|a| a.is_finite()) {
+                return Err(self.diverged("the policy's action is not finite"));
+            }
             let out = env.step(&action)?;
             self.buffer.push(
                 &obs,
@@ -133,7 +136,12 @@ impl Trainer {
             if self.step >= config.learning_starts {
                 for _ in 0..config.gradient_steps {
                     let batch = self.buffer.sample(config.batch_size, self.sac.device())?;
-                    losses = Some(self.sac.update(&batch));
+                    let update = self.sac.update(&batch);
+                    let finite = [update.critic, update.actor, update.alpha_loss, update.alpha];
+                    if !finite.iter().all(|v| v.is_finite()) {
+                        return Err(self.diverged("a loss is not finite"));
+                    }
+                    losses = Some(update);
                 }
             }
             if out.terminated || out.truncated || self.step >= step_limit {
@@ -155,9 +163,29 @@ impl Trainer {
         Ok(record)
     }
 
+    /// An error saying the training diverged unless every weight and optimiser value is
+    /// finite.
+    pub fn check_finite(&self) -> Result<(), AgentError> {
+        let state = self.sac.state("");
+        if state.iter().all(|(_, t)| t.isfinite().all().int64_value(&[]) != 0) {
+            Ok(())
+        } else {
+            Err(self.diverged("a weight is not finite"))
+        }
+    }
+
+    fn diverged(&self, what: &'static str) -> AgentError {
+        AgentError::Diverged {
+            step: self.step,
+            what,
+        }
+    }
+
     /// Writes the whole run (agent, replay, counters, records) as one safetensors file,
     /// atomically.
     pub fn save(&self, path: &Path) -> Result<(), AgentError> {
+        // A diverged agent is never saved over the last good checkpoint.
+        self.check_finite()?;
         let mut named = self.sac.state("agent.");
         named.extend(self.buffer.state("replay."));
         named.push((

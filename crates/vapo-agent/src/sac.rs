@@ -363,14 +363,6 @@ impl Sac {
         self.updates
     }
 
-    /// Whether every weight and the temperature are finite: false once training diverged.
-    pub fn weights_finite(&self) -> bool {
-        [&self.actor_vs, &self.critic_vs, &self.target_vs, &self.alpha_vs]
-            .iter()
-            .flat_map(|vs| vs.variables().into_values())
-            .all(|t| t.isfinite().all().int64_value(&[]) != 0)
-    }
-
     pub fn alpha(&self) -> f64 {
         self.log_alpha.exp().double_value(&[0])
     }

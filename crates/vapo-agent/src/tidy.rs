@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use vapo_affordance::labels::viz::mark;
 use vapo_sim::control::Action;
-use vapo_sim::env::{Env, Obs};
+use vapo_sim::env::{Env, Obs, TaskKind};
 use vapo_sim::math::Iso;
 use vapo_sim::render::{Camera, GifWriter, Projection, RgbView};
 use vapo_sim::tidy::BinConfig;
@@ -32,7 +32,7 @@ use vapo_sim::world::World;
 
 use crate::approach::{move_through, ApproachConfig, Moved, TargetChoice};
 use crate::eval::LocalPolicy;
-use crate::policy_run::{build_env, PolicyRun};
+use crate::policy_run::{build_env, task_name, PolicyConfig, PolicyRun};
 use crate::run::episode_seed;
 use crate::task::{LocalObs, LocalTask, Method, Start, TargetSource};
 use crate::AgentError;
@@ -219,6 +219,7 @@ pub fn tidy_up_run(
     progress: &mut dyn FnMut(&TidyProgress),
 ) -> Result<TidyReport, AgentError> {
     config.validate()?;
+    check_lift_run(run.config())?;
     let mut policy_config = run.config().clone();
     policy_config.objects = Some(objects.to_string());
     policy_config.env.scene.n_objects = config.objects_per_scene;
@@ -234,6 +235,21 @@ pub fn tidy_up_run(
         video_dir,
         progress,
     )
+}
+
+/// The protocol picks objects up: its policy must be one trained on the lift.
+fn check_lift_run(config: &PolicyConfig) -> Result<(), AgentError> {
+    if config.env.task == TaskKind::Lift {
+        return Ok(());
+    }
+    Err(AgentError::Config {
+        field: "run",
+        reason: format!(
+            "is a {} run: the tidy-up protocol grasps and lifts objects, give a run of the lift \
+             task",
+            task_name(config.env.task)
+        ),
+    })
 }
 
 /// The protocol on `scenes` tables of `task`'s env, which must have a bin; `policy` acts in
@@ -629,6 +645,15 @@ mod tests {
     use crate::task::TaskConfig;
     use vapo_affordance::camera::Camera as ModelCamera;
     use vapo_sim::env::EnvConfig;
+
+    #[test]
+    fn a_drawer_run_is_refused() {
+        assert!(check_lift_run(&PolicyConfig::default()).is_ok());
+        let mut drawer = PolicyConfig::default();
+        drawer.env.task = TaskKind::Drawer;
+        let error = check_lift_run(&drawer).unwrap_err().to_string();
+        assert!(error.contains("is a drawer run"), "{error}");
+    }
 
     /// A local task on a bin scene of two objects, untrained detectors (their centres are
     /// arbitrary, which is all the rules need) and `max_policy_steps` steps per episode.

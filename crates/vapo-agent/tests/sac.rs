@@ -4,7 +4,7 @@
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::pendulum::Pendulum;
 use vapo_agent::reach::ReachTarget;
-use vapo_agent::{evaluate, EncoderLayout, Environment, Sac, SacConfig, Trainer};
+use vapo_agent::{evaluate, AgentError, EncoderLayout, Environment, Sac, SacConfig, Trainer};
 
 /// A small, fast configuration.
 fn small(layout: EncoderLayout) -> SacConfig {
@@ -128,6 +128,31 @@ fn a_checkpoint_of_another_architecture_or_a_corrupt_file_is_refused_by_name() {
         .unwrap_err()
         .to_string();
     assert!(error.contains("absent.safetensors"), "{error}");
+}
+
+#[test]
+fn a_diverging_run_stops_naming_its_step() {
+    let config = SacConfig {
+        actor_learning_rate: 1e30,
+        critic_learning_rate: 1e30,
+        ..small(EncoderLayout::Shared)
+    };
+    let mut env = Pendulum::new();
+    let mut run = Trainer::new(config, env.obs_spec(), env.action_spec(), 0).unwrap();
+    let error = loop {
+        match run.run_episode(&mut env, 1000) {
+            Ok(_) => assert!(run.step() < 1000, "no divergence in 1000 steps"),
+            Err(error) => break error,
+        }
+    };
+    // Updates start at learning_starts (60): the first lets the weights explode.
+    match error {
+        AgentError::Diverged { step, .. } => assert!((60..=run.step()).contains(&step), "{step}"),
+        other => panic!("not a divergence: {other}"),
+    }
+    assert!(run.episodes().iter().all(|e| e
+        .losses
+        .is_none_or(|l| l.critic.is_finite() && l.actor.is_finite())));
 }
 
 #[test]

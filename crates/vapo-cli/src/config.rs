@@ -61,6 +61,10 @@ mod tests {
     use proptest::prelude::*;
     use serde::Serialize;
     use vapo_affordance::camera::Camera;
+    use vapo_affordance::model::DeviceChoice;
+    use vapo_agent::policy_run::PolicyConfig;
+    use vapo_agent::tidy::TidyConfig;
+    use vapo_agent::{ActionSpec, ObsSpec, Trainer};
     use vapo_affordance::labels::LabelConfig;
     use vapo_affordance::run::RunConfig;
     use vapo_play::recorder::{record_episode, CollectConfig};
@@ -225,6 +229,33 @@ mod tests {
                 let problem = loaded.ok().and_then(|cfg| cfg.validate().err()).map(|e| e.to_string());
                 prop_assert!(names_field(&item, problem.as_deref()), "{item}: {problem:?}");
             }
+        }
+
+        #[test]
+        fn extreme_policy_and_tidy_settings_give_a_clean_error_naming_the_field_or_an_agent(
+            choice in (0usize..1000, 0usize..1000, 0usize..1000)
+        ) {
+            let policy = PolicyConfig::default();
+            let (item, loaded) = mutated(&policy, &keys_of(&policy), choice);
+            if let Ok(cfg) = loaded {
+                match cfg.validate() {
+                    Err(e) => prop_assert!(names_field(&item, Some(&e.to_string())), "{item}: {e}"),
+                    Ok(()) => {
+                        // What a run makes before its first step: the env, its step budget,
+                        // and the agent with its replay (the paper's observation sizes).
+                        exercise_env(cfg.env.clone());
+                        prop_assert!(cfg.task.env_max_steps() >= cfg.task.max_policy_steps);
+                        let sac = vapo_agent::SacConfig { device: DeviceChoice::Cpu, ..cfg.sac };
+                        let obs = ObsSpec { image_channels: 5, state_dim: 7 };
+                        let action = ActionSpec { continuous: 4, gripper: true };
+                        let _ = Trainer::new(sac, obs, action, cfg.seed);
+                    }
+                }
+            }
+            let tidy = TidyConfig::default();
+            let (item, loaded) = mutated(&tidy, &keys_of(&tidy), choice);
+            let problem = loaded.ok().and_then(|cfg| cfg.validate().err()).map(|e| e.to_string());
+            prop_assert!(names_field(&item, problem.as_deref()), "{item}: {problem:?}");
         }
     }
 }

@@ -72,6 +72,7 @@ fn path(p: &Path) -> String {
 pub fn run(args: DemoArgs) -> Result<()> {
     let started = Instant::now();
     let out = &args.out;
+    crate::output::check_outside_data(&out.join("summary.json"))?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let seed = args.seed.to_string();
     let (play, labels) = (out.join("play"), out.join("labels"));

@@ -48,8 +48,8 @@ pub struct TrainPolicyArgs {
     /// Continue the run in this directory from its last checkpoint.
     #[arg(long)]
     resume: Option<PathBuf>,
-    /// Where the networks run: cpu, cuda, or auto.
-    #[arg(long, default_value = "auto")]
+    /// Where the networks run: cpu, cuda, or auto (a resumed run keeps its own).
+    #[arg(long, default_value = "auto", conflicts_with = "resume")]
     device: DeviceChoice,
     /// libtorch CPU threads.
     #[arg(long, default_value_t = 1)]

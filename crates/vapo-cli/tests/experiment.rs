@@ -201,10 +201,8 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
         );
         let run_file = read_json(&dir.join(format!("drawer/{method}-seed0/run.json")));
         assert_eq!(run_file["config"]["env"]["task"], "drawer");
-        assert_eq!(
-            run_file["models"]["static_model"].as_str().unwrap(),
-            path(&dir.join("drawer/static_model"))
-        );
+        // Recorded relative to the run, so that the experiment can be moved or copied.
+        assert_eq!(run_file["models"]["static_model"], "../static_model");
     }
     let stages = actions(&summary);
     for stage in [
@@ -329,4 +327,61 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
     assert!(stderr.contains("no_such_key"), "{stderr}");
     let invalid = experiment(&dir, "lift-seen", &["policy.steps=0"], &[]);
     assert!(String::from_utf8_lossy(&invalid.stderr).contains("policy.steps"));
+
+    // A copy of the experiment is reused where it lies: its records name its inputs
+    // relative to it.
+    let copy = tmp.path().join("copy");
+    copy_tree(&dir, &copy);
+    let reused = ok(experiment(&copy, "lift-seen", &changed_policy, &[]));
+    assert_eq!(reused["stages_run"], 0, "{reused}");
+
+    // An out-of-date stage that took over a minute is not removed unasked: the experiment
+    // says which and why, and stops with nothing changed.
+    let stages_file = copy.join("stages.json");
+    let mut stages = read_json(&stages_file);
+    stages["static_model"]["wall_s"] = 3600.0.into();
+    std::fs::write(&stages_file, serde_json::to_vec_pretty(&stages).unwrap()).unwrap();
+    let before = files(&copy);
+    let mut other_model = changed_policy.to_vec();
+    other_model.push("static_model.run.max_validation_frames=9");
+    let stopped = experiment(&copy, "lift-seen", &other_model, &[]);
+    assert!(!stopped.status.success());
+    let stderr = String::from_utf8_lossy(&stopped.stderr);
+    for needle in [
+        "stopped, nothing changed",
+        "static_model (trained with other settings; made in 60 min)",
+        "--rerun static_model",
+    ] {
+        assert!(stderr.contains(needle), "{needle}: {stderr}");
+    }
+    assert_eq!(files(&copy), before);
+
+    // A damaged policy record stops the experiment at that stage, before its evaluation
+    // (a later stage) is touched.
+    let metrics = copy.join("lift-seen/vapo-seed0/metrics.csv");
+    let text = std::fs::read_to_string(&metrics).unwrap();
+    std::fs::write(&metrics, text.replacen("step,", "stop,", 1)).unwrap();
+    let damaged = experiment(&copy, "lift-seen", &changed_policy, &[]);
+    assert!(!damaged.status.success());
+    let stderr = String::from_utf8_lossy(&damaged.stderr);
+    assert!(stderr.contains("metrics.csv"), "{stderr}");
+    assert!(copy.join("lift-seen/eval/vapo-seed0.json").is_file());
+    assert_eq!(read_json(&stages_file), stages);
+}
+
+/// Copies `from` to `to`, links as links.
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let (source, target) = (entry.path(), to.join(entry.file_name()));
+        let kind = entry.file_type().unwrap();
+        if kind.is_symlink() {
+            std::os::unix::fs::symlink(std::fs::read_link(&source).unwrap(), &target).unwrap();
+        } else if kind.is_dir() {
+            copy_tree(&source, &target);
+        } else {
+            std::fs::copy(&source, &target).unwrap();
+        }
+    }
 }

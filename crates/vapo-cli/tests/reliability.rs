@@ -50,7 +50,7 @@ fn refused(args: &[&str], needles: &[&str]) -> String {
 fn values_out_of_range_are_refused_by_key_before_anything_is_written() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    for minutes in ["nan", "inf", "1e30", "-1"] {
+    for minutes in ["nan", "inf", "1e30", "0"] {
         refused(
             &[
                 "train-affordance",
@@ -111,12 +111,13 @@ fn values_out_of_range_are_refused_by_key_before_anything_is_written() {
 
 /// `vapo train-policy` of a tiny VAPO run into `out` with `extra` arguments.
 fn train_policy(dir: &Path, out: &Path, steps: &str, extra: &[&str]) -> Output {
+    let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
     let mut args = vec![
         "train-policy",
         "--static-model",
-        path(&dir.join("static")),
+        path(&static_model),
         "--gripper-model",
-        path(&dir.join("gripper")),
+        path(&gripper_model),
         "--steps",
         steps,
         "--objects",

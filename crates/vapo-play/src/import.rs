@@ -229,7 +229,7 @@ fn input_sha256(input: &Path, episode_dirs: &[PathBuf]) -> Result<String, Import
     let mut hasher = vapo_sim::io::Sha256::default();
     let mut add = |name: &str, path: &Path| -> Result<(), ImportError> {
         let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
-        for part in [name.as_bytes(), &bytes] {
+        for part in [name.as_bytes(), bytes.as_slice()] {
             hasher.update(&(part.len() as u64).to_le_bytes());
             hasher.update(part);
         }

@@ -34,7 +34,7 @@ impl std::fmt::Display for Artifact {
     }
 }
 
-/// The kind of output `dir` holds, if any.
+/// The kind of output `dir` holds, if its record tells one.
 pub fn artifact_at(dir: &Path) -> Option<Artifact> {
     if dir.join("stages.json").is_file() {
         return Some(Artifact::Experiment);
@@ -45,13 +45,16 @@ pub fn artifact_at(dir: &Path) -> Option<Artifact> {
     if dir.join("split.json").is_file() {
         return Some(Artifact::Labels);
     }
-    let run: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("run.json")).ok()?)
-        .unwrap_or_default();
-    Some(if run.get("models").is_some() {
-        Artifact::PolicyRun
+    // A run.json that does not parse tells no kind: its reader names the damage.
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("run.json")).ok()?).ok()?;
+    if run.get("models").is_some() {
+        Some(Artifact::PolicyRun)
+    } else if run["config"].get("model").is_some() {
+        Some(Artifact::AffordanceRun)
     } else {
-        Artifact::AffordanceRun
-    })
+        None
+    }
 }
 
 /// Whether `out` may receive a `kind` output: it is missing, empty, holds `kind` already

@@ -155,7 +155,8 @@ fn check_comparable(curves: &[(PathBuf, RunCurve)]) -> Result<(), AgentError> {
         let found = describe(curve);
         if let Some((a, b)) = found.iter().zip(&expected).find(|(a, b)| a != b) {
             return Err(bad(format!(
-                "{} has {a}, {} has {b}: compare runs trained and evaluated alike",
+                "{} has {a}, {} has {b}: compare runs of one task and one protocol, trained \
+                 and evaluated alike",
                 dir.display(),
                 first_dir.display(),
             )));

@@ -655,6 +655,8 @@ impl PolicyRun {
 
     /// Evaluations, the trainer and metrics.csv, then their record, then the curve.
     fn checkpoint(&self) -> Result<(), AgentError> {
+        // A diverged agent leaves every file of the last good checkpoint as it was.
+        self.trainer.check_finite()?;
         let evals = serde_json::to_vec_pretty(&self.evals).expect("evaluations serialise");
         write(&self.dir.join(EVALS_FILE), &evals)?;
         let episodes = self.trainer.episodes().len() as u64;
@@ -1020,7 +1022,10 @@ fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentErr
 /// The training env of `config` with the affordance models of `models` loaded.
 pub fn build_env(config: &PolicyConfig, models: &Models) -> Result<TrainingTask, AgentError> {
     let device = config.sac.device.resolve()?;
-    let load = |field: &'static str, dir: &Path, camera: Camera| {
+    let load = |field: &'static str,
+                dir: &Path,
+                camera: Camera|
+     -> Result<AffordanceDetector, AgentError> {
         let detector =
             AffordanceDetector::from_run(dir, device).map_err(|e| AgentError::Config {
                 field,

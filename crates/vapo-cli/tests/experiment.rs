@@ -266,13 +266,14 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
 
     // Two runs at once (--jobs 2) train and evaluate as they would one after another:
     // retrained alone, a run gives the same files, so its evaluation is reused; evaluated
-    // alone, a run gives the same report.
+    // alone, a run gives the same report. `--rerun lift-seen` lets the claim's stages be
+    // removed however long they took.
     let changed_policy = ["policy.steps=30", "policy.run.sac.batch_size=8"];
     ok(experiment(
         &dir,
         "lift-seen",
         &changed_policy,
-        &["--jobs", "2"],
+        &["--jobs", "2", "--rerun", "lift-seen"],
     ));
     let changed = actions(&read_json(&dir.join("summary.json")));
     let together = files(&dir);

@@ -67,6 +67,10 @@ fn values_out_of_range_are_refused_by_key_before_anything_is_written() {
         );
     }
     refused(
+        &["sim", "oracle", "--set", "physics.control_hz=0.001"],
+        &["physics.control_hz"],
+    );
+    refused(
         &[
             "collect",
             "--episodes",
@@ -192,6 +196,7 @@ fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_
         ],
         &["holds labels (split.json)"],
     );
+    refused(&["demo", "--out", path(&play)], &["refusing to write inside"]);
     let notes = dir.path().join("notes");
     std::fs::create_dir(&notes).unwrap();
     std::fs::write(notes.join("thesis.tex"), "mine").unwrap();
@@ -226,10 +231,11 @@ fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_
         std::fs::create_dir_all(to.parent().unwrap()).unwrap();
         std::fs::copy(&entry, &to).unwrap();
     }
-    // The same episodes under another manifest: other play data by its checksum.
-    let mut manifest = read(&other_play.join("manifest.json"));
-    manifest.push(b'\n');
-    std::fs::write(other_play.join("manifest.json"), manifest).unwrap();
+    // The same episodes recorded under another seed: other play data.
+    let manifest_path = other_play.join("manifest.json");
+    let mut manifest: serde_json::Value = serde_json::from_slice(&read(&manifest_path)).unwrap();
+    manifest["seed"] = 7.into();
+    std::fs::write(&manifest_path, serde_json::to_vec_pretty(&manifest).unwrap()).unwrap();
     let other_labels = dir.path().join("other-labels");
     assert!(label(&other_play, &other_labels).status.success());
     let split = read(&other_labels.join("split.json"));

@@ -644,13 +644,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FormatError> {
     vapo_sim::io::write_atomic(path, bytes).map_err(|e| FormatError::io(path, e))
 }
 
-/// Whether `name` is a temporary of [`vapo_sim::io::temp_path`]: `<name>.tmp<pid>`.
-fn is_temporary(name: &str) -> bool {
-    name.rsplit_once(".tmp").is_some_and(|(stem, pid)| {
-        !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
-    })
-}
-
 /// Removes temporaries a crashed writer left in `dir`; returns how many.
 pub fn remove_stale_temporaries(dir: &Path) -> Result<usize, FormatError> {
     let entries = match std::fs::read_dir(dir) {
@@ -661,7 +654,7 @@ pub fn remove_stale_temporaries(dir: &Path) -> Result<usize, FormatError> {
     let mut removed = 0;
     for entry in entries {
         let entry = entry.map_err(|e| FormatError::io(dir, e))?;
-        if is_temporary(&entry.file_name().to_string_lossy()) {
+        if vapo_sim::io::is_temporary(&entry.file_name().to_string_lossy()) {
             std::fs::remove_file(entry.path()).map_err(|e| FormatError::io(&entry.path(), e))?;
             removed += 1;
         }

@@ -15,11 +15,12 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
-/// Whether `name` is a [`temp_path`] name: a write that never finished when its process
-/// has gone.
+/// Whether `name` is a [`temp_path`] name, `<name>.tmp<pid>`: a write that never finished
+/// when its process has gone.
 pub fn is_temporary(name: &str) -> bool {
-    name.rsplit_once(".tmp")
-        .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+    name.rsplit_once(".tmp").is_some_and(|(stem, pid)| {
+        !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
+    })
 }
 
 /// Writes `bytes` to a temporary file beside `path`, syncs it, then renames it over `path`.

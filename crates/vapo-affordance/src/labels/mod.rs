@@ -149,8 +149,8 @@ where
     label_into(episodes, out_dir, cfg, None, progress)
 }
 
-/// [`label_dataset`], recording `play_sha256` (the play data's manifest checksum): labels
-/// of other play data in `out_dir` are refused, not replaced.
+/// [`label_dataset`], recording `play_sha256` (the play data's source, see
+/// [`play_source_sha256`]): labels of other play data in `out_dir` are refused, not replaced.
 fn label_into<I, E>(
     episodes: I,
     out_dir: &Path,
@@ -181,8 +181,8 @@ where
         if let (Some(was), Some(now)) = (&existing.play_sha256, &play_sha256) {
             if was != now {
                 return Err(refuse(format!(
-                    "holds the labels of other play data (whose manifest.json has SHA-256 \
-                     {was}, this play data's {now}): choose another folder"
+                    "holds the labels of other play data (recorded from a source with \
+                     SHA-256 {was}, this play data's is {now}): choose another folder"
                 )));
             }
         }
@@ -314,10 +314,16 @@ pub fn label_play_data(
         }
         Ok::<_, FormatError>(episode)
     });
-    let manifest = play.dir().join(vapo_play::format::MANIFEST_FILE);
-    let play_sha256 = vapo_sim::io::sha256_file(&manifest).map_err(|source| LabelError::Io {
-        path: manifest,
-        source,
-    })?;
-    label_into(episodes, out_dir, cfg, Some(play_sha256), progress)
+    label_into(episodes, out_dir, cfg, Some(play_source_sha256(play)), progress)
+}
+
+/// SHA-256 of what `play` was recorded from: its manifest without the episode list, so that
+/// a collection continued to more episodes stays the same source and another recording
+/// (other settings, seed, cameras or import) does not.
+fn play_source_sha256(play: &Dataset) -> String {
+    let source = vapo_play::format::Manifest {
+        episodes: Vec::new(),
+        ..play.manifest().clone()
+    };
+    vapo_sim::io::sha256_hex(&serde_json::to_vec(&source).expect("a manifest serialises"))
 }

@@ -39,8 +39,9 @@ pub struct LabelManifest {
     pub episodes: Vec<EpisodeEntry>,
     /// The configuration the labels were made with.
     pub config: LabelConfig,
-    /// SHA-256 of the labelled play data's manifest.json (absent in labels written before it
-    /// was, and in labels of episodes given one by one).
+    /// SHA-256 of what the labelled play data was recorded from: its manifest.json without
+    /// the episode list (absent in labels written before it was, and in labels of episodes
+    /// given one by one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub play_sha256: Option<String>,
 }

@@ -40,10 +40,9 @@ pub use config::{
 };
 use report::{object_table, MethodResult, ObjectRow, SpeedUp, Spread};
 use stages::{
-    read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records,
-    Refusal, Stage,
+    read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records, Stage,
 };
-pub use stages::{Action, Reruns, StageRecord};
+pub use stages::{Action, Refusal, Reruns, StageRecord};
 
 use crate::compare::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
@@ -674,8 +673,10 @@ impl Runner<'_, '_> {
         let config = &self.config.labels;
         let check = move || {
             if !dir.join(labels::MANIFEST_FILE).exists() {
+                // An interrupted labelling: labelling again into the folder replaces its
+                // episodes one by one.
                 return Ok(if dir.exists() {
-                    Found::Different("its labelling did not finish".into())
+                    Found::Short
                 } else {
                     Found::Missing
                 });

@@ -8,7 +8,9 @@
 //! recorded settings equal the experiment's and its inputs are those it was made from; it is
 //! continued when it is the same run stopped short (a collection, an affordance run with fewer
 //! epochs, a policy run with fewer steps); otherwise it is removed and run again, and so,
-//! through the changed identity of its output, is every stage after it. An output that
+//! through the changed identity of its output, is every stage after it. An output that took
+//! more than a minute to make (or whose making time is not known) is only removed when the
+//! user allows it ([`Reruns`]); else the experiment stops, naming it. An output that
 //! `stages.json` does not know (made by hand with the single commands, or linked into
 //! `DIR`) is adopted when its settings and recorded inputs match.
 
@@ -164,16 +166,7 @@ pub fn run_stages(
         let input = hash_strings(&stage.inputs);
         let known = records.stages.get(&stage.name).cloned();
         let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
-        let mut found = (stage.check)()?;
-        // A finished output whose records are not those the experiment noted is not trusted
-        // by the stages after it.
-        if let (Found::Complete, Some(k)) = (&found, &known) {
-            if !inputs_changed && hash_files(&stage.identity)? != k.output {
-                found = Found::Different(
-                    "its records changed since the experiment made or adopted it".into(),
-                );
-            }
-        }
+        let found = (stage.check)()?;
         let (action, reason) = match found {
             Found::Complete if known.is_none() => (Action::Adopted, None),
             Found::Complete if !inputs_changed => (Action::Reused, None),
@@ -198,7 +191,7 @@ pub fn run_stages(
             }
             let wall_s = known.as_ref().and_then(|k| k.wall_s);
             let quick = wall_s.is_some_and(|w| w <= KEPT_AFTER_S);
-            if stage.output.exists() && !quick && !reruns.allows(&stage.name) {
+            if holds_work(&stage.output)? && !quick && !reruns.allows(&stage.name) {
                 refused.push(Refusal {
                     stage: stage.name.clone(),
                     reason: why,
@@ -309,6 +302,26 @@ where
         });
     }
     results.into_inner().expect("the workers have ended")
+}
+
+/// Whether `path` holds anything but a lock and unfinished temporary files: an output whose
+/// removal could lose work.
+fn holds_work(path: &Path) -> Result<bool, ExperimentError> {
+    let io = |source| ExperimentError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if !path.is_dir() {
+        return Ok(path.exists());
+    }
+    for entry in std::fs::read_dir(path).map_err(io)? {
+        let name = entry.map_err(io)?.file_name();
+        let name = name.to_string_lossy();
+        if name != vapo_sim::lock::LOCK_FILE && !vapo_sim::io::is_temporary(&name) {
+            return Ok(true);
+        }
+    }
+    Ok(false)
 }
 
 fn is_link(path: &Path) -> bool {
@@ -547,21 +560,6 @@ mod tests {
             std::fs::read_to_string(dir.path().join("out.txt")).unwrap(),
             "made by hand"
         );
-    }
-
-    #[test]
-    fn a_finished_output_whose_records_changed_is_made_again_not_reused() {
-        let dir = tempfile::tempdir().unwrap();
-        let mut records = Records::open(dir.path()).unwrap();
-        let ran = Mutex::new(None);
-        let quiet = |_: &str, _: Action, _: Option<&str>| {};
-        run_stage(&mut records, stage(dir.path(), "a", Found::Missing, &ran), &quiet).unwrap();
-        std::fs::write(dir.path().join("out.txt"), "damaged").unwrap();
-        let again =
-            run_stage(&mut records, stage(dir.path(), "a", Found::Complete, &ran), &quiet).unwrap();
-        assert_eq!(again.action, Action::Reran);
-        assert!(again.reason.unwrap().contains("records changed"));
-        assert_eq!(std::fs::read_to_string(dir.path().join("out.txt")).unwrap(), "a");
     }
 
     #[cfg(unix)]

@@ -757,9 +757,7 @@ fn finished_checkpoint(dir: &Path) -> Result<CheckpointFile, TrainError> {
 /// runs that use it.
 pub fn trained_weights_sha256(dir: &Path) -> Result<String, TrainError> {
     let checkpoint = finished_checkpoint(dir)?;
-    checkpoint
-        .recorded_sha256(dir, &checkpoint.model)
-        .cloned()
+    checkpoint.recorded_sha256(dir, &checkpoint.model).cloned()
 }
 
 impl AffordanceDetector {
@@ -1362,15 +1360,17 @@ mod tests {
                 std::fs::copy(&path, copy.path().join(path.file_name().unwrap())).unwrap();
             }
             assert!(load_trained(copy.path(), Device::Cpu).is_ok(), "{name}");
-            let checkpoint: CheckpointFile =
-                read_json(&copy.path().join(CHECKPOINT_FILE)).unwrap();
+            let checkpoint: CheckpointFile = read_json(&copy.path().join(CHECKPOINT_FILE)).unwrap();
             let weights = copy.path().join(&checkpoint.model);
             let mut bytes = std::fs::read(&weights).unwrap();
             let middle = bytes.len() / 2;
             bytes[middle] ^= 0x5a;
             std::fs::write(&weights, bytes).unwrap();
             let error = load_trained(copy.path(), Device::Cpu).err().unwrap();
-            assert!(matches!(error, TrainError::Checksum { .. }), "{name}: {error}");
+            assert!(
+                matches!(error, TrainError::Checksum { .. }),
+                "{name}: {error}"
+            );
         }
     }
 

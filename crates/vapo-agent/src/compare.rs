@@ -146,7 +146,10 @@ fn check_comparable(curves: &[(PathBuf, RunCurve)]) -> Result<(), AgentError> {
             c.objects
                 .as_ref()
                 .map_or("no lift objects".into(), |o| format!("objects {o}")),
-            format!("{} evaluation episodes per object", c.eval_episodes_per_object),
+            format!(
+                "{} evaluation episodes per object",
+                c.eval_episodes_per_object
+            ),
             format!("target source {:?}", c.target_source),
         ]
     };
@@ -324,7 +327,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let run = dir.path().join("run");
         std::fs::create_dir(&run).unwrap();
-        let spellings = [run.clone(), dir.path().join("run/"), dir.path().join("./run")];
+        let spellings = [
+            run.clone(),
+            dir.path().join("run/"),
+            dir.path().join("./run"),
+        ];
         let error = compare_runs(&spellings, None).unwrap_err().to_string();
         assert!(error.contains("are the same run"), "{error}");
     }

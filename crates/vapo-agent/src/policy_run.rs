@@ -252,7 +252,12 @@ impl RunFile {
         Ok(Self {
             models: Models {
                 static_model: stored(&self.models.static_model)?,
-                gripper_model: self.models.gripper_model.as_deref().map(stored).transpose()?,
+                gripper_model: self
+                    .models
+                    .gripper_model
+                    .as_deref()
+                    .map(stored)
+                    .transpose()?,
             },
             models_relative_to_run: true,
             ..self.clone()
@@ -667,8 +672,8 @@ impl PolicyRun {
         write(&self.dir.join(METRICS_FILE), metrics.as_bytes())?;
         let record_path = self.dir.join(CHECKPOINT_FILE);
         let run_path = self.dir.join(RUN_FILE);
-        let run_sha256 =
-            vapo_sim::io::sha256_file(&run_path).map_err(|e| run_error(&run_path, e.to_string()))?;
+        let run_sha256 = vapo_sim::io::sha256_file(&run_path)
+            .map_err(|e| run_error(&run_path, e.to_string()))?;
         let record = CheckpointRecord {
             episodes,
             step: self.trainer.step(),

@@ -167,7 +167,10 @@ impl Trainer {
     /// finite.
     pub fn check_finite(&self) -> Result<(), AgentError> {
         let state = self.sac.state("");
-        if state.iter().all(|(_, t)| t.isfinite().all().int64_value(&[]) != 0) {
+        if state
+            .iter()
+            .all(|(_, t)| t.isfinite().all().int64_value(&[]) != 0)
+        {
             Ok(())
         } else {
             Err(self.diverged("a weight is not finite"))

@@ -61,12 +61,12 @@ mod tests {
     use proptest::prelude::*;
     use serde::Serialize;
     use vapo_affordance::camera::Camera;
+    use vapo_affordance::labels::LabelConfig;
     use vapo_affordance::model::DeviceChoice;
+    use vapo_affordance::run::RunConfig;
     use vapo_agent::policy_run::PolicyConfig;
     use vapo_agent::tidy::TidyConfig;
     use vapo_agent::{ActionSpec, ObsSpec, Trainer};
-    use vapo_affordance::labels::LabelConfig;
-    use vapo_affordance::run::RunConfig;
     use vapo_play::recorder::{record_episode, CollectConfig};
     use vapo_sim::control::Action;
     use vapo_sim::env::{Env, EnvConfig};

@@ -175,7 +175,10 @@ fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_
 
     // Every writer refuses another kind's folder, naming what is there.
     let message = stderr(&label(&play, &static_model));
-    assert!(message.contains("holds an affordance training run"), "{message}");
+    assert!(
+        message.contains("holds an affordance training run"),
+        "{message}"
+    );
     refused(
         &[
             "train-affordance",
@@ -192,11 +195,20 @@ fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_
     );
     refused(
         &[
-            "collect", "--episodes", "1", "--frames", "40", "--out", path(&labels),
+            "collect",
+            "--episodes",
+            "1",
+            "--frames",
+            "40",
+            "--out",
+            path(&labels),
         ],
         &["holds labels (split.json)"],
     );
-    refused(&["demo", "--out", path(&play)], &["refusing to write inside"]);
+    refused(
+        &["demo", "--out", path(&play)],
+        &["refusing to write inside"],
+    );
     let notes = dir.path().join("notes");
     std::fs::create_dir(&notes).unwrap();
     std::fs::write(notes.join("thesis.tex"), "mine").unwrap();
@@ -235,12 +247,19 @@ fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_
     let manifest_path = other_play.join("manifest.json");
     let mut manifest: serde_json::Value = serde_json::from_slice(&read(&manifest_path)).unwrap();
     manifest["seed"] = 7.into();
-    std::fs::write(&manifest_path, serde_json::to_vec_pretty(&manifest).unwrap()).unwrap();
+    std::fs::write(
+        &manifest_path,
+        serde_json::to_vec_pretty(&manifest).unwrap(),
+    )
+    .unwrap();
     let other_labels = dir.path().join("other-labels");
     assert!(label(&other_play, &other_labels).status.success());
     let split = read(&other_labels.join("split.json"));
     let message = stderr(&label(&play, &other_labels));
-    assert!(message.contains("holds the labels of other play data"), "{message}");
+    assert!(
+        message.contains("holds the labels of other play data"),
+        "{message}"
+    );
     assert_eq!(read(&other_labels.join("split.json")), split);
     let stale = other_labels.join("static/episode_000099.npz");
     std::fs::write(&stale, "left behind").unwrap();
@@ -268,7 +287,11 @@ fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_
         "{message}"
     );
     let empty = train_policy(dir.path(), &out, "10", &["--set", "env.scene.n_objects=0"]);
-    assert!(stderr(&empty).contains("env.scene.n_objects"), "{}", stderr(&empty));
+    assert!(
+        stderr(&empty).contains("env.scene.n_objects"),
+        "{}",
+        stderr(&empty)
+    );
     assert!(!out.exists());
     let message = stderr(&train_policy(dir.path(), &labels, "10", &[]));
     assert!(message.contains("holds labels (split.json)"), "{message}");
@@ -310,13 +333,17 @@ fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_
         assert!(stderr(&out).contains("--resume"), "{}", stderr(&out));
     }
     let pristine = read(&out.join("run.json"));
-    let edited = String::from_utf8(pristine.clone())
-        .unwrap()
-        .replacen("\"seed\": 0", "\"seed\": 1", 1);
+    let edited =
+        String::from_utf8(pristine.clone())
+            .unwrap()
+            .replacen("\"seed\": 0", "\"seed\": 1", 1);
     assert_ne!(edited.as_bytes(), pristine.as_slice());
     std::fs::write(out.join("run.json"), edited).unwrap();
     let message = stderr(&resume(&[]));
-    assert!(message.contains("run.json") && message.contains("SHA-256"), "{message}");
+    assert!(
+        message.contains("run.json") && message.contains("SHA-256"),
+        "{message}"
+    );
     std::fs::write(out.join("run.json"), &pristine).unwrap();
 
     // What an interrupted run left is removed at the next checkpoint.

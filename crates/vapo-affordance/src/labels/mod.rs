@@ -314,7 +314,13 @@ pub fn label_play_data(
         }
         Ok::<_, FormatError>(episode)
     });
-    label_into(episodes, out_dir, cfg, Some(play_source_sha256(play)), progress)
+    label_into(
+        episodes,
+        out_dir,
+        cfg,
+        Some(play_source_sha256(play)),
+        progress,
+    )
 }
 
 /// SHA-256 of what `play` was recorded from: its manifest without the episode list, so that

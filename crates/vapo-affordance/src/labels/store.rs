@@ -145,7 +145,10 @@ pub(super) fn begin_dataset(dir: &Path) -> Result<(), LabelError> {
 pub(super) fn remove_other_episodes(dir: &Path, episodes: &[usize]) -> Result<(), LabelError> {
     for kind in Camera::BOTH {
         let sub = dir.join(kind.name());
-        let keep: Vec<PathBuf> = episodes.iter().map(|&e| episode_path(dir, kind, e)).collect();
+        let keep: Vec<PathBuf> = episodes
+            .iter()
+            .map(|&e| episode_path(dir, kind, e))
+            .collect();
         let entries = fs::read_dir(&sub).map_err(|source| LabelError::Io {
             path: sub.clone(),
             source,

@@ -507,7 +507,12 @@ mod tests {
         let mut records = Records::open(dir.path()).unwrap();
         let ran = Mutex::new(None);
         let quiet = |_: &str, _: Action, _: Option<&str>| {};
-        run_stage(&mut records, stage(dir.path(), "a", Found::Missing, &ran), &quiet).unwrap();
+        run_stage(
+            &mut records,
+            stage(dir.path(), "a", Found::Missing, &ran),
+            &quiet,
+        )
+        .unwrap();
         records.stages.get_mut("s").unwrap().wall_s = Some(KEPT_AFTER_S + 1.0);
         ran.lock().unwrap().take();
         let different = || Found::Different("made with other settings".into());
@@ -527,21 +532,42 @@ mod tests {
             "{message}"
         );
         assert_eq!(*ran.lock().unwrap(), None);
-        assert_eq!(std::fs::read_to_string(dir.path().join("out.txt")).unwrap(), "a");
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("out.txt")).unwrap(),
+            "a"
+        );
         // Allowed by name, by a prefix of it, or by --force.
-        assert!(Reruns { stages: vec!["s".into()], all: false }.allows("s"));
-        assert!(Reruns { stages: vec!["lift".into()], all: false }.allows("lift/vapo-seed0"));
-        assert!(!Reruns { stages: vec!["lift".into()], all: false }.allows("lift-seen/x"));
+        assert!(Reruns {
+            stages: vec!["s".into()],
+            all: false
+        }
+        .allows("s"));
+        assert!(Reruns {
+            stages: vec!["lift".into()],
+            all: false
+        }
+        .allows("lift/vapo-seed0"));
+        assert!(!Reruns {
+            stages: vec!["lift".into()],
+            all: false
+        }
+        .allows("lift-seen/x"));
         let rerun = run_stages(
             &mut records,
             vec![stage(dir.path(), "b", different(), &ran)],
             1,
-            &Reruns { stages: vec!["s".into()], all: false },
+            &Reruns {
+                stages: vec!["s".into()],
+                all: false,
+            },
             &quiet,
         )
         .unwrap();
         assert_eq!(rerun[0].action, Action::Reran);
-        assert_eq!(std::fs::read_to_string(dir.path().join("out.txt")).unwrap(), "b");
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("out.txt")).unwrap(),
+            "b"
+        );
     }
 
     #[test]
@@ -681,9 +707,13 @@ mod tests {
             named(dir.path(), "b", meet(to_a, from_a)),
         ];
         let order = Mutex::new(Vec::new());
-        let outcomes = run_stages(&mut records, stages, 2, &Reruns::default(), &|name, action, _| {
-            order.lock().unwrap().push((name.to_string(), action))
-        })
+        let outcomes = run_stages(
+            &mut records,
+            stages,
+            2,
+            &Reruns::default(),
+            &|name, action, _| order.lock().unwrap().push((name.to_string(), action)),
+        )
         .unwrap();
         let mut order = order.into_inner().unwrap();
         order.sort_by(|a, b| a.0.cmp(&b.0));
@@ -722,9 +752,13 @@ mod tests {
             named(dir.path(), "last", || Ok(())),
         ];
         let told = Mutex::new(Vec::new());
-        let error = run_stages(&mut records, stages, 1, &Reruns::default(), &|name, _, _| {
-            told.lock().unwrap().push(name.to_string())
-        })
+        let error = run_stages(
+            &mut records,
+            stages,
+            1,
+            &Reruns::default(),
+            &|name, _, _| told.lock().unwrap().push(name.to_string()),
+        )
         .err()
         .expect("the broken stage fails");
         // A stage that never began is never announced.

@@ -299,7 +299,10 @@ fn import_refuses_a_folder_holding_other_data_and_rewrites_its_own_import() {
 
 #[test]
 fn import_refuses_other_recordings_under_the_same_folder_names() {
-    let (input, shorter) = (scratch_dir("import-names"), scratch_dir("import-names-short"));
+    let (input, shorter) = (
+        scratch_dir("import-names"),
+        scratch_dir("import-names-short"),
+    );
     let out = scratch_dir("import-names-out");
     write_plain_layout(&input, &small_cameras());
     write_plain_layout(&shorter, &small_cameras());

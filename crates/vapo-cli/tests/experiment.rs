@@ -2,8 +2,10 @@
 //! and summary are computed from the runs (the drawer claim's from its own play, models and
 //! runs), a rerun reuses every stage and changes no file, a longer policy budget continues the
 //! policy runs, a changed policy setting reruns only the policy stages and those after them,
-//! runs trained at once (`--jobs`) equal runs trained alone, and an unknown key is refused by
-//! name.
+//! runs trained at once (`--jobs`) equal runs trained alone, an unknown key is refused by
+//! name, a copy of the experiment is reused where it lies, an out-of-date stage that took over
+//! a minute stops the experiment with nothing changed, and a damaged policy run stops it
+//! before its evaluation is touched.
 //!
 //! As in tests/policy.rs, the tiny static model finds no reliable centres, so the policies take
 //! their targets from the ground-truth ablation.

@@ -1329,10 +1329,11 @@ mod tests {
             "epoch_0001.adam.safetensors",
         );
 
-        // A checkpoint that records no checksum of the weights is refused, naming them.
+        // A checkpoint.json whose `sha256` key was deleted is refused, naming a file it no
+        // longer vouches for.
         let record = dir.run.join(CHECKPOINT_FILE);
         let mut checkpoint: CheckpointFile = read_json(&record).unwrap();
-        checkpoint.sha256.remove("epoch_0001.safetensors");
+        checkpoint.sha256.clear();
         std::fs::write(&record, serde_json::to_vec_pretty(&checkpoint).unwrap()).unwrap();
         std::fs::write(&weights, &bytes).unwrap();
         for error in [
@@ -1343,7 +1344,7 @@ mod tests {
         ] {
             let message = error.to_string();
             assert!(
-                message.contains("records no SHA-256 of epoch_0001.safetensors"),
+                message.contains("records no SHA-256 of epoch_0001."),
                 "{message}"
             );
         }

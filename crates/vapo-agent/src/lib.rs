@@ -57,6 +57,9 @@ pub enum AgentError {
     Checkpoint { path: PathBuf, reason: String },
     #[error("environment: {0}")]
     Env(Box<dyn std::error::Error + Send + Sync>),
+    /// A loss, an action or a weight became NaN or infinite: nothing of it is saved.
+    #[error("training diverged at step {step}: {what} (lower the learning rates)")]
+    Diverged { step: u64, what: &'static str },
 }
 
 impl AgentError {

@@ -36,6 +36,11 @@ pub enum EncoderLayout {
     Shared,
 }
 
+/// The largest replay capacity, in transitions.
+pub const MAX_BUFFER_SIZE: usize = 10_000_000;
+/// The most weights `hidden_dim² × layers` of one D2RL trunk (256 MiB of f32).
+const MAX_TRUNK_WEIGHTS: usize = 1 << 26;
+
 /// SAC's settings. Defaults are the paper's and the authors' code's, except the encoder
 /// layout and the batch size, whose defaults are the CPU layout ([`SacConfig::paper`] has the
 /// paper's).
@@ -142,20 +147,35 @@ impl SacConfig {
         if let Some(entropy) = self.target_entropy.filter(|e| !e.is_finite()) {
             return bad("target_entropy", format!("must be finite, got {entropy}"));
         }
-        for (field, value) in [
-            ("batch_size", self.batch_size),
-            ("buffer_size", self.buffer_size),
-            ("gradient_steps", self.gradient_steps),
-            ("hidden_dim", self.hidden_dim),
-            ("layers", self.layers),
-            ("latent_dim", self.latent_dim),
+        // The upper bounds keep the networks and the replay within a machine's memory.
+        for (field, value, most) in [
+            ("batch_size", self.batch_size, 1 << 16),
+            ("buffer_size", self.buffer_size, MAX_BUFFER_SIZE),
+            ("gradient_steps", self.gradient_steps, 1000),
+            ("hidden_dim", self.hidden_dim, 1 << 13),
+            ("layers", self.layers, 64),
+            ("latent_dim", self.latent_dim, 1 << 12),
         ] {
-            if value == 0 {
-                return bad(field, "must be at least 1".into());
+            if !(1..=most).contains(&value) {
+                return bad(field, format!("must be in 1..={most}, got {value}"));
             }
         }
-        if self.update_every == 0 {
-            return bad("update_every", "must be at least 1".into());
+        if !(1..=1000).contains(&self.update_every) {
+            return bad(
+                "update_every",
+                format!("must be in 1..=1000, got {}", self.update_every),
+            );
+        }
+        let trunk = self.hidden_dim * self.hidden_dim * self.layers;
+        if trunk > MAX_TRUNK_WEIGHTS {
+            return bad(
+                "hidden_dim",
+                format!(
+                    "hidden_dim² × layers is {trunk}, above {MAX_TRUNK_WEIGHTS}: each of the \
+                     five trunks would hold {:.1} GiB of weights",
+                    trunk as f64 * 4.0 / f64::from(1 << 30)
+                ),
+            );
         }
         if self.shift_px >= crate::obs::IMAGE_SIZE {
             return bad(

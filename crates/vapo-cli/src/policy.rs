@@ -24,7 +24,7 @@ use crate::output::{check_outside_data, output_extension, progress, report};
 #[derive(Args, Debug)]
 pub struct TrainPolicyArgs {
     /// vapo or local-sac.
-    #[arg(long, default_value = "vapo")]
+    #[arg(long, default_value = "vapo", conflicts_with = "resume")]
     agent: Method,
     /// lift or drawer (the drawer scene, the 7-D relative action); unset: the
     /// configuration's `env.task`, lift by default.
@@ -35,15 +35,15 @@ pub struct TrainPolicyArgs {
     #[arg(long, conflicts_with = "resume")]
     objects: Option<String>,
     /// The static-camera affordance run (`vapo train-affordance --camera static`).
-    #[arg(long, required_unless_present = "resume")]
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
     static_model: Option<PathBuf>,
     /// The gripper-camera affordance run (VAPO only).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     gripper_model: Option<PathBuf>,
     /// Train until the first episode end at or after this many env steps in total.
     #[arg(long)]
     steps: u64,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "resume")]
     seed: u64,
     /// A new run directory.
     #[arg(long, conflicts_with = "resume", required_unless_present = "resume")]
@@ -51,8 +51,8 @@ pub struct TrainPolicyArgs {
     /// Continue the run in this directory from its last checkpoint.
     #[arg(long)]
     resume: Option<PathBuf>,
-    /// Where the networks run: cpu, cuda, or auto.
-    #[arg(long, default_value = "auto")]
+    /// Where the networks run: cpu, cuda, or auto (a resumed run keeps its own).
+    #[arg(long, default_value = "auto", conflicts_with = "resume")]
     device: DeviceChoice,
     /// libtorch CPU threads.
     #[arg(long, default_value_t = 1)]

@@ -8,7 +8,9 @@
 //! recorded settings equal the experiment's and its inputs are those it was made from; it is
 //! continued when it is the same run stopped short (a collection, an affordance run with fewer
 //! epochs, a policy run with fewer steps); otherwise it is removed and run again, and so,
-//! through the changed identity of its output, is every stage after it. An output that
+//! through the changed identity of its output, is every stage after it. An output that took
+//! more than a minute to make (or whose making time is not known) is only removed when the
+//! user allows it ([`Reruns`]); else the experiment stops, naming it. An output that
 //! `stages.json` does not know (made by hand with the single commands, or linked into
 //! `DIR`) is adopted when its settings and recorded inputs match.
 
@@ -111,18 +113,55 @@ pub struct Outcome {
     pub reason: Option<String>,
 }
 
+/// Wall time above which a stage's output is only removed when the user says so.
+pub const KEPT_AFTER_S: f64 = 60.0;
+
+/// Which out-of-date outputs that took longer than [`KEPT_AFTER_S`] to make (or whose time is
+/// not known) may be removed and made again.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Reruns {
+    /// Stage names, or a prefix of them ending before a `/` (`lift-seen` names every stage of
+    /// the claim).
+    pub stages: Vec<String>,
+    /// Every stage.
+    pub all: bool,
+}
+
+impl Reruns {
+    pub fn allows(&self, stage: &str) -> bool {
+        self.all
+            || self.stages.iter().any(|s| {
+                let s = s.trim_end_matches('/');
+                stage == s || stage.strip_prefix(s).is_some_and(|r| r.starts_with('/'))
+            })
+    }
+}
+
+/// A stage that would be removed and made again without leave: its name and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refusal {
+    pub stage: String,
+    pub reason: String,
+    /// Seconds it took to make, when known.
+    pub wall_s: Option<f64>,
+}
+
 /// Decides every stage of `stages` (whose outputs must not depend on each other), runs those
 /// that need it with at most `jobs` at once, and records them in order; `started` is told of
-/// each as it is reused or begins. After a failure no further stage starts; those that
-/// finished are recorded, and the first failure in order is returned.
+/// each as it is reused or begins. Every stage is checked before any runs: when one would
+/// remove an output `reruns` does not allow, or one reached through a link, none runs and
+/// the error names them. After a failure no further stage starts; those that finished are
+/// recorded, and the first failure in order is returned.
 pub fn run_stages(
     records: &mut Records,
     stages: Vec<Stage>,
     jobs: usize,
+    reruns: &Reruns,
     started: &(dyn Fn(&str, Action, Option<&str>) + Sync),
 ) -> Result<Vec<Outcome>, ExperimentError> {
     let mut planned = Vec::with_capacity(stages.len());
     let mut work = Vec::new();
+    let mut refused = Vec::new();
     for (index, stage) in stages.into_iter().enumerate() {
         let input = hash_strings(&stage.inputs);
         let known = records.stages.get(&stage.name).cloned();
@@ -139,7 +178,30 @@ pub fn run_stages(
                 Some("its inputs changed since it ran".to_string()),
             ),
         };
-        if matches!(action, Action::Reused | Action::Adopted) {
+        if action == Action::Reran {
+            let why = reason.clone().unwrap_or_default();
+            if is_link(&stage.output) {
+                return Err(ExperimentError::Record {
+                    path: stage.output,
+                    reason: format!(
+                        "is a link to data of other settings than the experiment's ({why}): \
+                         remove the link, or set the experiment's settings to the data's"
+                    ),
+                });
+            }
+            let wall_s = known.as_ref().and_then(|k| k.wall_s);
+            let quick = wall_s.is_some_and(|w| w <= KEPT_AFTER_S);
+            if holds_work(&stage.output)? && !quick && !reruns.allows(&stage.name) {
+                refused.push(Refusal {
+                    stage: stage.name.clone(),
+                    reason: why,
+                    wall_s,
+                });
+            }
+        }
+        if !refused.is_empty() {
+            // Only the refusals matter now: nothing of this batch runs.
+        } else if matches!(action, Action::Reused | Action::Adopted) {
             started(&stage.name, action, reason.as_deref());
         } else {
             let (output, run) = (stage.output.clone(), stage.run);
@@ -156,6 +218,9 @@ pub fn run_stages(
             }));
         }
         planned.push((stage.name, stage.identity, input, known, action, reason));
+    }
+    if !refused.is_empty() {
+        return Err(ExperimentError::WouldRerun(refused));
     }
     let mut elapsed = run_at_most(jobs, work);
     let mut outcomes = Vec::with_capacity(planned.len());
@@ -239,20 +304,36 @@ where
     results.into_inner().expect("the workers have ended")
 }
 
-/// Removes a stage's earlier output; one reached through a symbolic link (data placed in the
-/// experiment by hand) is never removed.
+/// Whether `path` holds anything but a lock and unfinished temporary files: an output whose
+/// removal could lose work.
+fn holds_work(path: &Path) -> Result<bool, ExperimentError> {
+    let io = |source| ExperimentError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if !path.is_dir() {
+        return Ok(path.exists());
+    }
+    for entry in std::fs::read_dir(path).map_err(io)? {
+        let name = entry.map_err(io)?.file_name();
+        let name = name.to_string_lossy();
+        if name != vapo_sim::lock::LOCK_FILE && !vapo_sim::io::is_temporary(&name) {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
+fn is_link(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink())
+}
+
+/// Removes a stage's earlier output ([`run_stages`] has refused one reached through a
+/// symbolic link, data placed in the experiment by hand).
 fn remove_output(path: &Path) -> Result<(), ExperimentError> {
     let Ok(meta) = std::fs::symlink_metadata(path) else {
         return Ok(());
     };
-    if meta.file_type().is_symlink() {
-        return Err(ExperimentError::Record {
-            path: path.to_path_buf(),
-            reason: "is a link to data of other settings than the experiment's: remove the \
-                     link, or set the experiment's settings to the data's"
-                .into(),
-        });
-    }
     let removed = if meta.is_dir() {
         std::fs::remove_dir_all(path)
     } else {
@@ -363,7 +444,7 @@ mod tests {
         stage: Stage,
         started: &(dyn Fn(&str, Action, Option<&str>) + Sync),
     ) -> Result<Outcome, ExperimentError> {
-        let mut outcomes = run_stages(records, vec![stage], 1, started)?;
+        let mut outcomes = run_stages(records, vec![stage], 1, &Reruns::default(), started)?;
         Ok(outcomes.pop().expect("one stage, one outcome"))
     }
 
@@ -418,6 +499,93 @@ mod tests {
             (Action::Reused, None)
         );
         assert_eq!(Records::open(dir.path()).unwrap().stages["s"].wall_s, None);
+    }
+
+    #[test]
+    fn an_out_of_date_output_that_took_over_a_minute_is_kept_until_a_rerun_allows_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let ran = Mutex::new(None);
+        let quiet = |_: &str, _: Action, _: Option<&str>| {};
+        run_stage(
+            &mut records,
+            stage(dir.path(), "a", Found::Missing, &ran),
+            &quiet,
+        )
+        .unwrap();
+        records.stages.get_mut("s").unwrap().wall_s = Some(KEPT_AFTER_S + 1.0);
+        ran.lock().unwrap().take();
+        let different = || Found::Different("made with other settings".into());
+        let error = run_stages(
+            &mut records,
+            vec![stage(dir.path(), "a", different(), &ran)],
+            1,
+            &Reruns::default(),
+            &quiet,
+        )
+        .err()
+        .expect("refused");
+        let message = error.to_string();
+        assert!(
+            message.contains("s (made with other settings; made in 1 min)")
+                && message.contains("--rerun s"),
+            "{message}"
+        );
+        assert_eq!(*ran.lock().unwrap(), None);
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("out.txt")).unwrap(),
+            "a"
+        );
+        // Allowed by name, by a prefix of it, or by --force.
+        assert!(Reruns {
+            stages: vec!["s".into()],
+            all: false
+        }
+        .allows("s"));
+        assert!(Reruns {
+            stages: vec!["lift".into()],
+            all: false
+        }
+        .allows("lift/vapo-seed0"));
+        assert!(!Reruns {
+            stages: vec!["lift".into()],
+            all: false
+        }
+        .allows("lift-seen/x"));
+        let rerun = run_stages(
+            &mut records,
+            vec![stage(dir.path(), "b", different(), &ran)],
+            1,
+            &Reruns {
+                stages: vec!["s".into()],
+                all: false,
+            },
+            &quiet,
+        )
+        .unwrap();
+        assert_eq!(rerun[0].action, Action::Reran);
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("out.txt")).unwrap(),
+            "b"
+        );
+    }
+
+    #[test]
+    fn an_output_of_unknown_making_time_is_never_removed_unasked() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut records = Records::open(dir.path()).unwrap();
+        let ran = Mutex::new(None);
+        let quiet = |_: &str, _: Action, _: Option<&str>| {};
+        std::fs::write(dir.path().join("out.txt"), "made by hand").unwrap();
+        let found = Found::Different("other settings".into());
+        let error = run_stage(&mut records, stage(dir.path(), "a", found, &ran), &quiet)
+            .err()
+            .expect("refused");
+        assert!(matches!(error, ExperimentError::WouldRerun(_)), "{error}");
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("out.txt")).unwrap(),
+            "made by hand"
+        );
     }
 
     #[cfg(unix)]
@@ -539,9 +707,13 @@ mod tests {
             named(dir.path(), "b", meet(to_a, from_a)),
         ];
         let order = Mutex::new(Vec::new());
-        let outcomes = run_stages(&mut records, stages, 2, &|name, action, _| {
-            order.lock().unwrap().push((name.to_string(), action))
-        })
+        let outcomes = run_stages(
+            &mut records,
+            stages,
+            2,
+            &Reruns::default(),
+            &|name, action, _| order.lock().unwrap().push((name.to_string(), action)),
+        )
         .unwrap();
         let mut order = order.into_inner().unwrap();
         order.sort_by(|a, b| a.0.cmp(&b.0));
@@ -580,9 +752,13 @@ mod tests {
             named(dir.path(), "last", || Ok(())),
         ];
         let told = Mutex::new(Vec::new());
-        let error = run_stages(&mut records, stages, 1, &|name, _, _| {
-            told.lock().unwrap().push(name.to_string())
-        })
+        let error = run_stages(
+            &mut records,
+            stages,
+            1,
+            &Reruns::default(),
+            &|name, _, _| told.lock().unwrap().push(name.to_string()),
+        )
         .err()
         .expect("the broken stage fails");
         // A stage that never began is never announced.

@@ -130,12 +130,17 @@ fn shipped_policy_demo(dir: &Path, exe: &Path, cwd: &Path, first: &serde_json::V
     let pretrained = dir.join("pretrained");
     std::fs::create_dir_all(&pretrained).unwrap();
     copy_tree(&first_out.join("pretrained"), &pretrained);
+    // The policy vapo ships, if any, gives way to the brief run's.
+    let lift_policy = pretrained.join("lift_policy");
+    if lift_policy.exists() {
+        std::fs::remove_dir_all(&lift_policy).unwrap();
+    }
     vapo(&[
         "export-policy",
         "--run",
         path(&first_out.join("policy")),
         "--out",
-        path(&pretrained.join("lift_policy")),
+        path(&lift_policy),
     ]);
     let out = dir.join("shipped");
     let summary = small_demo(

@@ -142,8 +142,8 @@ fn collect_messages_name_seeds_plainly_and_missing_files_once() {
     assert!(message.contains("/nonexistent/play"), "{message}");
     assert_eq!(message.matches("os error 2").count(), 1, "{message}");
 
-    // A missing affordance model is named by its option and its path once; run.json is not
-    // called a checkpoint.
+    // A missing affordance model is named by its option and its path once, and said to hold no
+    // run; run.json is not called a checkpoint.
     let policy_run = dir.path().join("policy");
     let train_policy = [
         "train-policy",
@@ -155,13 +155,17 @@ fn collect_messages_name_seeds_plainly_and_missing_files_once() {
         path(&policy_run),
     ];
     for (args, names) in [
-        (train_policy.as_slice(), "`static_model`"),
-        (["eval", "--run", "/nonexistent/run"].as_slice(), "run.json"),
+        (train_policy.as_slice(), ["`static_model`", "holds no run.json"]),
+        (
+            ["eval", "--run", "/nonexistent/run"].as_slice(),
+            ["run.json", "os error 2"],
+        ),
     ] {
         let message = stderr(&run(args));
-        assert!(message.contains(names), "{message}");
+        for name in names {
+            assert!(message.contains(name), "{message}");
+        }
         assert_eq!(message.matches("/nonexistent/").count(), 1, "{message}");
-        assert_eq!(message.matches("os error 2").count(), 1, "{message}");
         assert!(!message.contains("checkpoint /"), "{message}");
     }
 }
@@ -316,26 +320,22 @@ fn training_refuses_overlapping_splits_lost_checkpoints_and_outside_paths() {
     }
     std::fs::write(&weights, &pristine).unwrap();
 
-    // Weights recorded without checksums whose header is not JSON: the file named once, its
-    // problem in words (not tch's "safetensors error PATH: InvalidHeaderDeserialization").
+    // A record without its checksums is refused, naming the record and the file it cannot
+    // check, before the weights (here with a header that is not JSON) are read.
     let mut unrecorded: serde_json::Value = serde_json::from_str(&saved).unwrap();
     unrecorded.as_object_mut().unwrap().remove("sha256");
     std::fs::write(&checkpoint, serde_json::to_vec(&unrecorded).unwrap()).unwrap();
     let mut not_json = pristine.clone();
     not_json[9] = b'#';
     std::fs::write(&weights, &not_json).unwrap();
-    let unreadable = eval_affordance(&model, &labels);
-    let message = stderr(&unreadable);
-    assert!(!unreadable.status.success());
+    let unchecked = eval_affordance(&model, &labels);
+    let message = stderr(&unchecked);
+    assert!(!unchecked.status.success());
     assert!(
-        message.contains("not a safetensors file: its header is not valid JSON"),
+        message.contains("checkpoint.json") && message.contains("records no SHA-256"),
         "{message}"
     );
-    assert_eq!(
-        message.matches("epoch_0001.safetensors").count(),
-        1,
-        "{message}"
-    );
+    assert!(!message.contains("safetensors error"), "{message}");
     std::fs::write(&weights, &pristine).unwrap();
     std::fs::write(&checkpoint, &saved).unwrap();
 

@@ -155,7 +155,10 @@ fn collect_messages_name_seeds_plainly_and_missing_files_once() {
         path(&policy_run),
     ];
     for (args, names) in [
-        (train_policy.as_slice(), ["`static_model`", "holds no run.json"]),
+        (
+            train_policy.as_slice(),
+            ["`static_model`", "holds no run.json"],
+        ),
         (
             ["eval", "--run", "/nonexistent/run"].as_slice(),
             ["run.json", "os error 2"],

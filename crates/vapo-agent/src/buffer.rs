@@ -511,9 +511,9 @@ mod tests {
             state_dim: 1,
         };
         for capacity in [10_000_000, usize::MAX] {
-            let error = ReplayBuffer::new(huge, action_spec, capacity, 0, 0)
-                .err()
-                .expect("refused");
+            let Err(error) = ReplayBuffer::new(huge, action_spec, capacity, 0, 0) else {
+                panic!("a buffer of {capacity} transitions is refused");
+            };
             let message = error.to_string();
             assert!(
                 message.contains("buffer_size") && message.contains("GiB"),

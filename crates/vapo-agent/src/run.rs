@@ -135,7 +135,7 @@ impl Trainer {
             episode_return += f64::from(out.reward);
             success |= out.success;
             if self.step >= config.learning_starts
-                && (self.step - config.learning_starts) % config.update_every == 0
+                && (self.step - config.learning_starts).is_multiple_of(config.update_every)
             {
                 for _ in 0..config.gradient_steps {
                     let batch = self.buffer.sample(config.batch_size, self.sac.device())?;

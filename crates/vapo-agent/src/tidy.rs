@@ -624,8 +624,7 @@ fn flush(
 /// control steps, rendered by the env's observer and held until the loop knows the target to
 /// mark on the static view.
 struct Recorder {
-    /// The static view's RGB, the gripper view's RGB, the gripper view's width and height.
-    frames: Arc<Mutex<Vec<(Vec<u8>, Vec<u8>, usize, usize)>>>,
+    frames: Arc<Mutex<Vec<Panels>>>,
     camera: Camera,
     gif: GifWriter,
 }
@@ -702,8 +701,11 @@ impl Recorder {
     }
 }
 
-/// What a video frame keeps of the two views: [`Recorder::frames`]' entry.
-fn panels(still: Frame, gripper: Frame) -> (Vec<u8>, Vec<u8>, usize, usize) {
+/// What a video frame keeps of the two views: the static view's RGB, the gripper view's RGB,
+/// the gripper view's width and height.
+type Panels = (Vec<u8>, Vec<u8>, usize, usize);
+
+fn panels(still: Frame, gripper: Frame) -> Panels {
     (still.rgb, gripper.rgb, gripper.width, gripper.height)
 }
 

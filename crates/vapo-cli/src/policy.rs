@@ -216,8 +216,8 @@ pub fn open_trained(dir: &Path) -> Result<PolicyRun> {
 /// (`--run`), or an exported policy on the affordance models it was trained with (`--policy`,
 /// `--static-model`, `--gripper-model`).
 pub enum Trained {
-    Run(PolicyRun),
-    Exported(ExportedPolicy),
+    Run(Box<PolicyRun>),
+    Exported(Box<ExportedPolicy>),
 }
 
 impl Trained {
@@ -231,10 +231,12 @@ impl Trained {
         device: DeviceChoice,
     ) -> Result<Self> {
         match (run, policy) {
-            (Some(dir), _) => Ok(Self::Run(open_trained(dir)?)),
+            (Some(dir), _) => Ok(Self::Run(Box::new(open_trained(dir)?))),
             (None, Some(dir)) => {
                 let models = models(static_model, gripper_model, "--policy needs --static-model")?;
-                Ok(Self::Exported(ExportedPolicy::open(dir, &models, device)?))
+                Ok(Self::Exported(Box::new(ExportedPolicy::open(
+                    dir, &models, device,
+                )?)))
             }
             (None, None) => bail!("give --run RUN or --policy DIR"),
         }

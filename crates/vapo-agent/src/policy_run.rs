@@ -881,11 +881,7 @@ fn settings(config: &PolicyConfig) -> BTreeMap<String, String> {
         }
     }
     let mut out = BTreeMap::new();
-    let value = serde_json::to_value(PolicyConfig {
-        seed: 0,
-        ..config.clone()
-    })
-    .expect("a config serialises");
+    let value = serde_json::to_value(config).expect("a config serialises");
     flatten(String::new(), &value, &mut out);
     out.remove("seed");
     out

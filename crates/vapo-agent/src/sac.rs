@@ -155,16 +155,15 @@ impl SacConfig {
             ("hidden_dim", self.hidden_dim, 1 << 13),
             ("layers", self.layers, 64),
             ("latent_dim", self.latent_dim, 1 << 12),
+            (
+                "update_every",
+                usize::try_from(self.update_every).unwrap_or(usize::MAX),
+                1000,
+            ),
         ] {
             if !(1..=most).contains(&value) {
                 return bad(field, format!("must be in 1..={most}, got {value}"));
             }
-        }
-        if !(1..=1000).contains(&self.update_every) {
-            return bad(
-                "update_every",
-                format!("must be in 1..=1000, got {}", self.update_every),
-            );
         }
         let trunk = self.hidden_dim * self.hidden_dim * self.layers;
         if trunk > MAX_TRUNK_WEIGHTS {

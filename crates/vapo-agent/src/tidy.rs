@@ -32,8 +32,7 @@ use vapo_sim::world::World;
 
 use crate::approach::{move_through, ApproachConfig, Moved, TargetChoice};
 use crate::eval::LocalPolicy;
-use crate::exported::ExportedPolicy;
-use crate::policy_run::{build_env, task_name, Models, PolicyConfig, PolicyRun};
+use crate::policy_run::{build_env, task_name, Models, PolicyConfig};
 use crate::run::episode_seed;
 use crate::task::{LocalObs, LocalTask, Method, Start, TargetSource};
 use crate::AgentError;
@@ -206,81 +205,36 @@ pub struct TidyProgress {
     pub policy_steps: usize,
 }
 
-/// The protocol with the trained policy of `run` on `scenes` tables drawn from `objects`
-/// (`seen`, `unseen`, names), `config.objects_per_scene` objects each and the bin: the run's
-/// own env, task and affordance models, targets from the static camera's affordance whatever
-/// target source the run trained with. With `video_dir`, a GIF per scene there.
-pub fn tidy_up_run(
-    run: &mut PolicyRun,
-    objects: &str,
-    scenes: usize,
-    seed: u64,
-    config: &TidyConfig,
-    video_dir: Option<&Path>,
-    progress: &mut dyn FnMut(&TidyProgress),
-) -> Result<TidyReport, AgentError> {
-    let (policy_config, models) = (run.config().clone(), run.models().clone());
-    let setting = TidySetting {
-        policy_config: &policy_config,
-        models: &models,
-        objects,
-        scenes,
-        seed,
-        config,
-        video_dir,
-    };
-    setting.run(&mut run.policy(), progress)
+/// The protocol with a trained policy on `scenes` tables drawn from `objects` (`seen`,
+/// `unseen`, names), `config.objects_per_scene` objects each and the bin: the policy's own env,
+/// task and affordance models, targets from the static camera's affordance whatever target
+/// source it trained with. With `video_dir`, a GIF per scene there.
+pub struct TidyUp<'a> {
+    pub objects: &'a str,
+    pub scenes: usize,
+    pub seed: u64,
+    pub config: &'a TidyConfig,
+    pub video_dir: Option<&'a Path>,
 }
 
-/// [`tidy_up_run`] with an exported policy.
-pub fn tidy_up_exported(
-    policy: &mut ExportedPolicy,
-    objects: &str,
-    scenes: usize,
-    seed: u64,
-    config: &TidyConfig,
-    video_dir: Option<&Path>,
-    progress: &mut dyn FnMut(&TidyProgress),
-) -> Result<TidyReport, AgentError> {
-    let (policy_config, models) = (policy.config().clone(), policy.models().clone());
-    let setting = TidySetting {
-        policy_config: &policy_config,
-        models: &models,
-        objects,
-        scenes,
-        seed,
-        config,
-        video_dir,
-    };
-    setting.run(&mut policy.policy(), progress)
-}
-
-/// What [`tidy_up_run`] and [`tidy_up_exported`] share: the policy's configuration and models
-/// and the protocol's arguments.
-struct TidySetting<'a> {
-    policy_config: &'a PolicyConfig,
-    models: &'a Models,
-    objects: &'a str,
-    scenes: usize,
-    seed: u64,
-    config: &'a TidyConfig,
-    video_dir: Option<&'a Path>,
-}
-
-impl TidySetting<'_> {
-    fn run(
+impl TidyUp<'_> {
+    /// Runs the protocol with `policy`, trained under `policy_config` on `models` (a policy
+    /// run's or an exported policy's).
+    pub fn run(
         &self,
+        policy_config: &PolicyConfig,
+        models: &Models,
         policy: &mut dyn LocalPolicy,
         progress: &mut dyn FnMut(&TidyProgress),
     ) -> Result<TidyReport, AgentError> {
         self.config.validate()?;
-        check_lift_run(self.policy_config)?;
-        let mut policy_config = self.policy_config.clone();
+        check_lift_run(policy_config)?;
+        let mut policy_config = policy_config.clone();
         policy_config.objects = Some(self.objects.to_string());
         policy_config.env.scene.n_objects = self.config.objects_per_scene;
         policy_config.env.scene.bin = Some(self.config.bin);
         policy_config.task.target_source = TargetSource::Affordance;
-        let mut task = build_env(&policy_config, self.models)?.task;
+        let mut task = build_env(&policy_config, models)?.task;
         tidy_up(
             &mut task,
             policy,
@@ -310,7 +264,7 @@ fn check_lift_run(config: &PolicyConfig) -> Result<(), AgentError> {
 
 /// The protocol on `scenes` tables of `task`'s env, which must have a bin; `policy` acts in
 /// the local episodes. `config.objects_per_scene` and `config.bin` are the env's business
-/// here (see [`tidy_up_run`]).
+/// here (see [`TidyUp::run`]).
 pub fn tidy_up(
     task: &mut LocalTask,
     policy: &mut dyn LocalPolicy,

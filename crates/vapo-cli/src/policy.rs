@@ -14,7 +14,7 @@ use vapo_agent::policy_run::{
     evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
 };
 use vapo_agent::task::Method;
-use vapo_agent::tidy::{tidy_up_exported, tidy_up_run, TidyConfig, TidyProgress, TidyReport};
+use vapo_agent::tidy::{TidyProgress, TidyReport, TidyUp};
 use vapo_sim::env::TaskKind;
 use vapo_sim::scene::SceneKind;
 
@@ -280,22 +280,22 @@ impl Trained {
         })
     }
 
-    /// The tidy-up protocol with it (see [`tidy_up_run`]).
+    /// The tidy-up protocol with it.
     pub fn tidy_up(
         &mut self,
-        objects: &str,
-        scenes: usize,
-        seed: u64,
-        config: &TidyConfig,
-        video_dir: Option<&Path>,
+        tidy: &TidyUp,
         progress: &mut dyn FnMut(&TidyProgress),
     ) -> Result<TidyReport> {
-        Ok(match self {
-            Self::Run(run) => tidy_up_run(run, objects, scenes, seed, config, video_dir, progress)?,
-            Self::Exported(policy) => {
-                tidy_up_exported(policy, objects, scenes, seed, config, video_dir, progress)?
-            }
-        })
+        let config = self.config().clone();
+        let models = match self {
+            Self::Run(run) => run.models().clone(),
+            Self::Exported(policy) => policy.models().clone(),
+        };
+        let mut policy = match self {
+            Self::Run(run) => run.policy(),
+            Self::Exported(policy) => policy.policy(),
+        };
+        Ok(tidy.run(&config, &models, &mut policy, progress)?)
     }
 }
 

@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
-use vapo_agent::tidy::TidyConfig;
+use vapo_agent::tidy::{TidyConfig, TidyUp};
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, progress, report};
@@ -77,11 +77,13 @@ pub fn run(args: TidyUpArgs) -> Result<()> {
         args.device,
     )?;
     let tidy = trained.tidy_up(
-        &args.objects,
-        args.scenes,
-        args.seed,
-        &config,
-        args.video.as_deref(),
+        &TidyUp {
+            objects: &args.objects,
+            scenes: args.scenes,
+            seed: args.seed,
+            config: &config,
+            video_dir: args.video.as_deref(),
+        },
         &mut advance,
     )?;
     bar.finish_and_clear();

@@ -510,20 +510,13 @@ impl Env {
     /// them all.
     pub fn set_rendered(&mut self, cameras: Cameras) -> Result<(), EnvError> {
         let configured = Cameras::configured(&self.cfg.render);
-        if (cameras.static_camera && !configured.static_camera)
-            || (cameras.gripper_camera && !configured.gripper_camera)
-        {
+        if cameras.and(configured) != cameras {
             return Err(EnvError::Config(format!(
                 "cannot render {cameras:?}: the config renders {configured:?} (render.static_camera, render.gripper_camera)"
             )));
         }
         self.rendered = cameras;
         Ok(())
-    }
-
-    /// The cameras observations render now.
-    pub fn rendered(&self) -> Cameras {
-        self.rendered
     }
 
     /// The current observation, rendered anew with the cameras of [`Env::rendered`].

@@ -33,7 +33,7 @@ use crate::env::Environment;
 use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
 use crate::run::{episode_seed, Trainer};
 use crate::sac::{Sac, SacConfig};
-use crate::task::{LocalTask, Method, TargetSource, TaskConfig, TrainingTask};
+use crate::task::{LocalTask, Method, TargetSource, TaskConfig, TrainingTarget, TrainingTask};
 use crate::AgentError;
 
 /// The seed stream of the periodic evaluations.
@@ -76,8 +76,25 @@ pub struct PolicyConfig {
     pub checkpoint_every_steps: u64,
 }
 
+/// vapo's preset, the settings that measured best on a CPU (docs/agent.md, "The preset"): the
+/// paper's, but R_aff paid as a change of potential weighted 20, a twentieth of the training
+/// grippers drawn uniformly, and 30-episode periodic evaluations.
 impl Default for PolicyConfig {
     fn default() -> Self {
+        let mut config = Self::paper();
+        config.task.reward.potential = true;
+        config.task.reward.lambda_affordance = 20.0;
+        config.sac.gripper_epsilon = 0.05;
+        config.eval_episodes_per_object = 2;
+        config
+    }
+}
+
+impl PolicyConfig {
+    /// The paper's protocol on the lift task: its reward and plain SAC in the CPU layout
+    /// ([`SacConfig::default`]; [`SacConfig::paper`] is the paper's own layout), one
+    /// evaluation episode per object.
+    pub fn paper() -> Self {
         let task = TaskConfig::default();
         let mut env = EnvConfig {
             task: TaskKind::Lift,
@@ -98,9 +115,27 @@ impl Default for PolicyConfig {
             checkpoint_every_steps: 1000,
         }
     }
-}
 
-impl PolicyConfig {
+    /// These settings on `task`, the one place that says what a task implies: the lift in
+    /// the tabletop scene with the pickup action; the drawer in the drawer scene with the
+    /// relative action, no object selection and no scripted lift, training from the most
+    /// robust centre (its scenes hold objects the static model also finds, and a random pick
+    /// among the centres is the handle 29 % of the time, docs/ablations.md).
+    pub fn on_task(mut self, task: TaskKind) -> Self {
+        self.env.task = task;
+        self.env.action_mode = None;
+        match task {
+            TaskKind::Drawer => {
+                self.env.scene.kind = SceneKind::Drawer;
+                self.env.lift = LiftConfig::default();
+                self.objects = None;
+                self.task.training_target = TrainingTarget::MostRobust;
+            }
+            TaskKind::Lift | TaskKind::Play => self.env.scene.kind = SceneKind::Tabletop,
+        }
+        self
+    }
+
     pub fn validate(&self) -> Result<(), AgentError> {
         let bad = |field: &'static str, reason: String| Err(AgentError::Config { field, reason });
         self.sac.validate()?;

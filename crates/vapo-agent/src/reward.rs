@@ -92,12 +92,14 @@ impl RewardConfig {
         }
     }
 
-    /// The step reward. `shaping` is None for local-SAC (no R_aff, no R_out: the sparse
-    /// baseline).
+    /// The step reward. `shaping` is None for local-SAC, whose reward is the paper's without
+    /// R_aff: R_succ and R_out.
     pub fn step(&self, success: bool, left: bool, shaping: Option<Shaping>) -> f64 {
         let succ = if success { self.success } else { 0.0 };
+        let out = if left { self.outside } else { 0.0 };
+        let sparse = self.lambda_success * succ + self.lambda_outside * out;
         let Some(shaping) = shaping else {
-            return self.lambda_success * succ;
+            return sparse;
         };
         let after = self.affordance(shaping.after, shaping.radius);
         let affordance = if self.potential {
@@ -106,8 +108,7 @@ impl RewardConfig {
         } else {
             after
         };
-        let out = if left { self.outside } else { 0.0 };
-        self.lambda_success * succ + self.lambda_affordance * affordance + self.lambda_outside * out
+        sparse + self.lambda_affordance * affordance
     }
 }
 
@@ -164,12 +165,13 @@ mod tests {
     }
 
     #[test]
-    fn vapo_pays_success_shaping_and_leaving_while_local_sac_pays_success_only() {
+    fn vapo_pays_success_shaping_and_leaving_while_local_sac_pays_success_and_leaving() {
         let config = RewardConfig::default();
         assert!((config.step(false, false, shaping(0.08, 0.05, false)) - 0.5).abs() < 1e-12);
         assert!((config.step(true, false, shaping(0.01, 0.0, true)) - 201.0).abs() < 1e-12);
         assert!((config.step(false, true, shaping(0.09, 0.12, true)) + 1.0).abs() < 1e-12);
-        assert_eq!(config.step(false, true, None), 0.0);
+        assert_eq!(config.step(false, true, None), -1.0);
+        assert_eq!(config.step(false, false, None), 0.0);
         assert_eq!(config.step(true, false, None), 200.0);
     }
 

@@ -827,7 +827,17 @@ pub(crate) mod tests {
                     assert_eq!(step.obs.state.len(), task.state_dim());
                     match method {
                         Method::Vapo => assert!((-1.0..=201.0).contains(&step.reward)),
-                        Method::LocalSac => assert!(step.reward == 0.0 || step.reward == 200.0),
+                        // R_succ and R_out only: leaving costs 1, as for VAPO.
+                        Method::LocalSac => {
+                            let expected = if step.success {
+                                200.0
+                            } else if step.left_neighbourhood {
+                                -1.0
+                            } else {
+                                0.0
+                            };
+                            assert_eq!(step.reward, expected);
+                        }
                     }
                     if step.terminated || step.truncated {
                         assert!(step.truncated || step.left_neighbourhood || step.success);

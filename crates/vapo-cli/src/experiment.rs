@@ -8,7 +8,7 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::experiment::{
-    self, Action, Claim, Event, ExperimentConfig, Options, Reruns, Scale,
+    self, Action, Claim, Event, ExperimentConfig, GivenModels, Options, Reruns, Scale, Seeds,
 };
 
 use crate::config::ConfigArgs;
@@ -18,9 +18,10 @@ use crate::output::{check_outside_data, progress, report};
 pub struct ExperimentArgs {
     /// lift-seen, lift-unseen, zero-shot, drawer, or all.
     claim: Claim,
-    /// Policy seeds per method (default: the scale's, 2 for cpu and 3 for paper).
+    /// The policy seeds of each method: a count K (seeds 0 to K-1), a range A..B (A to B-1),
+    /// A..=B, or a list 3,5,8 (default: the scale's).
     #[arg(long)]
-    seeds: Option<u64>,
+    seeds: Option<Seeds>,
     /// The experiment's folder; a rerun reuses every stage that is up to date there.
     #[arg(long)]
     out: PathBuf,
@@ -45,6 +46,13 @@ pub struct ExperimentArgs {
     /// Lets every out-of-date stage be removed and made again.
     #[arg(long)]
     force: bool,
+    /// A trained static affordance model (a `vapo train-affordance` run) for the lift claims,
+    /// instead of the experiment's own play, labels and models; needs --gripper-model.
+    #[arg(long, requires = "gripper_model")]
+    static_model: Option<PathBuf>,
+    /// The gripper camera's model that goes with --static-model.
+    #[arg(long, requires = "static_model")]
+    gripper_model: Option<PathBuf>,
     /// OBJ meshes (`PATH.obj[@SCALE],...`) the zero-shot evaluation adds to the unseen set.
     #[arg(long)]
     objects: Option<String>,
@@ -65,6 +73,12 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
     }
     if let Some(device) = args.device {
         config.device = device;
+    }
+    if let (Some(static_model), Some(gripper_model)) = (&args.static_model, &args.gripper_model) {
+        config.lift_models = Some(GivenModels {
+            static_model: std::path::absolute(static_model)?,
+            gripper_model: std::path::absolute(gripper_model)?,
+        });
     }
     if let Some(objects) = &args.objects {
         config.zero_shot.meshes = objects.clone();

@@ -16,7 +16,6 @@ use vapo_agent::policy_run::{
 use vapo_agent::task::Method;
 use vapo_agent::tidy::{TidyProgress, TidyReport, TidyUp};
 use vapo_sim::env::TaskKind;
-use vapo_sim::scene::SceneKind;
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, output_extension, progress, report};
@@ -67,12 +66,9 @@ pub fn train(args: TrainPolicyArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
     let mut run = match (&args.out, &args.resume) {
         (Some(dir), None) => {
-            let mut config: PolicyConfig = args.config.load()?;
+            let mut config = args.config.load_onto(task_preset(args.task))?;
             config.method = args.agent;
             config.seed = args.seed;
-            if let Some(task) = args.task {
-                set_task(&mut config, task);
-            }
             if let Some(objects) = &args.objects {
                 if config.env.task == TaskKind::Drawer {
                     bail!(
@@ -299,12 +295,9 @@ impl Trained {
     }
 }
 
-/// The drawer task with its scene.
-fn set_task(config: &mut PolicyConfig, task: TaskKind) {
-    config.env.task = task;
-    if task == TaskKind::Drawer {
-        config.env.scene.kind = SceneKind::Drawer;
-    }
+/// The preset on `--task` (unset: the lift), before the config file and `--set`.
+fn task_preset(task: Option<TaskKind>) -> PolicyConfig {
+    PolicyConfig::default().on_task(task.unwrap_or(TaskKind::Lift))
 }
 
 pub fn eval(args: EvalArgs) -> Result<()> {
@@ -326,10 +319,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         Ok((vapo_sim::objects::select(objects)?.len() * episodes_per_object) as u64)
     };
     let (task, steps, report_value) = if args.run.is_none() && args.policy.is_none() {
-        let mut config: PolicyConfig = args.config.load()?;
-        if let Some(task) = args.task {
-            set_task(&mut config, task);
-        }
+        let mut config = args.config.load_onto(task_preset(args.task))?;
         config.method = if args.gripper_model.is_some() {
             Method::Vapo
         } else {

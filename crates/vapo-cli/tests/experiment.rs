@@ -5,7 +5,9 @@
 //! runs trained at once (`--jobs`) equal runs trained alone, an unknown key is refused by
 //! name, a copy of the experiment is reused where it lies, an out-of-date stage that took over
 //! a minute stops the experiment with nothing changed, and a damaged policy run stops it
-//! before its evaluation is touched.
+//! before its evaluation is touched. With models given (the shipped ones) and a list of
+//! seeds, the lift claims skip play, labels and models and train exactly those seeds, and the
+//! report tests the methods against each other.
 //!
 //! As in tests/policy.rs, the tiny static model finds no reliable centres, so the policies take
 //! their targets from the ground-truth ablation.
@@ -387,4 +389,70 @@ fn copy_tree(from: &Path, to: &Path) {
             std::fs::copy(&source, &target).unwrap();
         }
     }
+}
+
+#[test]
+fn given_models_and_a_seed_list_train_those_seeds_on_those_models_and_the_report_tests_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("exp");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/pretrained");
+    let (static_model, gripper_model) =
+        (shipped.join("static_model"), shipped.join("gripper_model"));
+    let mut args = vec![
+        "experiment",
+        "lift-seen",
+        "--seeds",
+        "5,3",
+        "--out",
+        path(&dir),
+    ];
+    args.extend_from_slice(&["--static-model", path(&static_model)]);
+    args.extend_from_slice(&["--gripper-model", path(&gripper_model), "--json"]);
+    for item in TINY {
+        args.extend_from_slice(&["--set", item]);
+    }
+    ok(run(&args));
+    assert!(!dir.join("play").exists() && !dir.join("static_model").exists());
+    let summary = read_json(&dir.join("summary.json"));
+    let stages = actions(&summary);
+    assert_eq!(stages.len(), 8, "4 runs and their evaluations: {stages:?}");
+    assert!(stages.keys().all(|name| name.starts_with("lift-seen/")));
+    let lift = &summary["lift"][0];
+    for (method, folder) in [("vapo", "vapo"), ("local_sac", "local-sac")] {
+        assert_eq!(lift[method]["seeds"], serde_json::json!([5, 3]));
+        for seed in [5, 3] {
+            let (recorded, _) = vapo_agent::policy_run::recorded_setup(
+                &dir.join(format!("lift-seen/{folder}-seed{seed}")),
+            )
+            .unwrap();
+            assert_eq!(recorded.seed, seed);
+        }
+        let pooled = &lift[method]["pooled_counts"];
+        assert_eq!(pooled[1], 4, "2 seeds x 2 objects x 1 episode: {pooled}");
+    }
+    let run_file = read_json(&dir.join("lift-seen/vapo-seed3/run.json"));
+    let recorded = Path::new(run_file["models"]["static_model"].as_str().unwrap());
+    assert!(recorded.is_absolute());
+    assert_eq!(
+        recorded.canonicalize().unwrap(),
+        static_model.canonicalize().unwrap()
+    );
+    assert_eq!(lift["comparison"]["sooner"].as_array().unwrap().len(), 2);
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        report.contains("Policy seeds 5, 3 (2 per method"),
+        "{report}"
+    );
+    assert!(report.contains("one-sided p") && report.contains("Wilson 95 %"));
+
+    // A model of the other camera is refused by its key, before anything is trained.
+    let other = tmp.path().join("other");
+    let mut args = vec!["experiment", "lift-seen", "--out", path(&other)];
+    args.extend_from_slice(&["--static-model", path(&gripper_model)]);
+    args.extend_from_slice(&["--gripper-model", path(&gripper_model)]);
+    let out = run(&args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("lift_models.static_model"), "{stderr}");
+    assert!(!other.join("lift-seen").exists());
 }

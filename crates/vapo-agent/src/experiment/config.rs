@@ -2,14 +2,15 @@
 //! presets. Plain serde structs, so the CLI's `--config FILE` / `--set key=value` layering
 //! applies to them (`--set policy.steps=20000`, `--set static_model.run.seed=1`).
 
+use std::path::PathBuf;
+
 use serde::{Deserialize, Serialize};
 use vapo_affordance::camera::Camera;
 use vapo_affordance::labels::LabelConfig;
 use vapo_affordance::model::DeviceChoice;
 use vapo_affordance::run::RunConfig;
 use vapo_play::recorder::{CollectConfig, Scenes};
-use vapo_sim::env::{LiftConfig, TaskKind};
-use vapo_sim::scene::SceneKind;
+use vapo_sim::env::TaskKind;
 
 use super::ExperimentError;
 use crate::policy_run::PolicyConfig;
@@ -36,18 +37,131 @@ impl std::str::FromStr for Scale {
     }
 }
 
-/// Everything an experiment runs. Policy runs are seeded 0, 1, ..., `seeds - 1`; in
-/// `policy.run`, `method`, `seed` and `objects` are set per run by the experiment and
-/// `sac.device` is replaced by `device`.
+/// The policy seeds of each method: a count `K` (seeds 0 to K - 1), a half-open range
+/// `"A..B"` (A to B - 1), an inclusive one `"A..=B"`, a list `"3,5,8"` or, in TOML, an array.
+/// Written out as the array.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "SeedsSpec", into = "Vec<u64>")]
+pub struct Seeds(Vec<u64>);
+
+/// How a user may write [`Seeds`].
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum SeedsSpec {
+    Count(u64),
+    List(Vec<u64>),
+    Text(String),
+}
+
+/// No experiment trains more policies per method than this.
+const MAX_SEEDS: usize = 1000;
+
+impl Seeds {
+    pub fn as_slice(&self) -> &[u64] {
+        &self.0
+    }
+
+    fn checked(seeds: Vec<u64>) -> Result<Self, String> {
+        if seeds.is_empty() {
+            return Err("no seed: give a count, a range A..B, or a list".into());
+        }
+        if seeds.len() > MAX_SEEDS {
+            return Err(format!("{} seeds; at most {MAX_SEEDS}", seeds.len()));
+        }
+        let mut sorted = seeds.clone();
+        sorted.sort_unstable();
+        if let Some(pair) = sorted.windows(2).find(|w| w[0] == w[1]) {
+            return Err(format!("seed {} is given twice", pair[0]));
+        }
+        Ok(Self(seeds))
+    }
+}
+
+impl std::str::FromStr for Seeds {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let number = |s: &str| {
+            s.trim()
+                .parse::<u64>()
+                .map_err(|_| format!("'{}' in '{text}' is not a seed (a whole number)", s.trim()))
+        };
+        let too_many = || format!("'{text}' spans more than {MAX_SEEDS} seeds");
+        if let Some((start, end)) = text.split_once("..") {
+            let start = number(start)?;
+            let end = match end.strip_prefix('=') {
+                Some(last) => number(last)?.checked_add(1).ok_or_else(too_many)?,
+                None => number(end)?,
+            };
+            if end.saturating_sub(start) > MAX_SEEDS as u64 {
+                return Err(too_many());
+            }
+            return Self::checked((start..end).collect());
+        }
+        if text.contains(',') {
+            return Self::checked(text.split(',').map(number).collect::<Result<_, _>>()?);
+        }
+        Self::count(number(text)?)
+    }
+}
+
+impl Seeds {
+    /// Seeds 0 to `count - 1`.
+    pub fn count(count: u64) -> Result<Self, String> {
+        if count > MAX_SEEDS as u64 {
+            return Err(format!("{count} seeds; at most {MAX_SEEDS}"));
+        }
+        Self::checked((0..count).collect())
+    }
+}
+
+impl TryFrom<SeedsSpec> for Seeds {
+    type Error = String;
+    fn try_from(spec: SeedsSpec) -> Result<Self, String> {
+        match spec {
+            SeedsSpec::Count(count) => Self::count(count),
+            SeedsSpec::List(seeds) => Self::checked(seeds),
+            SeedsSpec::Text(text) => text.parse(),
+        }
+    }
+}
+
+impl From<Seeds> for Vec<u64> {
+    fn from(seeds: Seeds) -> Self {
+        seeds.0
+    }
+}
+
+impl std::fmt::Display for Seeds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let seeds = &self.0;
+        let contiguous = seeds.windows(2).all(|w| w[1] == w[0] + 1);
+        match seeds.as_slice() {
+            [one] => write!(f, "{one}"),
+            [first, .., last] if contiguous => write!(f, "{first} to {last}"),
+            _ => {
+                let text: Vec<String> = seeds.iter().map(u64::to_string).collect();
+                write!(f, "{}", text.join(", "))
+            }
+        }
+    }
+}
+
+/// Everything an experiment runs. In `policy.run`, `method`, `seed` and `objects` are set per
+/// run by the experiment and `sac.device` is replaced by `device`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {
-    /// Policy seeds per method.
-    pub seeds: u64,
+    /// The policy seeds of each method (both methods train on the same seeds, so each pair
+    /// sees the same training scenes and the same evaluation scenes).
+    pub seeds: Seeds,
     /// Where the affordance models and the policies run.
     pub device: DeviceChoice,
     /// The object sets of the lift claims.
     pub objects: ObjectSets,
+    /// Affordance models trained elsewhere for the lift claims (`vapo train-affordance` run
+    /// folders); unset, the experiment makes its own from `play`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lift_models: Option<GivenModels>,
     /// Tabletop play for the affordance models of the lift claims.
     pub play: PlayStage,
     pub labels: LabelConfig,
@@ -69,6 +183,14 @@ pub struct ObjectSets {
     /// Lift-unseen trains and evaluates on these, and zero-shot evaluates on them: objects the
     /// affordance models never saw.
     pub unseen: String,
+}
+
+/// A static and a gripper affordance model, each a trained `vapo train-affordance` run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GivenModels {
+    pub static_model: PathBuf,
+    pub gripper_model: PathBuf,
 }
 
 /// One `vapo collect`.
@@ -173,21 +295,22 @@ impl ExperimentConfig {
         gripper_run.read_frame_stride = 6;
         gripper_run.training_frame_stride = 4;
         gripper_run.learning_rate_decay_epochs = 6;
-        let (seeds, steps, sac, episodes_per_object, attempts) = match scale {
-            Scale::Cpu => (2, 12_000, SacConfig::default(), 2, 3),
-            Scale::Paper => (3, 400_000, SacConfig::paper(), 5, 5),
-        };
-        let run = PolicyConfig {
-            sac,
-            ..PolicyConfig::default()
+        let (seeds, steps, run, episodes_per_object, attempts) = match scale {
+            Scale::Cpu => (5, 30_000, PolicyConfig::default(), 6, 3),
+            Scale::Paper => {
+                let mut run = PolicyConfig::paper();
+                run.sac = SacConfig::paper();
+                (3, 400_000, run, 5, 5)
+            }
         };
         Self {
-            seeds,
+            seeds: Seeds::count(seeds).expect("a preset's seed count is small"),
             device: DeviceChoice::Auto,
             objects: ObjectSets {
                 seen: "seen".into(),
                 unseen: "unseen".into(),
             },
+            lift_models: None,
             play: play(Scenes::Tabletop, 11_000),
             labels: LabelConfig::default(),
             static_model: ModelStage {
@@ -222,15 +345,9 @@ impl ExperimentConfig {
     /// it), each periodic evaluation `drawer.periodic_eval_episodes` episodes.
     pub fn drawer_policy(&self) -> PolicyConfig {
         let mut config = self.policy.run.clone();
-        config.env.task = TaskKind::Drawer;
-        config.env.action_mode = None;
-        // The lift claims' lift settings are not the drawer's.
-        config.env.lift = LiftConfig::default();
         config.env.scene = self.drawer.play.collect.env.scene.clone();
-        config.env.scene.kind = SceneKind::Drawer;
-        config.objects = None;
         config.eval_episodes_per_object = self.drawer.periodic_eval_episodes;
-        config
+        config.on_task(TaskKind::Drawer)
     }
 
     /// Checks every stage's settings; the error names the field by its `--set` key.
@@ -248,7 +365,6 @@ impl ExperimentConfig {
                 Ok(())
             }
         };
-        at_least_one("seeds", self.seeds)?;
         for (name, selection) in [
             ("objects.seen", &self.objects.seen),
             ("objects.unseen", &self.objects.unseen),
@@ -337,7 +453,48 @@ mod tests {
             (6, 12, 4)
         );
         let paper = ExperimentConfig::preset(Scale::Paper);
-        assert_eq!((paper.seeds, paper.policy.steps), (3, 400_000));
+        assert_eq!(paper.seeds.as_slice(), [0, 1, 2]);
+        assert_eq!(paper.policy.steps, 400_000);
+    }
+
+    #[test]
+    fn seeds_are_a_count_a_range_or_a_list_and_bad_ones_are_refused() {
+        let seeds = |text: &str| text.parse::<Seeds>().map(|s| s.as_slice().to_vec());
+        assert_eq!(seeds("3").unwrap(), [0, 1, 2]);
+        assert_eq!(seeds("2..5").unwrap(), [2, 3, 4]);
+        assert_eq!(seeds("2..=5").unwrap(), [2, 3, 4, 5]);
+        assert_eq!(seeds("7, 3,11").unwrap(), [7, 3, 11]);
+        for (bad, says) in [
+            ("0", "no seed"),
+            ("5..5", "no seed"),
+            ("9..2", "no seed"),
+            ("1,2,1", "seed 1 is given twice"),
+            ("a..3", "'a'"),
+            ("0..100000000000", "more than 1000"),
+            ("0..=18446744073709551615", "more than 1000"),
+            ("-1", "'-1'"),
+        ] {
+            let err = seeds(bad).unwrap_err();
+            assert!(err.contains(says), "{bad}: {err}");
+        }
+        // TOML takes the same forms, and the array it writes reads back.
+        #[derive(Deserialize, Serialize)]
+        struct File {
+            seeds: Seeds,
+        }
+        for (toml_text, expected) in [
+            ("seeds = 2", vec![0, 1]),
+            ("seeds = \"10..12\"", vec![10, 11]),
+            ("seeds = [4, 6]", vec![4, 6]),
+        ] {
+            let file: File = toml::from_str(toml_text).unwrap();
+            assert_eq!(file.seeds.as_slice(), expected);
+            let again: File = toml::from_str(&toml::to_string(&file).unwrap()).unwrap();
+            assert_eq!(again.seeds, file.seeds);
+        }
+        assert!(toml::from_str::<File>("seeds = [1, 1]").is_err());
+        assert_eq!("10..15".parse::<Seeds>().unwrap().to_string(), "10 to 14");
+        assert_eq!("4,6".parse::<Seeds>().unwrap().to_string(), "4, 6");
     }
 
     #[test]

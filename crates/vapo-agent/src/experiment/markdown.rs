@@ -5,7 +5,7 @@ use std::path::Path;
 
 use super::report::{line, object_table_markdown, or_dash, table, SpeedUp, Spread};
 use super::{DrawerResult, ExperimentConfig, LiftResult, Summary, ZeroShotResult};
-use crate::experiment::report::MethodResult;
+use crate::experiment::report::{Comparison, MethodResult};
 use crate::task::Method;
 
 /// The report of a finished run.
@@ -18,9 +18,10 @@ pub fn report(summary: &Summary, config: &ExperimentConfig) -> String {
     line(
         &mut out,
         format!(
-            "{} policy seeds per method; every figure below is computed from the runs in this \
-             directory. Spreads are mean [min, max] over seeds.\n",
-            config.seeds
+            "Policy seeds {} ({} per method, the same for both); every figure below is computed \
+             from the runs in this directory. Spreads are mean [min, max] over seeds.\n",
+            config.seeds,
+            config.seeds.as_slice().len()
         ),
     );
     for lift in &summary.lift {
@@ -87,12 +88,43 @@ fn methods_table(
     objects: Option<usize>,
     paper: [String; 3],
 ) {
-    let mut rows = vec![vec![
-        "final evaluation success".to_string(),
-        paper[0].clone(),
-        spread(&vapo.success, 2),
-        spread(&local_sac.success, 2),
-    ]];
+    let pooled = |m: &MethodResult| {
+        or_dash(m.pooled.as_ref(), |i| {
+            format!(
+                "{} ({} of {})",
+                i.text(2),
+                m.pooled_counts.0,
+                m.pooled_counts.1
+            )
+        })
+    };
+    let area = |m: &MethodResult| or_dash(m.area.as_ref(), |i| i.text(2));
+    let mut rows = vec![
+        vec![
+            "final evaluation success".to_string(),
+            paper[0].clone(),
+            spread(&vapo.success, 2),
+            spread(&local_sac.success, 2),
+        ],
+        vec![
+            "final evaluation, episodes pooled over seeds (Wilson 95 %)".to_string(),
+            "-".into(),
+            pooled(vapo),
+            pooled(local_sac),
+        ],
+        vec![
+            "mean of each seed's last 3 periodic evaluations".to_string(),
+            "-".into(),
+            spread(&vapo.last_three, 2),
+            spread(&local_sac.last_three, 2),
+        ],
+        vec![
+            "area under the success curve (bootstrap 95 % over seeds)".to_string(),
+            "-".into(),
+            area(vapo),
+            area(local_sac),
+        ],
+    ];
     if let Some(objects) = objects {
         rows.push(vec![
             format!("objects lifted in the final evaluation, of {objects}"),
@@ -116,6 +148,61 @@ fn methods_table(
         per_seed(&local_sac.steps_trained),
     ]);
     table(out, &figure_header(), &rows);
+}
+
+/// The rank test of each threshold and the paired difference of the areas.
+fn comparison_table(
+    out: &mut String,
+    comparison: &Comparison,
+    vapo: &MethodResult,
+    local_sac: &MethodResult,
+) {
+    let steps = |m: &MethodResult, threshold: f64| {
+        let Some(to) = m.steps_to.iter().find(|t| t.threshold == threshold) else {
+            return "-".to_string();
+        };
+        let texts: Vec<String> = to
+            .per_seed
+            .iter()
+            .zip(&to.trained)
+            .map(|(reached, trained)| reached.map_or(format!(">{trained}"), |s| s.to_string()))
+            .collect();
+        texts.join(", ")
+    };
+    let rows: Vec<Vec<String>> = comparison
+        .sooner
+        .iter()
+        .map(|t| {
+            vec![
+                t.threshold.to_string(),
+                steps(vapo, t.threshold),
+                steps(local_sac, t.threshold),
+                or_dash(t.test.as_ref(), |r| format!("{} of {}", r.u, r.pairs)),
+                or_dash(t.test.as_ref(), |r| format!("{:.3}", r.p_one_sided)),
+            ]
+        })
+        .collect();
+    table(
+        out,
+        &[
+            "threshold",
+            "VAPO, env steps to it per seed",
+            "local-SAC",
+            "pairs VAPO sooner (U)",
+            "one-sided p",
+        ],
+        &rows,
+    );
+    line(
+        out,
+        format!(
+            "
+`>N`: not reached in the N steps trained (censored). p: the exact Mann-Whitney \
+             test that VAPO reaches the threshold sooner. Area under the success curve, VAPO \
+             less local-SAC, paired by seed: {}.\n",
+            or_dash(comparison.area_difference.as_ref(), |i| i.text(3))
+        ),
+    );
 }
 
 /// The header of a table that sets the paper's figure beside each method's.
@@ -159,6 +246,7 @@ fn lift_section(out: &mut String, lift: &LiftResult, base: &Path) {
             lift.standing.text()
         ),
     );
+    comparison_table(out, &lift.comparison, &lift.vapo, &lift.local_sac);
     let paper_ratio = lift.paper.steps_to_0_6.map(|_| (0.6, "4x"));
     speed_up_and_curves(
         out,
@@ -267,5 +355,6 @@ fn drawer_section(out: &mut String, drawer: &DrawerResult, base: &Path) {
     ];
     methods_table(out, &drawer.vapo, &drawer.local_sac, None, paper);
     line(out, "");
+    comparison_table(out, &drawer.comparison, &drawer.vapo, &drawer.local_sac);
     speed_up_and_curves(out, &drawer.speed_up, None, &drawer.learning_curves, base);
 }

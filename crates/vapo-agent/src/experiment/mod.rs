@@ -17,6 +17,9 @@
 //!   the policies on the drawer task (`env.task = drawer`, the play's scene settings), each
 //!   evaluated on `drawer.evaluation_episodes` drawer scenes.
 //!
+//! With `lift_models` (`--static-model` and `--gripper-model`), the lift claims use models
+//! trained elsewhere instead of the play, labels and model stages.
+//!
 //! [`stages`] decides what is reused; [`report`] computes the figures; [`markdown`] writes
 //! `DIR/report.md`. Progress goes through a callback.
 
@@ -24,21 +27,23 @@ pub mod config;
 mod markdown;
 pub mod report;
 pub mod stages;
+pub mod stats;
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
+use vapo_affordance::camera::Camera;
 use vapo_affordance::labels::{self, label_play_data, read_split, Split};
 use vapo_affordance::run::{run_config, DataInfo, TrainingRun, CHECKPOINT_FILE, RUN_FILE};
 use vapo_play::reader::{read_manifest, Dataset};
 use vapo_play::recorder::{collect, CollectConfig};
 
 pub use config::{
-    DrawerStage, EvaluationStage, ExperimentConfig, ModelStage, ObjectSets, PlayStage, PolicyStage,
-    Scale, ZeroShotStage,
+    DrawerStage, EvaluationStage, ExperimentConfig, GivenModels, ModelStage, ObjectSets, PlayStage,
+    PolicyStage, Scale, Seeds, ZeroShotStage,
 };
-use report::{object_table, MethodResult, ObjectRow, SpeedUp, Spread};
+use report::{object_table, Comparison, MethodResult, ObjectRow, SpeedUp, Spread};
 use stages::{
     read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records, Stage,
 };
@@ -191,6 +196,7 @@ pub struct LiftResult {
     pub vapo: MethodResult,
     pub local_sac: MethodResult,
     pub speed_up: Vec<SpeedUp>,
+    pub comparison: Comparison,
     /// VAPO's mean curve against local-SAC's.
     pub standing: Standing,
     pub per_object: Vec<ObjectRow>,
@@ -231,6 +237,7 @@ pub struct DrawerResult {
     pub vapo: MethodResult,
     pub local_sac: MethodResult,
     pub speed_up: Vec<SpeedUp>,
+    pub comparison: Comparison,
     pub learning_curves: PathBuf,
 }
 
@@ -311,10 +318,10 @@ pub fn run(
     let mut lift = Vec::new();
     let needs_seen = claim.includes(Claim::LiftSeen) || claim.includes(Claim::ZeroShot);
     let needs_models = needs_seen || claim.includes(Claim::LiftUnseen);
-    let models = if needs_models {
-        Some(runner.affordance("", &runner.config.play.clone())?)
-    } else {
-        None
+    let models = match (&options.config.lift_models, needs_models) {
+        (_, false) => None,
+        (Some(given), true) => Some(given_models(given)?),
+        (None, true) => Some(runner.affordance("", &runner.config.play.clone())?),
     };
     let mut seen_runs = Vec::new();
     if let Some(models) = &models {
@@ -385,6 +392,41 @@ struct Affordance {
     gripper_dir: PathBuf,
     static_fingerprint: String,
     gripper_fingerprint: String,
+}
+
+/// Models trained elsewhere, each checked to be a model of its camera and fingerprinted by its
+/// records: a model trained further reruns the policies that use it.
+fn given_models(given: &GivenModels) -> Result<Affordance, ExperimentError> {
+    let check = |field: &str, dir: &Path, camera: Camera| {
+        let bad = |reason: String| ExperimentError::Config {
+            field: format!("lift_models.{field}"),
+            reason,
+        };
+        let config = run_config(dir).map_err(|e| bad(e.to_string()))?;
+        if config.model.camera != camera {
+            return Err(bad(format!(
+                "{} holds a {} camera model, not a {camera} one",
+                dir.display(),
+                config.model.camera
+            )));
+        }
+        let dir = std::path::absolute(dir).map_err(|source| ExperimentError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let fingerprint = stages::hash_files(&[dir.join(RUN_FILE), dir.join(CHECKPOINT_FILE)])?;
+        Ok((dir, fingerprint))
+    };
+    let (static_dir, static_fingerprint) =
+        check("static_model", &given.static_model, Camera::Static)?;
+    let (gripper_dir, gripper_fingerprint) =
+        check("gripper_model", &given.gripper_model, Camera::Gripper)?;
+    Ok(Affordance {
+        static_dir,
+        gripper_dir,
+        static_fingerprint,
+        gripper_fingerprint,
+    })
 }
 
 /// Stages that run at once report through the one callback in turn.
@@ -866,8 +908,9 @@ impl Runner<'_, '_> {
             inputs: Vec<String>,
         }
         let mut planned = Vec::new();
-        for method in [Method::Vapo, Method::LocalSac] {
-            for seed in 0..self.config.seeds {
+        // Seed by seed, so that the runs of a stopped experiment are pairs.
+        for &seed in self.config.seeds.as_slice() {
+            for method in [Method::Vapo, Method::LocalSac] {
                 let label = format!("{}-seed{seed}", method_name(method));
                 let mut config = template.clone();
                 config.method = method;
@@ -951,7 +994,7 @@ impl Runner<'_, '_> {
                     seeds.push((run.seed, evals, trained_steps(&run.dir)?, report.clone()));
                 }
             }
-            results.push(MethodResult::new(method, seeds));
+            results.push(MethodResult::new(method, seeds, steps));
         }
         let local_sac = results.pop().expect("two methods");
         let vapo = results.pop().expect("two methods");
@@ -1011,6 +1054,7 @@ impl Runner<'_, '_> {
         let (v, l) = (finals(&vapo, &runs)?, finals(&local_sac, &runs)?);
         let per_object = object_table(&v.iter().collect::<Vec<_>>(), &l.iter().collect::<Vec<_>>());
         let speed_up = speed_ups(&vapo, &local_sac);
+        let comparison = Comparison::new(&vapo, &local_sac);
         let mean =
             |m: &MethodResult| mean_curve(&m.curves.iter().map(Vec::as_slice).collect::<Vec<_>>());
         let standing = standing(&mean(&vapo), &mean(&local_sac));
@@ -1022,6 +1066,7 @@ impl Runner<'_, '_> {
             vapo,
             local_sac,
             speed_up,
+            comparison,
             standing,
             per_object,
             learning_curves: curves,
@@ -1105,6 +1150,7 @@ impl Runner<'_, '_> {
             episodes: drawer.evaluation_episodes,
             steps: drawer.steps,
             speed_up: speed_ups(&vapo, &local_sac),
+            comparison: Comparison::new(&vapo, &local_sac),
             vapo,
             local_sac,
             learning_curves: curves,

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
+use super::stats::{area_under_curve, bootstrap_mean, rank_test_lower, wilson, Interval, RankTest};
 use crate::eval::EvalReport;
 use crate::policy_run::EvalPoint;
 use crate::task::Method;
@@ -155,7 +156,7 @@ impl SpeedUp {
     }
 }
 
-/// One method on one lift claim.
+/// One method on one claim.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MethodResult {
     pub method: Method,
@@ -164,6 +165,17 @@ pub struct MethodResult {
     pub steps_trained: Vec<u64>,
     /// The final evaluation's success rate.
     pub success: Option<Spread>,
+    /// The final evaluations' episodes pooled over seeds: the success rate with its Wilson
+    /// 95 % interval, and (successes, episodes).
+    pub pooled: Option<Interval>,
+    pub pooled_counts: (usize, usize),
+    /// Per seed, the mean of its last three periodic evaluations: what a run ends with, less
+    /// at the mercy of one evaluation than its last checkpoint.
+    pub last_three: Option<Spread>,
+    /// The area under each seed's success curve to the budget, as a share of a curve at 1
+    /// throughout ([`area_under_curve`]): mean over seeds with a bootstrap 95 % interval.
+    pub area: Option<Interval>,
+    pub area_per_seed: Vec<f64>,
     /// Objects lifted at least once in the final evaluation.
     pub objects_lifted: Option<Spread>,
     pub steps_to: Vec<StepsToThreshold>,
@@ -171,19 +183,47 @@ pub struct MethodResult {
     pub curves: Vec<Vec<EvalPoint>>,
 }
 
+/// The seed of every bootstrap of a report, so that a report is the same each time.
+const BOOTSTRAP_SEED: u64 = 2022;
+
 impl MethodResult {
-    /// From each seed's periodic evaluations, trained steps and final evaluation.
-    pub fn new(method: Method, seeds: Vec<(u64, Vec<EvalPoint>, u64, EvalReport)>) -> Self {
+    /// From each seed's periodic evaluations, trained steps and final evaluation; `budget`
+    /// is the env steps each run was to train.
+    pub fn new(
+        method: Method,
+        seeds: Vec<(u64, Vec<EvalPoint>, u64, EvalReport)>,
+        budget: u64,
+    ) -> Self {
         let curves: Vec<(Vec<EvalPoint>, u64)> = seeds
             .iter()
             .map(|(_, evals, trained, _)| (evals.clone(), *trained))
             .collect();
         let finals: Vec<&EvalReport> = seeds.iter().map(|(.., report)| report).collect();
+        let pooled_counts = finals
+            .iter()
+            .fold((0, 0), |(k, n), r| (k + r.successes, n + r.episodes));
+        let last_three: Vec<f64> = curves
+            .iter()
+            .filter(|(evals, _)| !evals.is_empty())
+            .map(|(evals, _)| {
+                let tail = &evals[evals.len().saturating_sub(3)..];
+                tail.iter().map(|e| e.success_rate).sum::<f64>() / tail.len() as f64
+            })
+            .collect();
+        let area_per_seed: Vec<f64> = curves
+            .iter()
+            .filter_map(|(evals, _)| area_under_curve(evals, budget))
+            .collect();
         Self {
             method,
             seeds: seeds.iter().map(|(seed, ..)| *seed).collect(),
             steps_trained: curves.iter().map(|(_, t)| *t).collect(),
             success: Spread::of(&finals.iter().map(|r| r.success_rate).collect::<Vec<_>>()),
+            pooled: wilson(pooled_counts.0, pooled_counts.1),
+            pooled_counts,
+            last_three: Spread::of(&last_three),
+            area: bootstrap_mean(&area_per_seed, BOOTSTRAP_SEED),
+            area_per_seed,
             objects_lifted: Spread::of(
                 &finals
                     .iter()
@@ -195,6 +235,53 @@ impl MethodResult {
                 .map(|&t| StepsToThreshold::new(t, &curves))
                 .collect(),
             curves: curves.into_iter().map(|(evals, _)| evals).collect(),
+        }
+    }
+}
+
+/// The two methods tested against each other, paired by seed.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Per threshold, the exact one-sided rank test that VAPO reaches it in fewer env steps
+    /// than local-SAC, a seed that never reached it censored at its budget.
+    pub sooner: Vec<ThresholdTest>,
+    /// VAPO's area under the success curve less local-SAC's, seed by seed, with a bootstrap
+    /// 95 % interval over the seed pairs.
+    pub area_difference: Option<Interval>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ThresholdTest {
+    pub threshold: f64,
+    pub test: Option<RankTest>,
+}
+
+impl Comparison {
+    pub fn new(vapo: &MethodResult, local_sac: &MethodResult) -> Self {
+        let sooner = vapo
+            .steps_to
+            .iter()
+            .zip(&local_sac.steps_to)
+            .map(|(v, l)| ThresholdTest {
+                threshold: v.threshold,
+                test: rank_test_lower(&v.per_seed, &l.per_seed),
+            })
+            .collect();
+        let by_seed = |m: &MethodResult| -> std::collections::BTreeMap<u64, f64> {
+            m.seeds
+                .iter()
+                .copied()
+                .zip(m.area_per_seed.iter().copied())
+                .collect()
+        };
+        let local = by_seed(local_sac);
+        let differences: Vec<f64> = by_seed(vapo)
+            .iter()
+            .filter_map(|(seed, v)| local.get(seed).map(|l| v - l))
+            .collect();
+        Self {
+            sooner,
+            area_difference: bootstrap_mean(&differences, BOOTSTRAP_SEED),
         }
     }
 }
@@ -397,11 +484,53 @@ mod tests {
                 (0, curve(&[(0, 0.0), (100, 0.5)]), 120, a),
                 (1, curve(&[(0, 0.0), (100, 0.2)]), 130, b),
             ],
+            100,
         );
         let success = method.success.unwrap();
         assert_eq!((success.min, success.max), (1.0 / 6.0, 2.0 / 6.0));
         assert_eq!(method.objects_lifted.unwrap().mean, 1.0);
         assert_eq!(method.steps_to[0].per_seed, vec![Some(100), None]);
         assert_eq!(method.steps_trained, vec![120, 130]);
+        // Pooled: 3 of 12 episodes; the areas are a quarter and a tenth of the budget's.
+        assert_eq!(method.pooled_counts, (3, 12));
+        assert_eq!(method.pooled.unwrap().value, 0.25);
+        assert_eq!(method.area_per_seed, vec![0.25, 0.1]);
+        assert_eq!(method.last_three.unwrap().per_seed, vec![0.25, 0.1]);
+    }
+
+    #[test]
+    fn the_comparison_pairs_seeds_and_tests_each_threshold() {
+        let (a, b) = (report(&[("mug", 1, 2)]), report(&[("mug", 0, 2)]));
+        let run = |seed, curve_points: &[(u64, f64)], r: &EvalReport| {
+            (seed, curve(curve_points), 100, r.clone())
+        };
+        let vapo = MethodResult::new(
+            Method::Vapo,
+            vec![
+                run(3, &[(0, 0.0), (50, 0.6), (100, 0.6)], &a),
+                run(4, &[(0, 0.0), (50, 0.5), (100, 0.7)], &a),
+            ],
+            100,
+        );
+        let local_sac = MethodResult::new(
+            Method::LocalSac,
+            vec![
+                run(4, &[(0, 0.0), (50, 0.0), (100, 0.5)], &b),
+                run(3, &[(0, 0.0), (50, 0.0), (100, 0.0)], &b),
+            ],
+            100,
+        );
+        let comparison = Comparison::new(&vapo, &local_sac);
+        // At 0.5: VAPO's 50, 50 against local-SAC's 100 and a censored seed.
+        let at_half = comparison.sooner[0].test.as_ref().unwrap();
+        assert_eq!(at_half.u, 4.0);
+        assert!((at_half.p_one_sided - 1.0 / 6.0).abs() < 1e-12);
+        // Seed 3: 0.45 - 0.0; seed 4: 0.425 - 0.125.
+        let difference = comparison.area_difference.unwrap();
+        assert!(
+            (difference.value - (0.45 + 0.3) / 2.0).abs() < 1e-12,
+            "{difference:?}"
+        );
+        assert!(difference.low >= 0.3 - 1e-12 && difference.high <= 0.45 + 1e-12);
     }
 }

@@ -1,0 +1,262 @@
+//! The statistics of a comparison over seeds: Wilson intervals for success counted over
+//! episodes, percentile-bootstrap intervals for a mean over seeds, the area under a learning
+//! curve, and an exact one-sided rank test for "first reached sooner" where a seed that never
+//! reached the threshold is censored at its budget.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::policy_run::EvalPoint;
+
+/// The normal quantile of a two-sided 95 % interval.
+const Z_95: f64 = 1.959_963_984_540_054;
+
+/// Resamples of a bootstrap interval.
+pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
+
+/// A figure with its 95 % interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Interval {
+    pub value: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+impl Interval {
+    /// `0.55 [0.50, 0.60]`.
+    pub fn text(&self, decimals: usize) -> String {
+        format!(
+            "{:.decimals$} [{:.decimals$}, {:.decimals$}]",
+            self.value, self.low, self.high
+        )
+    }
+}
+
+/// The success rate of `successes` in `n` episodes with its Wilson score interval, which
+/// stays inside [0, 1] and keeps its coverage near 0 and 1, where the normal one does not.
+pub fn wilson(successes: usize, n: usize) -> Option<Interval> {
+    if n == 0 || successes > n {
+        return None;
+    }
+    let (none, all) = (successes == 0, successes == n);
+    let (k, n) = (successes as f64, n as f64);
+    let p = k / n;
+    let z2 = Z_95 * Z_95;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = Z_95 / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    // At 0 and at n the bound is 0 (or 1) exactly; rounding would leave it a hair off.
+    Some(Interval {
+        value: p,
+        low: if none { 0.0 } else { (centre - half).max(0.0) },
+        high: if all { 1.0 } else { (centre + half).min(1.0) },
+    })
+}
+
+/// The mean of `values` with a percentile-bootstrap 95 % interval over them (resampling
+/// seeds); the resamples follow `seed`, so the interval is the same on every run.
+pub fn bootstrap_mean(values: &[f64], seed: u64) -> Option<Interval> {
+    if values.is_empty() {
+        return None;
+    }
+    let mean = |v: &mut dyn Iterator<Item = f64>| v.sum::<f64>() / values.len() as f64;
+    let value = mean(&mut values.iter().copied());
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| mean(&mut (0..values.len()).map(|_| values[rng.random_range(0..values.len())])))
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let at = |q: f64| means[((q * (means.len() - 1) as f64).round()) as usize];
+    Some(Interval {
+        value,
+        low: at(0.025),
+        high: at(0.975),
+    })
+}
+
+/// The area under a learning curve to `budget` env steps, as a share of the area of a curve
+/// at 1 throughout: the trapezoids between evaluation points, the last point held to the
+/// budget. A run that learns sooner has the larger area at the same final success.
+pub fn area_under_curve(curve: &[EvalPoint], budget: u64) -> Option<f64> {
+    let points: Vec<(f64, f64)> = curve
+        .iter()
+        .filter(|p| p.step <= budget)
+        .map(|p| (p.step as f64, p.success_rate))
+        .collect();
+    if budget == 0 || points.is_empty() {
+        return None;
+    }
+    let mut area: f64 = points
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0) * (w[0].1 + w[1].1) / 2.0)
+        .sum();
+    let (last_step, last) = points[points.len() - 1];
+    area += (budget as f64 - last_step) * last;
+    Some(area / (budget as f64 - points[0].0).max(1.0))
+}
+
+/// The exact one-sided Mann-Whitney test that `a`'s values tend to be lower than `b`'s
+/// ("reached sooner"). `None` is a censored value, above every reached one and tied with
+/// the other censored ones (every run of a comparison trains the same budget). Ties count a
+/// half. The p-value is the share of the splits of the pooled values into groups of `a`'s and
+/// `b`'s sizes whose U is at least the observed one: exact, so valid for 5 seeds against 5.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RankTest {
+    /// Pairs (a, b) with a below b, ties a half.
+    pub u: f64,
+    /// Of `a.len() * b.len()` pairs.
+    pub pairs: usize,
+    pub p_one_sided: f64,
+}
+
+/// Above this many splits the test is not enumerated.
+const MAX_SPLITS: u64 = 5_000_000;
+
+pub fn rank_test_lower(a: &[Option<u64>], b: &[Option<u64>]) -> Option<RankTest> {
+    if a.is_empty() || b.is_empty() {
+        return None;
+    }
+    let splits = binomial((a.len() + b.len()) as u64, a.len() as u64)?;
+    if splits > MAX_SPLITS {
+        return None;
+    }
+    // Censored values as +infinity; Option's own order puts None first.
+    let key = |v: &Option<u64>| v.map_or(f64::INFINITY, |s| s as f64);
+    let u_of = |a: &[f64], b: &[f64]| -> f64 {
+        a.iter()
+            .flat_map(|x| b.iter().map(move |y| (x, y)))
+            .map(|(x, y)| match x.partial_cmp(y) {
+                Some(std::cmp::Ordering::Less) => 1.0,
+                Some(std::cmp::Ordering::Equal) => 0.5,
+                _ => 0.0,
+            })
+            .sum()
+    };
+    let (a_values, b_values): (Vec<f64>, Vec<f64>) =
+        (a.iter().map(key).collect(), b.iter().map(key).collect());
+    let observed = u_of(&a_values, &b_values);
+    let pooled: Vec<f64> = a_values.iter().chain(&b_values).copied().collect();
+    let (mut at_least, mut total) = (0u64, 0u64);
+    for_each_subset(pooled.len(), a.len(), &mut |chosen| {
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for (i, v) in pooled.iter().enumerate() {
+            if chosen[i] {
+                x.push(*v)
+            } else {
+                y.push(*v)
+            }
+        }
+        total += 1;
+        // U takes half-integer values: compare with a margin far below a half.
+        if u_of(&x, &y) >= observed - 1e-9 {
+            at_least += 1;
+        }
+    });
+    Some(RankTest {
+        u: observed,
+        pairs: a.len() * b.len(),
+        p_one_sided: at_least as f64 / total as f64,
+    })
+}
+
+fn binomial(n: u64, k: u64) -> Option<u64> {
+    (0..k.min(n - k)).try_fold(1u64, |acc, i| acc.checked_mul(n - i).map(|v| v / (i + 1)))
+}
+
+/// Calls `f` with every choice of `k` of `n` items (a mask).
+fn for_each_subset(n: usize, k: usize, f: &mut dyn FnMut(&[bool])) {
+    fn recurse(i: usize, left: usize, mask: &mut Vec<bool>, f: &mut dyn FnMut(&[bool])) {
+        if left == 0 {
+            f(mask);
+            return;
+        }
+        if mask.len() - i < left {
+            return;
+        }
+        mask[i] = true;
+        recurse(i + 1, left - 1, mask, f);
+        mask[i] = false;
+        recurse(i + 1, left, mask, f);
+    }
+    let mut mask = vec![false; n];
+    recurse(0, k, &mut mask, f);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_intervals_match_the_textbook_values_and_stay_in_zero_to_one() {
+        // 117 of 180: 0.650 [0.578, 0.716] (Wilson).
+        let i = wilson(117, 180).unwrap();
+        assert!((i.value - 0.65).abs() < 1e-12);
+        assert!(
+            (i.low - 0.5779).abs() < 5e-4 && (i.high - 0.7161).abs() < 5e-4,
+            "{i:?}"
+        );
+        let zero = wilson(0, 30).unwrap();
+        assert_eq!(zero.low, 0.0);
+        assert!((zero.high - 0.1135).abs() < 5e-4, "{zero:?}");
+        let all = wilson(30, 30).unwrap();
+        assert_eq!(all.high, 1.0);
+        assert!(wilson(0, 0).is_none() && wilson(4, 3).is_none());
+    }
+
+    #[test]
+    fn a_bootstrap_interval_holds_the_mean_is_seeded_and_narrows_with_agreeing_seeds() {
+        let spread = [0.2, 0.4, 0.6, 0.8, 0.5];
+        let i = bootstrap_mean(&spread, 7).unwrap();
+        assert!((i.value - 0.5).abs() < 1e-12);
+        assert!(i.low < 0.5 && i.high > 0.5 && i.low >= 0.2 && i.high <= 0.8);
+        assert_eq!(bootstrap_mean(&spread, 7), Some(i));
+        let close = bootstrap_mean(&[0.49, 0.5, 0.51, 0.5, 0.5], 7).unwrap();
+        assert!(close.high - close.low < (i.high - i.low) / 10.0);
+        let one = bootstrap_mean(&[0.3], 1).unwrap();
+        assert_eq!((one.low, one.high), (0.3, 0.3));
+        assert!(bootstrap_mean(&[], 1).is_none());
+    }
+
+    fn point(step: u64, success_rate: f64) -> EvalPoint {
+        EvalPoint {
+            step,
+            episode: 0,
+            success_rate,
+            approach_failures: 0,
+        }
+    }
+
+    #[test]
+    fn the_area_under_a_curve_rewards_learning_sooner() {
+        let late = [point(0, 0.0), point(50, 0.0), point(100, 1.0)];
+        let soon = [point(0, 0.0), point(50, 1.0), point(100, 1.0)];
+        assert!((area_under_curve(&late, 100).unwrap() - 0.25).abs() < 1e-12);
+        assert!((area_under_curve(&soon, 100).unwrap() - 0.75).abs() < 1e-12);
+        // The last point is held to the budget; points past it are left out.
+        let held = [point(0, 0.0), point(50, 1.0)];
+        assert!((area_under_curve(&held, 100).unwrap() - 0.75).abs() < 1e-12);
+        assert!((area_under_curve(&soon, 50).unwrap() - 0.5).abs() < 1e-12);
+        assert!(area_under_curve(&[], 100).is_none());
+    }
+
+    #[test]
+    fn the_rank_test_is_exact_counts_censored_seeds_last_and_ties_a_half() {
+        // 5 against 5, every a below every b: the one most extreme split of 252.
+        let a: Vec<Option<u64>> = [1, 2, 3, 4, 5].map(Some).to_vec();
+        let b: Vec<Option<u64>> = [6, 7, 8, 9, 10].map(Some).to_vec();
+        let t = rank_test_lower(&a, &b).unwrap();
+        assert_eq!((t.u, t.pairs), (25.0, 25));
+        assert!((t.p_one_sided - 1.0 / 252.0).abs() < 1e-12);
+        // The other way round, every split is at least as extreme.
+        assert_eq!(rank_test_lower(&b, &a).unwrap().p_one_sided, 1.0);
+        // 2 against 2 can do no better than 1/6.
+        let t = rank_test_lower(&[Some(1), Some(2)], &[Some(3), Some(4)]).unwrap();
+        assert!((t.p_one_sided - 1.0 / 6.0).abs() < 1e-12);
+        // A censored seed ranks after every reached one, and two censored ones tie.
+        let t = rank_test_lower(&[Some(9_000), None], &[None, None]).unwrap();
+        assert_eq!(t.u, 2.0 + 0.5 + 0.5);
+        let t = rank_test_lower(&[Some(30_000)], &[None]).unwrap();
+        assert_eq!(t.u, 1.0);
+        assert!(rank_test_lower(&[], &[Some(1)]).is_none());
+    }
+}

@@ -32,10 +32,9 @@ impl ConfigArgs {
                 let (key, value) = item
                     .split_once('=')
                     .ok_or_else(|| anyhow!("--set expects key=value, got '{item}'"))?;
-                Ok((
-                    key.trim().to_string(),
-                    vapo_sim::config::parse_value(value.trim()),
-                ))
+                let value = vapo_sim::config::parse_value(value.trim())
+                    .map_err(|e| anyhow!("--set {}: {e}", key.trim()))?;
+                Ok((key.trim().to_string(), value))
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(vapo_sim::config::load_onto(
@@ -64,6 +63,7 @@ mod tests {
     use vapo_affordance::labels::LabelConfig;
     use vapo_affordance::model::DeviceChoice;
     use vapo_affordance::run::RunConfig;
+    use vapo_agent::experiment::{ExperimentConfig, Scale};
     use vapo_agent::policy_run::PolicyConfig;
     use vapo_agent::tidy::TidyConfig;
     use vapo_agent::{ActionSpec, ObsSpec, Trainer};
@@ -256,6 +256,19 @@ mod tests {
             let (item, loaded) = mutated(&tidy, &keys_of(&tidy), choice);
             let problem = loaded.ok().and_then(|cfg| cfg.validate().err()).map(|e| e.to_string());
             prop_assert!(names_field(&item, problem.as_deref()), "{item}: {problem:?}");
+        }
+
+        #[test]
+        fn extreme_experiment_settings_give_a_clean_error_naming_the_field(
+            choice in (0usize..1000, 0usize..1000, 0usize..1000)
+        ) {
+            for scale in [Scale::Cpu, Scale::Paper] {
+                let experiment = ExperimentConfig::preset(scale);
+                let (item, loaded) = mutated(&experiment, &keys_of(&experiment), choice);
+                let problem =
+                    loaded.ok().and_then(|cfg| cfg.validate().err()).map(|e| e.to_string());
+                prop_assert!(names_field(&item, problem.as_deref()), "{item}: {problem:?}");
+            }
         }
     }
 }

@@ -42,7 +42,8 @@ pub struct RolloutArgs {
     /// The episode's seed (as `reset(seed=...)` in Python).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Actions, a float64 .npy of shape (steps, action_dim), applied until the episode ends.
+    /// Actions, a float64 or float32 .npy of shape (steps, action_dim), applied until the
+    /// episode ends.
     #[arg(long)]
     actions: std::path::PathBuf,
     #[command(flatten)]
@@ -104,12 +105,31 @@ fn fk(joints: &[f64], json: bool) -> Result<()> {
     Ok(())
 }
 
+/// A (steps, action_dim) array of float64, or of float32 (numpy's other common float), as f64.
+fn read_actions(path: &std::path::Path) -> Result<ndarray::Array2<f64>> {
+    let expected = || {
+        format!(
+            "reading actions {}: expected a 2-D float64 or float32 .npy of shape (steps, \
+             action_dim)",
+            path.display()
+        )
+    };
+    match ndarray_npy::read_npy::<_, ndarray::Array2<f64>>(path) {
+        Ok(actions) => Ok(actions),
+        Err(ndarray_npy::ReadNpyError::WrongDescriptor(_)) => {
+            let actions: ndarray::Array2<f32> =
+                ndarray_npy::read_npy(path).with_context(expected)?;
+            Ok(actions.mapv(f64::from))
+        }
+        Err(e) => Err(anyhow::Error::new(e).context(expected())),
+    }
+}
+
 /// `obs_sha256`: SHA-256 over the observations of the reset and of every step, each as its
 /// arrays in name order (`vapo_sim::observation::obs_arrays`), little-endian bytes.
 fn rollout(args: RolloutArgs) -> Result<()> {
     let cfg: EnvConfig = args.config.load()?;
-    let actions: ndarray::Array2<f64> = ndarray_npy::read_npy(&args.actions)
-        .with_context(|| format!("reading actions {}", args.actions.display()))?;
+    let actions = read_actions(&args.actions)?;
     let mut env = Env::new(cfg)?;
     let mode = env.config().action_mode();
     let mut hasher = Sha256::new();

@@ -144,6 +144,81 @@ fn rollout_reads_actions_saved_in_fortran_order_as_those_in_c_order() {
     assert_eq!(digests[0], digests[1]);
 }
 
+/// A C-order `.npy` of `rows` with the dtype descriptor `descr` and the bytes of each value.
+fn npy_of(descr: &str, rows: usize, cols: usize, values: Vec<u8>) -> Vec<u8> {
+    let mut header =
+        format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((header.len() as u16).to_le_bytes());
+    bytes.extend(header.as_bytes());
+    bytes.extend(values);
+    bytes
+}
+
+#[test]
+fn rollout_reads_float32_actions_as_their_float64_values_and_refuses_other_dtypes_by_file() {
+    let dir = tempfile::tempdir().unwrap();
+    // Values a float32 holds exactly, so both files are the same actions.
+    let rows = [[0.25, -0.5, 0.125, 0.0, 1.0], [0.5, 0.75, -0.25, 0.5, -1.0]];
+    let values = || rows.iter().flatten().copied();
+    let files = [
+        (
+            "f64",
+            npy_of("<f8", 2, 5, values().flat_map(f64::to_le_bytes).collect()),
+        ),
+        (
+            "f32",
+            npy_of(
+                "<f4",
+                2,
+                5,
+                values().flat_map(|v| (v as f32).to_le_bytes()).collect(),
+            ),
+        ),
+        (
+            "i64",
+            npy_of(
+                "<i8",
+                2,
+                5,
+                values().flat_map(|v| (v as i64).to_le_bytes()).collect(),
+            ),
+        ),
+    ];
+    let mut digests = Vec::new();
+    for (name, bytes) in files {
+        let file = dir.path().join(format!("{name}.npy"));
+        std::fs::write(&file, bytes).unwrap();
+        let out = run(&[
+            "sim",
+            "rollout",
+            "--actions",
+            file.to_str().unwrap(),
+            "--json",
+        ]);
+        if name == "i64" {
+            let message = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success());
+            assert!(
+                message.contains("i64.npy") && message.contains("float64 or float32"),
+                "{message}"
+            );
+        } else {
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            digests.push(last_json(&out)["obs_sha256"].clone());
+        }
+    }
+    assert_eq!(digests[0], digests[1]);
+}
+
 #[test]
 fn eval_refuses_zero_episodes_per_object_before_loading_anything() {
     let out = run(&[

@@ -94,6 +94,10 @@ fn values_out_of_range_are_refused_by_key_before_anything_is_written() {
         ),
         ("task.approach.hover_height=1000", "approach.hover_height"),
         ("env.physics.control_hz=0.001", "physics.control_hz"),
+        (
+            "task.max_policy_steps=18446744073709551615",
+            "task.max_policy_steps: '18446744073709551615' is out of range",
+        ),
     ] {
         refused(
             &[

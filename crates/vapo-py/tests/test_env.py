@@ -97,6 +97,10 @@ def test_bad_actions_are_value_errors_and_steps_out_of_turn_runtime_errors():
         env.step(np.zeros(7))
     with pytest.raises(ValueError, match="1-D"):
         env.step(np.zeros((1, 5)))
+    with pytest.raises(ValueError, match="real numbers, got dtype complex128"):
+        env.step(np.array([0, 0, 0, 0, 1.0 + 0.5j]))
+    with pytest.raises(ValueError, match="real numbers"):
+        env.step(["0", "0", "0", "0", "1"])
     env.step(np.array([0, 0, 0, 0, 1.0]))
     env.step(np.array([0, 0, 0, 0, 1.0]))
     with pytest.raises(RuntimeError, match="episode ended"):
@@ -122,3 +126,15 @@ def test_render_is_the_static_camera_and_gymnasium_make_finds_the_registered_env
     registered = gym.make("vapo/Drawer-v0", cameras=("gripper",))
     assert registered.unwrapped.task == "drawer"
     assert registered.action_space.shape == (7,)
+
+
+def test_bad_seeds_and_a_camera_named_twice_are_value_errors():
+    env = vapo.make("lift")
+    for seed in (-1, 2**64, 1.5, "3", True):
+        with pytest.raises(ValueError, match="seed must be"):
+            env.reset(seed=seed)
+    env.reset(seed=2**64 - 1)
+    with pytest.raises(ValueError, match="'gripper' more than once"):
+        vapo.make("lift", cameras=("gripper", "gripper"))
+    with pytest.raises(ValueError, match="more than once"):
+        vapo.make_vec(2, "lift", cameras=("static", "gripper", "static"))

@@ -100,3 +100,17 @@ def test_gymnasium_make_vec_uses_the_threaded_vector_env():
     assert isinstance(envs.unwrapped, vapo.VapoVectorEnv)
     obs, _ = envs.reset(seed=0)
     assert obs["rgb_gripper"].shape == (2, 64, 64, 3)
+
+
+def test_a_step_before_reset_is_a_runtime_error_and_bad_seeds_value_errors():
+    envs = vapo.make_vec(2, "lift")
+    with pytest.raises(RuntimeError, match="before reset"):
+        envs.step(np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="seed must be"):
+        envs.reset(seed=[0, -1])
+    with pytest.raises(ValueError, match="seed must be"):
+        envs.reset(seed=-5)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="real numbers"):
+        envs.step(np.zeros((2, 5), dtype=np.complex64))
+    envs.step(np.zeros((2, 5)))

@@ -27,6 +27,12 @@ pub enum ConfigError {
     EmptyKey { key: String },
     #[error("override '{key}': '{part}' is not a table")]
     NotATable { key: String, part: String },
+    #[error(
+        "'{text}' is out of range: a setting's whole numbers go from {} to {}",
+        i64::MIN,
+        i64::MAX
+    )]
+    OutOfRange { text: String },
     /// The layered table does not fit the typed config (unknown key, wrong type).
     #[error("config ({source_name}): {message}")]
     Invalid {
@@ -70,12 +76,27 @@ pub fn load_onto<T: DeserializeOwned + Serialize>(
 
 /// The value of an override written as text: TOML (`8`, `[1, 2]`, `true`, `"a"`), or a bare
 /// word that is not valid TOML (e.g. `seen`), taken as a string.
-pub fn parse_value(text: &str) -> toml::Value {
-    format!("v = {text}")
+/// A whole number TOML cannot hold (beyond 64 signed bits) is an error, not a string that
+/// would then be refused as "a string".
+pub fn parse_value(text: &str) -> Result<toml::Value, ConfigError> {
+    if let Some(value) = format!("v = {text}")
         .parse::<toml::Table>()
         .ok()
         .and_then(|mut t| t.remove("v"))
-        .unwrap_or_else(|| toml::Value::String(text.to_string()))
+    {
+        return Ok(value);
+    }
+    let digits: String = text
+        .strip_prefix(['+', '-'])
+        .unwrap_or(text)
+        .chars()
+        .filter(|&c| c != '_')
+        .collect();
+    let whole = !digits.is_empty() && digits.chars().all(|c| c.is_ascii_digit());
+    if whole && text.replace('_', "").parse::<i64>().is_err() {
+        return Err(ConfigError::OutOfRange { text: text.into() });
+    }
+    Ok(toml::Value::String(text.to_string()))
 }
 
 fn merge(base: &mut toml::Table, other: toml::Table) {
@@ -128,8 +149,33 @@ mod tests {
     fn overrides(pairs: &[(&str, &str)]) -> Vec<(String, toml::Value)> {
         pairs
             .iter()
-            .map(|(k, v)| (k.to_string(), parse_value(v)))
+            .map(|(k, v)| (k.to_string(), parse_value(v).unwrap()))
             .collect()
+    }
+
+    #[test]
+    fn a_whole_number_beyond_64_bits_is_out_of_range_and_words_stay_strings() {
+        for text in [
+            "18446744073709551615",
+            "-9223372036854775809",
+            "1_000_000_000_000_000_000_000",
+        ] {
+            let err = parse_value(text).unwrap_err().to_string();
+            assert!(err.contains("out of range") && err.contains(text), "{err}");
+        }
+        assert_eq!(
+            parse_value("9223372036854775807").unwrap(),
+            toml::Value::Integer(i64::MAX)
+        );
+        assert_eq!(parse_value("1_000").unwrap(), toml::Value::Integer(1000));
+        assert_eq!(
+            parse_value("seen").unwrap(),
+            toml::Value::String("seen".into())
+        );
+        assert_eq!(
+            parse_value("007").unwrap(),
+            toml::Value::String("007".into())
+        );
     }
 
     #[test]

@@ -12,10 +12,35 @@ from . import _core
 
 
 def checked_arguments(render_mode: str | None, cameras: Iterable[str]) -> list[str]:
-    """Refuses an unknown render mode; the camera names as a list (one name alone too)."""
+    """Refuses an unknown render mode and a camera named twice; the camera names as a list
+    (one name alone too)."""
     if render_mode not in (None, "rgb_array"):
         raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-    return [cameras] if isinstance(cameras, str) else list(cameras)
+    names = [cameras] if isinstance(cameras, str) else list(cameras)
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise ValueError(f"cameras names {', '.join(map(repr, twice))} more than once: {names}")
+    return names
+
+
+def checked_seed(seed) -> int | None:
+    """A reset seed: None or a whole number from 0 (Rust seeds are unsigned)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be None or a whole number from 0, got {seed!r}")
+    if seed < 0 or seed >= 2**64:
+        raise ValueError(f"seed must be from 0 to 2**64 - 1, got {seed}")
+    return int(seed)
+
+
+def real_actions(actions) -> np.ndarray:
+    """``actions`` as float64; complex, boolean or non-numeric arrays are refused rather than
+    cast (a cast would drop the imaginary part, or read True as 1)."""
+    array = np.asarray(actions)
+    if array.dtype.kind not in "iuf":
+        raise ValueError(f"bad action: expected real numbers, got dtype {array.dtype}")
+    return array.astype(np.float64, copy=False)
 
 
 def spaces_of(core) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
@@ -80,13 +105,14 @@ class VapoEnv(gym.Env):
         return self._core.config_toml()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = checked_seed(seed)
         if seed is None:
             seed, self._first_seed = self._first_seed, None
         super().reset(seed=seed)
         return self._core.reset(seed)
 
     def step(self, action):
-        return self._core.step(np.asarray(action, dtype=np.float64))
+        return self._core.step(real_actions(action))
 
     def render(self):
         """The static camera's RGB image (H, W, 3) uint8 with ``render_mode="rgb_array"``."""

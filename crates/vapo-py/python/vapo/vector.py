@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from .env import checked_arguments, spaces_of
+from .env import checked_arguments, checked_seed, real_actions, spaces_of
 
 
 class VapoVectorEnv(gym.vector.VectorEnv):
@@ -52,6 +52,7 @@ class VapoVectorEnv(gym.vector.VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.render_mode = render_mode
         self._first_seed = seed
+        self._reset_once = False
         self.task = task
 
     @property
@@ -63,17 +64,21 @@ class VapoVectorEnv(gym.vector.VectorEnv):
             seed, self._first_seed = self._first_seed, None
         if seed is None:
             seeds = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [checked_seed(seed + i) for i in range(self.num_envs)]
         else:
-            seeds = [None if s is None else int(s) for s in seed]
+            seeds = [checked_seed(s) for s in seed]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
         super().reset(seed=seeds[0])
-        return self._core.reset(seeds)
+        observations = self._core.reset(seeds)
+        self._reset_once = True
+        return observations
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.float64)
+        if not self._reset_once:
+            raise RuntimeError("step() before reset(): call reset() first")
+        actions = real_actions(actions)
         if actions.ndim != 2:
             raise ValueError(
                 f"bad action: expected shape ({self.num_envs}, action_dim), got {actions.shape}"

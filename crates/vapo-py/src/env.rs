@@ -60,7 +60,7 @@ pub fn build_config(
 }
 
 /// A Python value as TOML: bool, int, float, str, a list or tuple of them, a dict of them.
-fn to_toml(value: &Bound<'_, PyAny>) -> Result<toml::Value, String> {
+pub fn to_toml(value: &Bound<'_, PyAny>) -> Result<toml::Value, String> {
     if value.is_instance_of::<PyBool>() {
         return Ok(toml::Value::Boolean(value.extract().expect("a bool")));
     }

@@ -1,6 +1,7 @@
 //! `vapo._core`: the Rust half of the `vapo` Python package (python/vapo). It holds the
 //! simulator envs (stepped with the GIL released; a vector of them in threads), readers of
-//! play data and labels that return numpy arrays, and the affordance detector. The Gymnasium
+//! play data and labels that return numpy arrays, the affordance detector, and the local task
+//! VAPO and local-SAC learn (detection, approach, affordance reward). The Gymnasium
 //! classes, spaces and seeding conventions live in Python over these.
 
 mod arrays;
@@ -8,6 +9,7 @@ mod data;
 mod detector;
 mod env;
 mod errors;
+mod local;
 mod vector;
 
 use pyo3::prelude::*;
@@ -17,6 +19,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::PyEnv>()?;
     m.add_class::<vector::PyVecEnv>()?;
     m.add_class::<detector::PyAffordanceDetector>()?;
+    m.add_class::<local::PyLocalEnv>()?;
     m.add_function(wrap_pyfunction!(env::env_config, m)?)?;
     m.add_function(wrap_pyfunction!(env::bench_rust, m)?)?;
     m.add_function(wrap_pyfunction!(data::read_episode, m)?)?;

@@ -1,0 +1,108 @@
+"""The local task VAPO and local-SAC learn, as a ``gymnasium.Env`` over ``vapo._core.LocalEnv``:
+a reset detects a target with the static affordance model and runs the model-based approach;
+a step is one local-policy step."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from . import _core
+from .env import checked_seed, real_actions
+
+
+class VapoLocalEnv(gym.Env):
+    """VAPO's local task (``method="vapo"``) or the local-SAC baseline's (``"local-sac"``) on
+    the lift (``task="lift"``, ``objects`` its selection) or the drawer.
+
+    Observations are what vapo's own learner sees: ``image``, uint8 (C, 64, 64) channels of
+    the gripper camera (RGB, depth quantised to 0..255 over the camera's range, and for VAPO
+    the gripper model's mask as 0 or 255), and ``state``, float32 (the robot values, and for
+    VAPO the distance to the target). The action is the local policy's in [-1, 1]: the
+    continuous components (4 for the lift, 6 for the drawer) then the gripper (> 0 open).
+    The reward is the configured one (``vapo train-policy``'s, keys of its ``--set`` as
+    keyword arguments, e.g. ``**{"task.reward.potential": False}``). ``info`` holds
+    ``success`` (and SB3's ``is_success``); a reset's ``failed_starts`` counts the scenes
+    whose approach failed before this one started.
+
+    ``reset(seed=s)`` starts the episode vapo's training loop starts from the same episode
+    seed; later unseeded resets draw their seeds from ``s``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        method: str = "vapo",
+        task: str = "lift",
+        static_model: str | None = None,
+        gripper_model: str | None = None,
+        objects: str | None = None,
+        seed: int | None = None,
+        config_file: str | None = None,
+        **config: Any,
+    ):
+        if static_model is None:
+            raise ValueError("static_model is required: a vapo train-affordance run folder")
+        self._core = _core.LocalEnv(
+            method, task, static_model, gripper_model, objects, config_file, config
+        )
+        spaces = self._core.spaces()
+        side = spaces["image_size"]
+        self.observation_space = gym.spaces.Dict(
+            {
+                "image": gym.spaces.Box(
+                    0, 255, (spaces["image_channels"], side, side), dtype=np.uint8
+                ),
+                "state": gym.spaces.Box(
+                    -np.inf, np.inf, (spaces["state_dim"],), dtype=np.float32
+                ),
+            }
+        )
+        self.action_space = gym.spaces.Box(
+            -1.0, 1.0, (spaces["action_dim"],), dtype=np.float32
+        )
+        self.method, self.task = method, task
+        self._first_seed = checked_seed(seed)
+
+    def config_toml(self) -> str:
+        """The resolved settings as TOML (what ``vapo train-policy --config`` reads)."""
+        return self._core.config_toml()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = checked_seed(seed)
+        if seed is None:
+            seed, self._first_seed = self._first_seed, None
+        super().reset(seed=seed)
+        episode_seed = seed if seed is not None else int(self.np_random.integers(0, 2**63))
+        return self._core.reset(episode_seed)
+
+    def step(self, action):
+        return self._core.step(real_actions(action))
+
+
+def local_rollout_digest(env: VapoLocalEnv, seed: int, actions) -> dict:
+    """Resets ``env`` with ``seed``, steps through ``actions`` until the episode ends, and
+    returns ``{"sha256", "steps"}`` over every observation's image bytes and float32 state
+    and every reward (float64), as ``vapo._core.LocalEnv.rollout_digest`` computes it in
+    Rust on the same env settings."""
+    hasher = hashlib.sha256()
+
+    def add(obs):
+        hasher.update(np.ascontiguousarray(obs["image"], dtype=np.uint8).tobytes())
+        hasher.update(np.asarray(obs["state"], dtype="<f4").tobytes())
+
+    obs, _ = env.reset(seed=seed)
+    add(obs)
+    steps = 0
+    for action in np.asarray(actions, dtype=np.float64):
+        obs, reward, terminated, truncated, _ = env.step(action)
+        add(obs)
+        hasher.update(np.float64(reward).astype("<f8").tobytes())
+        steps += 1
+        if terminated or truncated:
+            break
+    return {"sha256": hasher.hexdigest(), "steps": steps}

@@ -5,9 +5,9 @@ use crate::output::{progress, report};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use serde_json::json;
-use sha2::{Digest, Sha256};
 use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
+use vapo_sim::io::Sha256;
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::observation;
 use vapo_sim::oracle;
@@ -132,11 +132,11 @@ fn rollout(args: RolloutArgs) -> Result<()> {
     let actions = read_actions(&args.actions)?;
     let mut env = Env::new(cfg)?;
     let mode = env.config().action_mode();
-    let mut hasher = Sha256::new();
+    let mut hasher = Sha256::default();
     let mut hash = |obs: &vapo_sim::env::Obs| {
         let state = observation::robot_state_vector(&obs.robot);
         for array in observation::obs_arrays(obs, &state) {
-            hasher.update(array.le_bytes());
+            hasher.update(&array.le_bytes());
         }
     };
     hash(&env.reset(args.seed)?);
@@ -153,11 +153,7 @@ fn rollout(args: RolloutArgs) -> Result<()> {
             break;
         }
     }
-    let digest: String = hasher
-        .finalize()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    let digest = hasher.finish();
     report(
         args.json,
         &json!({

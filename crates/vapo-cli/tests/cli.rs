@@ -95,18 +95,6 @@ fn render_writes_images_and_calibration() {
 
 /// A float64 .npy of `rows` (each 5 values), in C or Fortran order.
 fn npy(rows: &[[f64; 5]], fortran_order: bool) -> Vec<u8> {
-    let order = if fortran_order { "True" } else { "False" };
-    let mut header = format!(
-        "{{'descr': '<f8', 'fortran_order': {order}, 'shape': ({}, 5), }}",
-        rows.len()
-    );
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-    bytes.extend((header.len() as u16).to_le_bytes());
-    bytes.extend(header.as_bytes());
     let values: Vec<f64> = if fortran_order {
         (0..5)
             .flat_map(|j| rows.iter().map(move |r| r[j]))
@@ -114,10 +102,8 @@ fn npy(rows: &[[f64; 5]], fortran_order: bool) -> Vec<u8> {
     } else {
         rows.iter().flatten().copied().collect()
     };
-    for v in values {
-        bytes.extend(v.to_le_bytes());
-    }
-    bytes
+    let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    npy_of("<f8", fortran_order, (rows.len(), 5), bytes)
 }
 
 #[test]
@@ -144,10 +130,12 @@ fn rollout_reads_actions_saved_in_fortran_order_as_those_in_c_order() {
     assert_eq!(digests[0], digests[1]);
 }
 
-/// A C-order `.npy` of `rows` with the dtype descriptor `descr` and the bytes of each value.
-fn npy_of(descr: &str, rows: usize, cols: usize, values: Vec<u8>) -> Vec<u8> {
+/// An `.npy` of `shape` with the dtype descriptor `descr`, the values' bytes as given.
+fn npy_of(descr: &str, fortran_order: bool, shape: (usize, usize), values: Vec<u8>) -> Vec<u8> {
+    let order = if fortran_order { "True" } else { "False" };
+    let (rows, cols) = shape;
     let mut header =
-        format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
+        format!("{{'descr': '{descr}', 'fortran_order': {order}, 'shape': ({rows}, {cols}), }}");
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
     }
@@ -168,14 +156,19 @@ fn rollout_reads_float32_actions_as_their_float64_values_and_refuses_other_dtype
     let files = [
         (
             "f64",
-            npy_of("<f8", 2, 5, values().flat_map(f64::to_le_bytes).collect()),
+            npy_of(
+                "<f8",
+                false,
+                (2, 5),
+                values().flat_map(f64::to_le_bytes).collect(),
+            ),
         ),
         (
             "f32",
             npy_of(
                 "<f4",
-                2,
-                5,
+                false,
+                (2, 5),
                 values().flat_map(|v| (v as f32).to_le_bytes()).collect(),
             ),
         ),
@@ -183,8 +176,8 @@ fn rollout_reads_float32_actions_as_their_float64_values_and_refuses_other_dtype
             "i64",
             npy_of(
                 "<i8",
-                2,
-                5,
+                false,
+                (2, 5),
                 values().flat_map(|v| (v as i64).to_le_bytes()).collect(),
             ),
         ),

@@ -12,13 +12,13 @@ use numpy::PyReadonlyArrayDyn;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use sha2::{Digest, Sha256};
 use std::path::PathBuf;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::policy_run::{build_env, Models, PolicyConfig};
 use vapo_agent::task::{Method, TrainingTask};
 use vapo_agent::{ActionSpec, Environment, Gripper, HybridAction, ObsSpec, Observation};
 use vapo_sim::env::TaskKind;
+use vapo_sim::io::Sha256;
 
 /// The task, whether an episode is running, and its specs.
 pub struct Local {
@@ -234,12 +234,12 @@ impl PyLocalEnv {
             return Err(PyValueError::new_err("actions must be (steps, action_dim)"));
         }
         let local = self.inner.get();
-        let mut hasher = Sha256::new();
+        let mut hasher = Sha256::default();
         let hash_obs = |hasher: &mut Sha256, obs: &Observation| {
             hasher.update(&obs.images);
             obs.state
                 .iter()
-                .for_each(|v| hasher.update(v.to_le_bytes()));
+                .for_each(|v| hasher.update(&v.to_le_bytes()));
         };
         hash_obs(&mut hasher, &local.reset(seed)?);
         let mut steps = 0;
@@ -247,17 +247,12 @@ impl PyLocalEnv {
             let values: Vec<f64> = row.iter().copied().collect();
             let (obs, reward, terminated, truncated, _) = local.step(&values)?;
             hash_obs(&mut hasher, &obs);
-            hasher.update(reward.to_le_bytes());
+            hasher.update(&reward.to_le_bytes());
             steps += 1;
             if terminated || truncated {
                 break;
             }
         }
-        let digest: String = hasher
-            .finalize()
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
-        Ok((digest, steps))
+        Ok((hasher.finish(), steps))
     }
 }

@@ -29,7 +29,7 @@ def test_the_registered_local_tasks_pass_gymnasium_s_checker_with_vapo_s_observa
         assert env.action_space.shape == (action_dim,)
         check_env(env, skip_render_check=True)
     # The preset's reward, as vapo train-policy's.
-    assert "potential = true" in gym.make("vapo/VapoLift-v0", **MODELS).unwrapped.config_toml()
+    assert "potential = true" in gym.make("vapo/VapoLift-v0", **MODELS).unwrapped.config_toml
 
 
 def test_the_python_env_steps_exactly_as_the_rust_loop_from_the_same_seed():

@@ -68,6 +68,7 @@ class VapoLocalEnv(gym.Env):
         self.method, self.task = method, task
         self._first_seed = checked_seed(seed)
 
+    @property
     def config_toml(self) -> str:
         """The resolved settings as TOML (what ``vapo train-policy --config`` reads)."""
         return self._core.config_toml()

@@ -41,9 +41,10 @@ pub const MAX_BUFFER_SIZE: usize = 10_000_000;
 /// The most weights `hidden_dim² × layers` of one D2RL trunk (256 MiB of f32).
 const MAX_TRUNK_WEIGHTS: usize = 1 << 26;
 
-/// SAC's settings. Defaults are the paper's and the authors' code's, except the encoder
-/// layout and the batch size, whose defaults are the CPU layout ([`SacConfig::paper`] has the
-/// paper's).
+/// SAC's settings. Defaults are the paper's and the authors' code's, except the CPU layout:
+/// one shared encoder, trunks of 128, batch 64 and an update every second step, a step 0.25x
+/// the cost of the paper's widths on a CPU core, learning as fast per step within the seeds'
+/// spread (docs/agent.md, "Cost of a step"). [`SacConfig::paper`] has the paper's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SacConfig {
@@ -95,12 +96,12 @@ impl Default for SacConfig {
             alpha_learning_rate: 3e-4,
             initial_alpha: 0.01,
             target_entropy: None,
-            batch_size: 128,
+            batch_size: 64,
             buffer_size: 100_000,
             learning_starts: 1000,
             gradient_steps: 1,
-            update_every: 1,
-            hidden_dim: 256,
+            update_every: 2,
+            hidden_dim: 128,
             layers: 4,
             latent_dim: 16,
             encoder: EncoderLayout::Shared,
@@ -112,11 +113,13 @@ impl Default for SacConfig {
 }
 
 impl SacConfig {
-    /// The paper's layout: separate encoders, batch 256, no augmentation of the depth and
-    /// mask (the authors crop RGB only; here no shift).
+    /// The paper's layout: separate encoders, trunks of 256, batch 256, an update every
+    /// step, no augmentation of the depth and mask (the authors crop RGB only; here no shift).
     pub fn paper() -> Self {
         Self {
             batch_size: 256,
+            hidden_dim: 256,
+            update_every: 1,
             encoder: EncoderLayout::Separate,
             shift_px: 0,
             ..Self::default()

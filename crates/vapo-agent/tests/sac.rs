@@ -6,12 +6,13 @@ use vapo_agent::pendulum::Pendulum;
 use vapo_agent::reach::ReachTarget;
 use vapo_agent::{evaluate, AgentError, EncoderLayout, Environment, Sac, SacConfig, Trainer};
 
-/// A small, fast configuration.
+/// A small, fast configuration, updating after every step (the tests' budgets count updates).
 fn small(layout: EncoderLayout) -> SacConfig {
     SacConfig {
         batch_size: 16,
         buffer_size: 2000,
         learning_starts: 60,
+        update_every: 1,
         hidden_dim: 32,
         layers: 2,
         encoder: layout,
@@ -196,6 +197,7 @@ fn the_state_path_learns_pendulum() {
         batch_size: 64,
         hidden_dim: 64,
         layers: 2,
+        update_every: 1,
         learning_starts: 500,
         actor_learning_rate: 1e-3,
         critic_learning_rate: 1e-3,
@@ -219,6 +221,7 @@ fn the_image_path_learns_to_reach_a_target_it_only_sees() {
         batch_size: 32,
         hidden_dim: 64,
         layers: 2,
+        update_every: 1,
         learning_starts: 200,
         actor_learning_rate: 1e-3,
         critic_learning_rate: 1e-3,

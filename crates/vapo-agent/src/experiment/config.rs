@@ -20,7 +20,7 @@ use crate::sac::SacConfig;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Scale {
-    /// Lift-seen with 2 seeds in a few hours on a 2-core CPU.
+    /// vapo's preset: 5 seeds of 30 000 steps, a claim's 10 runs in a few hours on 2 cores.
     Cpu,
     /// The paper's budget (400k policy steps, 3 seeds), for a machine with a GPU.
     Paper,
@@ -269,8 +269,9 @@ impl Default for ExperimentConfig {
 
 impl ExperimentConfig {
     /// The preset of a scale. `Cpu`: the affordance recipe of docs/affordance.md (C-decay4),
-    /// 12k policy steps, 2 seeds. `Paper`: the same play data and models (already above the
-    /// paper's ~100k images), the paper's SAC layout, 400k steps, 3 seeds.
+    /// the policy preset ([`PolicyConfig::default`]), 30k policy steps, 5 seeds, 90 final
+    /// episodes. `Paper`: the same play data and models (already above the paper's ~100k
+    /// images), the paper's protocol and SAC layout, 400k steps, 3 seeds.
     pub fn preset(scale: Scale) -> Self {
         let play = |scenes, seed| {
             let mut collect = CollectConfig {

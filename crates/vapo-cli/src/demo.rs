@@ -231,10 +231,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
         },
     });
     let file = out.join("summary.json");
-    vapo_sim::io::write_atomic(&file, serde_json::to_string_pretty(&summary)?.as_bytes())
+    vapo_io::io::write_atomic(&file, serde_json::to_string_pretty(&summary)?.as_bytes())
         .with_context(|| format!("writing {}", file.display()))?;
     let report_file = out.join("report.md");
-    vapo_sim::io::write_atomic(&report_file, report_md(out, &summary).as_bytes())
+    vapo_io::io::write_atomic(&report_file, report_md(out, &summary).as_bytes())
         .with_context(|| format!("writing {}", report_file.display()))?;
     if args.json {
         report(true, &summary);
@@ -451,7 +451,7 @@ fn report_md(out: &Path, summary: &Value) -> String {
          unless `--pretrained` named others; the brief models above cannot yet find objects \
          from the static camera), one deterministic episode per object, the same scenes for \
          every row. A brief training shows the loop working, not the method's result; the \
-         shipped policy is a full run's (docs/results.md).\n\n\
+         shipped policy is a full run's (assets/pretrained/README.md).\n\n\
          | policy | seen objects | unseen objects |\n|---|---|---|\n",
         rel(&policy["pretrained"])
     ));

@@ -428,19 +428,19 @@ impl AffordanceModel {
     }
 
     /// Writes `weights_path` (must end in `.safetensors`), then the config next to it
-    /// (`.json`), each atomically ([`vapo_sim::io::write_atomic`]).
+    /// (`.json`), each atomically ([`vapo_io::io::write_atomic`]).
     pub fn save(&self, weights_path: &Path) -> Result<(), ModelError> {
         let config_path = config_path_of(weights_path)?;
         let config_json =
             serde_json::to_string_pretty(&self.config).expect("a model config always serialises");
         let named: Vec<(String, Tensor)> = self.var_store.variables().into_iter().collect();
         write_safetensors(&named, weights_path)?;
-        vapo_sim::io::write_atomic(&config_path, (config_json + "\n").as_bytes()).map_err(
-            |source| ModelError::Io {
+        vapo_io::io::write_atomic(&config_path, (config_json + "\n").as_bytes()).map_err(|source| {
+            ModelError::Io {
                 path: config_path.clone(),
                 source,
-            },
-        )
+            }
+        })
     }
 
     /// Loads a checkpoint written by [`save`](Self::save), checking that it was trained for

@@ -205,7 +205,7 @@ fn write_png(
     image
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|e| e.to_string())?;
-    vapo_sim::io::write_atomic(path, &png).map_err(|e| e.to_string())
+    vapo_io::io::write_atomic(path, &png).map_err(|e| e.to_string())
 }
 
 fn draw_panel(

@@ -27,7 +27,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::Device;
-use vapo_sim::lock::DirLock;
+use vapo_io::lock::DirLock;
 
 use crate::augment::Augmentation;
 use crate::camera::Camera;
@@ -177,8 +177,8 @@ impl DataInfo {
 /// compressed): per split its frame count, then per frame its episode, height, width,
 /// pixels, centre count and centres, integers as u64 and centres as f32, little-endian.
 pub fn frames_sha256(splits: &[&[LabelledFrame]]) -> String {
-    let mut hasher = vapo_sim::io::Sha256::default();
-    let count = |n: usize, hasher: &mut vapo_sim::io::Sha256| {
+    let mut hasher = vapo_io::io::Sha256::default();
+    let count = |n: usize, hasher: &mut vapo_io::io::Sha256| {
         hasher.update(&(n as u64).to_le_bytes());
     };
     for split in splits {
@@ -255,7 +255,7 @@ impl CheckpointFile {
             source,
         })?;
         let record = dir.join(CHECKPOINT_FILE);
-        vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy()).map_err(
+        vapo_io::io::check_sha256(&bytes, expected, &record.to_string_lossy()).map_err(
             |source| TrainError::Checksum {
                 path: path.clone(),
                 source,
@@ -340,7 +340,7 @@ impl TrainingRun {
         device: Device,
     ) -> Result<Self, TrainError> {
         config.validate()?;
-        vapo_sim::artifact::check_output(dir, vapo_sim::artifact::Artifact::AffordanceRun, &[])
+        vapo_io::artifact::check_output(dir, vapo_io::artifact::Artifact::AffordanceRun, &[])
             .map_err(|reason| TrainError::Run {
                 path: dir.to_path_buf(),
                 reason,
@@ -640,7 +640,7 @@ impl TrainingRun {
         };
         for name in checkpoint.files() {
             let path = self.dir.join(&name);
-            let digest = vapo_sim::io::sha256_file(&path)
+            let digest = vapo_io::io::sha256_file(&path)
                 .map_err(|source| TrainError::Io { path, source })?;
             checkpoint.sha256.insert(name, digest);
         }
@@ -658,7 +658,7 @@ impl TrainingRun {
     /// returned, not raised: the curves are a convenience).
     fn write_metrics(&self) -> Result<Option<String>, TrainError> {
         let csv_path = self.dir.join(METRICS_CSV);
-        vapo_sim::io::write_atomic(&csv_path, metrics_csv(&self.history).as_bytes()).map_err(
+        vapo_io::io::write_atomic(&csv_path, metrics_csv(&self.history).as_bytes()).map_err(
             |source| TrainError::Io {
                 path: csv_path.clone(),
                 source,
@@ -733,7 +733,7 @@ pub fn load_trained(
 /// The committed checkpoint of the run in `dir`; an error says what `dir` holds when it is
 /// no affordance run, or that no epoch has finished.
 fn finished_checkpoint(dir: &Path) -> Result<CheckpointFile, TrainError> {
-    use vapo_sim::artifact::{artifact_at, Artifact};
+    use vapo_io::artifact::{artifact_at, Artifact};
     let holds = match artifact_at(dir) {
         Some(Artifact::AffordanceRun) => None,
         Some(found) => Some(format!("holds {found}")),
@@ -813,7 +813,7 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<CheckpointFile>, TrainError
         ("model", &checkpoint.model),
         ("optimizer", &checkpoint.optimizer),
     ] {
-        if !vapo_sim::io::stays_inside(name) || name.contains('/') || name.contains('\\') {
+        if !vapo_io::io::stays_inside(name) || name.contains('/') || name.contains('\\') {
             return Err(TrainError::Run {
                 path,
                 reason: format!(
@@ -897,7 +897,7 @@ pub fn metrics_csv(history: &[EpochRecord]) -> String {
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TrainError> {
     let text = serde_json::to_string_pretty(value).expect("run records always serialise") + "\n";
-    vapo_sim::io::write_atomic(path, text.as_bytes()).map_err(|source| TrainError::Io {
+    vapo_io::io::write_atomic(path, text.as_bytes()).map_err(|source| TrainError::Io {
         path: path.to_path_buf(),
         source,
     })
@@ -1121,7 +1121,7 @@ mod tests {
         let mut names: Vec<String> = std::fs::read_dir(&resumed_dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .filter(|n| n != vapo_sim::lock::LOCK_FILE)
+            .filter(|n| n != vapo_io::lock::LOCK_FILE)
             .collect();
         names.sort();
         assert_eq!(
@@ -1223,7 +1223,7 @@ mod tests {
     fn rerecorded(dir: &Path) -> Vec<u8> {
         let mut checkpoint: CheckpointFile = read_json(&dir.join(CHECKPOINT_FILE)).unwrap();
         for name in checkpoint.files() {
-            let digest = vapo_sim::io::sha256_file(&dir.join(&name)).unwrap();
+            let digest = vapo_io::io::sha256_file(&dir.join(&name)).unwrap();
             checkpoint.sha256.insert(name, digest);
         }
         serde_json::to_vec_pretty(&checkpoint).unwrap()

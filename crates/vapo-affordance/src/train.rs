@@ -71,12 +71,12 @@ pub enum TrainError {
     #[error("{path}: {source}")]
     Checksum {
         path: PathBuf,
-        source: vapo_sim::io::ChecksumMismatch,
+        source: vapo_io::io::ChecksumMismatch,
     },
     #[error("writing the metrics plot {path}: {reason}")]
     Plot { path: PathBuf, reason: String },
     #[error(transparent)]
-    Lock(#[from] vapo_sim::lock::LockError),
+    Lock(#[from] vapo_io::lock::LockError),
 }
 
 /// Optimiser and loss settings.

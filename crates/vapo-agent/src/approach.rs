@@ -56,7 +56,7 @@ pub const MAX_STEPS_PER_LEG: usize = 100_000;
 
 impl ApproachConfig {
     pub fn validate(&self) -> Result<(), String> {
-        use vapo_sim::range::{above, closed, count};
+        use vapo_io::range::{above, closed, count};
         // Lengths in metres: within the robot's reach, so a unit mistake is caught here and
         // not as a failed approach.
         for (field, value) in [

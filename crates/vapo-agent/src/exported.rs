@@ -133,7 +133,7 @@ pub(crate) fn export(
         step,
         episodes,
         model_sha256,
-        sha256: vapo_sim::io::sha256_file(&weights)
+        sha256: vapo_io::io::sha256_file(&weights)
             .map_err(|e| run_error(&weights, e.to_string()))?,
     };
     let json = serde_json::to_vec_pretty(&record).expect("a policy record serialises");
@@ -176,7 +176,7 @@ impl ExportedPolicy {
         }
         let weights = dir.join(WEIGHTS_FILE);
         let bytes = std::fs::read(&weights).map_err(|e| run_error(&weights, e.to_string()))?;
-        vapo_sim::io::check_sha256(&bytes, &record.sha256, &record_path.to_string_lossy())
+        vapo_io::io::check_sha256(&bytes, &record.sha256, &record_path.to_string_lossy())
             .map_err(|e| run_error(&weights, e.to_string()))?;
         let env = crate::policy_run::build_env(&record.config, models)?;
         let mut sac = Sac::new(

@@ -23,9 +23,9 @@ use serde::{Deserialize, Serialize};
 use vapo_affordance::camera::Camera;
 use vapo_affordance::inference::AffordanceDetector;
 use vapo_affordance::plot::{write_seed_curves, SeedCurves};
+use vapo_io::lock::{DirLock, LockError};
 use vapo_sim::control::ActionMode;
 use vapo_sim::env::{Env, EnvConfig, LiftConfig, TaskKind};
-use vapo_sim::lock::{DirLock, LockError};
 use vapo_sim::objects;
 use vapo_sim::scene::SceneKind;
 
@@ -253,7 +253,7 @@ impl RunFile {
     fn read(dir: &Path) -> Result<Self, AgentError> {
         let path = dir.join(RUN_FILE);
         let text = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
-        use vapo_sim::artifact::{artifact_at, Artifact};
+        use vapo_io::artifact::{artifact_at, Artifact};
         if let Some(found) = artifact_at(dir).filter(|&a| a != Artifact::PolicyRun) {
             return Err(run_error(
                 dir,
@@ -422,7 +422,7 @@ impl PolicyRun {
     /// A new run in `dir`, which must not hold a run already.
     pub fn create(dir: &Path, config: PolicyConfig, models: Models) -> Result<Self, AgentError> {
         config.validate()?;
-        vapo_sim::artifact::check_output(dir, vapo_sim::artifact::Artifact::PolicyRun, &[])
+        vapo_io::artifact::check_output(dir, vapo_io::artifact::Artifact::PolicyRun, &[])
             .map_err(|reason| run_error(dir, reason))?;
         if dir.join(RUN_FILE).exists() {
             return Err(run_error(
@@ -723,19 +723,18 @@ impl PolicyRun {
         write(&self.dir.join(METRICS_FILE), metrics.as_bytes())?;
         let record_path = self.dir.join(CHECKPOINT_FILE);
         let run_path = self.dir.join(RUN_FILE);
-        let run_sha256 = vapo_sim::io::sha256_file(&run_path)
-            .map_err(|e| run_error(&run_path, e.to_string()))?;
+        let run_sha256 =
+            vapo_io::io::sha256_file(&run_path).map_err(|e| run_error(&run_path, e.to_string()))?;
         let record = CheckpointRecord {
             episodes,
             step: self.trainer.step(),
             file: name,
-            sha256: vapo_sim::io::sha256_file(&path)
-                .map_err(|e| run_error(&path, e.to_string()))?,
+            sha256: vapo_io::io::sha256_file(&path).map_err(|e| run_error(&path, e.to_string()))?,
             records_sha256: BTreeMap::from([
-                (EVALS_FILE.to_string(), vapo_sim::io::sha256_hex(&evals)),
+                (EVALS_FILE.to_string(), vapo_io::io::sha256_hex(&evals)),
                 (
                     METRICS_FILE.to_string(),
-                    vapo_sim::io::sha256_hex(metrics.as_bytes()),
+                    vapo_io::io::sha256_hex(metrics.as_bytes()),
                 ),
                 (RUN_FILE.to_string(), run_sha256),
             ]),
@@ -762,7 +761,7 @@ impl PolicyRun {
             let name = entry.file_name().to_string_lossy().into_owned();
             let trainer = name == UNRECORDED_CHECKPOINT
                 || (name.starts_with("checkpoint_") && name.ends_with(".safetensors"));
-            if (trainer && name != current) || vapo_sim::io::is_temporary(&name) {
+            if (trainer && name != current) || vapo_io::io::is_temporary(&name) {
                 std::fs::remove_file(entry.path())?;
             }
         }
@@ -1006,7 +1005,7 @@ fn read_record(path: &Path) -> Result<Option<CheckpointRecord>, AgentError> {
 fn committed_checkpoint(dir: &Path) -> Result<Option<(PathBuf, Checksums)>, AgentError> {
     let record_path = dir.join(CHECKPOINT_FILE);
     if let Some(record) = read_record(&record_path)? {
-        if !vapo_sim::io::stays_inside(&record.file) || record.file.contains(['/', '\\']) {
+        if !vapo_io::io::stays_inside(&record.file) || record.file.contains(['/', '\\']) {
             return Err(run_error(
                 &record_path,
                 format!(
@@ -1018,7 +1017,7 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<(PathBuf, Checksums)>, Agen
         }
         let path = dir.join(&record.file);
         let bytes = std::fs::read(&path).map_err(|e| run_error(&path, e.to_string()))?;
-        vapo_sim::io::check_sha256(&bytes, &record.sha256, &record_path.to_string_lossy())
+        vapo_io::io::check_sha256(&bytes, &record.sha256, &record_path.to_string_lossy())
             .map_err(|e| run_error(&path, e.to_string()))?;
         return Ok(Some((path, record.records_sha256)));
     }
@@ -1070,11 +1069,11 @@ fn checked_records(
             return Ok(());
         };
         let record = dir.join(CHECKPOINT_FILE);
-        match vapo_sim::io::check_sha256(bytes, expected, &record.to_string_lossy()) {
+        match vapo_io::io::check_sha256(bytes, expected, &record.to_string_lossy()) {
             Err(_)
                 if committed
                     .as_deref()
-                    .is_some_and(|c| vapo_sim::io::sha256_hex(c) == *expected) =>
+                    .is_some_and(|c| vapo_io::io::sha256_hex(c) == *expected) =>
             {
                 Ok(())
             }
@@ -1203,7 +1202,7 @@ pub fn build_task(
 }
 
 pub(crate) fn write(path: &Path, bytes: &[u8]) -> Result<(), AgentError> {
-    vapo_sim::io::write_atomic(path, bytes).map_err(|e| run_error(path, e.to_string()))
+    vapo_io::io::write_atomic(path, bytes).map_err(|e| run_error(path, e.to_string()))
 }
 
 pub(crate) fn run_error(path: &Path, reason: String) -> AgentError {

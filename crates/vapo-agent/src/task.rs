@@ -133,7 +133,7 @@ impl TaskConfig {
                 self.neighbourhood_radius
             ));
         }
-        vapo_sim::range::count("max_policy_steps", self.max_policy_steps, 1, 1_000_000)?;
+        vapo_io::range::count("max_policy_steps", self.max_policy_steps, 1, 1_000_000)?;
         Ok(())
     }
 

@@ -365,7 +365,7 @@ pub fn predict(args: PredictArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let detections_path = args.out.join("detections.json");
-    vapo_sim::io::write_atomic(
+    vapo_io::io::write_atomic(
         &detections_path,
         serde_json::to_string_pretty(&json!({ "camera": camera.to_string(), "scenes": scenes }))?
             .as_bytes(),

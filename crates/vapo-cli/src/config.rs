@@ -1,4 +1,4 @@
-//! The `--config FILE` and `--set key=value` options, layered by [`vapo_sim::config`].
+//! The `--config FILE` and `--set key=value` options, layered by [`vapo_io::config`].
 
 use anyhow::{anyhow, Result};
 use clap::Args;
@@ -32,12 +32,12 @@ impl ConfigArgs {
                 let (key, value) = item
                     .split_once('=')
                     .ok_or_else(|| anyhow!("--set expects key=value, got '{item}'"))?;
-                let value = vapo_sim::config::parse_value(value.trim())
+                let value = vapo_io::config::parse_value(value.trim())
                     .map_err(|e| anyhow!("--set {}: {e}", key.trim()))?;
                 Ok((key.trim().to_string(), value))
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(vapo_sim::config::load_onto(
+        Ok(vapo_io::config::load_onto(
             base,
             self.config.as_deref(),
             &overrides,

@@ -446,7 +446,7 @@ pub fn export(args: ExportPolicyArgs) -> Result<()> {
             "record": record.display().to_string(),
             "weights": weights.display().to_string(),
             "weights_bytes": bytes,
-            "weights_sha256": vapo_sim::io::sha256_file(&weights)?,
+            "weights_sha256": vapo_io::io::sha256_file(&weights)?,
         }),
     );
     Ok(())

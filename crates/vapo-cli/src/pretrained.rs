@@ -73,7 +73,7 @@ pub fn write(dir: &Path) -> Result<Pretrained> {
         let parent = path.parent().expect("an artefact file has a directory");
         std::fs::create_dir_all(parent)
             .with_context(|| format!("creating {}", parent.display()))?;
-        vapo_sim::io::write_atomic(&path, bytes)
+        vapo_io::io::write_atomic(&path, bytes)
             .with_context(|| format!("writing the shipped file {}", path.display()))?;
     }
     Pretrained::at(dir)

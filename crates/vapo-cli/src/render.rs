@@ -113,7 +113,7 @@ fn snapshot(cfg: EnvConfig, args: &RenderArgs) -> Result<()> {
         "convention": "OpenCV camera frame (x right, y down, z forward); depth = camera z in metres; pixel (row, col) covers [col, col+1) x [row, row+1)",
     });
     let path = args.out.join("cameras.json");
-    vapo_sim::io::write_atomic(&path, serde_json::to_string_pretty(&cameras)?.as_bytes())
+    vapo_io::io::write_atomic(&path, serde_json::to_string_pretty(&cameras)?.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     files.push(path.display().to_string());
     if !args.json {

@@ -199,7 +199,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     exported_policy_on(dir.path(), &run_dir, &evaluated);
 
     // Evaluations read a run beside other readers, never beside its training.
-    let reader = vapo_sim::lock::DirLock::share(&run_dir).unwrap();
+    let reader = vapo_io::lock::DirLock::share(&run_dir).unwrap();
     let beside_reader = eval_run(&run_dir);
     assert!(
         beside_reader.status.success(),
@@ -219,7 +219,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "{message}"
     );
     drop(reader);
-    let writer = vapo_sim::lock::DirLock::acquire(&run_dir).unwrap();
+    let writer = vapo_io::lock::DirLock::acquire(&run_dir).unwrap();
     let refused = eval_run(&run_dir);
     let message = String::from_utf8_lossy(&refused.stderr);
     assert!(

@@ -144,7 +144,48 @@ fn set(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), Con
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::EnvConfig;
+    use serde::Deserialize;
+
+    /// A nested config of the usual kind: defaults, denied unknown fields.
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct EnvConfig {
+        max_steps: usize,
+        scene: Scene,
+        physics: Physics,
+    }
+
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct Scene {
+        n_objects: usize,
+        objects: String,
+    }
+
+    impl Default for Scene {
+        fn default() -> Self {
+            Self {
+                n_objects: 5,
+                objects: "seen".into(),
+            }
+        }
+    }
+
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct Physics {
+        solver_iterations: usize,
+        control_hz: f64,
+    }
+
+    impl Default for Physics {
+        fn default() -> Self {
+            Self {
+                solver_iterations: 4,
+                control_hz: 20.0,
+            }
+        }
+    }
 
     fn overrides(pairs: &[(&str, &str)]) -> Vec<(String, toml::Value)> {
         pairs

@@ -236,7 +236,7 @@ pub fn take_tensor(stored: &mut BTreeMap<String, Tensor>, name: &str) -> Result<
 
 /// Writes named tensors as one safetensors file through a synced temporary file.
 pub fn write_safetensors(named: &[(String, Tensor)], path: &Path) -> Result<(), OptimError> {
-    vapo_sim::io::write_atomic_with(path, |tmp| {
+    vapo_io::io::write_atomic_with(path, |tmp| {
         Tensor::write_safetensors(named, tmp).map_err(std::io::Error::other)
     })
     .map_err(|source| OptimError::Io {

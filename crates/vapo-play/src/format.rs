@@ -96,7 +96,7 @@ pub enum FormatError {
     #[error("{path}: {source}")]
     Checksum {
         path: PathBuf,
-        source: vapo_sim::io::ChecksumMismatch,
+        source: vapo_io::io::ChecksumMismatch,
     },
 }
 
@@ -639,9 +639,9 @@ pub fn to_json_bytes<T: Serialize>(path: &Path, value: &T) -> Result<Vec<u8>, Fo
 }
 
 /// Writes `bytes` to a temporary sibling of `path`, syncs it and renames it over `path`
-/// ([`vapo_sim::io::write_atomic`]).
+/// ([`vapo_io::io::write_atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FormatError> {
-    vapo_sim::io::write_atomic(path, bytes).map_err(|e| FormatError::io(path, e))
+    vapo_io::io::write_atomic(path, bytes).map_err(|e| FormatError::io(path, e))
 }
 
 /// Removes temporaries a crashed writer left in `dir`; returns how many.
@@ -654,7 +654,7 @@ pub fn remove_stale_temporaries(dir: &Path) -> Result<usize, FormatError> {
     let mut removed = 0;
     for entry in entries {
         let entry = entry.map_err(|e| FormatError::io(dir, e))?;
-        if vapo_sim::io::is_temporary(&entry.file_name().to_string_lossy()) {
+        if vapo_io::io::is_temporary(&entry.file_name().to_string_lossy()) {
             std::fs::remove_file(entry.path()).map_err(|e| FormatError::io(&entry.path(), e))?;
             removed += 1;
         }
@@ -682,7 +682,7 @@ pub fn write_episode_files(
     let mut sha256 = BTreeMap::new();
     let mut write = |name: String, bytes: Vec<u8>| -> Result<(), FormatError> {
         write_atomic(&dir.join(&name), &bytes)?;
-        sha256.insert(name, vapo_sim::io::sha256_hex(&bytes));
+        sha256.insert(name, vapo_io::io::sha256_hex(&bytes));
         Ok(())
     };
     let file = episode_file(episode.index);

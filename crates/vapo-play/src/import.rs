@@ -33,7 +33,7 @@ use crate::format::{
     FormatError, Manifest, FORMAT_NAME, FORMAT_VERSION, MANIFEST_FILE,
 };
 use crate::reader::read_manifest;
-use vapo_sim::lock::{DirLock, LockError, LOCK_FILE};
+use vapo_io::lock::{DirLock, LockError, LOCK_FILE};
 
 pub const CALIBRATION_FILE: &str = "calibration.json";
 const ROBOT_CSV: &str = "robot.csv";
@@ -226,7 +226,7 @@ pub fn import(
 /// (hidden ones aside) by relative name and bytes, so that a rerun is known to be the same
 /// import by content, not by folder names.
 fn input_sha256(input: &Path, episode_dirs: &[PathBuf]) -> Result<String, ImportError> {
-    let mut hasher = vapo_sim::io::Sha256::default();
+    let mut hasher = vapo_io::io::Sha256::default();
     let mut add = |name: &str, path: &Path| -> Result<(), ImportError> {
         let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
         for part in [name.as_bytes(), bytes.as_slice()] {
@@ -275,7 +275,7 @@ fn check_output(out: &Path, fresh: &Manifest) -> Result<(), ImportError> {
     if same_import {
         return Ok(());
     }
-    let holds = vapo_sim::artifact::artifact_at(out).map_or_else(
+    let holds = vapo_io::artifact::artifact_at(out).map_or_else(
         || "is not empty".to_string(),
         |found| format!("holds {found}"),
     );

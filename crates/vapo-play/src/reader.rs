@@ -88,7 +88,7 @@ impl Dataset {
         let bytes = std::fs::read(&path).map_err(|e| FormatError::io(&path, e))?;
         if let Some(expected) = entry.sha256.get(file) {
             let record = self.dir.join(MANIFEST_FILE);
-            vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy())
+            vapo_io::io::check_sha256(&bytes, expected, &record.to_string_lossy())
                 .map_err(|source| FormatError::Checksum { path, source })?;
         }
         Ok(bytes)
@@ -194,7 +194,7 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, FormatError> {
             ("ground_truth", entry.ground_truth.as_ref()),
         ];
         for (field, name) in files {
-            if let Some(name) = name.filter(|n| !vapo_sim::io::stays_inside(n)) {
+            if let Some(name) = name.filter(|n| !vapo_io::io::stays_inside(n)) {
                 return Err(FormatError::invalid(
                     path,
                     &format!("episodes[{position}].{field}"),

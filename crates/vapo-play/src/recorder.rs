@@ -14,10 +14,10 @@ use std::time::Instant;
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use vapo_sim::artifact::{check_output, Artifact};
+use vapo_io::artifact::{check_output, Artifact};
+use vapo_io::lock::{DirLock, LockError};
 use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, EnvError, Obs, TaskKind};
-use vapo_sim::lock::{DirLock, LockError};
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::render::Frame;
 use vapo_sim::scene::SceneKind;
@@ -491,7 +491,7 @@ fn episode_on_disk(
             let bytes = std::fs::read(&path).map_err(|e| FormatError::io(&path, e))?;
             if let Some(expected) = recorded.get(file) {
                 let record = dir.join(MANIFEST_FILE);
-                vapo_sim::io::check_sha256(&bytes, expected, &record.to_string_lossy())
+                vapo_io::io::check_sha256(&bytes, expected, &record.to_string_lossy())
                     .map_err(|source| FormatError::Checksum { path, source })?;
             }
             contents.insert(file.clone(), bytes);
@@ -515,7 +515,7 @@ fn episode_on_disk(
         entry.seed = info.seed;
         entry.sha256 = contents
             .iter()
-            .map(|(file, bytes)| (file.clone(), vapo_sim::io::sha256_hex(bytes)))
+            .map(|(file, bytes)| (file.clone(), vapo_io::io::sha256_hex(bytes)))
             .collect();
         Ok(info)
     };

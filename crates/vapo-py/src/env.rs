@@ -56,7 +56,7 @@ pub fn build_config(
             pairs.push((key, value));
         }
     }
-    vapo_sim::config::load_onto(base, config_file.as_deref(), &pairs, "keyword arguments").py()
+    vapo_io::config::load_onto(base, config_file.as_deref(), &pairs, "keyword arguments").py()
 }
 
 /// A Python value as TOML: bool, int, float, str, a list or tuple of them, a dict of them.

@@ -17,8 +17,8 @@ use vapo_affordance::model::DeviceChoice;
 use vapo_agent::policy_run::{build_env, Models, PolicyConfig};
 use vapo_agent::task::{Method, TrainingTask};
 use vapo_agent::{ActionSpec, Environment, Gripper, HybridAction, ObsSpec, Observation};
+use vapo_io::io::Sha256;
 use vapo_sim::env::TaskKind;
-use vapo_sim::io::Sha256;
 
 /// The task, whether an episode is running, and its specs.
 pub struct Local {
@@ -131,7 +131,7 @@ impl PyLocalEnv {
                 pairs.push((key, value));
             }
         }
-        let mut config = vapo_sim::config::load_onto(
+        let mut config = vapo_io::config::load_onto(
             PolicyConfig::default().on_task(kind),
             config_file.as_deref(),
             &pairs,

@@ -251,7 +251,7 @@ impl Default for ControlConfig {
 impl ControlConfig {
     /// Checks every setting's range (`control.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::range::{above, interval};
+        use vapo_io::range::{above, interval};
         let w = &self.workspace;
         interval("control.workspace (min, max)", &w.min, &w.max, 5.0)?;
         above("control.max_rel_pos", self.max_rel_pos, 0.0, 1.0)?;

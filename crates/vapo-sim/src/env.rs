@@ -184,7 +184,7 @@ impl Default for EnvConfig {
 impl LiftConfig {
     /// Checks every setting's range (`lift.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::range::{above, closed, count};
+        use vapo_io::range::{above, closed, count};
         count("lift.close_steps", self.close_steps, 1, 1000)?;
         above("lift.lift_height", self.lift_height, 0.0, 1.0)?;
         closed("lift.hold_seconds", self.hold_seconds, 0.0, 60.0)?;
@@ -195,7 +195,7 @@ impl LiftConfig {
 impl EnvConfig {
     /// Checks the range of every numeric setting, naming the field; [`Env::new`] calls it.
     pub fn validate(&self) -> Result<(), EnvError> {
-        use crate::range::{above, count};
+        use vapo_io::range::{above, count};
         let config = EnvError::Config;
         self.physics.validate().map_err(config)?;
         self.scene.validate().map_err(config)?;

@@ -10,20 +10,15 @@
 //! the tidy-up bin's geometry), [`world`] (the rapier world), [`scene`], [`env`] (the
 //! Gymnasium-style API) and [`oracle`] (scripted ground-truth policies).
 
-pub mod artifact;
 pub mod bench;
 pub mod check;
-pub mod config;
 pub mod control;
 pub mod drawer;
 pub mod env;
-pub mod io;
-pub mod lock;
 pub mod math;
 pub mod objects;
 pub mod observation;
 pub mod oracle;
-pub mod range;
 pub mod render;
 pub mod robot;
 pub mod scene;

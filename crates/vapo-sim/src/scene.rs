@@ -72,7 +72,7 @@ impl Default for SceneConfig {
 impl SceneConfig {
     /// Checks every setting's range (`scene.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::range::{closed, count, interval, table_pose};
+        use vapo_io::range::{closed, count, interval, table_pose};
         count("scene.n_objects", self.n_objects, 0, 30)?;
         let [x0, x1, y0, y1] = self.region;
         interval("scene.region", &[x0, y0], &[x1, y1], 2.0)?;

@@ -38,7 +38,7 @@ impl Default for BinConfig {
 impl BinConfig {
     /// Checks every setting's range (`scene.bin.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::range::{above, table_pose};
+        use vapo_io::range::{above, table_pose};
         table_pose("scene.bin.pose", &self.pose)?;
         above("scene.bin.size[0]", self.size[0], 0.02, 1.0)?;
         above("scene.bin.size[1]", self.size[1], 0.02, 1.0)?;

@@ -81,7 +81,7 @@ pub const MAX_SUBSTEPS: usize = 1000;
 impl PhysicsConfig {
     /// Checks every setting's range (`physics.` prefixed field names).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::range::{above, closed, count};
+        use vapo_io::range::{above, closed, count};
         // Below 1 Hz one control step is thousands of physics steps, and a run looks hung.
         closed("physics.control_hz", self.control_hz, 1.0, 1000.0)?;
         // Above 20 kHz a control step costs minutes and a run looks hung.

@@ -87,7 +87,7 @@ pub enum LabelError {
     #[error(transparent)]
     Render(#[from] vapo_sim::render::RenderError),
     #[error(transparent)]
-    Lock(#[from] vapo_sim::lock::LockError),
+    Lock(#[from] vapo_io::lock::LockError),
     #[error("{}: {reason}", path.display())]
     Output { path: PathBuf, reason: String },
 }
@@ -168,14 +168,14 @@ where
         path: out_dir.to_path_buf(),
         reason,
     };
-    vapo_sim::artifact::check_output(
+    vapo_io::artifact::check_output(
         out_dir,
-        vapo_sim::artifact::Artifact::Labels,
+        vapo_io::artifact::Artifact::Labels,
         // `vapo label --viz` draws its pictures into `viz`.
         &[Camera::Static.name(), Camera::Gripper.name(), "viz"],
     )
     .map_err(refuse)?;
-    let _lock = vapo_sim::lock::DirLock::acquire(out_dir)?;
+    let _lock = vapo_io::lock::DirLock::acquire(out_dir)?;
     if out_dir.join(MANIFEST_FILE).is_file() {
         let existing = read_manifest(out_dir)?;
         if let (Some(was), Some(now)) = (&existing.play_sha256, &play_sha256) {
@@ -331,5 +331,5 @@ fn play_source_sha256(play: &Dataset) -> String {
         episodes: Vec::new(),
         ..play.manifest().clone()
     };
-    vapo_sim::io::sha256_hex(&serde_json::to_vec(&source).expect("a manifest serialises"))
+    vapo_io::io::sha256_hex(&serde_json::to_vec(&source).expect("a manifest serialises"))
 }

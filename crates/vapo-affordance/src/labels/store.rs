@@ -118,7 +118,7 @@ pub fn episode_path(dir: &Path, kind: Camera, episode: usize) -> PathBuf {
 
 /// Writes `bytes` through a temporary file renamed into place.
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LabelError> {
-    vapo_sim::io::write_atomic(path, bytes).map_err(|source| LabelError::Io {
+    vapo_io::io::write_atomic(path, bytes).map_err(|source| LabelError::Io {
         path: path.to_path_buf(),
         source,
     })

@@ -317,7 +317,7 @@ fn holds_work(path: &Path) -> Result<bool, ExperimentError> {
     for entry in std::fs::read_dir(path).map_err(io)? {
         let name = entry.map_err(io)?.file_name();
         let name = name.to_string_lossy();
-        if name != vapo_sim::lock::LOCK_FILE && !vapo_sim::io::is_temporary(&name) {
+        if name != vapo_io::lock::LOCK_FILE && !vapo_io::io::is_temporary(&name) {
             return Ok(true);
         }
     }
@@ -428,7 +428,7 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExperimentError> {
             source,
         })?;
     }
-    vapo_sim::io::write_atomic(path, bytes).map_err(|source| ExperimentError::Io {
+    vapo_io::io::write_atomic(path, bytes).map_err(|source| ExperimentError::Io {
         path: path.to_path_buf(),
         source,
     })

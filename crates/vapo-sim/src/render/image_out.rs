@@ -1,4 +1,4 @@
-//! PNG stills and GIF videos, encoded in memory and written with [`crate::io::write_atomic`],
+//! PNG stills and GIF videos, encoded in memory and written with [`vapo_io::io::write_atomic`],
 //! so a reader never sees a half-written file.
 
 use super::{check_len, RenderError};
@@ -215,7 +215,7 @@ impl Write for SharedBuffer {
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RenderError> {
-    crate::io::write_atomic(path, bytes).map_err(|source| RenderError::Io {
+    vapo_io::io::write_atomic(path, bytes).map_err(|source| RenderError::Io {
         path: path.to_path_buf(),
         source,
     })

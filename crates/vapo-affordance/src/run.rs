@@ -718,6 +718,26 @@ pub fn run_config(dir: &Path) -> Result<RunConfig, TrainError> {
     read_json::<RunFile>(&dir.join(RUN_FILE)).map(|run| run.config)
 }
 
+/// What a run directory says of itself: its settings, the data it trained on, and the epochs
+/// its committed checkpoint holds (0 before the first).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunRecord {
+    pub config: RunConfig,
+    pub data: DataInfo,
+    pub epochs_done: usize,
+}
+
+/// The record of the run in `dir`, its checkpoint checked as a resume checks it.
+pub fn run_record(dir: &Path) -> Result<RunRecord, TrainError> {
+    let run = read_json::<RunFile>(&dir.join(RUN_FILE))?;
+    let epochs_done = committed_checkpoint(dir)?.map_or(0, |c| c.epochs_done);
+    Ok(RunRecord {
+        config: run.config,
+        data: run.data,
+        epochs_done,
+    })
+}
+
 /// A finished (or partly trained) run's config and latest model, for evaluation and
 /// inference. Fails if no epoch has been checkpointed yet.
 pub fn load_trained(

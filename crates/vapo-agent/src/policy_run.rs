@@ -1140,6 +1140,14 @@ fn fresh_trainer(file: &RunFile, env: &TrainingTask) -> Result<Trainer, AgentErr
     )
 }
 
+/// The records that identify what a run in `dir` has trained: its settings, its evaluations
+/// and its metrics (a run trained further, or otherwise, differs in them).
+pub fn record_files(dir: &Path) -> Vec<PathBuf> {
+    [RUN_FILE, EVALS_FILE, METRICS_FILE]
+        .map(|name| dir.join(name))
+        .to_vec()
+}
+
 /// The training env of `config` with the affordance models of `models` loaded.
 pub fn build_env(config: &PolicyConfig, models: &Models) -> Result<TrainingTask, AgentError> {
     let device = config.sac.device.resolve()?;

@@ -35,7 +35,9 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 use vapo_affordance::camera::Camera;
 use vapo_affordance::labels::{self, label_play_data, read_split, Split};
-use vapo_affordance::run::{run_config, DataInfo, TrainingRun, CHECKPOINT_FILE, RUN_FILE};
+use vapo_affordance::run::{
+    run_config, run_record, DataInfo, TrainingRun, CHECKPOINT_FILE, RUN_FILE,
+};
 use vapo_play::reader::{read_manifest, Dataset};
 use vapo_play::recorder::{collect, CollectConfig};
 
@@ -52,7 +54,8 @@ pub use stages::{Action, Refusal, Reruns, StageRecord};
 use crate::compare::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
 use crate::policy_run::{
-    read_curve, recorded_setup, write_success_curves, EvalPoint, Models, PolicyConfig, PolicyRun,
+    read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models,
+    PolicyConfig, PolicyRun,
 };
 use crate::task::Method;
 use crate::AgentError;
@@ -467,26 +470,6 @@ pub fn method_name(method: Method) -> &'static str {
     }
 }
 
-/// Env steps a policy run has recorded (its metrics.csv's last episode; 0 without one).
-fn trained_steps(run: &Path) -> Result<u64, ExperimentError> {
-    let path = run.join("metrics.csv");
-    let text = match std::fs::read_to_string(&path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
-        Err(source) => return Err(ExperimentError::Io { path, source }),
-    };
-    let Some(last) = text.lines().skip(1).last() else {
-        return Ok(0);
-    };
-    last.split(',')
-        .next()
-        .and_then(|step| step.parse().ok())
-        .ok_or_else(|| ExperimentError::Record {
-            path,
-            reason: format!("the last row does not start with a step: {last:?}"),
-        })
-}
-
 /// One final evaluation of a policy run, into `file`: on the lift of the objects of
 /// `selection`, or (None) on `episodes_per_object` drawer scenes.
 struct Evaluation<'r> {
@@ -791,30 +774,21 @@ impl Runner<'_, '_> {
                         Found::Missing
                     });
                 }
-                let recorded = run_config(dir).map_err(|e| stage_error(name, e))?;
-                if !same_settings(&recorded, &stage.run) {
+                let record = run_record(dir).map_err(|e| stage_error(name, e))?;
+                if !same_settings(&record.config, &stage.run) {
                     return Ok(Found::Different("trained with other settings".into()));
                 }
-                let run_file: serde_json::Value = read_json(&run_path)?;
-                let recorded_source = run_file["data"]["source"].as_str().map(Path::new);
                 // An adopted run records its source as its command was given it.
-                let same_source = recorded_source.is_some_and(|s| {
-                    same_path(&experiment.join(s), labels_dir) || same_path(s, labels_dir)
-                });
+                let recorded = Path::new(&record.data.source);
+                let same_source = same_path(&experiment.join(recorded), labels_dir)
+                    || same_path(recorded, labels_dir);
                 if !same_source {
                     return Ok(Found::Different(format!(
                         "trained on {}, not {source}",
-                        run_file["data"]["source"]
+                        record.data.source
                     )));
                 }
-                let checkpoint = dir.join(CHECKPOINT_FILE);
-                let epochs = if checkpoint.exists() {
-                    let value: serde_json::Value = read_json(&checkpoint)?;
-                    value["epochs_done"].as_u64().unwrap_or(0) as usize
-                } else {
-                    0
-                };
-                Ok(if epochs >= stage.epochs {
+                Ok(if record.epochs_done >= stage.epochs {
                     Found::Complete
                 } else {
                     Found::Short
@@ -990,8 +964,11 @@ impl Runner<'_, '_> {
             let mut seeds = Vec::new();
             for (run, report) in runs.iter().zip(&reports) {
                 if run.method == method {
-                    let evals: Vec<EvalPoint> = read_json(&run.dir.join("evals.json"))?;
-                    seeds.push((run.seed, evals, trained_steps(&run.dir)?, report.clone()));
+                    let curve = read_curve(&run.dir).map_err(|e| ExperimentError::Record {
+                        path: run.dir.clone(),
+                        reason: e.to_string(),
+                    })?;
+                    seeds.push((run.seed, curve.evals, curve.steps, report.clone()));
                 }
             }
             results.push(MethodResult::new(method, seeds, steps));
@@ -1183,7 +1160,7 @@ fn policy_stage<'s>(
             let (recorded, recorded_models) = recorded_setup(dir).map_err(fail)?;
             // Its evaluations and metrics are checked against their checkpoint record before
             // any stage after it reads them.
-            read_curve(dir).map_err(fail)?;
+            let curve = read_curve(dir).map_err(fail)?;
             if !same_settings(&recorded, &config) {
                 return Ok(Found::Different("trained with other settings".into()));
             }
@@ -1197,7 +1174,7 @@ fn policy_stage<'s>(
                     "trained with other affordance models".into(),
                 ));
             }
-            Ok(if trained_steps(dir)? >= steps {
+            Ok(if curve.steps >= steps {
                 Found::Complete
             } else {
                 Found::Short
@@ -1231,9 +1208,7 @@ fn policy_stage<'s>(
         inputs,
         check: Box::new(check),
         run: Box::new(run),
-        identity: ["run.json", "evals.json", "metrics.csv"]
-            .map(|f| dir.join(f))
-            .to_vec(),
+        identity: record_files(dir),
     }
 }
 

@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::pendulum::Pendulum;
-use vapo_agent::{evaluate, Environment, SacConfig, Trainer};
+use vapo_agent::{mean_return, Environment, SacConfig, Trainer};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut steps, mut seed, mut json, mut threads) = (20_000u64, 0u64, false, 1i32);
@@ -50,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let wall_s = start.elapsed().as_secs_f64();
-    let (eval_return, _) = evaluate(&mut run.sac, &mut env, 10, seed)?;
+    let (eval_return, _) = mean_return(&mut run.sac, &mut env, 10, seed)?;
     let report = serde_json::json!({
         "steps": steps,
         "eval_return": eval_return,

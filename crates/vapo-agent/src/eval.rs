@@ -84,7 +84,7 @@ pub trait LocalPolicy {
 
 /// One evaluation episode from an observation of a freshly reset env: the approach, then
 /// `policy` until the episode ends. Some(success), or None when the approach failed.
-fn run_episode(
+fn evaluation_episode(
     task: &mut LocalTask,
     obs: Obs,
     choice: TargetChoice,
@@ -105,8 +105,9 @@ fn run_episode(
     }
 }
 
-/// The seed of evaluation episode `index`.
-fn episode_seed(seed: u64, index: usize) -> u64 {
+/// The scene seed of evaluation episode `index` (a stream apart from training's
+/// [`crate::run::episode_seed`]).
+fn scene_seed(seed: u64, index: usize) -> u64 {
     seed.wrapping_mul(1_000_003).wrapping_add(index as u64)
 }
 
@@ -154,7 +155,7 @@ pub fn evaluate(
     for (i, target) in objects.iter().enumerate() {
         let mut result = ObjectResult::new(&target.name, episodes_per_object);
         for k in 0..episodes_per_object {
-            let episode_seed = episode_seed(seed, i * episodes_per_object + k);
+            let episode_seed = scene_seed(seed, i * episodes_per_object + k);
             let scene = scene_for_target(objects, target, n_objects, episode_seed);
             let env = task.env_mut();
             let obs = env
@@ -164,7 +165,7 @@ pub fn evaluate(
             let world = env.world().expect("the env was just reset");
             let object_position = Point3::from(world.object_pose(0).translation.vector);
             let choice = TargetChoice::NearestTo(object_position);
-            result.count(run_episode(task, obs, choice, &mut rng, policy)?);
+            result.count(evaluation_episode(task, obs, choice, &mut rng, policy)?);
             done += 1;
             progress(done, total);
         }
@@ -189,9 +190,9 @@ pub fn evaluate_drawer(
     for k in 0..episodes {
         let obs = task
             .env_mut()
-            .reset(episode_seed(seed, k))
+            .reset(scene_seed(seed, k))
             .map_err(TaskError::from)?;
-        result.count(run_episode(
+        result.count(evaluation_episode(
             task,
             obs,
             TargetChoice::MostRobust,

@@ -37,7 +37,7 @@ use std::path::PathBuf;
 pub use buffer::{Batch, ReplayBuffer};
 pub use env::{EnvStep, Environment};
 pub use obs::{ActionSpec, Gripper, HybridAction, ObsSpec, ObsTensors, Observation};
-pub use run::{evaluate, EpisodeRecord, Trainer};
+pub use run::{mean_return, EpisodeRecord, Trainer};
 pub use sac::{EncoderLayout, Losses, Sac, SacConfig};
 
 #[derive(Debug, thiserror::Error)]

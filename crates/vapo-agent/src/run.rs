@@ -243,7 +243,7 @@ impl Trainer {
 
 /// Mean return of `episodes` deterministic episodes whose resets follow `seed` (a stream of
 /// their own: evaluating changes nothing in training), with each episode's return.
-pub fn evaluate<E: Environment>(
+pub fn mean_return<E: Environment>(
     sac: &mut Sac,
     env: &mut E,
     episodes: usize,

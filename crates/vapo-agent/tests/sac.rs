@@ -4,7 +4,7 @@
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::pendulum::Pendulum;
 use vapo_agent::reach::ReachTarget;
-use vapo_agent::{evaluate, AgentError, EncoderLayout, Environment, Sac, SacConfig, Trainer};
+use vapo_agent::{mean_return, AgentError, EncoderLayout, Environment, Sac, SacConfig, Trainer};
 
 /// A small, fast configuration, updating after every step (the tests' budgets count updates).
 fn small(layout: EncoderLayout) -> SacConfig {
@@ -73,8 +73,8 @@ fn a_saved_agent_acts_exactly_as_the_original() {
             loaded.sac.act(&obs, deterministic).unwrap()
         );
     }
-    let (original, _) = evaluate(&mut run.sac, &mut env, 2, 1).unwrap();
-    let (reloaded, _) = evaluate(&mut loaded.sac, &mut env, 2, 1).unwrap();
+    let (original, _) = mean_return(&mut run.sac, &mut env, 2, 1).unwrap();
+    let (reloaded, _) = mean_return(&mut loaded.sac, &mut env, 2, 1).unwrap();
     assert_eq!(original, reloaded);
 }
 
@@ -206,7 +206,7 @@ fn the_state_path_learns_pendulum() {
     };
     let mut env = Pendulum::new();
     let mut run = train(&config, &mut env, 0, 4000);
-    let (eval_return, returns) = evaluate(&mut run.sac, &mut env, 5, 0).unwrap();
+    let (eval_return, returns) = mean_return(&mut run.sac, &mut env, 5, 0).unwrap();
     assert!(
         eval_return > -400.0,
         "eval return {eval_return}: {returns:?}"
@@ -230,11 +230,11 @@ fn the_image_path_learns_to_reach_a_target_it_only_sees() {
     };
     let mut env = ReachTarget::new();
     let mut run = Trainer::new(config.clone(), env.obs_spec(), env.action_spec(), 0).unwrap();
-    let (untrained, _) = evaluate(&mut run.sac, &mut env, 10, 0).unwrap();
+    let (untrained, _) = mean_return(&mut run.sac, &mut env, 10, 0).unwrap();
     while run.step() < 2000 {
         run.run_episode(&mut env, 2000).unwrap();
     }
-    let (trained, returns) = evaluate(&mut run.sac, &mut env, 10, 0).unwrap();
+    let (trained, returns) = mean_return(&mut run.sac, &mut env, 10, 0).unwrap();
     assert!(
         trained > -16.0 && trained > untrained + 6.0,
         "eval return {untrained} -> {trained}: {returns:?}"

@@ -12,9 +12,8 @@
 //! (the previous trainer file is removed after it). A run stopped anywhere resumes from its
 //! last checkpoint and then repeats the uninterrupted run step for step: the files it writes
 //! are byte-identical. A run trains whole episodes: it stops at the first episode end at or
-//! after the requested step count. Runs written before checkpoint.json existed hold one
-//! `checkpoint.safetensors`, loaded unchecked; runs whose checkpoint.json has no
-//! `records_sha256` open with evals.json and metrics.csv unchecked.
+//! after the requested step count. Every file a checkpoint commits is checked against the
+//! SHA-256 its checkpoint.json records; a record without them is refused.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -39,8 +38,6 @@ use crate::AgentError;
 /// The seed stream of the periodic evaluations.
 const EVAL_STREAM: u64 = 5;
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
-/// The one trainer file of runs written before checkpoint.json.
-const UNRECORDED_CHECKPOINT: &str = "checkpoint.safetensors";
 const RUN_FILE: &str = "run.json";
 const EVALS_FILE: &str = "evals.json";
 const METRICS_FILE: &str = "metrics.csv";
@@ -340,9 +337,7 @@ struct CheckpointRecord {
     /// The trainer file, a plain name inside the run directory.
     file: String,
     sha256: String,
-    /// SHA-256 of evals.json and metrics.csv as written with this checkpoint, by file name
-    /// (absent in runs recorded before it was).
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    /// SHA-256 of evals.json and metrics.csv as written with this checkpoint, by file name.
     records_sha256: Checksums,
 }
 
@@ -759,8 +754,7 @@ impl PolicyRun {
         for entry in std::fs::read_dir(&self.dir)? {
             let entry = entry?;
             let name = entry.file_name().to_string_lossy().into_owned();
-            let trainer = name == UNRECORDED_CHECKPOINT
-                || (name.starts_with("checkpoint_") && name.ends_with(".safetensors"));
+            let trainer = name.starts_with("checkpoint_") && name.ends_with(".safetensors");
             if (trainer && name != current) || vapo_io::io::is_temporary(&name) {
                 std::fs::remove_file(entry.path())?;
             }
@@ -938,15 +932,6 @@ pub fn read_curve(dir: &Path) -> Result<RunCurve, AgentError> {
             let evals = checked_records(dir, &record.records_sha256, record.step, episodes)?;
             (record.step, evals)
         }
-        None if dir.join(UNRECORDED_CHECKPOINT).is_file() => {
-            return Err(run_error(
-                dir,
-                format!(
-                    "{UNRECORDED_CHECKPOINT} has no checkpoint.json to say which evaluations \
-                     it holds; `vapo train-policy --resume` rewrites it"
-                ),
-            ))
-        }
         None => {
             // Trainer files without their record are an error, not an untrained run.
             committed_checkpoint(dir)?;
@@ -1021,10 +1006,6 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<(PathBuf, Checksums)>, Agen
             .map_err(|e| run_error(&path, e.to_string()))?;
         return Ok(Some((path, record.records_sha256)));
     }
-    let unrecorded = dir.join(UNRECORDED_CHECKPOINT);
-    if unrecorded.is_file() {
-        return Ok(Some((unrecorded, BTreeMap::new())));
-    }
     let entries = std::fs::read_dir(dir).map_err(|e| run_error(dir, e.to_string()))?;
     let mut orphans: Vec<String> = entries
         .filter_map(|e| e.ok())
@@ -1064,11 +1045,14 @@ fn checked_records(
             .map(|bytes| (path.clone(), bytes))
             .map_err(|e| run_error(&path, e.to_string()))
     };
+    let record = dir.join(CHECKPOINT_FILE);
     let check = |name: &str, bytes: &[u8], committed: Option<Vec<u8>>| {
-        let Some(expected) = recorded.get(name) else {
-            return Ok(());
-        };
-        let record = dir.join(CHECKPOINT_FILE);
+        let expected = recorded.get(name).ok_or_else(|| {
+            run_error(
+                &record,
+                format!("`records_sha256` holds no checksum of {name}: refusing it unchecked"),
+            )
+        })?;
         match vapo_io::io::check_sha256(bytes, expected, &record.to_string_lossy()) {
             Err(_)
                 if committed

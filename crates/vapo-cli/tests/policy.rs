@@ -513,19 +513,18 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         &["compare", path(&run_dir), "--plot", path(&inside)],
         &["refusing to write inside"],
     );
-    // A checkpoint.json written before it recorded them still opens.
-    let mut old: serde_json::Value = serde_json::from_slice(&saved).unwrap();
-    old.as_object_mut()
+    // A checkpoint.json without the checksums of the records it commits is refused.
+    let mut unchecked: serde_json::Value = serde_json::from_slice(&saved).unwrap();
+    unchecked
+        .as_object_mut()
         .unwrap()
         .remove("records_sha256")
         .expect("checkpoint.json records evals.json and metrics.csv");
-    std::fs::write(&record, serde_json::to_vec_pretty(&old).unwrap()).unwrap();
-    let old_layout = eval_run(&half_dir);
-    assert!(
-        old_layout.status.success(),
-        "{}",
-        String::from_utf8_lossy(&old_layout.stderr)
-    );
+    std::fs::write(&record, serde_json::to_vec_pretty(&unchecked).unwrap()).unwrap();
+    let unchecked_eval = eval_run(&half_dir);
+    let message = String::from_utf8_lossy(&unchecked_eval.stderr);
+    assert!(!unchecked_eval.status.success());
+    assert!(message.contains("records_sha256"), "{message}");
     std::fs::write(&record, &saved).unwrap();
     vapo(&[
         "train-affordance",

@@ -235,10 +235,8 @@ pub struct Models {
 struct RunFile {
     config: PolicyConfig,
     models: Models,
-    /// SHA-256 of each affordance model's weights when the run began, by `Models` field
-    /// (absent in runs recorded before it was): a resume refuses models trained further or
-    /// replaced since.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    /// SHA-256 of each affordance model's weights when the run began, by `Models` field: a
+    /// resume refuses models trained further or replaced since.
     model_sha256: BTreeMap<String, String>,
     /// Whether a relative path in `models` is relative to the run directory (runs recorded
     /// before it was hold them relative to where the training ran).
@@ -983,9 +981,8 @@ fn read_record(path: &Path) -> Result<Option<CheckpointRecord>, AgentError> {
     }
 }
 
-/// The trainer file a resume loads, checked against checkpoint.json (a run written before it
-/// existed has one unchecked `checkpoint.safetensors`), with the record's checksums of
-/// evals.json and metrics.csv; None for a run stopped before its first checkpoint. Trainer
+/// The trainer file a resume loads, checked against checkpoint.json, with the record's
+/// checksums of evals.json and metrics.csv; None for a run stopped before its first checkpoint. Trainer
 /// files without their record are an error, never a fresh start.
 fn committed_checkpoint(dir: &Path) -> Result<Option<(PathBuf, Checksums)>, AgentError> {
     let record_path = dir.join(CHECKPOINT_FILE);
@@ -1029,7 +1026,7 @@ fn committed_checkpoint(dir: &Path) -> Result<Option<(PathBuf, Checksums)>, Agen
 
 /// The evaluations of the checkpoint at env step `step` after `episodes` episodes, with
 /// evals.json and metrics.csv checked against the SHA-256 that checkpoint.json records
-/// (`recorded`, empty in runs recorded without them). Both are written before
+/// (`recorded`). Both are written before
 /// checkpoint.json, so a run stopped between them, or still training, holds newer files than
 /// its checkpoint: then their part up to the checkpoint (its evaluations, its episodes' rows)
 /// must match instead.

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use vapo_sim::env::TaskKind;
 
-use crate::experiment::report::{SpeedUp, StepsToThreshold, THRESHOLDS};
+use crate::curve_stats::{mean_curve, standing, SpeedUp, Standing, StepsToThreshold, THRESHOLDS};
 use crate::policy_run::{read_curve, task_name, write_success_curves, EvalPoint, RunCurve};
 use crate::task::Method;
 use crate::AgentError;
@@ -32,34 +32,6 @@ pub struct MethodCurves {
     pub steps_to: Vec<StepsToThreshold>,
     /// The mean over seeds of each evaluation all of them have: (mean env step, success).
     pub mean: Vec<(f64, f64)>,
-}
-
-/// VAPO's mean curve against local-SAC's, at the evaluations both have.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Standing {
-    pub points: usize,
-    pub at_or_above: usize,
-    /// Where VAPO's mean is below: (local-SAC's mean env step, VAPO's, local-SAC's success).
-    pub behind: Vec<(f64, f64, f64)>,
-}
-
-impl Standing {
-    /// `at or above local-SAC's at 14 of 16 evaluations; behind at 8003 (0.40 against 0.47)`.
-    pub fn text(&self) -> String {
-        let behind: Vec<String> = self
-            .behind
-            .iter()
-            .map(|(step, vapo, local)| format!("{step:.0} ({vapo:.2} against {local:.2})"))
-            .collect();
-        let mut text = format!(
-            "at or above local-SAC's at {} of {} evaluations",
-            self.at_or_above, self.points
-        );
-        if !behind.is_empty() {
-            text.push_str(&format!("; behind at {}", behind.join(", ")));
-        }
-        text
-    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -252,35 +224,6 @@ fn method_curves(method: Method, label: String, runs: &[&(PathBuf, RunCurve)]) -
             .map(|&t| StepsToThreshold::new(t, &with_steps))
             .collect(),
         mean,
-    }
-}
-
-/// The mean over seeds of each evaluation every seed has: (mean env step, mean success).
-pub fn mean_curve(seeds: &[&[EvalPoint]]) -> Vec<(f64, f64)> {
-    let common = seeds.iter().map(|evals| evals.len()).min().unwrap_or(0);
-    let n = seeds.len() as f64;
-    (0..common)
-        .map(|i| {
-            let (step, success) = seeds.iter().fold((0.0, 0.0), |(s, r), evals| {
-                (s + evals[i].step as f64, r + evals[i].success_rate)
-            });
-            (step / n, success / n)
-        })
-        .collect()
-}
-
-/// VAPO's mean curve against local-SAC's, point by point ([`mean_curve`]).
-pub fn standing(vapo: &[(f64, f64)], local_sac: &[(f64, f64)]) -> Standing {
-    let pairs: Vec<_> = vapo.iter().zip(local_sac).collect();
-    let behind: Vec<(f64, f64, f64)> = pairs
-        .iter()
-        .filter(|((_, v), (_, l))| v < l)
-        .map(|((_, v), (step, l))| (*step, *v, *l))
-        .collect();
-    Standing {
-        points: pairs.len(),
-        at_or_above: pairs.len() - behind.len(),
-        behind,
     }
 }
 

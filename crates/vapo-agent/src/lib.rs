@@ -16,6 +16,7 @@ pub mod approach;
 pub mod bench;
 pub mod buffer;
 pub mod compare;
+pub mod curve_stats;
 pub mod env;
 pub mod eval;
 pub mod experiment;

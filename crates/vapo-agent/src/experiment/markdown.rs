@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
-use super::report::{line, object_table_markdown, or_dash, table, SpeedUp, Spread};
+use super::report::{line, object_table_markdown, or_dash, table, Spread};
 use super::{DrawerResult, ExperimentConfig, LiftResult, Summary, ZeroShotResult};
+use crate::curve_stats::SpeedUp;
 use crate::experiment::report::{Comparison, MethodResult};
 use crate::task::Method;
 

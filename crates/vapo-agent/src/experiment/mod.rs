@@ -27,7 +27,6 @@ pub mod config;
 mod markdown;
 pub mod report;
 pub mod stages;
-pub mod stats;
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -41,17 +40,18 @@ use vapo_affordance::run::{
 use vapo_play::reader::{read_manifest, Dataset};
 use vapo_play::recorder::{collect, CollectConfig};
 
+use crate::curve_stats::SpeedUp;
 pub use config::{
     DrawerStage, EvaluationStage, ExperimentConfig, GivenModels, ModelStage, ObjectSets, PlayStage,
     PolicyStage, Scale, Seeds, ZeroShotStage,
 };
-use report::{object_table, Comparison, MethodResult, ObjectRow, SpeedUp, Spread};
+use report::{object_table, Comparison, MethodResult, ObjectRow, Spread};
 use stages::{
     read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records, Stage,
 };
 pub use stages::{Action, Refusal, Reruns, StageRecord};
 
-use crate::compare::{mean_curve, standing, Standing};
+use crate::curve_stats::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
 use crate::policy_run::{
     read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models,

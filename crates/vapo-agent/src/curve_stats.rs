@@ -1,7 +1,8 @@
-//! The statistics of a comparison over seeds: Wilson intervals for success counted over
-//! episodes, percentile-bootstrap intervals for a mean over seeds, the area under a learning
-//! curve, and an exact one-sided rank test for "first reached sooner" where a seed that never
-//! reached the threshold is censored at its budget.
+//! The statistics of learning curves over seeds, which `vapo compare` and `vapo experiment`
+//! report: the env steps to first reach a success threshold (a seed that never does is
+//! censored at its budget) and the ratio of two methods', the mean curve and where one method
+//! stands against the other, the area under a curve, Wilson intervals for success counted
+//! over episodes, percentile-bootstrap intervals over seeds, and an exact one-sided rank test.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -182,6 +183,172 @@ fn for_each_subset(n: usize, k: usize, f: &mut dyn FnMut(&[bool])) {
     recurse(0, k, &mut mask, f);
 }
 
+/// The evaluation success thresholds of the steps-to-threshold figures.
+pub const THRESHOLDS: [f64; 2] = [0.5, 0.6];
+
+/// The env step of the first evaluation at or above `threshold`, if any.
+pub fn steps_to_threshold(evals: &[EvalPoint], threshold: f64) -> Option<u64> {
+    evals
+        .iter()
+        .find(|e| e.success_rate >= threshold)
+        .map(|e| e.step)
+}
+
+/// One method's steps to a threshold over its seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StepsToThreshold {
+    pub threshold: f64,
+    /// Per seed: the step, or None where the seed never reached it.
+    pub per_seed: Vec<Option<u64>>,
+    /// Per seed: the env steps it trained (an unreached seed needs more than this).
+    pub trained: Vec<u64>,
+    /// Over the seeds that reached it; None when all reached it is false.
+    pub mean: Option<f64>,
+    pub reached: usize,
+}
+
+impl StepsToThreshold {
+    pub fn new(threshold: f64, curves: &[(Vec<EvalPoint>, u64)]) -> Self {
+        let per_seed: Vec<Option<u64>> = curves
+            .iter()
+            .map(|(evals, _)| steps_to_threshold(evals, threshold))
+            .collect();
+        let reached = per_seed.iter().flatten().count();
+        let all = reached == per_seed.len() && reached > 0;
+        Self {
+            threshold,
+            mean: all.then(|| per_seed.iter().flatten().sum::<u64>() as f64 / reached as f64),
+            per_seed,
+            trained: curves.iter().map(|(_, trained)| *trained).collect(),
+            reached,
+        }
+    }
+
+    /// The mean over seeds where an unreached seed counts its trained steps: a lower bound of
+    /// the true mean.
+    fn lower_bound(&self) -> Option<f64> {
+        if self.per_seed.is_empty() {
+            return None;
+        }
+        let sum: u64 = self
+            .per_seed
+            .iter()
+            .zip(&self.trained)
+            .map(|(reached, trained)| reached.unwrap_or(*trained))
+            .sum();
+        Some(sum as f64 / self.per_seed.len() as f64)
+    }
+
+    pub fn text(&self) -> String {
+        let n = self.per_seed.len();
+        match self.mean {
+            Some(mean) => format!("{mean:.0} (all {n} seeds)"),
+            None if self.reached == 0 => format!(
+                "not reached (within {} steps)",
+                self.trained.iter().max().copied().unwrap_or(0)
+            ),
+            None => format!("not reached by {} of {n} seeds", n - self.reached),
+        }
+    }
+}
+
+/// local-SAC's steps to a threshold over VAPO's.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SpeedUp {
+    pub threshold: f64,
+    /// Both methods reached it in every seed: the ratio of their means.
+    pub ratio: Option<f64>,
+    /// VAPO reached it in every seed, local-SAC not: local-SAC's unreached seeds counted at
+    /// their trained steps, so the true ratio is at least this.
+    pub at_least: Option<f64>,
+    pub text: String,
+}
+
+impl SpeedUp {
+    pub fn new(vapo: &StepsToThreshold, local_sac: &StepsToThreshold) -> Self {
+        let threshold = vapo.threshold;
+        let (ratio, at_least, text) = match (vapo.mean, local_sac.mean) {
+            (Some(v), Some(l)) if v > 0.0 => (Some(l / v), None, format!("{:.2}x", l / v)),
+            (Some(v), None) if v > 0.0 => {
+                let bound = local_sac.lower_bound().map(|l| l / v);
+                let text = bound.map_or("not reached by local-SAC".into(), |b| {
+                    format!("at least {b:.2}x (local-SAC not reached in every seed)")
+                });
+                (None, bound, text)
+            }
+            (Some(_), _) => (None, None, "VAPO reached it at step 0: no ratio".into()),
+            (None, _) => (
+                None,
+                None,
+                "none: VAPO did not reach it in every seed".into(),
+            ),
+        };
+        Self {
+            threshold,
+            ratio,
+            at_least,
+            text,
+        }
+    }
+}
+
+/// VAPO's mean curve against local-SAC's, at the evaluations both have.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Standing {
+    pub points: usize,
+    pub at_or_above: usize,
+    /// Where VAPO's mean is below: (local-SAC's mean env step, VAPO's, local-SAC's success).
+    pub behind: Vec<(f64, f64, f64)>,
+}
+
+impl Standing {
+    /// `at or above local-SAC's at 14 of 16 evaluations; behind at 8003 (0.40 against 0.47)`.
+    pub fn text(&self) -> String {
+        let behind: Vec<String> = self
+            .behind
+            .iter()
+            .map(|(step, vapo, local)| format!("{step:.0} ({vapo:.2} against {local:.2})"))
+            .collect();
+        let mut text = format!(
+            "at or above local-SAC's at {} of {} evaluations",
+            self.at_or_above, self.points
+        );
+        if !behind.is_empty() {
+            text.push_str(&format!("; behind at {}", behind.join(", ")));
+        }
+        text
+    }
+}
+
+/// The mean over seeds of each evaluation every seed has: (mean env step, mean success).
+pub fn mean_curve(seeds: &[&[EvalPoint]]) -> Vec<(f64, f64)> {
+    let common = seeds.iter().map(|evals| evals.len()).min().unwrap_or(0);
+    let n = seeds.len() as f64;
+    (0..common)
+        .map(|i| {
+            let (step, success) = seeds.iter().fold((0.0, 0.0), |(s, r), evals| {
+                (s + evals[i].step as f64, r + evals[i].success_rate)
+            });
+            (step / n, success / n)
+        })
+        .collect()
+}
+
+/// VAPO's mean curve against local-SAC's, point by point ([`mean_curve`]).
+pub fn standing(vapo: &[(f64, f64)], local_sac: &[(f64, f64)]) -> Standing {
+    let pairs: Vec<_> = vapo.iter().zip(local_sac).collect();
+    let behind: Vec<(f64, f64, f64)> = pairs
+        .iter()
+        .filter(|((_, v), (_, l))| v < l)
+        .map(|((_, v), (step, l))| (*step, *v, *l))
+        .collect();
+    Standing {
+        points: pairs.len(),
+        at_or_above: pairs.len() - behind.len(),
+        behind,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,6 +382,70 @@ mod tests {
         let one = bootstrap_mean(&[0.3], 1).unwrap();
         assert_eq!((one.low, one.high), (0.3, 0.3));
         assert!(bootstrap_mean(&[], 1).is_none());
+    }
+
+    fn curve(points: &[(u64, f64)]) -> Vec<EvalPoint> {
+        points
+            .iter()
+            .map(|&(step, rate)| point(step, rate))
+            .collect()
+    }
+
+    #[test]
+    fn the_first_evaluation_at_or_above_the_threshold_gives_the_steps() {
+        let evals = curve(&[(0, 0.0), (2000, 0.4), (4000, 0.6), (6000, 0.5), (8000, 0.7)]);
+        assert_eq!(steps_to_threshold(&evals, 0.5), Some(4000));
+        assert_eq!(steps_to_threshold(&evals, 0.6), Some(4000));
+        assert_eq!(steps_to_threshold(&evals, 0.7), Some(8000));
+        assert_eq!(steps_to_threshold(&evals, 0.8), None);
+    }
+
+    #[test]
+    fn the_ratio_is_given_when_both_reach_and_bounded_when_the_baseline_does_not() {
+        let vapo = StepsToThreshold::new(
+            0.5,
+            &[
+                (curve(&[(0, 0.0), (2000, 0.5)]), 6000),
+                (curve(&[(0, 0.0), (4000, 0.6)]), 6000),
+            ],
+        );
+        assert_eq!(vapo.mean, Some(3000.0));
+        let baseline = StepsToThreshold::new(
+            0.5,
+            &[
+                (curve(&[(0, 0.0), (6000, 0.5)]), 6000),
+                (curve(&[(0, 0.0), (12000, 0.55)]), 12000),
+            ],
+        );
+        let speed_up = SpeedUp::new(&vapo, &baseline);
+        assert_eq!(speed_up.ratio, Some(3.0));
+        assert_eq!(speed_up.text, "3.00x");
+
+        // One baseline seed never reaches it within 12000 steps: at least (6000 + 12000) / 2
+        // over 3000.
+        let slow = StepsToThreshold::new(
+            0.5,
+            &[
+                (curve(&[(0, 0.0), (6000, 0.5)]), 6000),
+                (curve(&[(0, 0.0), (12000, 0.2)]), 12000),
+            ],
+        );
+        assert_eq!((slow.mean, slow.reached), (None, 1));
+        assert_eq!(slow.text(), "not reached by 1 of 2 seeds");
+        let bounded = SpeedUp::new(&vapo, &slow);
+        assert_eq!((bounded.ratio, bounded.at_least), (None, Some(3.0)));
+        assert!(
+            bounded.text.starts_with("at least 3.00x"),
+            "{}",
+            bounded.text
+        );
+
+        // VAPO itself short of it: no ratio at all.
+        let none = StepsToThreshold::new(0.5, &[(curve(&[(0, 0.1), (6000, 0.3)]), 6000)]);
+        assert_eq!(none.text(), "not reached (within 6000 steps)");
+        let no_ratio = SpeedUp::new(&none, &baseline);
+        assert_eq!((no_ratio.ratio, no_ratio.at_least), (None, None));
+        assert!(no_ratio.text.contains("VAPO did not reach"));
     }
 
     fn point(step: u64, success_rate: f64) -> EvalPoint {

@@ -13,7 +13,10 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use vapo_sim::env::TaskKind;
 
-use crate::curve_stats::{mean_curve, standing, SpeedUp, Standing, StepsToThreshold, THRESHOLDS};
+use crate::curve_stats::{
+    area_under_curve, bootstrap_mean, mean_curve, sooner_tests, standing, Interval, SpeedUp,
+    Standing, StepsToThreshold, ThresholdTest, BOOTSTRAP_SEED, THRESHOLDS,
+};
 use crate::policy_run::{read_curve, task_name, write_success_curves, EvalPoint, RunCurve};
 use crate::task::Method;
 use crate::AgentError;
@@ -32,6 +35,9 @@ pub struct MethodCurves {
     pub steps_to: Vec<StepsToThreshold>,
     /// The mean over seeds of each evaluation all of them have: (mean env step, success).
     pub mean: Vec<(f64, f64)>,
+    /// The area under each seed's success curve to the steps its group's shortest run trained
+    /// (a share of a curve at 1): the mean over seeds with a bootstrap 95 % interval.
+    pub area: Option<Interval>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -41,6 +47,9 @@ pub struct Comparison {
     pub methods: Vec<MethodCurves>,
     /// Per threshold, with one group of each method.
     pub speed_up: Vec<SpeedUp>,
+    /// Per threshold, with one group of each method: the exact one-sided rank test that VAPO
+    /// reaches it sooner, unreached seeds censored.
+    pub sooner: Vec<ThresholdTest>,
     /// With one group of each method.
     pub standing: Option<Standing>,
 }
@@ -75,16 +84,17 @@ pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison,
         .iter()
         .map(|(method, label, runs)| method_curves(*method, label.clone(), runs))
         .collect();
-    let (speed_up, standing) = match methods.as_slice() {
+    let (speed_up, sooner, standing) = match methods.as_slice() {
         [vapo, local_sac] if vapo.method != local_sac.method => (
             vapo.steps_to
                 .iter()
                 .zip(&local_sac.steps_to)
                 .map(|(v, l)| SpeedUp::new(v, l))
                 .collect(),
+            sooner_tests(&vapo.steps_to, &local_sac.steps_to),
             Some(standing(&vapo.mean, &local_sac.mean)),
         ),
-        _ => (Vec::new(), None),
+        _ => (Vec::new(), Vec::new(), None),
     };
     if let Some(path) = plot {
         plot_curves(path, first.task, &groups)?;
@@ -93,6 +103,7 @@ pub fn compare_runs(dirs: &[PathBuf], plot: Option<&Path>) -> Result<Comparison,
         task: task_name(first.task).to_string(),
         methods,
         speed_up,
+        sooner,
         standing,
     })
 }
@@ -213,7 +224,13 @@ fn method_curves(method: Method, label: String, runs: &[&(PathBuf, RunCurve)]) -
             .map(|(_, c)| c.evals.as_slice())
             .collect::<Vec<_>>(),
     );
+    let budget = runs.iter().map(|(_, c)| c.steps).min().unwrap_or(0);
+    let areas: Vec<f64> = runs
+        .iter()
+        .filter_map(|(_, c)| area_under_curve(&c.evals, budget))
+        .collect();
     MethodCurves {
+        area: bootstrap_mean(&areas, BOOTSTRAP_SEED),
         method,
         label,
         runs: runs.iter().map(|(dir, _)| dir.clone()).collect(),
@@ -303,6 +320,18 @@ mod tests {
         // 0.5 first at 1 000 and 2 001 (VAPO), 2 000 and 2 001 (local-SAC).
         assert_eq!(vapo.steps_to[0].mean, Some(1500.5));
         assert_eq!(local_sac.steps_to[0].mean, Some(2000.5));
+        // 0.5 first at 1 000 and 2 001 against 2 000 and 2 001: VAPO sooner in 2.5 of 4 pairs.
+        let sooner = sooner_tests(&vapo.steps_to, &local_sac.steps_to);
+        assert_eq!(
+            sooner[0].test.as_ref().map(|t| (t.u, t.pairs)),
+            Some((2.5, 4))
+        );
+        // Areas to 3 000 steps, the shortest VAPO run's: 1 625 / 3 000 and 999.5 / 2 999.
+        let area = vapo.area.unwrap().value;
+        assert!(
+            (area - (1625.0 / 3000.0 + 999.5 / 2999.0) / 2.0).abs() < 1e-9,
+            "{area}"
+        );
         let standing = standing(&vapo.mean, &local_sac.mean);
         assert_eq!((standing.points, standing.at_or_above), (3, 2));
         assert_eq!(standing.behind, [(2000.5, 0.5, 0.625)]);

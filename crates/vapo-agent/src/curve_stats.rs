@@ -16,6 +16,9 @@ const Z_95: f64 = 1.959_963_984_540_054;
 /// Resamples of a bootstrap interval.
 pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
 
+/// The seed of every bootstrap of a report, so that a report is the same each time.
+pub const BOOTSTRAP_SEED: u64 = 2022;
+
 /// A figure with its 95 % interval.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Interval {
@@ -108,6 +111,28 @@ pub struct RankTest {
     /// Of `a.len() * b.len()` pairs.
     pub pairs: usize,
     pub p_one_sided: f64,
+}
+
+/// One threshold's rank test that VAPO reaches it sooner.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ThresholdTest {
+    pub threshold: f64,
+    pub test: Option<RankTest>,
+}
+
+/// For each threshold, the exact one-sided rank test that `vapo`'s seeds reach it in fewer env
+/// steps than `local_sac`'s, unreached seeds censored.
+pub fn sooner_tests(
+    vapo: &[StepsToThreshold],
+    local_sac: &[StepsToThreshold],
+) -> Vec<ThresholdTest> {
+    vapo.iter()
+        .zip(local_sac)
+        .map(|(v, l)| ThresholdTest {
+            threshold: v.threshold,
+            test: rank_test_lower(&v.per_seed, &l.per_seed),
+        })
+        .collect()
 }
 
 /// Above this many splits the test is not enumerated.

@@ -489,12 +489,26 @@ pub fn compare(args: CompareArgs) -> Result<()> {
         }
         let mean: Vec<String> = m.mean.iter().map(|(_, s)| format!("{s:.2}")).collect();
         println!("  mean curve: {}", mean.join(" "));
+        if let Some(area) = &m.area {
+            println!(
+                "  area under the curve: {} (bootstrap 95 % over seeds)",
+                area.text(3)
+            );
+        }
     }
     for speed_up in &comparison.speed_up {
         println!(
             "local-SAC's steps over VAPO's to {:.1}: {}",
             speed_up.threshold, speed_up.text
         );
+    }
+    for sooner in &comparison.sooner {
+        if let Some(test) = &sooner.test {
+            println!(
+                "VAPO sooner to {:.1}: {} of {} seed pairs, one-sided p {:.3} (exact rank test)",
+                sooner.threshold, test.u, test.pairs, test.p_one_sided
+            );
+        }
     }
     if let Some(standing) = &comparison.standing {
         println!("VAPO's mean curve: {}", standing.text());

@@ -7,8 +7,8 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use crate::curve_stats::{
-    area_under_curve, bootstrap_mean, rank_test_lower, wilson, Interval, RankTest,
-    StepsToThreshold, THRESHOLDS,
+    area_under_curve, bootstrap_mean, sooner_tests, wilson, Interval, StepsToThreshold,
+    ThresholdTest, BOOTSTRAP_SEED, THRESHOLDS,
 };
 use crate::eval::EvalReport;
 use crate::policy_run::EvalPoint;
@@ -77,9 +77,6 @@ pub struct MethodResult {
     pub curves: Vec<Vec<EvalPoint>>,
 }
 
-/// The seed of every bootstrap of a report, so that a report is the same each time.
-const BOOTSTRAP_SEED: u64 = 2022;
-
 impl MethodResult {
     /// From each seed's periodic evaluations, trained steps and final evaluation; `budget`
     /// is the env steps each run was to train.
@@ -144,23 +141,9 @@ pub struct Comparison {
     pub area_difference: Option<Interval>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct ThresholdTest {
-    pub threshold: f64,
-    pub test: Option<RankTest>,
-}
-
 impl Comparison {
     pub fn new(vapo: &MethodResult, local_sac: &MethodResult) -> Self {
-        let sooner = vapo
-            .steps_to
-            .iter()
-            .zip(&local_sac.steps_to)
-            .map(|(v, l)| ThresholdTest {
-                threshold: v.threshold,
-                test: rank_test_lower(&v.per_seed, &l.per_seed),
-            })
-            .collect();
+        let sooner = sooner_tests(&vapo.steps_to, &local_sac.steps_to);
         let by_seed = |m: &MethodResult| -> std::collections::BTreeMap<u64, f64> {
             m.seeds
                 .iter()

@@ -175,13 +175,12 @@ fn objects_at_rest_stay_put_and_nothing_passes_through_the_table() {
 }
 
 #[test]
-fn the_hand_never_drives_through_the_table_or_onto_objects() {
+fn the_hand_is_blocked_above_the_table_and_pushes_no_object_into_it() {
     let mut env = Env::new(config(SceneKind::Tabletop, TaskKind::Play)).unwrap();
     env.reset(1).unwrap();
     let world = env.world().unwrap();
     // Push straight down onto the first object's centre, then far below the table.
     let pose = world.object_pose(0);
-    let top = world.objects()[0].spec.aabb().maxs.z;
     let target = Iso::from_parts(
         vapo_sim::math::Translation3::new(pose.translation.x, pose.translation.y, -0.2),
         vapo_sim::control::top_down(0.0),
@@ -205,8 +204,8 @@ fn the_hand_never_drives_through_the_table_or_onto_objects() {
         "{} pushed {min_z} m into the table",
         world.objects()[0].spec.name
     );
-    // The fingers straddle or stop on the object; either way they stop above the table top.
-    let _ = (blocked, top);
+    // The fingers straddle or stop on the object; either way the motion reports the block.
+    assert!(blocked, "a target below the table was never reported as blocked");
 }
 
 #[test]

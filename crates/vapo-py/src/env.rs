@@ -47,6 +47,16 @@ pub fn build_config(
             }
         }
     }
+    load_with_kwargs(base, config_file.as_deref(), overrides)
+}
+
+/// `base`, then the TOML file, then the keyword overrides (dotted keys or nested dicts, the
+/// keys of `--set`): the layering of every config a Python constructor takes.
+pub fn load_with_kwargs<T: serde::de::DeserializeOwned + serde::Serialize>(
+    base: T,
+    config_file: Option<&std::path::Path>,
+    overrides: Option<&Bound<'_, PyDict>>,
+) -> PyResult<T> {
     let mut pairs = Vec::new();
     if let Some(dict) = overrides {
         for (key, value) in dict.iter() {
@@ -56,11 +66,11 @@ pub fn build_config(
             pairs.push((key, value));
         }
     }
-    vapo_io::config::load_onto(base, config_file.as_deref(), &pairs, "keyword arguments").py()
+    vapo_io::config::load_onto(base, config_file, &pairs, "keyword arguments").py()
 }
 
 /// A Python value as TOML: bool, int, float, str, a list or tuple of them, a dict of them.
-pub fn to_toml(value: &Bound<'_, PyAny>) -> Result<toml::Value, String> {
+fn to_toml(value: &Bound<'_, PyAny>) -> Result<toml::Value, String> {
     if value.is_instance_of::<PyBool>() {
         return Ok(toml::Value::Boolean(value.extract().expect("a bool")));
     }

@@ -6,7 +6,7 @@
 //! `vapo train-policy --set`.
 
 use crate::arrays::numpy_array;
-use crate::env::{action_values, to_toml, Exclusive};
+use crate::env::{action_values, load_with_kwargs, Exclusive};
 use crate::errors::IntoPyResult;
 use numpy::PyReadonlyArrayDyn;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -121,23 +121,11 @@ impl PyLocalEnv {
                 "the local task is the lift or the drawer, not play",
             ));
         }
-        let mut pairs = Vec::new();
-        if let Some(dict) = overrides {
-            for (key, value) in dict.iter() {
-                let key: String = key.extract()?;
-                let value = to_toml(&value).map_err(|reason| {
-                    PyValueError::new_err(format!("config key '{key}': {reason}"))
-                })?;
-                pairs.push((key, value));
-            }
-        }
-        let mut config = vapo_io::config::load_onto(
+        let mut config = load_with_kwargs(
             PolicyConfig::default().on_task(kind),
             config_file.as_deref(),
-            &pairs,
-            "keyword arguments",
-        )
-        .py()?;
+            overrides,
+        )?;
         config.method = method;
         config.sac.device = DeviceChoice::Cpu;
         if let Some(objects) = objects {

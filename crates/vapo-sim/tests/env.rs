@@ -205,7 +205,10 @@ fn the_hand_is_blocked_above_the_table_and_pushes_no_object_into_it() {
         world.objects()[0].spec.name
     );
     // The fingers straddle or stop on the object; either way the motion reports the block.
-    assert!(blocked, "a target below the table was never reported as blocked");
+    assert!(
+        blocked,
+        "a target below the table was never reported as blocked"
+    );
 }
 
 #[test]

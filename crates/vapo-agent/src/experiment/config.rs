@@ -57,6 +57,14 @@ enum SeedsSpec {
 const MAX_SEEDS: usize = 1000;
 
 impl Seeds {
+    /// Seeds 0 to `count - 1`.
+    pub fn count(count: u64) -> Result<Self, String> {
+        if count > MAX_SEEDS as u64 {
+            return Err(format!("{count} seeds; at most {MAX_SEEDS}"));
+        }
+        Self::checked((0..count).collect())
+    }
+
     pub fn as_slice(&self) -> &[u64] {
         &self.0
     }
@@ -101,16 +109,6 @@ impl std::str::FromStr for Seeds {
             return Self::checked(text.split(',').map(number).collect::<Result<_, _>>()?);
         }
         Self::count(number(text)?)
-    }
-}
-
-impl Seeds {
-    /// Seeds 0 to `count - 1`.
-    pub fn count(count: u64) -> Result<Self, String> {
-        if count > MAX_SEEDS as u64 {
-            return Err(format!("{count} seeds; at most {MAX_SEEDS}"));
-        }
-        Self::checked((0..count).collect())
     }
 }
 

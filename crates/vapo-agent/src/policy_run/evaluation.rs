@@ -82,7 +82,7 @@ pub fn evaluate_scripted_drawer(
 }
 
 /// The env of a scripted row, whose script is `task`'s.
-pub(super) fn scripted_env(
+fn scripted_env(
     config: &PolicyConfig,
     models: &Models,
     task: TaskKind,

@@ -72,7 +72,7 @@ impl RunFile {
 
 /// `path` relative to `base` (both canonical) when they share an ancestor at most `ups`
 /// levels above `base` that is not the filesystem root.
-pub(super) fn relative_within(path: &Path, base: &Path, ups: usize) -> Option<PathBuf> {
+fn relative_within(path: &Path, base: &Path, ups: usize) -> Option<PathBuf> {
     let (path_parts, base_parts): (Vec<_>, Vec<_>) =
         (path.components().collect(), base.components().collect());
     let common = path_parts

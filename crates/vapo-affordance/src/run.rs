@@ -37,7 +37,7 @@ use crate::model::{AffordanceModel, ModelConfig};
 use crate::plot::{write_training_curves, Curve};
 use crate::sample::LabelledFrame;
 use crate::train::{
-    evaluate, Batch, Evaluation, EvaluationSettings, LossMean, LossValues, TrainConfig, TrainError,
+    evaluate, Batch, Evaluation, EvaluationFigures, EvaluationSettings, LossMean, LossValues, TrainConfig, TrainError,
     Trainer,
 };
 
@@ -317,6 +317,40 @@ pub struct EpochOutcome {
     pub plot_problem: Option<String>,
 }
 
+/// What a run reports after training: where it is, its data, and its last epoch's figures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrainingSummary {
+    pub run: PathBuf,
+    pub camera: Camera,
+    /// `cuda` or `cpu`.
+    pub device: &'static str,
+    /// Epochs done in all.
+    pub epochs: usize,
+    pub training_frames: usize,
+    pub validation_frames: usize,
+    /// Epochs done before this training (a resumed run's).
+    pub epochs_before: usize,
+    /// Wall time of this training.
+    pub seconds: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub metrics_csv: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub metrics_plot: Option<PathBuf>,
+    /// None before the first epoch.
+    #[serde(flatten)]
+    pub last: Option<LastEpoch>,
+}
+
+/// The last finished epoch of a run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LastEpoch {
+    /// Optimiser steps by its end.
+    pub steps: u64,
+    pub train_loss: f64,
+    #[serde(flatten)]
+    pub validation: EvaluationFigures,
+}
+
 /// A run being trained: its directory, model, optimiser and history.
 pub struct TrainingRun {
     /// Held for the run's lifetime: one writer per run directory.
@@ -496,6 +530,33 @@ impl TrainingRun {
 
     pub fn epochs_done(&self) -> usize {
         self.history.len()
+    }
+
+    /// The run's summary after a training that began at `epochs_before` epochs and took
+    /// `seconds`.
+    pub fn summary(&self, epochs_before: usize, seconds: f64) -> TrainingSummary {
+        let file = |name: &str| Some(self.dir.join(name)).filter(|path| path.is_file());
+        TrainingSummary {
+            run: self.dir.clone(),
+            camera: self.config.model.camera,
+            device: if self.model.device().is_cuda() {
+                "cuda"
+            } else {
+                "cpu"
+            },
+            epochs: self.epochs_done(),
+            training_frames: self.data.training_frames,
+            validation_frames: self.data.validation_frames,
+            epochs_before,
+            seconds,
+            metrics_csv: file(METRICS_CSV),
+            metrics_plot: file(METRICS_PLOT),
+            last: self.history.last().map(|last| LastEpoch {
+                steps: last.steps,
+                train_loss: last.train.total,
+                validation: EvaluationFigures::from(&last.validation),
+            }),
+        }
     }
 
     /// Trains one epoch over `training` (shuffled, augmented), validates on `validation`,

@@ -380,6 +380,35 @@ pub struct Evaluation {
     pub metrics: DetectionMetrics,
 }
 
+/// The figures of an [`Evaluation`] under the names the commands and docs report them by.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct EvaluationFigures {
+    pub val_iou: Option<f64>,
+    pub val_dice: Option<f64>,
+    pub centre_precision: Option<f64>,
+    pub centre_recall: Option<f64>,
+    pub val_loss: f64,
+    pub val_frames: u64,
+    pub label_centres: u64,
+    pub predicted_centres: u64,
+}
+
+impl From<&Evaluation> for EvaluationFigures {
+    fn from(evaluation: &Evaluation) -> Self {
+        let metrics = &evaluation.metrics;
+        Self {
+            val_iou: metrics.iou,
+            val_dice: metrics.dice,
+            centre_precision: metrics.centre_precision,
+            centre_recall: metrics.centre_recall,
+            val_loss: evaluation.loss.total,
+            val_frames: metrics.frames,
+            label_centres: metrics.centres.labelled,
+            predicted_centres: metrics.centres.predicted,
+        }
+    }
+}
+
 /// Runs the model (eval mode) and Hough voting over `frames` and scores them against their
 /// labels (see [`crate::metrics`] for the definitions).
 pub fn evaluate(

@@ -32,6 +32,7 @@ pub mod run;
 pub mod sac;
 pub mod task;
 pub mod tidy;
+pub mod trained;
 
 use std::path::PathBuf;
 

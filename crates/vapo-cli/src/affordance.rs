@@ -14,16 +14,14 @@ use vapo_affordance::hough::HoughVoter;
 use vapo_affordance::inference::AffordanceDetector;
 use vapo_affordance::labels::{read_split, Split};
 use vapo_affordance::model::DeviceChoice;
-use vapo_affordance::overlay::detection_figure;
 use vapo_affordance::run::{
     evaluation_settings, evenly_spaced, load_trained, run_config, DataInfo, EpochOutcome,
-    RunConfig, StepReport, TrainingRun, METRICS_CSV, METRICS_PLOT,
+    RunConfig, StepReport, TrainingRun, METRICS_PLOT,
 };
 use vapo_affordance::sample::LabelledFrame;
-use vapo_affordance::scenes::{detect_in_scene, scene_env_config};
-use vapo_affordance::train::{evaluate, Evaluation};
-use vapo_sim::env::{Env, EnvConfig};
-use vapo_sim::render::save_rgb_image;
+use vapo_affordance::scenes::draw_detections;
+use vapo_affordance::train::{evaluate, EvaluationFigures};
+use vapo_sim::env::EnvConfig;
 use vapo_sim::scene::SceneKind;
 
 /// Options shared by the three commands.
@@ -145,21 +143,7 @@ fn read_frames(
     Ok(frames)
 }
 
-/// The figures of an evaluation under the names the docs report them by.
-fn evaluation_json(evaluation: &Evaluation) -> Value {
-    let metrics = &evaluation.metrics;
-    json!({
-        "val_iou": metrics.iou,
-        "val_dice": metrics.dice,
-        "centre_precision": metrics.centre_precision,
-        "centre_recall": metrics.centre_recall,
-        "val_loss": evaluation.loss.total,
-        "val_frames": metrics.frames,
-        "label_centres": metrics.centres.labelled,
-        "predicted_centres": metrics.centres.predicted,
-    })
-}
-
+/// `extra`'s fields after `base`'s.
 fn merge(mut base: Value, extra: Value) -> Value {
     if let (Value::Object(base), Value::Object(extra)) = (&mut base, extra) {
         base.extend(extra);
@@ -261,30 +245,8 @@ pub fn train(args: TrainArgs) -> Result<()> {
         on_epoch,
     )?;
     bar.finish_and_clear();
-    let mut summary = json!({
-        "run": dir.display().to_string(),
-        "camera": args.camera.to_string(),
-        "device": if device.is_cuda() { "cuda" } else { "cpu" },
-        "epochs": run.epochs_done(),
-        "training_frames": run.data().training_frames,
-        "validation_frames": run.data().validation_frames,
-        "epochs_before": epochs_before,
-        "seconds": started.elapsed().as_secs_f64(),
-    });
-    for (key, name) in [("metrics_csv", METRICS_CSV), ("metrics_plot", METRICS_PLOT)] {
-        let path = dir.join(name);
-        if path.is_file() {
-            summary = merge(summary, json!({ key: path.display().to_string() }));
-        }
-    }
-    if let Some(last) = run.history().last() {
-        summary = merge(summary, evaluation_json(&last.validation));
-        summary = merge(
-            summary,
-            json!({ "steps": last.steps, "train_loss": last.train.total }),
-        );
-    }
-    report(args.json, &summary);
+    let summary = run.summary(epochs_before, started.elapsed().as_secs_f64());
+    report(args.json, &serde_json::to_value(&summary)?);
     Ok(())
 }
 
@@ -312,7 +274,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             "centre_tolerance_px": config.centre_tolerance_px,
             "seconds": started.elapsed().as_secs_f64(),
         }),
-        evaluation_json(&evaluation),
+        serde_json::to_value(EvaluationFigures::from(&evaluation))?,
     );
     report(args.json, &summary);
     Ok(())
@@ -321,72 +283,25 @@ pub fn eval(args: EvalArgs) -> Result<()> {
 pub fn predict(args: PredictArgs) -> Result<()> {
     let device = args.torch.device()?;
     let detector = AffordanceDetector::from_run(&args.model, device)?;
-    let camera = detector.model().config().camera;
     let mut base: EnvConfig = args.config.load()?;
     base.scene.kind = args.scene;
     base.scene.objects = args.objects.clone();
-    let mut env = Env::new(scene_env_config(&base, camera))?;
     crate::output::check_outside_data(&args.out.join("detections.json"))?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
     let bar = progress(args.scenes, "predict");
-    let (mut files, mut scenes) = (Vec::new(), Vec::new());
-    let (mut centres_total, mut on_objects, mut detect_seconds) = (0usize, 0usize, 0.0);
-    for i in 0..args.scenes {
-        let seed = args.seed + i;
-        let scene = detect_in_scene(&mut env, &detector, seed)?;
-        detect_seconds += scene.detect_seconds;
-        let figure = detection_figure(&scene.frame.rgb, &scene.detection)?;
-        let path = args.out.join(format!("{camera}_seed_{seed:04}.png"));
-        save_rgb_image(&path, &figure)?;
-        files.push(path.display().to_string());
-        let centres: Vec<Value> = scene
-            .detection
-            .centres
-            .iter()
-            .zip(&scene.on_object)
-            .map(|(centre, &on_object)| {
-                json!({
-                    "pixel_row_col": centre.pixel,
-                    "world": centre.world.map(|p| [p.x, p.y, p.z]),
-                    "robustness": centre.robustness,
-                    "score": centre.score,
-                    "pixels": centre.n_pixels,
-                    "on_object": on_object,
-                })
-            })
-            .collect();
-        on_objects += scene.on_object.iter().filter(|&&on| on).count();
-        centres_total += centres.len();
-        scenes.push(
-            json!({ "seed": seed, "figure": path.display().to_string(), "centres": centres }),
-        );
-        bar.inc(1);
-    }
+    let drawn = draw_detections(
+        &detector,
+        &base,
+        args.seed,
+        args.scenes,
+        &args.out,
+        &mut |done, _| bar.set_position(done),
+    )?;
     bar.finish_and_clear();
-    let detections_path = args.out.join("detections.json");
-    vapo_io::io::write_atomic(
-        &detections_path,
-        serde_json::to_string_pretty(&json!({ "camera": camera.to_string(), "scenes": scenes }))?
-            .as_bytes(),
-    )
-    .with_context(|| format!("writing {}", detections_path.display()))?;
-    files.push(detections_path.display().to_string());
     if !args.json {
-        for file in &files {
-            println!("wrote {file}");
+        for file in &drawn.files {
+            println!("wrote {}", file.display());
         }
     }
-    report(
-        args.json,
-        &json!({
-            "camera": camera.to_string(),
-            "scenes": args.scenes,
-            "centres": centres_total,
-            "centres_on_objects": on_objects,
-            "detect_ms": detect_seconds * 1e3 / args.scenes.max(1) as f64,
-            "files": files,
-        }),
-    );
+    report(args.json, &serde_json::to_value(&drawn)?);
     Ok(())
 }

@@ -1,6 +1,5 @@
 //! `vapo experiment`: the paper's claims end to end (vapo_agent::experiment), with the report.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -8,11 +7,11 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::experiment::{
-    self, Action, Claim, Event, ExperimentConfig, GivenModels, Options, Reruns, Scale, Seeds,
+    self, Action, Claim, ExperimentConfig, GivenModels, Options, Reruns, Scale, Seeds,
 };
 
 use crate::config::ConfigArgs;
-use crate::output::{check_outside_data, progress, report};
+use crate::output::{check_outside_data, report, StageBars};
 
 #[derive(Args)]
 pub struct ExperimentArgs {
@@ -94,40 +93,9 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
             all: args.force,
         },
     };
-    // One bar per stage in progress: with --jobs several policy runs train at once.
-    let bars = indicatif::MultiProgress::new();
-    let mut open: BTreeMap<String, indicatif::ProgressBar> = BTreeMap::new();
-    let summary = experiment::run(&options, &mut |event| match event {
-        Event::Stage {
-            name,
-            action,
-            reason,
-        } => {
-            let what = match action {
-                Action::Ran => "running",
-                Action::Reran => "rerunning",
-                Action::Continued => "continuing",
-                Action::Reused => "reused",
-                Action::Adopted => "adopted (made outside the experiment, its records match)",
-            };
-            let why = reason.map_or(String::new(), |r| format!(" ({r})"));
-            bars.suspend(|| eprintln!("{name}: {what}{why}"));
-        }
-        Event::Progress { stage, done, total } => {
-            let bar = open
-                .entry(stage.to_string())
-                .or_insert_with(|| bars.add(progress(*total, stage)));
-            bar.set_length(*total);
-            bar.set_position(*done);
-            if done >= total {
-                bar.finish_and_clear();
-                open.remove(*stage);
-            }
-        }
-    })?;
-    for bar in open.values() {
-        bar.finish_and_clear();
-    }
+    let mut bars = StageBars::default();
+    let summary = experiment::run(&options, &mut |event| bars.show(event))?;
+    bars.finish();
     let stages_run = summary
         .stages
         .iter()

@@ -2,7 +2,9 @@
 
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
+use std::collections::BTreeMap;
 use std::path::Path;
+use vapo_agent::experiment::{Action, Event};
 
 /// Prints a summary: with `json`, one compact JSON line; otherwise `key: value` lines.
 pub fn report(json: bool, summary: &Value) {
@@ -33,6 +35,55 @@ pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     );
     bar.set_message(what.to_string());
     bar
+}
+
+/// The stages of an experiment or the demo as they go: a line as each begins, and one bar per
+/// stage in progress (with `--jobs` several policy runs train at once).
+#[derive(Default)]
+pub struct StageBars {
+    bars: indicatif::MultiProgress,
+    open: BTreeMap<String, indicatif::ProgressBar>,
+}
+
+impl StageBars {
+    pub fn show(&mut self, event: &Event) {
+        match event {
+            Event::Stage {
+                name,
+                action,
+                reason,
+            } => {
+                let what = match action {
+                    Action::Ran => "running",
+                    Action::Reran => "rerunning",
+                    Action::Continued => "continuing",
+                    Action::Reused => "reused",
+                    Action::Adopted => "adopted (made outside the experiment, its records match)",
+                };
+                let why = reason.map_or(String::new(), |r| format!(" ({r})"));
+                self.bars.suspend(|| eprintln!("{name}: {what}{why}"));
+            }
+            Event::Progress { stage, done, total } => {
+                let bar = self
+                    .open
+                    .entry(stage.to_string())
+                    .or_insert_with(|| self.bars.add(progress(*total, stage)));
+                bar.set_length(*total);
+                bar.set_position(*done);
+                if done >= total {
+                    bar.finish_and_clear();
+                    self.open.remove(*stage);
+                }
+            }
+        }
+    }
+
+    /// Clears the bars of stages that reported no end.
+    pub fn finish(self) {
+        for bar in self.open.values() {
+            bar.finish_and_clear();
+        }
+    }
 }
 
 /// Files that mark a folder as a dataset or run (play data, labels, a training run): a command's

@@ -8,13 +8,11 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
-use vapo_agent::eval::EvalReport;
-use vapo_agent::exported::ExportedPolicy;
-use vapo_agent::policy_run::{
-    evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
-};
+use vapo_agent::policy_run::{Models, PolicyConfig, PolicyRun};
 use vapo_agent::task::Method;
-use vapo_agent::tidy::{TidyProgress, TidyReport, TidyUp};
+use vapo_agent::trained::{
+    evaluate_scripted_row, open_trained_run, EvalSettings, Trained,
+};
 use vapo_sim::env::TaskKind;
 
 use crate::config::ConfigArgs;
@@ -143,12 +141,15 @@ pub struct EvalArgs {
     /// on its own task.
     #[arg(long, requires = "scripted")]
     task: Option<TaskKind>,
+    /// Scripted row: vapo (the target refined by the gripper camera as VAPO refines it; needs
+    /// --gripper-model) or local-sac (the static camera's target alone); unset: the
+    /// configuration's `method`, vapo by default.
+    #[arg(long, requires = "scripted")]
+    agent: Option<Method>,
     /// Scripted row or exported policy: the static-camera affordance run (a run uses its own).
     #[arg(long, conflicts_with = "run")]
     static_model: Option<PathBuf>,
-    /// Scripted row or exported policy: the gripper-camera affordance run; the scripted row
-    /// with it refines the target as VAPO does, without it uses the static camera's target
-    /// alone.
+    /// Scripted row of vapo or exported VAPO policy: the gripper-camera affordance run.
     #[arg(long, conflicts_with = "run")]
     gripper_model: Option<PathBuf>,
     /// Lift: the objects, each the target in turn (default seen).
@@ -165,8 +166,9 @@ pub struct EvalArgs {
         value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
     )]
     episodes: Option<usize>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// The seed of the evaluation scenes (default 0).
+    #[arg(long)]
+    seed: Option<u64>,
     /// Scripted row or exported policy: where the networks run (cpu, cuda, or auto).
     #[arg(long, default_value = "auto", conflicts_with = "run")]
     device: DeviceChoice,
@@ -192,107 +194,24 @@ fn models(
     })
 }
 
-/// Opens a run to use its policy. A run opens at step 0 without a checkpoint; using it would
-/// score the untrained policy's random initial weights as if they were the run's.
-pub fn open_trained(dir: &Path) -> Result<PolicyRun> {
-    let run = PolicyRun::open_to_read(dir)?;
-    if run.steps() == 0 {
-        bail!(
-            "{}: no checkpoint of a trained policy yet (0 env steps trained): train it with \
-             `vapo train-policy --resume {} --steps N` (`vapo eval --scripted` scores the \
-             approach without a policy)",
-            dir.display(),
-            dir.display()
-        );
-    }
-    Ok(run)
-}
-
-/// A trained policy as `vapo eval` and `vapo tidy-up` take it: a run at its last checkpoint
-/// (`--run`), or an exported policy on the affordance models it was trained with (`--policy`,
-/// `--static-model`, `--gripper-model`).
-pub enum Trained {
-    Run(Box<PolicyRun>),
-    Exported(Box<ExportedPolicy>),
-}
-
-impl Trained {
-    /// The run `run`, else the exported policy `policy` on the models given, its networks on
-    /// `device` (a run uses its own models and device).
-    pub fn open(
-        run: Option<&Path>,
-        policy: Option<&Path>,
-        static_model: &Option<PathBuf>,
-        gripper_model: &Option<PathBuf>,
-        device: DeviceChoice,
-    ) -> Result<Self> {
-        match (run, policy) {
-            (Some(dir), _) => Ok(Self::Run(Box::new(open_trained(dir)?))),
-            (None, Some(dir)) => {
-                let models = models(static_model, gripper_model, "--policy needs --static-model")?;
-                Ok(Self::Exported(Box::new(ExportedPolicy::open(
-                    dir, &models, device,
-                )?)))
-            }
-            (None, None) => bail!("give --run RUN or --policy DIR"),
+/// The trained policy of `vapo eval` and `vapo tidy-up`: the run `run` at its last
+/// checkpoint, else the exported policy `policy` on the models given, its networks on
+/// `device` (a run uses its own models and device).
+pub fn open_trained(
+    run: Option<&Path>,
+    policy: Option<&Path>,
+    static_model: &Option<PathBuf>,
+    gripper_model: &Option<PathBuf>,
+    device: DeviceChoice,
+) -> Result<Trained> {
+    Ok(match (run, policy) {
+        (Some(dir), _) => Trained::run(dir)?,
+        (None, Some(dir)) => {
+            let models = models(static_model, gripper_model, "--policy needs --static-model")?;
+            Trained::exported(dir, &models, device)?
         }
-    }
-
-    pub fn config(&self) -> &PolicyConfig {
-        match self {
-            Self::Run(run) => run.config(),
-            Self::Exported(policy) => policy.config(),
-        }
-    }
-
-    /// Env steps its run had trained.
-    pub fn steps(&self) -> u64 {
-        match self {
-            Self::Run(run) => run.steps(),
-            Self::Exported(policy) => policy.steps(),
-        }
-    }
-
-    /// The deterministic policy on its own task: every object of `objects`
-    /// `episodes_per_object` times (the lift), or `episodes` drawer scenes.
-    pub fn evaluate(
-        &mut self,
-        objects: &str,
-        episodes_per_object: usize,
-        episodes: usize,
-        seed: u64,
-        progress: &mut dyn FnMut(usize, usize),
-    ) -> Result<EvalReport> {
-        let drawer = self.config().env.task == TaskKind::Drawer;
-        Ok(match (self, drawer) {
-            (Self::Run(run), true) => run.evaluate_drawer(episodes, seed, progress)?,
-            (Self::Run(run), false) => {
-                run.evaluate_objects(objects, episodes_per_object, seed, progress)?
-            }
-            (Self::Exported(policy), true) => policy.evaluate_drawer(episodes, seed, progress)?,
-            (Self::Exported(policy), false) => {
-                policy.evaluate_objects(objects, episodes_per_object, seed, progress)?
-            }
-        })
-    }
-
-    /// The tidy-up protocol with it.
-    pub fn tidy_up(
-        &mut self,
-        tidy: &TidyUp,
-        progress: &mut dyn FnMut(&TidyProgress),
-    ) -> Result<TidyReport> {
-        let config = self.config().clone();
-        let models = match self {
-            Self::Run(run) => run.models().clone(),
-            Self::Exported(policy) => policy.models().clone(),
-        };
-        let mut policy = match self {
-            Self::Run(run) => run.policy(),
-            Self::Exported(policy) => policy.policy(),
-        };
-        Ok(tidy.run(&config, &models, &mut policy, progress)?)
-    }
+        (None, None) => bail!("give --run RUN or --policy DIR"),
+    })
 }
 
 /// The preset on `--task` (unset: the lift), before the config file and `--set`.
@@ -302,120 +221,82 @@ fn task_preset(task: Option<TaskKind>) -> PolicyConfig {
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     crate::torch::configure(args.threads)?;
-    let objects = args.objects.as_deref().unwrap_or("seen");
-    let episodes_per_object = args.episodes_per_object.unwrap_or(3);
-    let episodes = args.episodes.unwrap_or(100);
-    // What is evaluated, as the errors name it, and its task's arguments checked.
+    let defaults = EvalSettings::default();
+    let settings = EvalSettings {
+        objects: args.objects.clone().unwrap_or(defaults.objects),
+        episodes_per_object: args
+            .episodes_per_object
+            .unwrap_or(defaults.episodes_per_object),
+        episodes: args.episodes.unwrap_or(defaults.episodes),
+        seed: args.seed.unwrap_or(defaults.seed),
+    };
+    // The task's own arguments, checked before anything loads; `what` names what is evaluated.
     let check = |what: &str, task: TaskKind| -> Result<u64> {
         if task == TaskKind::Drawer {
             if args.objects.is_some() || args.episodes_per_object.is_some() {
                 bail!("{what} is on the drawer task: its evaluation has no objects; give --episodes N");
             }
-            return Ok(episodes as u64);
-        }
-        if args.episodes.is_some() {
+        } else if args.episodes.is_some() {
             bail!("{what} is on the lift task: give --objects and --episodes-per-object, not --episodes");
         }
-        Ok((vapo_sim::objects::select(objects)?.len() * episodes_per_object) as u64)
+        Ok(settings.episodes_on(task)? as u64)
     };
-    let (task, steps, report_value) = if args.run.is_none() && args.policy.is_none() {
+    let evaluated = if args.scripted {
         let mut config = args.config.load_onto(task_preset(args.task))?;
-        config.method = if args.gripper_model.is_some() {
-            Method::Vapo
-        } else {
-            Method::LocalSac
-        };
+        if let Some(agent) = args.agent {
+            config.method = agent;
+        }
         config.sac.device = args.device;
-        let models = models(
-            &args.static_model,
-            &args.gripper_model,
-            "--scripted needs --static-model",
-        )?;
-        let task = config.env.task;
-        let bar = progress(check("the scripted row", task)?, "eval");
-        let mut advance = |done: usize, _| bar.set_position(done as u64);
-        let report_value = match task {
-            TaskKind::Drawer => {
-                evaluate_scripted_drawer(&config, &models, episodes, args.seed, &mut advance)?
-            }
-            _ => evaluate_scripted(
-                &config,
-                &models,
-                objects,
-                episodes_per_object,
-                args.seed,
-                &mut advance,
-            )?,
+        let static_model = args
+            .static_model
+            .clone()
+            .context("--scripted needs --static-model")?;
+        let gripper_model = match (config.method, &args.gripper_model) {
+            (Method::Vapo, None) => bail!(
+                "the scripted row of vapo refines the target with the gripper camera: give \
+                 --gripper-model, or --agent local-sac for the static camera's target alone"
+            ),
+            (Method::LocalSac, Some(_)) => bail!(
+                "the scripted row of local-sac uses the static camera's target alone: drop \
+                 --gripper-model, or give --agent vapo to refine it with the gripper camera"
+            ),
+            (_, gripper) => gripper.clone(),
         };
+        let models = Models {
+            static_model,
+            gripper_model,
+        };
+        let bar = progress(check("the scripted row", config.env.task)?, "eval");
+        let evaluated = evaluate_scripted_row(&config, &models, &settings, &mut |done, _| {
+            bar.set_position(done as u64)
+        })?;
         bar.finish_and_clear();
-        (task, None, report_value)
+        evaluated
     } else {
         if args.config.is_set() {
             bail!(
                 "a trained policy is evaluated with its own configuration: drop --config and --set"
             );
         }
-        let what = (args.run.as_ref().or(args.policy.as_ref()))
-            .expect("--run or --policy is given")
-            .display()
-            .to_string();
-        let mut trained = Trained::open(
+        let mut trained = open_trained(
             args.run.as_deref(),
             args.policy.as_deref(),
             &args.static_model,
             &args.gripper_model,
             args.device,
         )?;
-        let task = trained.config().env.task;
-        let bar = progress(check(&what, task)?, "eval");
-        let mut advance = |done: usize, _| bar.set_position(done as u64);
-        let report_value = trained.evaluate(
-            objects,
-            episodes_per_object,
-            episodes,
-            args.seed,
-            &mut advance,
-        )?;
+        let what = (args.run.as_ref().or(args.policy.as_ref()))
+            .expect("clap requires --run or --policy without --scripted")
+            .display()
+            .to_string();
+        let bar = progress(check(&what, trained.config().env.task)?, "eval");
+        let evaluated = trained.evaluate(&settings, &mut |done, _| {
+            bar.set_position(done as u64)
+        })?;
         bar.finish_and_clear();
-        (task, Some(trained.steps()), report_value)
+        evaluated
     };
-    let policy = if args.scripted { "scripted" } else { "trained" };
-    if task == TaskKind::Drawer {
-        report(
-            args.json,
-            &json!({
-                "policy": policy,
-                "task": "drawer",
-                "steps": steps,
-                "episodes": report_value.episodes,
-                "success_rate": report_value.success_rate,
-                "approach_failures": report_value.approach_failures,
-            }),
-        );
-        return Ok(());
-    }
-    let per_object: serde_json::Map<String, serde_json::Value> = report_value
-        .per_object
-        .iter()
-        .map(|r| {
-            (
-                r.name.clone(),
-                json!({ "successes": r.successes, "episodes": r.episodes, "approach_failures": r.approach_failures }),
-            )
-        })
-        .collect();
-    report(
-        args.json,
-        &json!({
-            "policy": policy,
-            "steps": steps,
-            "episodes": report_value.episodes,
-            "success_rate": report_value.success_rate,
-            "objects_lifted": report_value.objects_lifted,
-            "approach_failures": report_value.approach_failures,
-            "per_object": per_object,
-        }),
-    );
+    report(args.json, &serde_json::to_value(&evaluated)?);
     Ok(())
 }
 
@@ -433,7 +314,7 @@ pub struct ExportPolicyArgs {
 }
 
 pub fn export(args: ExportPolicyArgs) -> Result<()> {
-    let run = open_trained(&args.run)?;
+    let run = open_trained_run(&args.run)?;
     let record = run.export(&args.out)?;
     let weights = args.out.join(vapo_agent::exported::WEIGHTS_FILE);
     let bytes = std::fs::metadata(&weights)

@@ -8,6 +8,7 @@
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
+use vapo_agent::experiment::{demo, GivenModels};
 
 /// Every embedded file: its path inside assets/pretrained (`artefact/name`) and its contents.
 const FILES: &[(&str, &[u8])] = include!(concat!(env!("OUT_DIR"), "/pretrained_files.rs"));
@@ -50,6 +51,18 @@ impl Pretrained {
 
     pub fn gripper_model(&self) -> PathBuf {
         self.dir.join(GRIPPER_MODEL)
+    }
+
+    /// The artefacts as the demo takes them.
+    pub fn artefacts(&self) -> demo::Pretrained {
+        demo::Pretrained {
+            dir: self.dir.clone(),
+            models: GivenModels {
+                static_model: self.static_model(),
+                gripper_model: self.gripper_model(),
+            },
+            lift_policy: self.lift_policy(),
+        }
     }
 
     /// The exported lift policy, when the directory holds one.

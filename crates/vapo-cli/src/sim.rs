@@ -6,13 +6,12 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use serde_json::json;
 use vapo_io::io::Sha256;
-use vapo_sim::control::{Action, ActionMode};
+use vapo_sim::control::Action;
 use vapo_sim::env::{Env, EnvConfig, TaskKind};
 use vapo_sim::math::quat_xyzw;
 use vapo_sim::observation;
 use vapo_sim::oracle;
 use vapo_sim::robot::kinematics;
-use vapo_sim::scene::SceneKind;
 
 #[derive(Args)]
 pub struct SimArgs {
@@ -188,22 +187,16 @@ fn lift_every_object(cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
     Ok(())
 }
 
-fn open_drawer(mut cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
-    cfg.scene.kind = SceneKind::Drawer;
-    cfg.scene.objects = args.objects.clone();
-    cfg.action_mode = Some(ActionMode::Absolute);
-    let mut env = Env::new(cfg)?;
+fn open_drawer(cfg: EnvConfig, args: &OracleArgs) -> Result<()> {
     let bar = progress(args.episodes as u64, "oracle drawer");
-    let mut successes = 0;
-    for e in 0..args.episodes {
-        let outcome = oracle::open_drawer(&mut env, args.seed.wrapping_add(e as u64))?;
-        successes += outcome.success as usize;
-        bar.inc(1);
-    }
+    let opened = oracle::open_every_drawer(
+        &cfg,
+        &args.objects,
+        args.episodes,
+        args.seed,
+        &mut |done, _| bar.set_position(done as u64),
+    )?;
     bar.finish_and_clear();
-    report(
-        args.json,
-        &json!({ "episodes": args.episodes, "successes": successes }),
-    );
+    report(args.json, &serde_json::to_value(&opened)?);
     Ok(())
 }

@@ -11,7 +11,7 @@ use vapo_agent::tidy::{TidyConfig, TidyUp};
 
 use crate::config::ConfigArgs;
 use crate::output::{check_outside_data, progress, report};
-use crate::policy::Trained;
+use crate::policy::open_trained;
 
 #[derive(Args, Debug)]
 pub struct TidyUpArgs {
@@ -69,7 +69,7 @@ pub fn run(args: TidyUpArgs) -> Result<()> {
         bar.set_position(p.scene as u64);
         bar.set_message(format!("attempt {}, {} steps", p.attempts, p.policy_steps));
     };
-    let mut trained = Trained::open(
+    let mut trained = open_trained(
         args.run.as_deref(),
         args.policy.as_deref(),
         &args.static_model,

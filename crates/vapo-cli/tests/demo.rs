@@ -92,8 +92,15 @@ fn a_copied_binary_runs_the_demo_from_another_working_directory() {
             assert_eq!(eval["episodes"], 1, "{row} {column}: {eval}");
         }
     }
-    assert!(summary["policy"]["brief"]["seen"]["per_object"]["marker"].is_object());
-    assert!(summary["policy"]["scripted"]["unseen"]["per_object"]["flashlight"].is_object());
+    let objects = |eval: &serde_json::Value| -> Vec<String> {
+        let per_object = eval["per_object"].as_array().expect("a list per object");
+        per_object
+            .iter()
+            .map(|o| o["name"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(objects(&summary["policy"]["brief"]["seen"]), ["marker"]);
+    assert_eq!(objects(&summary["policy"]["scripted"]["unseen"]), ["flashlight"]);
     assert_eq!(
         summary["success_rate"],
         summary["policy"]["brief"]["seen"]["success_rate"]

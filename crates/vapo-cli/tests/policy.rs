@@ -192,9 +192,15 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "--json",
     ]));
     assert_eq!(evaluated["episodes"], 2);
-    let per_object = evaluated["per_object"].as_object().unwrap();
-    assert_eq!(per_object.len(), 2);
-    assert!(per_object.contains_key("hammer_1") && per_object.contains_key("marker"));
+    assert_eq!(evaluated["policy"], "trained");
+    assert_eq!(evaluated["task"], "lift");
+    let objects: Vec<&str> = evaluated["per_object"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(objects, ["hammer_1", "marker"]);
     tidy_up_on(dir.path(), &run_dir);
     exported_policy_on(dir.path(), &run_dir, &evaluated);
 
@@ -279,6 +285,30 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let no_model = run(&["eval", "--scripted", "--objects", "marker"]);
     assert!(!no_model.status.success());
     assert!(String::from_utf8_lossy(&no_model.stderr).contains("--static-model"));
+    // The scripted row's method is chosen, never read off the models given.
+    let (static_model, gripper_model) = (dir.path().join("static"), dir.path().join("gripper"));
+    let static_only = [
+        "eval",
+        "--scripted",
+        "--static-model",
+        path(&static_model),
+        "--objects",
+        "marker",
+    ];
+    fails_naming(&static_only, &["--gripper-model", "--agent local-sac"]);
+    fails_naming(
+        &[
+            &static_only[..],
+            &[
+                "--agent",
+                "local-sac",
+                "--gripper-model",
+                path(&gripper_model),
+            ],
+        ]
+        .concat(),
+        &["local-sac", "drop --gripper-model"],
+    );
 
     // The drawer task: the same files, an exact resume, evaluation on drawer scenes.
     let (drawer, _) = resumed_equals_whole(dir.path(), "drawer", &DRAWER, None);
@@ -316,6 +346,8 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "--scripted",
         "--task",
         "drawer",
+        "--agent",
+        "local-sac",
         "--static-model",
         path(&static_model),
         "--set",

@@ -199,6 +199,42 @@ pub fn lift_every_object(
     Ok(report)
 }
 
+/// The figures of [`open_every_drawer`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DrawerReport {
+    pub episodes: usize,
+    pub successes: usize,
+}
+
+/// The drawer oracle protocol: [`open_drawer`] in `episodes` drawer scenes with objects of
+/// `selection` beside the cabinet, episode `e` seeded `seed + e`. `cfg` gives everything
+/// else; its task, scene kind, objects and action mode are set here. `progress` is called
+/// after every episode with (done, total).
+pub fn open_every_drawer(
+    cfg: &EnvConfig,
+    selection: &str,
+    episodes: usize,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<DrawerReport, EnvError> {
+    let mut cfg = cfg.clone();
+    cfg.task = TaskKind::Drawer;
+    cfg.action_mode = Some(ActionMode::Absolute);
+    cfg.scene.kind = SceneKind::Drawer;
+    cfg.scene.objects = selection.to_string();
+    let mut env = Env::new(cfg)?;
+    let mut report = DrawerReport {
+        episodes,
+        successes: 0,
+    };
+    for e in 0..episodes {
+        let outcome = open_drawer(&mut env, seed.wrapping_add(e as u64))?;
+        report.successes += usize::from(outcome.success);
+        progress(e + 1, episodes);
+    }
+    Ok(report)
+}
+
 /// Opens the drawer by its handle: top-down pinch across the vertical bar, then pull.
 /// The env's scene must be `drawer` and its task `drawer`.
 pub fn open_drawer(env: &mut Env, seed: u64) -> Result<OracleOutcome, EnvError> {

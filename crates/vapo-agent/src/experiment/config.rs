@@ -65,6 +65,11 @@ impl Seeds {
         Self::checked((0..count).collect())
     }
 
+    /// The one seed `seed`.
+    pub fn one(seed: u64) -> Self {
+        Self(vec![seed])
+    }
+
     pub fn as_slice(&self) -> &[u64] {
         &self.0
     }

@@ -20,25 +20,26 @@
 //! With `lift_models` (`--static-model` and `--gripper-model`), the lift claims use models
 //! trained elsewhere instead of the play, labels and model stages.
 //!
-//! [`stages`] decides what is reused; [`report`] computes the figures; [`markdown`] writes
-//! `DIR/report.md`. Progress goes through a callback.
+//! [`work`] is what each stage does; [`stages`] decides what is reused; [`report`] computes the
+//! figures; [`markdown`] writes `DIR/report.md`; [`demo`] runs a small preset of the stages
+//! once. Progress goes through a callback.
 
 pub mod config;
+pub mod demo;
 mod markdown;
 pub mod report;
 pub mod stages;
+pub mod work;
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 use vapo_affordance::camera::Camera;
-use vapo_affordance::labels::{self, label_play_data, read_split, Split};
-use vapo_affordance::run::{
-    run_config, run_record, DataInfo, TrainingRun, CHECKPOINT_FILE, RUN_FILE,
-};
-use vapo_play::reader::{read_manifest, Dataset};
-use vapo_play::recorder::{collect, CollectConfig};
+use vapo_affordance::labels;
+use vapo_affordance::run::{run_config, run_record, CHECKPOINT_FILE, RUN_FILE};
+use vapo_play::reader::read_manifest;
+use vapo_play::recorder::CollectConfig;
 
 use crate::curve_stats::SpeedUp;
 pub use config::{
@@ -55,7 +56,7 @@ use crate::curve_stats::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
 use crate::policy_run::{
     read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models,
-    PolicyConfig, PolicyRun,
+    PolicyConfig,
 };
 use crate::task::Method;
 use crate::AgentError;
@@ -442,6 +443,14 @@ fn tell(progress: &Progress, event: &Event) {
         .expect("the progress callback did not panic"))(event)
 }
 
+/// The (done, total) progress of stage `stage`, told through `progress`.
+fn told<'a, 'p>(
+    progress: &'a Progress<'p>,
+    stage: &'a str,
+) -> impl FnMut(u64, u64) + use<'a, 'p> {
+    move |done, total| tell(progress, &Event::Progress { stage, done, total })
+}
+
 struct Runner<'a, 'p> {
     records: Records,
     /// The stages of this invocation, in order.
@@ -511,24 +520,14 @@ fn evaluation_stage<'s>(progress: &'s Progress, evaluation: &'s Evaluation) -> S
         )
     };
     let evaluate = move |_| {
-        let fail = |e: AgentError| stage_error(name, e);
-        let mut policy = PolicyRun::open_to_read(&run.dir).map_err(&fail)?;
-        let mut on_progress = |done: usize, total: usize| {
-            tell(
-                progress,
-                &Event::Progress {
-                    stage: name,
-                    done: done as u64,
-                    total: total as u64,
-                },
-            )
-        };
-        let (episodes, seed) = (evaluation.episodes_per_object, evaluation.seed);
-        let report = match &evaluation.selection {
-            Some(selection) => policy.evaluate_objects(selection, episodes, seed, &mut on_progress),
-            None => policy.evaluate_drawer(episodes, seed, &mut on_progress),
-        }
-        .map_err(&fail)?;
+        let report = work::evaluation(
+            name,
+            &run.dir,
+            evaluation.selection.as_deref(),
+            evaluation.episodes_per_object,
+            evaluation.seed,
+            &mut told(progress, name),
+        )?;
         write_json(file, &evaluation.settings(report))
     };
     Stage {
@@ -663,20 +662,7 @@ impl Runner<'_, '_> {
             }
         };
         let progress = self.progress;
-        let run = move |_| {
-            collect(dir, &stage.collect, stage.episodes, stage.seed, &mut |p| {
-                tell(
-                    progress,
-                    &Event::Progress {
-                        stage: name,
-                        done: p.done as u64,
-                        total: p.episodes as u64,
-                    },
-                )
-            })
-            .map(|_| ())
-            .map_err(|e| stage_error(name, e))
-        };
+        let run = move |_| work::play(name, dir, stage, &mut told(progress, name)).map(|_| ());
         let stage = Stage {
             name: name.into(),
             output: dir.to_path_buf(),
@@ -722,22 +708,8 @@ impl Runner<'_, '_> {
             Ok(Found::Complete)
         };
         let progress = self.progress;
-        let run = move |_| {
-            let dataset = Dataset::open(play).map_err(|e| stage_error(name, e))?;
-            let total = dataset.frames() as u64;
-            label_play_data(&dataset, dir, config, &mut |p| {
-                tell(
-                    progress,
-                    &Event::Progress {
-                        stage: name,
-                        done: p.frames_done as u64,
-                        total,
-                    },
-                )
-            })
-            .map(|_| ())
-            .map_err(|e| stage_error(name, e))
-        };
+        let run =
+            move |_| work::labels(name, dir, play, config, &mut told(progress, name)).map(|_| ());
         self.stage(Stage {
             name: name.into(),
             output: dir.to_path_buf(),
@@ -798,40 +770,21 @@ impl Runner<'_, '_> {
         let device = self.config.device;
         let progress = self.progress;
         let run = move |continued: bool| {
-            let device = device.resolve().map_err(|e| stage_error(name, e))?;
-            let camera = stage.run.model.camera;
-            let read = |split| {
-                read_split(labels_dir, camera, split, stage.run.read_frame_stride)
-                    .map_err(|e| stage_error(name, e))
+            let mut progress = told(progress, name);
+            let labels = work::Labels {
+                dir: labels_dir,
+                source,
             };
-            let (training, validation) = (read(Split::Training)?, read(Split::Validation)?);
-            let data = DataInfo::of(source, &training, &validation);
-            let mut run = if continued {
-                TrainingRun::resume(dir, camera, &data, device)
-            } else {
-                TrainingRun::create(dir, stage.run.clone(), data, device)
-            }
-            .map_err(|e| stage_error(name, e))?;
-            let batches = run.batches_per_epoch(training.len()) as u64;
-            let total = batches * stage.epochs as u64;
-            run.train_epochs(
-                &training,
-                &validation,
-                stage.epochs,
-                None,
-                |step| {
-                    tell(
-                        progress,
-                        &Event::Progress {
-                            stage: name,
-                            done: (step.epoch as u64 - 1) * batches + step.batch as u64,
-                            total,
-                        },
-                    )
-                },
-                |_| {},
+            work::model(
+                name,
+                dir,
+                labels,
+                stage,
+                device,
+                continued,
+                &mut progress,
             )
-            .map_err(|e| stage_error(name, e))
+            .map(|_| ())
         };
         self.stage(Stage {
             name: name.into(),
@@ -1182,25 +1135,8 @@ fn policy_stage<'s>(
         }
     };
     let run = move |continued: bool| {
-        let fail = |e: AgentError| stage_error(name, e);
-        let mut run = if continued {
-            PolicyRun::open(dir)
-        } else {
-            PolicyRun::create(dir, config, models)
-        }
-        .map_err(&fail)?;
-        run.train(steps, &mut |p| {
-            tell(
-                progress,
-                &Event::Progress {
-                    stage: name,
-                    done: p.step.min(steps),
-                    total: steps,
-                },
-            )
-        })
-        .map(|_| ())
-        .map_err(&fail)
+        let mut progress = told(progress, name);
+        work::policy(name, dir, config, models, steps, continued, &mut progress).map(|_| ())
     };
     Stage {
         name: name.into(),

@@ -37,8 +37,8 @@ use crate::model::{AffordanceModel, ModelConfig};
 use crate::plot::{write_training_curves, Curve};
 use crate::sample::LabelledFrame;
 use crate::train::{
-    evaluate, Batch, Evaluation, EvaluationFigures, EvaluationSettings, LossMean, LossValues, TrainConfig, TrainError,
-    Trainer,
+    evaluate, Batch, Evaluation, EvaluationFigures, EvaluationSettings, LossMean, LossValues,
+    TrainConfig, TrainError, Trainer,
 };
 
 pub const RUN_FILE: &str = "run.json";

@@ -12,8 +12,8 @@ use vapo_sim::render::{save_rgb_image, Camera as PinholeCamera, Frame, RenderErr
 
 use crate::camera::Camera;
 use crate::inference::{AffordanceDetector, Detection, InferenceError};
-use crate::overlay::detection_figure;
 use crate::labels::evaluation::is_graspable;
+use crate::overlay::detection_figure;
 
 /// Where the gripper camera looks from: 25 cm above the middle of the object region,
 /// top-down (no ground truth is used to aim it).
@@ -196,7 +196,10 @@ pub fn draw_detections(
         let scene = detect_in_scene(&mut env, detector, seed)?;
         detect_seconds += scene.detect_seconds;
         let figure = out.join(format!("{camera}_seed_{seed:04}.png"));
-        save_rgb_image(&figure, &detection_figure(&scene.frame.rgb, &scene.detection)?)?;
+        save_rgb_image(
+            &figure,
+            &detection_figure(&scene.frame.rgb, &scene.detection)?,
+        )?;
         files.push(figure.clone());
         let found: Vec<CentreRecord> = scene
             .detection

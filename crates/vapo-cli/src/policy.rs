@@ -10,9 +10,7 @@ use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
 use vapo_agent::policy_run::{Models, PolicyConfig, PolicyRun};
 use vapo_agent::task::Method;
-use vapo_agent::trained::{
-    evaluate_scripted_row, open_trained_run, EvalSettings, Trained,
-};
+use vapo_agent::trained::{evaluate_scripted_row, open_trained_run, EvalSettings, Trained};
 use vapo_sim::env::TaskKind;
 
 use crate::config::ConfigArgs;
@@ -290,9 +288,8 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             .display()
             .to_string();
         let bar = progress(check(&what, trained.config().env.task)?, "eval");
-        let evaluated = trained.evaluate(&settings, &mut |done, _| {
-            bar.set_position(done as u64)
-        })?;
+        let evaluated =
+            trained.evaluate(&settings, &mut |done, _| bar.set_position(done as u64))?;
         bar.finish_and_clear();
         evaluated
     };

@@ -100,7 +100,10 @@ fn a_copied_binary_runs_the_demo_from_another_working_directory() {
             .collect()
     };
     assert_eq!(objects(&summary["policy"]["brief"]["seen"]), ["marker"]);
-    assert_eq!(objects(&summary["policy"]["scripted"]["unseen"]), ["flashlight"]);
+    assert_eq!(
+        objects(&summary["policy"]["scripted"]["unseen"]),
+        ["flashlight"]
+    );
     assert_eq!(
         summary["success_rate"],
         summary["policy"]["brief"]["seen"]["success_rate"]

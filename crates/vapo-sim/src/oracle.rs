@@ -165,11 +165,7 @@ pub fn lift_every_object(
     seed: u64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<LiftReport, EnvError> {
-    let mut cfg = cfg.clone();
-    cfg.task = TaskKind::Lift;
-    cfg.action_mode = Some(ActionMode::Absolute);
-    cfg.scene.kind = SceneKind::Tabletop;
-    cfg.scene.objects = selection.to_string();
+    let cfg = oracle_config(cfg, TaskKind::Lift, SceneKind::Tabletop, selection);
     let pool = objects::select(selection)?;
     let mut env = Env::new(cfg.clone())?;
     let skipped: BTreeMap<String, String> = pool
@@ -199,6 +195,16 @@ pub fn lift_every_object(
     Ok(report)
 }
 
+/// `cfg` on `task` in `kind` scenes of the objects of `selection`, commanded by absolute poses.
+fn oracle_config(cfg: &EnvConfig, task: TaskKind, kind: SceneKind, selection: &str) -> EnvConfig {
+    let mut cfg = cfg.clone();
+    cfg.task = task;
+    cfg.action_mode = Some(ActionMode::Absolute);
+    cfg.scene.kind = kind;
+    cfg.scene.objects = selection.to_string();
+    cfg
+}
+
 /// The figures of [`open_every_drawer`].
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct DrawerReport {
@@ -217,11 +223,7 @@ pub fn open_every_drawer(
     seed: u64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<DrawerReport, EnvError> {
-    let mut cfg = cfg.clone();
-    cfg.task = TaskKind::Drawer;
-    cfg.action_mode = Some(ActionMode::Absolute);
-    cfg.scene.kind = SceneKind::Drawer;
-    cfg.scene.objects = selection.to_string();
+    let cfg = oracle_config(cfg, TaskKind::Drawer, SceneKind::Drawer, selection);
     let mut env = Env::new(cfg)?;
     let mut report = DrawerReport {
         episodes,

@@ -55,8 +55,7 @@ pub use stages::{Action, Refusal, Reruns, StageRecord};
 use crate::curve_stats::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
 use crate::policy_run::{
-    read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models,
-    PolicyConfig,
+    read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models, PolicyConfig,
 };
 use crate::task::Method;
 use crate::AgentError;
@@ -444,10 +443,7 @@ fn tell(progress: &Progress, event: &Event) {
 }
 
 /// The (done, total) progress of stage `stage`, told through `progress`.
-fn told<'a, 'p>(
-    progress: &'a Progress<'p>,
-    stage: &'a str,
-) -> impl FnMut(u64, u64) + use<'a, 'p> {
+fn told<'a, 'p>(progress: &'a Progress<'p>, stage: &'a str) -> impl FnMut(u64, u64) + use<'a, 'p> {
     move |done, total| tell(progress, &Event::Progress { stage, done, total })
 }
 
@@ -775,16 +771,7 @@ impl Runner<'_, '_> {
                 dir: labels_dir,
                 source,
             };
-            work::model(
-                name,
-                dir,
-                labels,
-                stage,
-                device,
-                continued,
-                &mut progress,
-            )
-            .map(|_| ())
+            work::model(name, dir, labels, stage, device, continued, &mut progress).map(|_| ())
         };
         self.stage(Stage {
             name: name.into(),

@@ -25,7 +25,9 @@ use vapo_sim::env::{EnvConfig, TaskKind};
 use vapo_sim::oracle;
 use vapo_sim::scene::SceneKind;
 
-pub use report::{rate, BriefRow, Columns, DemoFiles, DemoReport, Labelled, Overlay, PolicyRows, ShippedRow};
+pub use report::{
+    rate, BriefRow, Columns, DemoFiles, DemoReport, Labelled, Overlay, PolicyRows, ShippedRow,
+};
 
 use super::config::{ExperimentConfig, GivenModels, ModelStage, PlayStage, PolicyStage, Seeds};
 use super::stages::{write_file, write_json};
@@ -33,8 +35,8 @@ use super::{stage_error, work, Action, Event, ExperimentError};
 use crate::policy_run::{Models, PolicyConfig};
 use crate::task::Method;
 use crate::tidy::{TidyConfig, TidyProgress, TidyUp};
-use crate::AgentError;
 use crate::trained::{evaluate_scripted_row, EvalSettings, Evaluated, Trained};
+use crate::AgentError;
 
 /// What the demo runs, on the command line `vapo demo`'s flags.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -246,10 +248,10 @@ pub fn run(
     let mut train = BTreeMap::new();
     let (static_run, gripper_run) = (dir.join("static_model"), dir.join("gripper_model"));
     let brief_models = [
-        ("static_model", Camera::Static, &experiment.static_model, &static_run),
-        ("gripper_model", Camera::Gripper, &experiment.gripper_model, &gripper_run),
+        ("static_model", &experiment.static_model, &static_run),
+        ("gripper_model", &experiment.gripper_model, &gripper_run),
     ];
-    for (name, camera, stage, run_dir) in brief_models.into_iter().filter(|_| config.epochs > 0) {
+    for (name, stage, run_dir) in brief_models.into_iter().filter(|_| config.epochs > 0) {
         clear(run_dir)?;
         let began = Instant::now();
         let source = work::Labels {
@@ -265,10 +267,8 @@ pub fn run(
             false,
             &mut tell.begin(name),
         )?;
-        train.insert(
-            camera.to_string(),
-            run.summary(0, began.elapsed().as_secs_f64()),
-        );
+        let camera = stage.run.model.camera.to_string();
+        train.insert(camera, run.summary(0, began.elapsed().as_secs_f64()));
     }
 
     let overlays_dir = dir.join("overlays");
@@ -279,10 +279,21 @@ pub fn run(
         ("gripper_model_unseen", &config.unseen_objects, &gripper_run),
     ];
     let shipped_overlays = [
-        ("shipped_static_model_seen", &config.seen_objects, shipped_static),
-        ("shipped_static_model_unseen", &config.unseen_objects, shipped_static),
+        (
+            "shipped_static_model_seen",
+            &config.seen_objects,
+            shipped_static,
+        ),
+        (
+            "shipped_static_model_unseen",
+            &config.unseen_objects,
+            shipped_static,
+        ),
     ];
-    let device = experiment.device.resolve().map_err(|e| stage_error("overlays", e))?;
+    let device = experiment
+        .device
+        .resolve()
+        .map_err(|e| stage_error("overlays", e))?;
     let mut overlays = BTreeMap::new();
     for (name, objects, model) in brief_overlays
         .into_iter()
@@ -318,7 +329,10 @@ pub fn run(
     };
     let summary = DemoReport {
         seconds: started.elapsed().as_secs_f64(),
-        success_rate: policy.brief.as_ref().map(|b| b.columns.seen.report.success_rate),
+        success_rate: policy
+            .brief
+            .as_ref()
+            .map(|b| b.columns.seen.report.success_rate),
         pretrained_success_rate: policy.shipped.as_ref().map(|s| Columns {
             seen: s.columns.seen.report.success_rate,
             unseen: s.columns.unseen.report.success_rate,
@@ -338,8 +352,8 @@ pub fn run(
 }
 
 /// An evaluation of a row on the settings given, reporting (done, total).
-type Evaluate<'a> = dyn FnMut(&EvalSettings, &mut dyn FnMut(usize, usize)) -> Result<Evaluated, AgentError>
-    + 'a;
+type Evaluate<'a> =
+    dyn FnMut(&EvalSettings, &mut dyn FnMut(usize, usize)) -> Result<Evaluated, AgentError> + 'a;
 
 /// Both columns of the row `row`: `evaluate` on the seen and on the unseen objects.
 fn columns(

@@ -29,7 +29,10 @@ pub use report::{
     rate, BriefRow, Columns, DemoFiles, DemoReport, Labelled, Overlay, PolicyRows, ShippedRow,
 };
 
-use super::config::{ExperimentConfig, GivenModels, ModelStage, PlayStage, PolicyStage, Seeds};
+use super::config::{
+    EvaluationStage, ExperimentConfig, GivenModels, ModelStage, ObjectSets, PlayStage, PolicyStage,
+    Seeds,
+};
 use super::stages::{write_file, write_json};
 use super::{stage_error, work, Action, Event, ExperimentError};
 use crate::policy_run::{Models, PolicyConfig};
@@ -93,40 +96,45 @@ impl DemoConfig {
     /// periodic evaluations, and final evaluations of one episode per object. With `epochs` 0
     /// the model stages hold 0 epochs, which the demo skips.
     pub fn experiment(&self) -> ExperimentConfig {
-        let mut experiment = ExperimentConfig::default();
-        experiment.seeds = Seeds::one(self.seed);
-        experiment.objects.seen = self.seen_objects.clone();
-        experiment.objects.unseen = self.unseen_objects.clone();
         let mut collect = CollectConfig {
             scenes: Scenes::Mixed,
             frames_per_episode: PLAY_FRAMES,
             ..CollectConfig::default()
         };
         collect.env.scene.objects = "seen".into();
-        experiment.play = PlayStage {
-            episodes: self.episodes,
-            seed: self.seed,
-            collect,
-        };
         let model = |camera, epochs| {
             let mut run = vapo_affordance::run::RunConfig::for_camera(camera);
             run.max_validation_frames = MAX_VALIDATION_FRAMES;
             ModelStage { epochs, run }
         };
-        experiment.static_model = model(Camera::Static, self.epochs);
-        experiment.gripper_model = model(Camera::Gripper, 4 * self.epochs);
         let mut run = PolicyConfig::default().on_task(TaskKind::Lift);
         run.method = Method::Vapo;
         run.seed = self.seed;
         run.objects = Some(self.seen_objects.clone());
         run.eval_every_steps = (self.policy_steps / 2).max(1);
-        experiment.policy = PolicyStage {
-            steps: self.policy_steps,
-            run,
-        };
-        experiment.evaluation.episodes_per_object = 1;
-        experiment.evaluation.seed = self.seed;
-        experiment
+        ExperimentConfig {
+            seeds: Seeds::one(self.seed),
+            objects: ObjectSets {
+                seen: self.seen_objects.clone(),
+                unseen: self.unseen_objects.clone(),
+            },
+            play: PlayStage {
+                episodes: self.episodes,
+                seed: self.seed,
+                collect,
+            },
+            static_model: model(Camera::Static, self.epochs),
+            gripper_model: model(Camera::Gripper, 4 * self.epochs),
+            policy: PolicyStage {
+                steps: self.policy_steps,
+                run,
+            },
+            evaluation: EvaluationStage {
+                episodes_per_object: 1,
+                seed: self.seed,
+            },
+            ..ExperimentConfig::default()
+        }
     }
 
     /// Checks the settings; the error names the field.

@@ -191,6 +191,22 @@ fn an_experiment_reports_its_runs_reuses_them_and_reruns_only_what_a_change_touc
         zero_shot["local_sac"]["objects_lifted"]["mean"].as_f64(),
         lifted["report"]["objects_lifted"].as_f64()
     );
+    // One seed pair: the paired difference is that pair's, its interval that one value.
+    let vapo_lifted = read_json(&dir.join("zero-shot/unseen/vapo-seed0.json"));
+    let difference = vapo_lifted["report"]["objects_lifted"].as_f64().unwrap()
+        - lifted["report"]["objects_lifted"].as_f64().unwrap();
+    for bound in ["value", "low", "high"] {
+        assert_eq!(
+            zero_shot["lifted_difference"][bound].as_f64(),
+            Some(difference)
+        );
+    }
+    assert!(
+        report.contains(&format!(
+            "paired by seed (bootstrap 95 % over seeds): {difference:.1} [{difference:.1}, {difference:.1}]"
+        )),
+        "{report}"
+    );
     // The drawer claim: its own play and models, its runs evaluated on drawer scenes.
     let drawer = &summary["drawer"];
     assert_eq!(drawer["episodes"], 2);

@@ -325,6 +325,16 @@ fn zero_shot_section(out: &mut String, zero_shot: &ZeroShotResult) {
             ],
         ];
         table(out, &figure_header(), &rows);
+        if let Some(difference) = &set.lifted_difference {
+            line(
+                out,
+                format!(
+                    "\nObjects lifted, VAPO less local-SAC, paired by seed (bootstrap 95 % over \
+                     seeds): {}.",
+                    difference.text(1)
+                ),
+            );
+        }
         line(out, "");
         object_table_markdown(
             out,

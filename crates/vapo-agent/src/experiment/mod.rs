@@ -28,6 +28,7 @@ mod markdown;
 pub mod report;
 pub mod stages;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -40,7 +41,6 @@ use vapo_affordance::run::{
 use vapo_play::reader::{read_manifest, Dataset};
 use vapo_play::recorder::{collect, CollectConfig};
 
-use crate::curve_stats::SpeedUp;
 pub use config::{
     DrawerStage, EvaluationStage, ExperimentConfig, GivenModels, ModelStage, ObjectSets, PlayStage,
     PolicyStage, Scale, Seeds, ZeroShotStage,
@@ -51,7 +51,9 @@ use stages::{
 };
 pub use stages::{Action, Refusal, Reruns, StageRecord};
 
-use crate::curve_stats::{mean_curve, standing, Standing};
+use crate::curve_stats::{
+    bootstrap_mean, mean_curve, standing, Interval, SpeedUp, Standing, BOOTSTRAP_SEED,
+};
 use crate::eval::EvalReport;
 use crate::policy_run::{
     read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models,
@@ -219,6 +221,9 @@ pub struct ZeroShotSet {
     pub objects: usize,
     pub vapo: ZeroShotMethod,
     pub local_sac: ZeroShotMethod,
+    /// VAPO's objects lifted less local-SAC's, seed by seed, with a bootstrap 95 % interval
+    /// over the seed pairs.
+    pub lifted_difference: Option<Interval>,
     pub per_object: Vec<ObjectRow>,
 }
 
@@ -1081,9 +1086,16 @@ impl Runner<'_, '_> {
                 })
                 .collect();
             let mut reports: [Vec<EvalReport>; 2] = [Vec::new(), Vec::new()];
+            let mut lifted: [BTreeMap<u64, f64>; 2] = [BTreeMap::new(), BTreeMap::new()];
             for (run, report) in seen_runs.iter().zip(self.evaluations(&evaluations)?) {
-                reports[usize::from(run.method == Method::LocalSac)].push(report);
+                let side = usize::from(run.method == Method::LocalSac);
+                lifted[side].insert(run.seed, report.objects_lifted as f64);
+                reports[side].push(report);
             }
+            let differences: Vec<f64> = lifted[0]
+                .iter()
+                .filter_map(|(seed, v)| lifted[1].get(seed).map(|l| v - l))
+                .collect();
             let method = |reports: &[EvalReport]| ZeroShotMethod {
                 objects_lifted: Spread::of(
                     &reports
@@ -1098,6 +1110,7 @@ impl Runner<'_, '_> {
                 objects,
                 vapo: method(&reports[0]),
                 local_sac: method(&reports[1]),
+                lifted_difference: bootstrap_mean(&differences, BOOTSTRAP_SEED),
                 per_object: object_table(
                     &reports[0].iter().collect::<Vec<_>>(),
                     &reports[1].iter().collect::<Vec<_>>(),

@@ -1,14 +1,16 @@
 //! `vapo experiment`: the paper's claims end to end (vapo_agent::experiment), with the report.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
-use serde_json::json;
+use serde::Serialize;
+use serde_json::{json, Value};
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::experiment::{
-    self, Action, Claim, Event, ExperimentConfig, GivenModels, Options, Reruns, Scale, Seeds,
+    self, method_name, Action, Claim, Event, ExperimentConfig, GivenModels, Options, Plan,
+    Reruns, Scale, Seeds,
 };
 
 use crate::config::ConfigArgs;
@@ -56,6 +58,13 @@ pub struct ExperimentArgs {
     /// OBJ meshes (`PATH.obj[@SCALE],...`) the zero-shot evaluation adds to the unseen set.
     #[arg(long)]
     objects: Option<String>,
+    /// Makes the stages before the policy runs (play, labels, models), then prints the policy
+    /// runs and final evaluations that are not up to date as `vapo train-policy` and `vapo
+    /// eval` commands instead of running them (`python -m vapo.experiment` runs them as Ray
+    /// tasks); the same `vapo experiment` without --plan then adopts what they made and
+    /// writes the report.
+    #[arg(long)]
+    plan: bool,
     #[command(flatten)]
     config: ConfigArgs,
     #[arg(long)]
@@ -97,7 +106,7 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
     // One bar per stage in progress: with --jobs several policy runs train at once.
     let bars = indicatif::MultiProgress::new();
     let mut open: BTreeMap<String, indicatif::ProgressBar> = BTreeMap::new();
-    let summary = experiment::run(&options, &mut |event| match event {
+    let mut on_event = |event: &Event| match event {
         Event::Stage {
             name,
             action,
@@ -124,7 +133,12 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
                 open.remove(*stage);
             }
         }
-    })?;
+    };
+    if args.plan {
+        let plan = experiment::plan(&options, &mut on_event)?;
+        return print_plan(&plan, args.threads, args.json);
+    }
+    let summary = experiment::run(&options, &mut on_event)?;
     for bar in open.values() {
         bar.finish_and_clear();
     }
@@ -145,4 +159,84 @@ pub fn run(args: ExperimentArgs) -> Result<()> {
         }),
     );
     Ok(())
+}
+
+/// The plan's runs and evaluations, each with the `vapo` arguments that make it (`train` starts
+/// a run, `resume` continues one whose directory holds a run.json); without `json`, the
+/// commands one a line.
+fn print_plan(plan: &Plan, threads: i32, json: bool) -> Result<()> {
+    let text = |path: &Path| path.display().to_string();
+    let threads = threads.to_string();
+    let runs: Vec<Value> = plan
+        .runs
+        .iter()
+        .map(|run| {
+            let config = &run.config;
+            let steps = run.steps.to_string();
+            let until = ["--steps", &steps, "--threads", &threads, "--json"];
+            let (dir, config_file) = (text(&run.dir), text(&run.config_file));
+            let (seed, static_model) = (config.seed.to_string(), text(&run.models.static_model));
+            let (task, device) = (word(&config.env.task), word(&config.sac.device));
+            let mut train = vec!["train-policy", "--out", &dir, "--config", &config_file];
+            train.extend(["--task", &task, "--agent", method_name(config.method)]);
+            train.extend(["--seed", &seed, "--device", &device]);
+            if let Some(objects) = &config.objects {
+                train.extend(["--objects", objects]);
+            }
+            train.extend(["--static-model", &static_model]);
+            let gripper_model = run.models.gripper_model.as_deref().map(text);
+            if let Some(gripper_model) = &gripper_model {
+                train.extend(["--gripper-model", gripper_model]);
+            }
+            train.extend(until);
+            let mut resume = vec!["train-policy", "--resume", &dir];
+            resume.extend(until);
+            json!({ "stage": run.stage, "dir": run.dir, "train": train, "resume": resume })
+        })
+        .collect();
+    let evaluations: Vec<Value> = plan
+        .evaluations
+        .iter()
+        .map(|evaluation| {
+            let (run, file) = (text(&evaluation.run), text(&evaluation.file));
+            let (episodes, seed) = (evaluation.episodes.to_string(), evaluation.seed.to_string());
+            let mut command = vec!["eval", "--run", &run];
+            match &evaluation.selection {
+                Some(objects) => {
+                    command.extend(["--objects", objects, "--episodes-per-object", &episodes])
+                }
+                None => command.extend(["--episodes", &episodes]),
+            }
+            command.extend(["--seed", &seed, "--threads", &threads, "--record", &file, "--json"]);
+            json!({
+                "stage": evaluation.stage,
+                "file": evaluation.file,
+                "after": evaluation.after,
+                "command": command,
+            })
+        })
+        .collect();
+    if json {
+        println!("{}", json!({ "out": plan.out, "runs": runs, "evaluations": evaluations }));
+        return Ok(());
+    }
+    let commands = runs
+        .iter()
+        .map(|run| &run["train"])
+        .chain(evaluations.iter().map(|e| &e["command"]));
+    for command in commands {
+        let words: Vec<&str> = std::iter::once("vapo")
+            .chain(command.as_array().into_iter().flatten().filter_map(Value::as_str))
+            .collect();
+        println!("{}", shlex::try_join(words).context("quoting a planned command")?);
+    }
+    Ok(())
+}
+
+/// A setting as its command-line word (`lift`, `cpu`): its serde name.
+fn word<T: Serialize>(value: &T) -> String {
+    serde_json::to_value(value)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .expect("a unit enum serialises to its name")
 }

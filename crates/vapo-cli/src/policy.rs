@@ -9,6 +9,7 @@ use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
 use vapo_agent::eval::EvalReport;
+use vapo_agent::experiment::EvalFile;
 use vapo_agent::exported::ExportedPolicy;
 use vapo_agent::policy_run::{
     evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
@@ -167,6 +168,10 @@ pub struct EvalArgs {
     episodes: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Run: also writes the report with the settings it ran with to this JSON file, the
+    /// record `vapo experiment` keeps of a final evaluation (`DIR/CLAIM/eval/RUN.json`).
+    #[arg(long, requires = "run")]
+    record: Option<PathBuf>,
     /// Scripted row or exported policy: where the networks run (cpu, cuda, or auto).
     #[arg(long, default_value = "auto", conflicts_with = "run")]
     device: DeviceChoice,
@@ -377,6 +382,16 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             &mut advance,
         )?;
         bar.finish_and_clear();
+        if let Some(file) = &args.record {
+            let lift = task != TaskKind::Drawer;
+            EvalFile {
+                selection: lift.then(|| objects.to_string()),
+                episodes_per_object: if lift { episodes_per_object } else { episodes },
+                seed: args.seed,
+                report: report_value.clone(),
+            }
+            .write(file)?;
+        }
         (task, Some(trained.steps()), report_value)
     };
     let policy = if args.scripted { "scripted" } else { "trained" };

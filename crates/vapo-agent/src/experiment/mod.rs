@@ -28,6 +28,7 @@ mod markdown;
 pub mod report;
 pub mod stages;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -47,7 +48,8 @@ pub use config::{
 };
 use report::{object_table, Comparison, MethodResult, ObjectRow, Spread};
 use stages::{
-    read_json, run_stages, same_path, same_settings, write_file, write_json, Found, Records, Stage,
+    decide, hand_out, hash_files, read_json, run_stages, same_path, same_settings, write_file,
+    write_json, Decided, Found, Records, Stage,
 };
 pub use stages::{Action, Refusal, Reruns, StageRecord};
 
@@ -126,6 +128,11 @@ impl Claim {
 
     fn includes(self, claim: Claim) -> bool {
         self == Claim::All || self == claim
+    }
+
+    /// Whether it needs the lift-seen runs (zero-shot evaluates them).
+    fn needs_seen(self) -> bool {
+        self.includes(Claim::LiftSeen) || self.includes(Claim::ZeroShot)
     }
 }
 
@@ -287,54 +294,25 @@ pub fn run(
     options: &Options,
     progress: &mut (dyn FnMut(&Event) + Send),
 ) -> Result<Summary, ExperimentError> {
-    options.config.validate()?;
-    if options.jobs == 0 {
-        return Err(ExperimentError::Config {
-            field: "jobs".into(),
-            reason: "at least one policy run must train at a time".into(),
-        });
-    }
-    let dir = std::path::absolute(&options.dir).map_err(|source| ExperimentError::Io {
-        path: options.dir.clone(),
-        source,
-    })?;
-    std::fs::create_dir_all(&dir).map_err(|source| ExperimentError::Io {
-        path: dir.clone(),
-        source,
-    })?;
+    let progress = Mutex::new(progress);
+    let mut runner = Runner::open(options, &progress)?;
     let toml = toml::to_string(&options.config).map_err(|e| ExperimentError::Config {
         field: "(the whole configuration)".into(),
         reason: e.to_string(),
     })?;
+    let dir = runner.dir.clone();
     let config_file = dir.join("experiment.toml");
-    let progress = Mutex::new(progress);
-    let mut runner = Runner {
-        records: Records::open(&dir)?,
-        touched: Vec::new(),
-        dir: dir.clone(),
-        config: &options.config,
-        progress: &progress,
-        jobs: options.jobs,
-        reruns: &options.reruns,
-    };
     let claim = options.claim;
     let mut lift = Vec::new();
-    let needs_seen = claim.includes(Claim::LiftSeen) || claim.includes(Claim::ZeroShot);
-    let needs_models = needs_seen || claim.includes(Claim::LiftUnseen);
-    let models = match (&options.config.lift_models, needs_models) {
-        (_, false) => None,
-        (Some(given), true) => Some(given_models(given)?),
-        (None, true) => Some(runner.affordance("", &runner.config.play.clone())?),
-    };
     let mut seen_runs = Vec::new();
-    if let Some(models) = &models {
-        if needs_seen {
-            let (result, runs) = runner.lift(Claim::LiftSeen, models)?;
+    if let Some(models) = runner.lift_models(claim)? {
+        if claim.needs_seen() {
+            let (result, runs) = runner.lift(Claim::LiftSeen, &models)?;
             lift.push(result);
             seen_runs = runs;
         }
         if claim.includes(Claim::LiftUnseen) {
-            lift.push(runner.lift(Claim::LiftUnseen, models)?.0);
+            lift.push(runner.lift(Claim::LiftUnseen, &models)?.0);
         }
     }
     let zero_shot = if claim.includes(Claim::ZeroShot) {
@@ -381,6 +359,74 @@ pub fn run(
     Ok(summary)
 }
 
+/// The policy runs and final evaluations of an experiment that [`plan`] leaves to other
+/// processes, each the work of one `vapo train-policy` or `vapo eval`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    pub out: PathBuf,
+    pub runs: Vec<PlannedRun>,
+    pub evaluations: Vec<PlannedEvaluation>,
+}
+
+/// A policy run to train to `steps` env steps, or to continue there when its directory holds
+/// a run (one stopped short, or interrupted).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannedRun {
+    pub stage: String,
+    pub dir: PathBuf,
+    /// The run's settings; `config_file` holds them but for the method and seed.
+    pub config: PolicyConfig,
+    /// `DIR/CLAIM/policy.toml`, the settings the claim's runs share.
+    pub config_file: PathBuf,
+    pub models: Models,
+    pub steps: u64,
+}
+
+/// A final evaluation of the policy run in `run`, written with its settings to `file`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannedEvaluation {
+    pub stage: String,
+    pub file: PathBuf,
+    pub run: PathBuf,
+    /// The stage of the planned run it evaluates, which must finish first; none when that run
+    /// is up to date.
+    pub after: Option<String>,
+    /// The lift's objects; none for the drawer.
+    pub selection: Option<String>,
+    /// Lift: per object; drawer: in all.
+    pub episodes: usize,
+    pub seed: u64,
+}
+
+/// Makes the stages before the policy runs (play, labels, models) as [`run`] does, then leaves
+/// the policy runs and final evaluations that are not up to date to other processes: it
+/// removes their out-of-date outputs (with the leave [`run`] would need), forgets their
+/// records, and writes each claim's policy settings to `DIR/CLAIM/policy.toml`. A later [`run`]
+/// adopts what those processes made, whose records match, and writes the report.
+pub fn plan(
+    options: &Options,
+    progress: &mut (dyn FnMut(&Event) + Send),
+) -> Result<Plan, ExperimentError> {
+    let progress = Mutex::new(progress);
+    let mut runner = Runner::open(options, &progress)?;
+    let claim = options.claim;
+    let mut claims = Vec::new();
+    if let Some(models) = runner.lift_models(claim)? {
+        if claim.needs_seen() {
+            claims.push((runner.lift_runs(Claim::LiftSeen), models.clone()));
+        }
+        if claim.includes(Claim::LiftUnseen) {
+            claims.push((runner.lift_runs(Claim::LiftUnseen), models));
+        }
+    }
+    if claim.includes(Claim::Drawer) {
+        let play = runner.config.drawer.play.clone();
+        let models = runner.affordance("drawer/", &play)?;
+        claims.push((runner.drawer_runs(), models));
+    }
+    runner.plan(&claims, claim.includes(Claim::ZeroShot))
+}
+
 /// A trained policy run of a claim.
 struct PolicyOut {
     method: Method,
@@ -390,6 +436,7 @@ struct PolicyOut {
 }
 
 /// The affordance models of a chain.
+#[derive(Clone)]
 struct Affordance {
     static_dir: PathBuf,
     gripper_dir: PathBuf,
@@ -529,7 +576,7 @@ fn evaluation_stage<'s>(progress: &'s Progress, evaluation: &'s Evaluation) -> S
             None => policy.evaluate_drawer(episodes, seed, &mut on_progress),
         }
         .map_err(&fail)?;
-        write_json(file, &evaluation.settings(report))
+        evaluation.settings(report).write(file)
     };
     Stage {
         name: name.clone(),
@@ -541,20 +588,55 @@ fn evaluation_stage<'s>(progress: &'s Progress, evaluation: &'s Evaluation) -> S
     }
 }
 
-/// A final evaluation's output with the settings it ran with.
+/// A final evaluation's output with the settings it ran with (`DIR/CLAIM/eval/RUN.json`,
+/// `DIR/zero-shot/SET/RUN.json`; `vapo eval --record` writes one).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct EvalFile {
+pub struct EvalFile {
     /// The lift's objects; none for the drawer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    selection: Option<String>,
+    pub selection: Option<String>,
     /// Lift: per object; drawer: in all.
-    episodes_per_object: usize,
-    seed: u64,
-    report: EvalReport,
+    pub episodes_per_object: usize,
+    pub seed: u64,
+    pub report: EvalReport,
 }
 
-impl Runner<'_, '_> {
+impl EvalFile {
+    pub fn write(&self, file: &Path) -> Result<(), ExperimentError> {
+        write_json(file, self)
+    }
+}
+
+impl<'a, 'p> Runner<'a, 'p> {
+    /// Checks the options and opens the experiment's directory and records.
+    fn open(options: &'a Options, progress: &'a Progress<'p>) -> Result<Self, ExperimentError> {
+        options.config.validate()?;
+        if options.jobs == 0 {
+            return Err(ExperimentError::Config {
+                field: "jobs".into(),
+                reason: "at least one policy run must train at a time".into(),
+            });
+        }
+        let dir = std::path::absolute(&options.dir).map_err(|source| ExperimentError::Io {
+            path: options.dir.clone(),
+            source,
+        })?;
+        std::fs::create_dir_all(&dir).map_err(|source| ExperimentError::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        Ok(Runner {
+            records: Records::open(&dir)?,
+            touched: Vec::new(),
+            dir,
+            config: &options.config,
+            progress,
+            jobs: options.jobs,
+            reruns: &options.reruns,
+        })
+    }
+
     fn stage(&mut self, stage: Stage) -> Result<String, ExperimentError> {
         let mut fingerprints = self.stages(vec![stage], 1)?;
         Ok(fingerprints.pop().expect("one stage, one fingerprint"))
@@ -861,32 +943,14 @@ impl Runner<'_, '_> {
             .collect()
     }
 
-    /// Both methods, every seed, on one claim's objects and task: runs, evaluations (of
-    /// `evaluation`'s objects and episodes per object, or of drawer scenes), curves.
-    fn policies(
-        &mut self,
-        claim: &str,
-        models: &Affordance,
-        template: &PolicyConfig,
-        steps: u64,
-        evaluation: (Option<&str>, usize),
-    ) -> Result<(MethodResult, MethodResult, Vec<PolicyOut>, PathBuf), ExperimentError> {
-        struct Planned {
-            method: Method,
-            seed: u64,
-            label: String,
-            name: String,
-            dir: PathBuf,
-            config: PolicyConfig,
-            models: Models,
-            inputs: Vec<String>,
-        }
+    /// The policy runs of `spec` on `models`, both methods, seed by seed (so that the runs of
+    /// a stopped experiment are pairs).
+    fn planned_policies(&self, spec: &ClaimRuns, models: &Affordance) -> Vec<PlannedPolicy> {
         let mut planned = Vec::new();
-        // Seed by seed, so that the runs of a stopped experiment are pairs.
         for &seed in self.config.seeds.as_slice() {
             for method in [Method::Vapo, Method::LocalSac] {
-                let label = format!("{}-seed{seed}", method_name(method));
-                let mut config = template.clone();
+                let label = run_label(method, seed);
+                let mut config = spec.template.clone();
                 config.method = method;
                 config.seed = seed;
                 config.sac.device = self.config.device;
@@ -900,12 +964,11 @@ impl Runner<'_, '_> {
                     ),
                     Method::LocalSac => (None, vec![models.static_fingerprint.clone()]),
                 };
-                planned.push(Planned {
+                planned.push(PlannedPolicy {
                     method,
                     seed,
-                    name: format!("{claim}/{label}"),
-                    dir: self.dir.join(claim).join(&label),
-                    label,
+                    name: format!("{}/{label}", spec.claim),
+                    dir: self.dir.join(spec.claim).join(&label),
                     config,
                     models: Models {
                         static_model: models.static_dir.clone(),
@@ -915,6 +978,37 @@ impl Runner<'_, '_> {
                 });
             }
         }
+        planned
+    }
+
+    /// The final evaluation of each of `runs`, a claim's policy runs.
+    fn final_evaluations<'r>(&self, spec: &ClaimRuns, runs: &'r [PolicyOut]) -> Vec<Evaluation<'r>> {
+        runs.iter()
+            .map(|run| {
+                let label = run_label(run.method, run.seed);
+                Evaluation {
+                    name: format!("{}/eval/{label}", spec.claim),
+                    file: self
+                        .dir
+                        .join(spec.claim)
+                        .join("eval")
+                        .join(format!("{label}.json")),
+                    run,
+                    selection: spec.selection.clone(),
+                    episodes_per_object: spec.episodes,
+                    seed: self.config.evaluation.seed,
+                }
+            })
+            .collect()
+    }
+
+    /// Both methods, every seed, of one claim: runs, final evaluations, curves.
+    fn policies(
+        &mut self,
+        spec: &ClaimRuns,
+        models: &Affordance,
+    ) -> Result<(MethodResult, MethodResult, Vec<PolicyOut>, PathBuf), ExperimentError> {
+        let planned = self.planned_policies(spec, models);
         // The runs train `jobs` at once; each is the same as when trained alone.
         let progress = self.progress;
         let stages = planned
@@ -927,7 +1021,7 @@ impl Runner<'_, '_> {
                     p.config.clone(),
                     p.models.clone(),
                     p.inputs.clone(),
-                    steps,
+                    spec.steps,
                 )
             })
             .collect();
@@ -942,22 +1036,7 @@ impl Runner<'_, '_> {
                 fingerprint,
             })
             .collect();
-        let evaluations: Vec<Evaluation> = planned
-            .iter()
-            .zip(&runs)
-            .map(|(p, run)| Evaluation {
-                name: format!("{claim}/eval/{}", p.label),
-                file: self
-                    .dir
-                    .join(claim)
-                    .join("eval")
-                    .join(format!("{}.json", p.label)),
-                run,
-                selection: evaluation.0.map(str::to_string),
-                episodes_per_object: evaluation.1,
-                seed: self.config.evaluation.seed,
-            })
-            .collect();
+        let evaluations = self.final_evaluations(spec, &runs);
         let reports = self.evaluations(&evaluations)?;
         let mut results = Vec::new();
         for method in [Method::Vapo, Method::LocalSac] {
@@ -971,17 +1050,17 @@ impl Runner<'_, '_> {
                     seeds.push((run.seed, curve.evals, curve.steps, report.clone()));
                 }
             }
-            results.push(MethodResult::new(method, seeds, steps));
+            results.push(MethodResult::new(method, seeds, spec.steps));
         }
         let local_sac = results.pop().expect("two methods");
         let vapo = results.pop().expect("two methods");
-        let curves = self.dir.join(claim).join("learning_curves.png");
+        let curves = self.dir.join(spec.claim).join("learning_curves.png");
         fn seeds(m: &MethodResult) -> Vec<&[EvalPoint]> {
             m.curves.iter().map(Vec::as_slice).collect()
         }
         write_success_curves(
             &curves,
-            &format!("{claim}: evaluation success"),
+            &format!("{}: evaluation success", spec.claim),
             &[
                 (Method::Vapo.label(), seeds(&vapo)),
                 (Method::LocalSac.label(), seeds(&local_sac)),
@@ -994,36 +1073,65 @@ impl Runner<'_, '_> {
         Ok((vapo, local_sac, runs, curves))
     }
 
+    /// The runs of a lift claim: the seen or the unseen objects.
+    fn lift_runs(&self, claim: Claim) -> ClaimRuns {
+        let objects = match claim {
+            Claim::LiftSeen => self.config.objects.seen.clone(),
+            _ => self.config.objects.unseen.clone(),
+        };
+        let mut template = self.config.policy.run.clone();
+        template.objects = Some(objects.clone());
+        ClaimRuns {
+            claim: claim.name(),
+            template,
+            steps: self.config.policy.steps,
+            selection: Some(objects),
+            episodes: self.config.evaluation.episodes_per_object,
+        }
+    }
+
+    fn drawer_runs(&self) -> ClaimRuns {
+        ClaimRuns {
+            claim: Claim::Drawer.name(),
+            template: self.config.drawer_policy(),
+            steps: self.config.drawer.steps,
+            selection: None,
+            episodes: self.config.drawer.evaluation_episodes,
+        }
+    }
+
+    /// The lift claims' affordance models, given or made from the experiment's play; none when
+    /// `claim` trains no lift policy.
+    fn lift_models(&mut self, claim: Claim) -> Result<Option<Affordance>, ExperimentError> {
+        let config = self.config;
+        match &config.lift_models {
+            _ if !claim.needs_seen() && !claim.includes(Claim::LiftUnseen) => Ok(None),
+            Some(given) => given_models(given).map(Some),
+            None => self.affordance("", &config.play).map(Some),
+        }
+    }
+
     fn lift(
         &mut self,
         claim: Claim,
         models: &Affordance,
     ) -> Result<(LiftResult, Vec<PolicyOut>), ExperimentError> {
-        let (objects, paper) = match claim {
-            Claim::LiftSeen => (self.config.objects.seen.clone(), LIFT_SEEN_PAPER),
-            _ => (self.config.objects.unseen.clone(), LIFT_UNSEEN_PAPER),
+        let paper = match claim {
+            Claim::LiftSeen => LIFT_SEEN_PAPER,
+            _ => LIFT_UNSEEN_PAPER,
         };
-        let mut template = self.config.policy.run.clone();
-        template.objects = Some(objects.clone());
-        let steps = self.config.policy.steps;
-        let episodes = self.config.evaluation.episodes_per_object;
-        let (vapo, local_sac, runs, curves) = self.policies(
-            claim.name(),
-            models,
-            &template,
-            steps,
-            (Some(objects.as_str()), episodes),
-        )?;
+        let spec = self.lift_runs(claim);
+        let (vapo, local_sac, runs, curves) = self.policies(&spec, models)?;
         let finals =
             |m: &MethodResult, runs: &[PolicyOut]| -> Result<Vec<EvalReport>, ExperimentError> {
                 runs.iter()
                     .filter(|r| r.method == m.method)
                     .map(|r| {
-                        let file = self.dir.join(claim.name()).join("eval").join(format!(
-                            "{}-seed{}.json",
-                            method_name(r.method),
-                            r.seed
-                        ));
+                        let file = self
+                            .dir
+                            .join(spec.claim)
+                            .join("eval")
+                            .join(format!("{}.json", run_label(r.method, r.seed)));
                         Ok(read_json::<EvalFile>(&file)?.report)
                     })
                     .collect()
@@ -1037,8 +1145,8 @@ impl Runner<'_, '_> {
         let standing = standing(&mean(&vapo), &mean(&local_sac));
         let result = LiftResult {
             claim,
-            objects,
-            steps,
+            objects: spec.selection.clone().expect("a lift claim's runs have objects"),
+            steps: spec.steps,
             paper,
             vapo,
             local_sac,
@@ -1051,35 +1159,49 @@ impl Runner<'_, '_> {
         Ok((result, runs))
     }
 
-    fn zero_shot(&mut self, seen_runs: &[PolicyOut]) -> Result<ZeroShotResult, ExperimentError> {
+    /// The zero-shot evaluations of the lift-seen runs: on the unseen objects, and on the
+    /// meshes a user brings; each set's label and selection.
+    fn zero_shot_evaluations<'r>(
+        &self,
+        seen_runs: &'r [PolicyOut],
+    ) -> Vec<(&'static str, String, Vec<Evaluation<'r>>)> {
         let zero_shot = &self.config.zero_shot;
         let mut selections = vec![("unseen", self.config.objects.unseen.clone())];
         if !zero_shot.meshes.trim().is_empty() {
             selections.push(("meshes", zero_shot.meshes.clone()));
         }
+        selections
+            .into_iter()
+            .map(|(label, selection)| {
+                let evaluations = seen_runs
+                    .iter()
+                    .map(|run| {
+                        let name = run_label(run.method, run.seed);
+                        Evaluation {
+                            name: format!("zero-shot/{label}/{name}"),
+                            file: self
+                                .dir
+                                .join("zero-shot")
+                                .join(label)
+                                .join(format!("{name}.json")),
+                            run,
+                            selection: Some(selection.clone()),
+                            episodes_per_object: zero_shot.attempts,
+                            seed: zero_shot.seed,
+                        }
+                    })
+                    .collect();
+                (label, selection, evaluations)
+            })
+            .collect()
+    }
+
+    fn zero_shot(&mut self, seen_runs: &[PolicyOut]) -> Result<ZeroShotResult, ExperimentError> {
         let mut sets = Vec::new();
-        for (label, selection) in selections {
+        for (_, selection, evaluations) in self.zero_shot_evaluations(seen_runs) {
             let objects = vapo_sim::objects::select(&selection)
                 .map_err(|e| stage_error("zero-shot", e))?
                 .len();
-            let evaluations: Vec<Evaluation> = seen_runs
-                .iter()
-                .map(|run| {
-                    let name = format!("{}-seed{}", method_name(run.method), run.seed);
-                    Evaluation {
-                        name: format!("zero-shot/{label}/{name}"),
-                        file: self
-                            .dir
-                            .join("zero-shot")
-                            .join(label)
-                            .join(format!("{name}.json")),
-                        run,
-                        selection: Some(selection.clone()),
-                        episodes_per_object: zero_shot.attempts,
-                        seed: zero_shot.seed,
-                    }
-                })
-                .collect();
             let mut reports: [Vec<EvalReport>; 2] = [Vec::new(), Vec::new()];
             for (run, report) in seen_runs.iter().zip(self.evaluations(&evaluations)?) {
                 reports[usize::from(run.method == Method::LocalSac)].push(report);
@@ -1105,27 +1227,21 @@ impl Runner<'_, '_> {
             });
         }
         Ok(ZeroShotResult {
-            attempts: zero_shot.attempts,
+            attempts: self.config.zero_shot.attempts,
             paper: (13, 8),
             sets,
         })
     }
 
     fn drawer(&mut self) -> Result<DrawerResult, ExperimentError> {
-        let drawer = self.config.drawer.clone();
-        let template = self.config.drawer_policy();
-        let models = self.affordance("drawer/", &drawer.play)?;
-        let (vapo, local_sac, _, curves) = self.policies(
-            "drawer",
-            &models,
-            &template,
-            drawer.steps,
-            (None, drawer.evaluation_episodes),
-        )?;
+        let config = self.config;
+        let models = self.affordance("drawer/", &config.drawer.play)?;
+        let spec = self.drawer_runs();
+        let (vapo, local_sac, _, curves) = self.policies(&spec, &models)?;
         Ok(DrawerResult {
             paper: (0.84, 0.52),
-            episodes: drawer.evaluation_episodes,
-            steps: drawer.steps,
+            episodes: spec.episodes,
+            steps: spec.steps,
             speed_up: speed_ups(&vapo, &local_sac),
             comparison: Comparison::new(&vapo, &local_sac),
             vapo,
@@ -1133,6 +1249,185 @@ impl Runner<'_, '_> {
             learning_curves: curves,
         })
     }
+
+    /// The runs of `claims` (each on its models) and their final evaluations, and with
+    /// `zero_shot` the zero-shot evaluations of the first claim's runs (lift-seen's), that
+    /// are not up to date: left to other processes as [`plan`] says.
+    fn plan(
+        &mut self,
+        claims: &[(ClaimRuns, Affordance)],
+        zero_shot: bool,
+    ) -> Result<Plan, ExperimentError> {
+        let progress = self.progress;
+        let planned: Vec<Vec<PlannedPolicy>> = claims
+            .iter()
+            .map(|(spec, models)| self.planned_policies(spec, models))
+            .collect();
+        let mut refused = Vec::new();
+        let mut decided_runs = Vec::new();
+        let mut outs: Vec<Vec<PolicyOut>> = Vec::new();
+        // The runs made elsewhere, by directory: their stage names.
+        let mut outside = BTreeMap::new();
+        for ((spec, _), policies) in claims.iter().zip(&planned) {
+            let mut claim_outs = Vec::new();
+            for p in policies {
+                let stage = policy_stage(
+                    progress,
+                    &p.name,
+                    &p.dir,
+                    p.config.clone(),
+                    p.models.clone(),
+                    p.inputs.clone(),
+                    spec.steps,
+                );
+                let decided = decide(&self.records, stage, self.reruns, &mut refused)?;
+                let fingerprint = if decided.up_to_date() {
+                    hash_files(&decided.identity)?
+                } else {
+                    outside.insert(p.dir.clone(), p.name.clone());
+                    String::new()
+                };
+                claim_outs.push(PolicyOut {
+                    method: p.method,
+                    seed: p.seed,
+                    dir: p.dir.clone(),
+                    fingerprint,
+                });
+                decided_runs.push(decided);
+            }
+            outs.push(claim_outs);
+        }
+        let mut evaluations = Vec::new();
+        for ((spec, _), runs) in claims.iter().zip(&outs) {
+            evaluations.extend(self.final_evaluations(spec, runs));
+        }
+        if let (true, Some(seen_runs)) = (zero_shot, outs.first()) {
+            for (_, _, set) in self.zero_shot_evaluations(seen_runs) {
+                evaluations.extend(set);
+            }
+        }
+        let mut decided_evaluations = Vec::new();
+        for evaluation in &evaluations {
+            let mut stage = evaluation_stage(progress, evaluation);
+            if outside.contains_key(&evaluation.run.dir) {
+                // Whatever lies there scores an earlier state of the run.
+                let file = &evaluation.file;
+                stage.check = Box::new(move || {
+                    Ok(if file.exists() {
+                        Found::Different("its policy run is made again".into())
+                    } else {
+                        Found::Missing
+                    })
+                });
+            }
+            decided_evaluations.push(decide(&self.records, stage, self.reruns, &mut refused)?);
+        }
+        if !refused.is_empty() {
+            return Err(ExperimentError::WouldRerun(refused));
+        }
+        let all: Vec<&Decided> = decided_runs.iter().chain(&decided_evaluations).collect();
+        hand_out(&mut self.records, &all)?;
+        for decided in all.iter().filter(|d| d.up_to_date()) {
+            tell(
+                progress,
+                &Event::Stage {
+                    name: &decided.name,
+                    action: decided.action,
+                    reason: None,
+                },
+            );
+        }
+        let mut runs = Vec::new();
+        let mut decided_runs = decided_runs.iter();
+        for ((spec, _), policies) in claims.iter().zip(&planned) {
+            let config_file = self.dir.join(spec.claim).join("policy.toml");
+            let mut written = false;
+            for (p, decided) in policies.iter().zip(decided_runs.by_ref()) {
+                if decided.up_to_date() {
+                    continue;
+                }
+                if !written {
+                    write_policy_settings(&config_file, &spec.template, self.config)?;
+                    written = true;
+                }
+                runs.push(PlannedRun {
+                    stage: p.name.clone(),
+                    dir: p.dir.clone(),
+                    config: p.config.clone(),
+                    config_file: config_file.clone(),
+                    models: p.models.clone(),
+                    steps: spec.steps,
+                });
+            }
+        }
+        let evaluations = evaluations
+            .iter()
+            .zip(&decided_evaluations)
+            .filter(|(_, decided)| !decided.up_to_date())
+            .map(|(e, _)| PlannedEvaluation {
+                stage: e.name.clone(),
+                file: e.file.clone(),
+                run: e.run.dir.clone(),
+                after: outside.get(&e.run.dir).cloned(),
+                selection: e.selection.clone(),
+                episodes: e.episodes_per_object,
+                seed: e.seed,
+            })
+            .collect();
+        Ok(Plan {
+            out: self.dir.clone(),
+            runs,
+            evaluations,
+        })
+    }
+}
+
+/// A claim's policy runs: their settings but for the method and seed, their budget and their
+/// final evaluation.
+struct ClaimRuns {
+    claim: &'static str,
+    template: PolicyConfig,
+    steps: u64,
+    /// The lift's objects; none for the drawer.
+    selection: Option<String>,
+    /// Final evaluation episodes per object (lift) or in all (drawer).
+    episodes: usize,
+}
+
+/// A policy run of a claim, before it is made.
+struct PlannedPolicy {
+    method: Method,
+    seed: u64,
+    name: String,
+    dir: PathBuf,
+    config: PolicyConfig,
+    models: Models,
+    inputs: Vec<String>,
+}
+
+/// `METHOD-seedS`, a policy run's name within its claim.
+fn run_label(method: Method, seed: u64) -> String {
+    format!("{}-seed{seed}", method_name(method))
+}
+
+/// The settings a claim's runs share (`template`, on the experiment's device), as the config
+/// file of their `vapo train-policy` commands; each command gives its run's method and seed.
+fn write_policy_settings(
+    file: &Path,
+    template: &PolicyConfig,
+    config: &ExperimentConfig,
+) -> Result<(), ExperimentError> {
+    let mut settings = template.clone();
+    settings.sac.device = config.device;
+    let toml = toml::to_string(&settings).map_err(|e| ExperimentError::Config {
+        field: "policy".into(),
+        reason: e.to_string(),
+    })?;
+    let text = format!(
+        "# The settings of this claim's policy runs, written by `vapo experiment --plan`; each \
+         run's `vapo train-policy`\n# command gives its own --agent and --seed.\n{toml}"
+    );
+    write_file(file, text.as_bytes())
 }
 
 /// The training stage of one policy run (to `steps` env steps in all) into `dir`.

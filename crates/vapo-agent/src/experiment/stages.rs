@@ -146,6 +146,97 @@ pub struct Refusal {
     pub wall_s: Option<f64>,
 }
 
+/// A stage checked against the records: what it comes to, before anything runs.
+pub struct Decided<'a> {
+    pub name: String,
+    pub output: PathBuf,
+    pub identity: Vec<PathBuf>,
+    pub action: Action,
+    /// Why an earlier output is not kept.
+    pub reason: Option<String>,
+    input: String,
+    known: Option<StageRecord>,
+    run: Box<dyn FnOnce(bool) -> Result<(), ExperimentError> + Send + 'a>,
+}
+
+/// Checks `stage` against its record and `reruns`: a removal `reruns` does not allow goes
+/// into `refused` (nothing runs while any is there), and an out-of-date output reached
+/// through a link is an error.
+pub fn decide<'a>(
+    records: &Records,
+    stage: Stage<'a>,
+    reruns: &Reruns,
+    refused: &mut Vec<Refusal>,
+) -> Result<Decided<'a>, ExperimentError> {
+    let input = hash_strings(&stage.inputs);
+    let known = records.stages.get(&stage.name).cloned();
+    let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
+    let found = (stage.check)()?;
+    let (action, reason) = match found {
+        Found::Complete if known.is_none() => (Action::Adopted, None),
+        Found::Complete if !inputs_changed => (Action::Reused, None),
+        Found::Short if !inputs_changed => (Action::Continued, None),
+        Found::Missing => (Action::Ran, None),
+        Found::Different(reason) => (Action::Reran, Some(reason)),
+        Found::Complete | Found::Short => (
+            Action::Reran,
+            Some("its inputs changed since it ran".to_string()),
+        ),
+    };
+    if action == Action::Reran {
+        let why = reason.clone().unwrap_or_default();
+        if is_link(&stage.output) {
+            return Err(ExperimentError::Record {
+                path: stage.output,
+                reason: format!(
+                    "is a link to data of other settings than the experiment's ({why}): \
+                     remove the link, or set the experiment's settings to the data's"
+                ),
+            });
+        }
+        let wall_s = known.as_ref().and_then(|k| k.wall_s);
+        let quick = wall_s.is_some_and(|w| w <= KEPT_AFTER_S);
+        if holds_work(&stage.output)? && !quick && !reruns.allows(&stage.name) {
+            refused.push(Refusal {
+                stage: stage.name.clone(),
+                reason: why,
+                wall_s,
+            });
+        }
+    }
+    Ok(Decided {
+        name: stage.name,
+        output: stage.output,
+        identity: stage.identity,
+        action,
+        reason,
+        input,
+        known,
+        run: stage.run,
+    })
+}
+
+impl Decided<'_> {
+    /// Whether its output is up to date as it lies.
+    pub fn up_to_date(&self) -> bool {
+        matches!(self.action, Action::Reused | Action::Adopted)
+    }
+}
+
+/// Leaves decided stages that are not up to date to be made by other processes (the single
+/// `vapo` commands): removes each one's out-of-date output (a shorter run of the same
+/// settings is kept, to be continued) and its record, so that the experiment adopts what
+/// those commands make. `decided` must hold no refusal.
+pub fn hand_out(records: &mut Records, decided: &[&Decided]) -> Result<(), ExperimentError> {
+    for stage in decided.iter().filter(|d| !d.up_to_date()) {
+        if stage.action == Action::Reran {
+            remove_output(&stage.output)?;
+        }
+        records.stages.remove(&stage.name);
+    }
+    records.save()
+}
+
 /// Decides every stage of `stages` (whose outputs must not depend on each other), runs those
 /// that need it with at most `jobs` at once, and records them in order; `started` is told of
 /// each as it is reused or begins. Every stage is checked before any runs: when one would
@@ -159,53 +250,32 @@ pub fn run_stages(
     reruns: &Reruns,
     started: &(dyn Fn(&str, Action, Option<&str>) + Sync),
 ) -> Result<Vec<Outcome>, ExperimentError> {
-    let mut planned = Vec::with_capacity(stages.len());
-    let mut work = Vec::new();
     let mut refused = Vec::new();
-    for (index, stage) in stages.into_iter().enumerate() {
-        let input = hash_strings(&stage.inputs);
-        let known = records.stages.get(&stage.name).cloned();
-        let inputs_changed = known.as_ref().is_some_and(|k| k.input != input);
-        let found = (stage.check)()?;
-        let (action, reason) = match found {
-            Found::Complete if known.is_none() => (Action::Adopted, None),
-            Found::Complete if !inputs_changed => (Action::Reused, None),
-            Found::Short if !inputs_changed => (Action::Continued, None),
-            Found::Missing => (Action::Ran, None),
-            Found::Different(reason) => (Action::Reran, Some(reason)),
-            Found::Complete | Found::Short => (
-                Action::Reran,
-                Some("its inputs changed since it ran".to_string()),
-            ),
-        };
-        if action == Action::Reran {
-            let why = reason.clone().unwrap_or_default();
-            if is_link(&stage.output) {
-                return Err(ExperimentError::Record {
-                    path: stage.output,
-                    reason: format!(
-                        "is a link to data of other settings than the experiment's ({why}): \
-                         remove the link, or set the experiment's settings to the data's"
-                    ),
-                });
-            }
-            let wall_s = known.as_ref().and_then(|k| k.wall_s);
-            let quick = wall_s.is_some_and(|w| w <= KEPT_AFTER_S);
-            if holds_work(&stage.output)? && !quick && !reruns.allows(&stage.name) {
-                refused.push(Refusal {
-                    stage: stage.name.clone(),
-                    reason: why,
-                    wall_s,
-                });
-            }
-        }
-        if !refused.is_empty() {
-            // Only the refusals matter now: nothing of this batch runs.
-        } else if matches!(action, Action::Reused | Action::Adopted) {
-            started(&stage.name, action, reason.as_deref());
+    let decided = stages
+        .into_iter()
+        .map(|stage| decide(records, stage, reruns, &mut refused))
+        .collect::<Result<Vec<_>, _>>()?;
+    if !refused.is_empty() {
+        return Err(ExperimentError::WouldRerun(refused));
+    }
+    let mut planned = Vec::with_capacity(decided.len());
+    let mut work = Vec::new();
+    for (index, stage) in decided.into_iter().enumerate() {
+        let up_to_date = stage.up_to_date();
+        let Decided {
+            name,
+            output,
+            identity,
+            action,
+            reason,
+            input,
+            known,
+            run,
+        } = stage;
+        if up_to_date {
+            started(&name, action, reason.as_deref());
         } else {
-            let (output, run) = (stage.output.clone(), stage.run);
-            let (name, why) = (stage.name.clone(), reason.clone());
+            let (name, why) = (name.clone(), reason.clone());
             work.push((index, move || {
                 // Told when it begins, not when queued behind `jobs` others.
                 started(&name, action, why.as_deref());
@@ -217,10 +287,7 @@ pub fn run_stages(
                 Ok(began.elapsed().as_secs_f64())
             }));
         }
-        planned.push((stage.name, stage.identity, input, known, action, reason));
-    }
-    if !refused.is_empty() {
-        return Err(ExperimentError::WouldRerun(refused));
+        planned.push((name, identity, input, known, action, reason));
     }
     let mut elapsed = run_at_most(jobs, work);
     let mut outcomes = Vec::with_capacity(planned.len());

@@ -9,8 +9,8 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::experiment::{
-    self, method_name, Action, Claim, Event, ExperimentConfig, GivenModels, Options, Plan,
-    Reruns, Scale, Seeds,
+    self, method_name, Action, Claim, Event, ExperimentConfig, GivenModels, Options, Plan, Reruns,
+    Scale, Seeds,
 };
 
 use crate::config::ConfigArgs;
@@ -207,7 +207,15 @@ fn print_plan(plan: &Plan, threads: i32, json: bool) -> Result<()> {
                 }
                 None => command.extend(["--episodes", &episodes]),
             }
-            command.extend(["--seed", &seed, "--threads", &threads, "--record", &file, "--json"]);
+            command.extend([
+                "--seed",
+                &seed,
+                "--threads",
+                &threads,
+                "--record",
+                &file,
+                "--json",
+            ]);
             json!({
                 "stage": evaluation.stage,
                 "file": evaluation.file,
@@ -217,7 +225,10 @@ fn print_plan(plan: &Plan, threads: i32, json: bool) -> Result<()> {
         })
         .collect();
     if json {
-        println!("{}", json!({ "out": plan.out, "runs": runs, "evaluations": evaluations }));
+        println!(
+            "{}",
+            json!({ "out": plan.out, "runs": runs, "evaluations": evaluations })
+        );
         return Ok(());
     }
     let commands = runs
@@ -226,9 +237,18 @@ fn print_plan(plan: &Plan, threads: i32, json: bool) -> Result<()> {
         .chain(evaluations.iter().map(|e| &e["command"]));
     for command in commands {
         let words: Vec<&str> = std::iter::once("vapo")
-            .chain(command.as_array().into_iter().flatten().filter_map(Value::as_str))
+            .chain(
+                command
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(Value::as_str),
+            )
             .collect();
-        println!("{}", shlex::try_join(words).context("quoting a planned command")?);
+        println!(
+            "{}",
+            shlex::try_join(words).context("quoting a planned command")?
+        );
     }
     Ok(())
 }

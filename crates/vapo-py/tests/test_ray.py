@@ -46,7 +46,10 @@ def experiment_args(out: Path) -> list[str]:
     return args
 
 
-def test_ray_tasks_make_the_files_of_jobs_2_and_the_report_adopts_them(tmp_path):
+def test_ray_tasks_make_the_files_of_jobs_2_and_the_report_adopts_them(tmp_path, monkeypatch):
+    # Ray runs its workers at a raised niceness (its worker_niceness, 15), at which the tasks
+    # hardly run beside the other work of a busy machine.
+    monkeypatch.setenv("RAY_worker_niceness", "0")
     binary = str(vapo_binary())
     by_ray = tmp_path / "ray"
 

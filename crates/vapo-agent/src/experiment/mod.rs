@@ -982,7 +982,11 @@ impl<'a, 'p> Runner<'a, 'p> {
     }
 
     /// The final evaluation of each of `runs`, a claim's policy runs.
-    fn final_evaluations<'r>(&self, spec: &ClaimRuns, runs: &'r [PolicyOut]) -> Vec<Evaluation<'r>> {
+    fn final_evaluations<'r>(
+        &self,
+        spec: &ClaimRuns,
+        runs: &'r [PolicyOut],
+    ) -> Vec<Evaluation<'r>> {
         runs.iter()
             .map(|run| {
                 let label = run_label(run.method, run.seed);
@@ -1145,7 +1149,10 @@ impl<'a, 'p> Runner<'a, 'p> {
         let standing = standing(&mean(&vapo), &mean(&local_sac));
         let result = LiftResult {
             claim,
-            objects: spec.selection.clone().expect("a lift claim's runs have objects"),
+            objects: spec
+                .selection
+                .clone()
+                .expect("a lift claim's runs have objects"),
             steps: spec.steps,
             paper,
             vapo,

@@ -13,7 +13,9 @@ import argparse
 import json
 import os
 import time
+from typing import Any, Sequence
 
+import gymnasium as gym
 import numpy as np
 
 from . import _core
@@ -21,7 +23,7 @@ from .env import make
 from .vector import make_vec
 
 
-def random_actions(space, count: int, seed: int) -> np.ndarray:
+def random_actions(space: gym.spaces.Box, count: int, seed: int) -> np.ndarray:
     """(count, *space.shape) uniform actions with the gripper (last component) open."""
     rng = np.random.default_rng(seed)
     actions = rng.uniform(space.low, space.high, size=(count, *space.shape))
@@ -29,7 +31,8 @@ def random_actions(space, count: int, seed: int) -> np.ndarray:
     return actions.astype(np.float64)
 
 
-def python_env_rate(steps: int, kwargs: dict) -> float:
+def python_env_rate(steps: int, kwargs: dict[str, Any]) -> float:
+    """Env steps per second of one ``vapo.make(**kwargs)`` env stepped from Python."""
     env = make(**kwargs)
     actions = random_actions(env.action_space, steps, 0)
     start = time.perf_counter()
@@ -41,7 +44,11 @@ def python_env_rate(steps: int, kwargs: dict) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def vector_rate(n: int, steps: int, kwargs: dict, threads: int | None) -> tuple[float, int]:
+def vector_rate(
+    n: int, steps: int, kwargs: dict[str, Any], threads: int | None
+) -> tuple[float, int]:
+    """Env steps per second summed over ``vapo.make_vec(n, **kwargs)``'s envs, and its
+    thread count."""
     envs = make_vec(n, threads=threads, **kwargs)
     calls = max(1, steps // n)
     actions = random_actions(envs.action_space, calls, 0)
@@ -52,7 +59,9 @@ def vector_rate(n: int, steps: int, kwargs: dict, threads: int | None) -> tuple[
     return calls * n / (time.perf_counter() - start), envs.threads
 
 
-def main(argv=None) -> dict:
+def main(argv: Sequence[str] | None = None) -> dict:
+    """``python -m vapo.bench``: measures the figures, prints the table and the JSON line, and
+    returns the figures."""
     parser = argparse.ArgumentParser(prog="python -m vapo.bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", default="lift")
     parser.add_argument("--cameras", default="gripper", help="comma-separated: gripper,static")

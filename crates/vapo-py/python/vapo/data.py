@@ -6,6 +6,7 @@ import json
 import os
 import re
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -79,7 +80,7 @@ class AffordanceDetector:
     """The latest model of an affordance training run (``vapo train-affordance --out RUN``)
     with its Hough voting, on ``device`` "cpu", "cuda" or "auto"."""
 
-    def __init__(self, run_dir: str | os.PathLike, device: str = "cpu"):
+    def __init__(self, run_dir: str | os.PathLike, device: str = "cpu") -> None:
         self._core = _core.AffordanceDetector(str(_existing(run_dir)), device)
 
     @property
@@ -89,9 +90,16 @@ class AffordanceDetector:
 
     @property
     def image_shape(self) -> tuple[int, int]:
+        """(H, W): the image size the model takes."""
         return self._core.image_shape
 
-    def detect(self, rgb, depth, camera: dict | None = None, tcp_pose=None) -> dict:
+    def detect(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        camera: dict | None = None,
+        tcp_pose: Sequence[float] | np.ndarray | None = None,
+    ) -> dict:
         """Affordance regions in one image: ``mask`` (H, W) bool, ``probability`` (H, W),
         ``directions`` (H, W, 2) unit (row, col) vectors towards the centre, ``centres``
         (K, 2) pixel (row, col), ``points`` (K, 3) world metres (NaN where no depth lies

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hashlib
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +23,7 @@ def checked_arguments(render_mode: str | None, cameras: Iterable[str]) -> list[s
     return names
 
 
-def checked_seed(seed) -> int | None:
+def checked_seed(seed: Any) -> int | None:
     """A reset seed: None or a whole number from 0 (Rust seeds are unsigned)."""
     if seed is None:
         return None
@@ -34,7 +34,7 @@ def checked_seed(seed) -> int | None:
     return int(seed)
 
 
-def real_actions(actions) -> np.ndarray:
+def real_actions(actions: Any) -> np.ndarray:
     """``actions`` as float64; complex, boolean or non-numeric arrays are refused rather than
     cast (a cast would drop the imaginary part, or read True as 1)."""
     array = np.asarray(actions)
@@ -43,7 +43,7 @@ def real_actions(actions) -> np.ndarray:
     return array.astype(np.float64, copy=False)
 
 
-def spaces_of(core) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
+def spaces_of(core: Any) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
     """The observation and action spaces the Rust env describes."""
     described = core.spaces()
     observation = gym.spaces.Dict(
@@ -91,7 +91,7 @@ class VapoEnv(gym.Env):
         render_mode: str | None = None,
         config_file: str | None = None,
         **config: Any,
-    ):
+    ) -> None:
         cameras = checked_arguments(render_mode, cameras)
         self._core = _core.Env(task, objects, cameras, config_file, config)
         self.observation_space, self.action_space = spaces_of(self._core)
@@ -104,17 +104,26 @@ class VapoEnv(gym.Env):
         """The resolved env config as TOML (``vapo ... --config FILE`` reads it)."""
         return self._core.config_toml()
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Starts an episode: the scene of episode seed ``seed`` (None: the constructor's
+        ``seed`` at the first reset, else one drawn from the last seed given); returns the
+        observation and an info dict. ``options`` is accepted and unused."""
         seed = checked_seed(seed)
         if seed is None:
             seed, self._first_seed = self._first_seed, None
         super().reset(seed=seed)
         return self._core.reset(seed)
 
-    def step(self, action):
+    def step(
+        self, action: Sequence[float] | np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """One control step of ``action`` (clipped to the action space):
+        ``(obs, reward, terminated, truncated, info)``."""
         return self._core.step(real_actions(action))
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         """The static camera's RGB image (H, W, 3) uint8 with ``render_mode="rgb_array"``."""
         if self.render_mode is None:
             gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array'")
@@ -152,14 +161,14 @@ def env_config(
     return _core.env_config(task, objects, checked_arguments(None, cameras), config_file, config)
 
 
-def obs_digest_update(hasher, obs: dict) -> None:
+def obs_digest_update(hasher: Any, obs: dict) -> None:
     """Feeds one observation to a hash: its arrays in name order, as little-endian bytes."""
     for name in sorted(obs):
         array = np.ascontiguousarray(obs[name])
         hasher.update(array.astype(array.dtype.newbyteorder("<"), copy=False).tobytes())
 
 
-def rollout_digest(env: gym.Env, seed: int, actions) -> dict:
+def rollout_digest(env: gym.Env, seed: int, actions: Any) -> dict:
     """Resets ``env`` with ``seed``, steps through ``actions`` (steps, action_dim) until they
     run out or the episode ends, and hashes every observation: the figures
     ``vapo sim rollout --seed SEED --actions A.npy --json`` prints for the same env config."""

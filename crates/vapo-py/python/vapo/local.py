@@ -5,7 +5,7 @@ a step is one local-policy step."""
 from __future__ import annotations
 
 import hashlib
-from typing import Any
+from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -44,7 +44,7 @@ class VapoLocalEnv(gym.Env):
         seed: int | None = None,
         config_file: str | None = None,
         **config: Any,
-    ):
+    ) -> None:
         if static_model is None:
             raise ValueError("static_model is required: a vapo train-affordance run folder")
         self._core = _core.LocalEnv(
@@ -73,7 +73,14 @@ class VapoLocalEnv(gym.Env):
         """The resolved settings as TOML (what ``vapo train-policy --config`` reads)."""
         return self._core.config_toml()
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Starts an episode from episode seed ``seed`` (None: the constructor's ``seed`` at
+        the first reset, else one drawn from the last seed given): detects a target with the
+        static model and runs the approach to it; returns the observation and an info dict
+        (``failed_starts``: the scenes whose approach failed before this one). ``options``
+        is accepted and unused."""
         seed = checked_seed(seed)
         if seed is None:
             seed, self._first_seed = self._first_seed, None
@@ -81,11 +88,15 @@ class VapoLocalEnv(gym.Env):
         episode_seed = seed if seed is not None else int(self.np_random.integers(0, 2**63))
         return self._core.reset(episode_seed)
 
-    def step(self, action):
+    def step(
+        self, action: Sequence[float] | np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """One local-policy step of ``action`` in [-1, 1]: ``(obs, reward, terminated,
+        truncated, info)``."""
         return self._core.step(real_actions(action))
 
 
-def local_rollout_digest(env: VapoLocalEnv, seed: int, actions) -> dict:
+def local_rollout_digest(env: VapoLocalEnv, seed: int, actions: Any) -> dict:
     """Resets ``env`` with ``seed``, steps through ``actions`` until the episode ends, and
     returns ``{"sha256", "steps"}`` over every observation's image bytes and float32 state
     and every reward (float64), as ``vapo._core.LocalEnv.rollout_digest`` computes it in

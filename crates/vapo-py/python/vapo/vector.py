@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -41,7 +41,7 @@ class VapoVectorEnv(gym.vector.VectorEnv):
         threads: int | None = None,
         config_file: str | None = None,
         **config: Any,
-    ):
+    ) -> None:
         cameras = checked_arguments(render_mode, cameras)
         self._core = _core.VecEnv(
             num_envs, task, objects, cameras, config_file, config, threads
@@ -57,9 +57,16 @@ class VapoVectorEnv(gym.vector.VectorEnv):
 
     @property
     def threads(self) -> int:
+        """The Rust threads that step the envs."""
         return self._core.threads
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Resets every env: env i from ``seed + i`` (an int), from ``seed[i]`` (a list),
+        or (None) from the constructor's ``seed`` at the first reset, else from seeds drawn
+        from the last given; returns the batched observations and infos. ``options`` is
+        accepted and unused."""
         if seed is None:
             seed, self._first_seed = self._first_seed, None
         if seed is None:
@@ -75,7 +82,12 @@ class VapoVectorEnv(gym.vector.VectorEnv):
         self._reset_once = True
         return observations
 
-    def step(self, actions):
+    def step(
+        self, actions: Sequence[Sequence[float]] | np.ndarray
+    ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Steps every env with its row of ``actions`` (num_envs, action_dim), resetting
+        instead an env whose episode ended at the last step: batched ``(obs, rewards,
+        terminated, truncated, infos)``."""
         if not self._reset_once:
             raise RuntimeError("step() before reset(): call reset() first")
         actions = real_actions(actions)
@@ -85,7 +97,7 @@ class VapoVectorEnv(gym.vector.VectorEnv):
             )
         return self._core.step(actions)
 
-    def render(self):
+    def render(self) -> tuple[np.ndarray, ...] | None:
         """The static camera's RGB image of each env, a tuple of (H, W, 3) uint8 arrays."""
         if self.render_mode is None:
             gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array'")

@@ -20,6 +20,10 @@
 //! With `lift_models` (`--static-model` and `--gripper-model`), the lift claims use models
 //! trained elsewhere instead of the play, labels and model stages.
 //!
+//! [`plan`] makes the stages before the policy runs, then leaves the policy runs and final
+//! evaluations to other processes (`vapo experiment --plan` prints them as single commands,
+//! which `python -m vapo.experiment` runs as Ray tasks); [`run`] then adopts what they made.
+//!
 //! [`stages`] decides what is reused; [`report`] computes the figures; [`markdown`] writes
 //! `DIR/report.md`. Progress goes through a callback.
 
@@ -1017,28 +1021,13 @@ impl<'a, 'p> Runner<'a, 'p> {
         let progress = self.progress;
         let stages = planned
             .iter()
-            .map(|p| {
-                policy_stage(
-                    progress,
-                    &p.name,
-                    &p.dir,
-                    p.config.clone(),
-                    p.models.clone(),
-                    p.inputs.clone(),
-                    spec.steps,
-                )
-            })
+            .map(|p| p.stage(progress, spec.steps))
             .collect();
         let fingerprints = self.stages(stages, self.jobs)?;
         let runs: Vec<PolicyOut> = planned
             .iter()
             .zip(fingerprints)
-            .map(|(p, fingerprint)| PolicyOut {
-                method: p.method,
-                seed: p.seed,
-                dir: p.dir.clone(),
-                fingerprint,
-            })
+            .map(|(p, fingerprint)| p.out(fingerprint))
             .collect();
         let evaluations = self.final_evaluations(spec, &runs);
         let reports = self.evaluations(&evaluations)?;
@@ -1278,15 +1267,7 @@ impl<'a, 'p> Runner<'a, 'p> {
         for ((spec, _), policies) in claims.iter().zip(&planned) {
             let mut claim_outs = Vec::new();
             for p in policies {
-                let stage = policy_stage(
-                    progress,
-                    &p.name,
-                    &p.dir,
-                    p.config.clone(),
-                    p.models.clone(),
-                    p.inputs.clone(),
-                    spec.steps,
-                );
+                let stage = p.stage(progress, spec.steps);
                 let decided = decide(&self.records, stage, self.reruns, &mut refused)?;
                 let fingerprint = if decided.up_to_date() {
                     hash_files(&decided.identity)?
@@ -1294,12 +1275,7 @@ impl<'a, 'p> Runner<'a, 'p> {
                     outside.insert(p.dir.clone(), p.name.clone());
                     String::new()
                 };
-                claim_outs.push(PolicyOut {
-                    method: p.method,
-                    seed: p.seed,
-                    dir: p.dir.clone(),
-                    fingerprint,
-                });
+                claim_outs.push(p.out(fingerprint));
                 decided_runs.push(decided);
             }
             outs.push(claim_outs);
@@ -1410,6 +1386,30 @@ struct PlannedPolicy {
     config: PolicyConfig,
     models: Models,
     inputs: Vec<String>,
+}
+
+impl PlannedPolicy {
+    /// Its training stage, to `steps` env steps in all.
+    fn stage<'s>(&'s self, progress: &'s Progress, steps: u64) -> Stage<'s> {
+        policy_stage(
+            progress,
+            &self.name,
+            &self.dir,
+            self.config.clone(),
+            self.models.clone(),
+            self.inputs.clone(),
+            steps,
+        )
+    }
+
+    fn out(&self, fingerprint: String) -> PolicyOut {
+        PolicyOut {
+            method: self.method,
+            seed: self.seed,
+            dir: self.dir.clone(),
+            fingerprint,
+        }
+    }
 }
 
 /// `METHOD-seedS`, a policy run's name within its claim.

@@ -8,6 +8,7 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
+use vapo_agent::experiment::EvalFile;
 use vapo_agent::policy_run::{Models, PolicyConfig, PolicyRun};
 use vapo_agent::task::Method;
 use vapo_agent::trained::{evaluate_scripted_row, open_trained_run, EvalSettings, Trained};
@@ -167,6 +168,10 @@ pub struct EvalArgs {
     /// The seed of the evaluation scenes (default 0).
     #[arg(long)]
     seed: Option<u64>,
+    /// Run: also writes the report with the settings it ran with to this JSON file, the
+    /// record `vapo experiment` keeps of a final evaluation (`DIR/CLAIM/eval/RUN.json`).
+    #[arg(long, requires = "run")]
+    record: Option<PathBuf>,
     /// Scripted row or exported policy: where the networks run (cpu, cuda, or auto).
     #[arg(long, default_value = "auto", conflicts_with = "run")]
     device: DeviceChoice,
@@ -291,6 +296,20 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         let evaluated =
             trained.evaluate(&settings, &mut |done, _| bar.set_position(done as u64))?;
         bar.finish_and_clear();
+        if let Some(file) = &args.record {
+            let lift = evaluated.task != TaskKind::Drawer;
+            EvalFile {
+                selection: lift.then(|| settings.objects.clone()),
+                episodes_per_object: if lift {
+                    settings.episodes_per_object
+                } else {
+                    settings.episodes
+                },
+                seed: settings.seed,
+                report: evaluated.report.clone(),
+            }
+            .write(file)?;
+        }
         evaluated
     };
     report(args.json, &serde_json::to_value(&evaluated)?);

@@ -14,6 +14,14 @@ pub fn iso_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Iso {
     )
 }
 
+/// A pose from a position and yaw about Z.
+pub fn pose_xy_yaw(x: f64, y: f64, z: f64, yaw: f64) -> Iso {
+    Iso::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+    )
+}
+
 /// Quaternion as [x, y, z, w].
 pub fn quat_xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.i, q.j, q.k, q.w]

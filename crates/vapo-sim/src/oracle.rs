@@ -6,6 +6,7 @@ use crate::control::{tcp_yaw, top_down, Action, ActionMode};
 use crate::env::{Env, EnvConfig, EnvError, Step, TaskKind};
 use crate::math::{Iso, Translation3, Vector3};
 use crate::objects::{self, ObjectSpec};
+use crate::robot::geometry::{GRASP_DEPTH, LOWEST_FINGERTIP};
 use crate::scene::SceneKind;
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
@@ -16,11 +17,6 @@ use std::f64::consts::PI;
 
 /// Height above the grasp point from which the oracle descends.
 const APPROACH_HEIGHT: f64 = 0.12;
-/// How far below a grasp region's centre the TCP (the fingertips) goes, so the pads close
-/// over most of the region's height; clipped to [`LOWEST_FINGERTIP`].
-pub(crate) const GRASP_DEPTH: f64 = 0.02;
-/// The lowest the fingertips go above the table.
-pub(crate) const LOWEST_FINGERTIP: f64 = 0.006;
 /// Position tolerance for reaching a waypoint.
 const WAYPOINT_TOLERANCE: f64 = 0.004;
 /// Control steps allowed per waypoint.

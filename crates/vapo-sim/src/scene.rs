@@ -3,11 +3,11 @@
 //! from scratch at every reset, so episodes are independent and the same seed gives the same
 //! world.
 
-use crate::math::{Iso, Point3};
+use crate::math::{pose_xy_yaw, Iso, Point3};
 use crate::objects::ObjectSpec;
 use crate::robot::kinematics;
 use crate::tidy::BinConfig;
-use crate::world::{pose_xy_yaw, PhysicsConfig, World, WorldError};
+use crate::world::{PhysicsConfig, World, WorldError};
 use rand::seq::SliceRandom;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

@@ -5,9 +5,8 @@
 //! Frame: the bin frame sits at the centre of the bin's bottom face, Z up, its sides along the
 //! frame's X and Y.
 
-use crate::math::{Iso, Point3};
+use crate::math::{pose_xy_yaw, Iso, Point3};
 use crate::shape::{Part, Primitive};
-use crate::world::pose_xy_yaw;
 use serde::{Deserialize, Serialize};
 
 /// Thickness of the bin's floor and walls, metres.

@@ -9,7 +9,7 @@
 //! ([`World::limit_motion`]) and stopped at first contact of the hand or fingers.
 
 use crate::drawer::DrawerGeometry;
-use crate::math::{from_pose, to_pose, Iso, Point3, Translation3, UnitQuaternion, Vector3};
+use crate::math::{from_pose, to_pose, Iso, Point3, Vector3};
 use crate::objects::ObjectSpec;
 use crate::render::{Mesh, RenderItem};
 use crate::robot::geometry::{self, Finger, FINGER_PAD_HALF_EXTENTS, MAX_OPENING_WIDTH};
@@ -848,14 +848,6 @@ impl World {
             body.wake_up(true);
         }
     }
-}
-
-/// A pose from a position and yaw about Z.
-pub fn pose_xy_yaw(x: f64, y: f64, z: f64, yaw: f64) -> Iso {
-    Iso::from_parts(
-        Translation3::new(x, y, z),
-        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
-    )
 }
 
 #[cfg(test)]

@@ -426,8 +426,9 @@ fn domain_randomisation_is_seeded_and_changes_the_images() {
 
 #[test]
 fn a_bin_scene_keeps_its_objects_out_of_the_bin_and_objects_dropped_in_count_as_inside() {
+    use vapo_sim::math::pose_xy_yaw;
     use vapo_sim::tidy::BinConfig;
-    use vapo_sim::world::{pose_xy_yaw, PhysicsConfig, World};
+    use vapo_sim::world::{PhysicsConfig, World};
 
     let mut cfg = config(SceneKind::Tabletop, TaskKind::Lift);
     cfg.scene.bin = Some(BinConfig::default());

@@ -9,8 +9,9 @@ use super::design::hull_part;
 use super::geometry::{self, any_contains, place_at_rest, solids, Solid};
 use super::{GraspRegion, ObjectError, ObjectSpec, MAX_GRASP_WIDTH};
 use crate::math::{Point3, Vector3};
-use crate::oracle::{GRASP_DEPTH, LOWEST_FINGERTIP};
-use crate::robot::geometry::{FINGER_PAD_HALF_EXTENTS, MAX_OPENING_WIDTH};
+use crate::robot::geometry::{
+    FINGER_PAD_HALF_EXTENTS, GRASP_DEPTH, LOWEST_FINGERTIP, MAX_OPENING_WIDTH,
+};
 use crate::shape::{Part, Primitive};
 
 /// Density used for the default mass: an average over wooden and (partly hollow) plastic tools.

@@ -29,6 +29,11 @@ pub const FINGER_ROOT_Z: f64 = 0.0584;
 /// Half extents of one finger box (x across the finger, y its thickness along the opening
 /// direction, z along its length from root to tip).
 pub const FINGER_PAD_HALF_EXTENTS: [f64; 3] = [0.0105, 0.008, 0.5 * (TCP_OFFSET - FINGER_ROOT_Z)];
+/// How far below a grasp region's centre the TCP (the fingertips) goes, so the pads close
+/// over most of the region's height; clipped to [`LOWEST_FINGERTIP`].
+pub(crate) const GRASP_DEPTH: f64 = 0.02;
+/// The lowest the fingertips go above the table.
+pub(crate) const LOWEST_FINGERTIP: f64 = 0.006;
 
 /// One of the two fingers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

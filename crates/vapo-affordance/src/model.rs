@@ -6,10 +6,8 @@
 //! weights first.
 
 use std::collections::BTreeMap;
-use std::fmt;
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -61,8 +59,6 @@ pub enum ModelError {
     },
     #[error("empty batch: at least one image is needed")]
     EmptyBatch,
-    #[error("unknown device `{0}`: expected cpu, cuda or auto")]
-    UnknownDevice(String),
     #[error("--device cuda was requested but libtorch reports no usable CUDA device")]
     CudaUnavailable,
     #[error("checkpoint weights must end in .safetensors: {0}")]
@@ -209,28 +205,7 @@ impl DeviceChoice {
     }
 }
 
-impl FromStr for DeviceChoice {
-    type Err = ModelError;
-
-    fn from_str(name: &str) -> Result<Self, Self::Err> {
-        match name {
-            "cpu" => Ok(DeviceChoice::Cpu),
-            "cuda" => Ok(DeviceChoice::Cuda),
-            "auto" => Ok(DeviceChoice::Auto),
-            other => Err(ModelError::UnknownDevice(other.to_owned())),
-        }
-    }
-}
-
-impl fmt::Display for DeviceChoice {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            DeviceChoice::Cpu => "cpu",
-            DeviceChoice::Cuda => "cuda",
-            DeviceChoice::Auto => "auto",
-        })
-    }
-}
+vapo_io::named_by_serde!(DeviceChoice, "device");
 
 /// The model's input from an RGB image: ITU-R 601 luma, as torchvision's Grayscale that the
 /// authors use.
@@ -746,8 +721,9 @@ mod tests {
             "cpu".parse::<DeviceChoice>().unwrap().resolve().unwrap(),
             Device::Cpu
         );
-        assert!(
-            matches!("gpu".parse::<DeviceChoice>(), Err(ModelError::UnknownDevice(name)) if name == "gpu")
+        assert_eq!(
+            "gpu".parse::<DeviceChoice>().unwrap_err().to_string(),
+            "unknown device 'gpu' (expected cpu, cuda or auto)"
         );
         let cuda = tch::Cuda::is_available();
         assert_eq!(DeviceChoice::Cuda.resolve().is_ok(), cuda);

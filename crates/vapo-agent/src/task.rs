@@ -49,18 +49,7 @@ impl Method {
     }
 }
 
-impl std::str::FromStr for Method {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "vapo" => Ok(Self::Vapo),
-            "local-sac" => Ok(Self::LocalSac),
-            other => Err(format!(
-                "unknown agent '{other}' (expected vapo or local-sac)"
-            )),
-        }
-    }
-}
+vapo_io::named_by_serde!(Method, "agent");
 
 /// Where the approach's target comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -5,7 +5,7 @@
 //! The result is deserialised into the typed config, whose structs deny unknown fields: a
 //! misspelt key is an error naming it, never silently ignored.
 
-use serde::de::DeserializeOwned;
+use serde::de::{DeserializeOwned, IntoDeserializer, Visitor};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -141,6 +141,98 @@ fn set(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), Con
     Ok(())
 }
 
+/// A word that is none of a unit enum's serde names.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {what} '{name}' (expected {})", one_of(expected))]
+pub struct UnknownName {
+    /// What the enum names (e.g. "task").
+    pub what: &'static str,
+    pub name: String,
+    /// The enum's serde names, in declaration order.
+    pub expected: &'static [&'static str],
+}
+
+/// "a", "a or b", "a, b or c".
+fn one_of(names: &[&str]) -> String {
+    match names {
+        [] => String::new(),
+        [only] => only.to_string(),
+        [first @ .., last] => format!("{} or {last}", first.join(", ")),
+    }
+}
+
+/// The serde names of `T`, a unit enum, in declaration order (what its derived `Deserialize`
+/// hands a deserialiser); empty if `T` is not an enum.
+pub fn serde_names<T: DeserializeOwned>() -> &'static [&'static str] {
+    /// Answers only `deserialize_enum`, keeping the names it is given.
+    struct Names<'a>(&'a mut &'static [&'static str]);
+    impl<'de> serde::Deserializer<'de> for Names<'_> {
+        type Error = serde::de::value::Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(serde::de::Error::custom("not an enum"))
+        }
+        fn deserialize_enum<V: Visitor<'de>>(
+            self,
+            _name: &'static str,
+            variants: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Self::Error> {
+            *self.0 = variants;
+            Err(serde::de::Error::custom("names read"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes
+            byte_buf option unit unit_struct newtype_struct seq tuple tuple_struct map struct
+            identifier ignored_any
+        }
+    }
+    let mut names: &'static [&'static str] = &[];
+    let _ = T::deserialize(Names(&mut names));
+    names
+}
+
+/// `name` as the variant of `T` that serde names so; the error lists every name.
+pub fn from_serde_name<T: DeserializeOwned>(
+    what: &'static str,
+    name: &str,
+) -> Result<T, UnknownName> {
+    T::deserialize(name.into_deserializer()).map_err(|_: serde::de::value::Error| UnknownName {
+        what,
+        name: name.to_owned(),
+        expected: serde_names::<T>(),
+    })
+}
+
+/// The serde name of `value`, a unit variant.
+pub fn serde_name<T: Serialize + DeserializeOwned>(value: &T) -> &'static str {
+    let written = serde_json::to_value(value).expect("a unit variant serialises");
+    serde_names::<T>()
+        .iter()
+        .find(|name| written.as_str() == Some(name))
+        .expect("a unit variant serialises to one of its enum's names")
+}
+
+/// `FromStr` and `Display` of a unit enum by its serde names, so each name is written once,
+/// in the serde attributes: `vapo_io::named_by_serde!(TaskKind, "task");`. Parsing a word
+/// that is no name is an [`UnknownName`] naming `what` and every valid name.
+#[macro_export]
+macro_rules! named_by_serde {
+    ($type:ty, $what:literal) => {
+        impl ::std::str::FromStr for $type {
+            type Err = $crate::config::UnknownName;
+            fn from_str(name: &str) -> ::std::result::Result<Self, Self::Err> {
+                $crate::config::from_serde_name($what, name)
+            }
+        }
+
+        impl ::std::fmt::Display for $type {
+            fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
+                f.write_str($crate::config::serde_name(self))
+            }
+        }
+    };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -185,6 +277,35 @@ mod tests {
                 control_hz: 20.0,
             }
         }
+    }
+
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(rename_all = "kebab-case")]
+    enum Method {
+        Vapo,
+        LocalSac,
+        ScriptedGrasp,
+    }
+    crate::named_by_serde!(Method, "agent");
+
+    #[test]
+    fn an_enum_parses_and_prints_by_its_serde_names_and_a_wrong_name_lists_them() {
+        assert_eq!(
+            serde_names::<Method>(),
+            ["vapo", "local-sac", "scripted-grasp"]
+        );
+        assert!(serde_names::<Physics>().is_empty());
+        for method in [Method::Vapo, Method::LocalSac, Method::ScriptedGrasp] {
+            assert_eq!(method.to_string().parse::<Method>(), Ok(method));
+        }
+        assert_eq!(Method::LocalSac.to_string(), "local-sac");
+        let error = "LocalSac".parse::<Method>().unwrap_err();
+        assert_eq!(
+            error.to_string(),
+            "unknown agent 'LocalSac' (expected vapo, local-sac or scripted-grasp)"
+        );
+        assert_eq!(one_of(&["cpu", "paper"]), "cpu or paper");
+        assert_eq!(one_of(&["cpu"]), "cpu");
     }
 
     fn overrides(pairs: &[(&str, &str)]) -> Vec<(String, toml::Value)> {

@@ -46,19 +46,7 @@ pub enum Scenes {
     Mixed,
 }
 
-impl std::str::FromStr for Scenes {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "tabletop" => Ok(Scenes::Tabletop),
-            "drawer" => Ok(Scenes::Drawer),
-            "mixed" => Ok(Scenes::Mixed),
-            other => Err(format!(
-                "unknown scene '{other}' (expected tabletop, drawer or mixed)"
-            )),
-        }
-    }
-}
+vapo_io::named_by_serde!(Scenes, "scene");
 
 /// Everything that shapes a collected dataset except the seed and the number of episodes
 /// (so a dataset can be extended). Stored verbatim in the manifest.

@@ -115,11 +115,7 @@ pub fn read_labels<'py>(
     camera: &str,
     episode: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let kind: Camera = camera
-        .parse()
-        .map_err(|e: vapo_affordance::camera::UnknownCamera| {
-            PyValueError::new_err(e.to_string())
-        })?;
+    let kind: Camera = camera.parse().py()?;
     let (manifest, file) = py
         .detach(|| -> Result<_, vapo_affordance::labels::LabelError> {
             let manifest = store::read_manifest(&labels)?;

@@ -10,6 +10,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
+use vapo_affordance::camera::Camera;
 use vapo_sim::control::{Action, ActionSpace};
 use vapo_sim::env::{Env, EnvConfig, EnvError, Obs, Step, TaskKind};
 use vapo_sim::observation::{obs_specs, Dtype};
@@ -26,7 +27,7 @@ pub fn build_config(
     config_file: Option<PathBuf>,
     overrides: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<EnvConfig> {
-    let task: TaskKind = task.parse().map_err(PyValueError::new_err)?;
+    let task: TaskKind = task.parse().py()?;
     let mut base = EnvConfig {
         task,
         ..Default::default()
@@ -37,14 +38,9 @@ pub fn build_config(
     };
     base.scene.objects = objects.to_string();
     for camera in cameras {
-        match camera.as_str() {
-            "gripper" => base.render.gripper_camera = true,
-            "static" => base.render.static_camera = true,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "unknown camera '{other}' (expected gripper or static)"
-                )))
-            }
+        match camera.parse::<Camera>().py()? {
+            Camera::Gripper => base.render.gripper_camera = true,
+            Camera::Static => base.render.static_camera = true,
         }
     }
     load_with_kwargs(base, config_file.as_deref(), overrides)
@@ -322,18 +318,13 @@ impl PyEnv {
     fn calibration_json(&mut self, camera: &str) -> PyResult<String> {
         let env = &self.inner.get().env;
         let rig = env.camera_rig();
-        let cam = match camera {
-            "static" => rig.static_camera.clone(),
-            "gripper" => {
+        let cam = match camera.parse::<Camera>().py()? {
+            Camera::Static => rig.static_camera.clone(),
+            Camera::Gripper => {
                 let world = env.world().ok_or_else(|| {
                     PyRuntimeError::new_err("the gripper camera moves: call reset() first")
                 })?;
                 rig.gripper_camera(&world.tcp_pose())
-            }
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "unknown camera '{other}' (expected gripper or static)"
-                )))
             }
         };
         serde_json::to_string(&cam.calibration()).map_err(|e| PyValueError::new_err(e.to_string()))

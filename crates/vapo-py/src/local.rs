@@ -114,8 +114,8 @@ impl PyLocalEnv {
         config_file: Option<PathBuf>,
         overrides: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let method: Method = method.parse().map_err(PyValueError::new_err)?;
-        let kind: TaskKind = task.parse().map_err(PyValueError::new_err)?;
+        let method: Method = method.parse().py()?;
+        let kind: TaskKind = task.parse().py()?;
         if kind == TaskKind::Play {
             return Err(PyValueError::new_err(
                 "the local task is the lift or the drawer, not play",

@@ -51,29 +51,7 @@ impl ActionMode {
     }
 }
 
-impl std::fmt::Display for ActionMode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            ActionMode::Pickup => "pickup",
-            ActionMode::Relative => "relative",
-            ActionMode::Absolute => "absolute",
-        })
-    }
-}
-
-impl std::str::FromStr for ActionMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "pickup" => Ok(Self::Pickup),
-            "relative" => Ok(Self::Relative),
-            "absolute" => Ok(Self::Absolute),
-            other => Err(format!(
-                "unknown action mode '{other}' (expected pickup, relative or absolute)"
-            )),
-        }
-    }
-}
+vapo_io::named_by_serde!(ActionMode, "action mode");
 
 /// An env's action space: the mode and per-component bounds of its action vectors.
 #[derive(Clone, Debug, PartialEq, Serialize)]

@@ -29,19 +29,7 @@ pub enum TaskKind {
     Drawer,
 }
 
-impl std::str::FromStr for TaskKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "play" => Ok(Self::Play),
-            "lift" => Ok(Self::Lift),
-            "drawer" => Ok(Self::Drawer),
-            other => Err(format!(
-                "unknown task '{other}' (expected play, lift or drawer)"
-            )),
-        }
-    }
-}
+vapo_io::named_by_serde!(TaskKind, "task");
 
 impl TaskKind {
     /// The action mode a task takes unless its config names another: the paper's 5-D pickup

@@ -20,18 +20,7 @@ pub enum SceneKind {
     Drawer,
 }
 
-impl std::str::FromStr for SceneKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "tabletop" => Ok(Self::Tabletop),
-            "drawer" => Ok(Self::Drawer),
-            other => Err(format!(
-                "unknown scene '{other}' (expected tabletop or drawer)"
-            )),
-        }
-    }
-}
+vapo_io::named_by_serde!(SceneKind, "scene");
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

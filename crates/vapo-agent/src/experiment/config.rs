@@ -26,16 +26,7 @@ pub enum Scale {
     Paper,
 }
 
-impl std::str::FromStr for Scale {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "cpu" => Ok(Self::Cpu),
-            "paper" => Ok(Self::Paper),
-            other => Err(format!("unknown scale '{other}' (expected cpu or paper)")),
-        }
-    }
-}
+vapo_io::named_by_serde!(Scale, "scale");
 
 /// The policy seeds of each method: a count `K` (seeds 0 to K - 1), a half-open range
 /// `"A..B"` (A to B - 1), an inclusive one `"A..=B"`, a list `"3,5,8"` or, in TOML, an array.

@@ -115,13 +115,7 @@ pub enum Claim {
 
 impl Claim {
     pub fn name(self) -> &'static str {
-        match self {
-            Claim::LiftSeen => "lift-seen",
-            Claim::LiftUnseen => "lift-unseen",
-            Claim::ZeroShot => "zero-shot",
-            Claim::Drawer => "drawer",
-            Claim::All => "all",
-        }
+        vapo_io::config::serde_name(&self)
     }
 
     fn includes(self, claim: Claim) -> bool {
@@ -129,25 +123,7 @@ impl Claim {
     }
 }
 
-impl std::str::FromStr for Claim {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        [
-            Claim::LiftSeen,
-            Claim::LiftUnseen,
-            Claim::ZeroShot,
-            Claim::Drawer,
-            Claim::All,
-        ]
-        .into_iter()
-        .find(|c| c.name() == s)
-        .ok_or_else(|| {
-            format!(
-                "unknown claim '{s}' (expected lift-seen, lift-unseen, zero-shot, drawer or all)"
-            )
-        })
-    }
-}
+vapo_io::named_by_serde!(Claim, "claim");
 
 /// What the experiment reports as it goes.
 #[derive(Clone, Debug, PartialEq)]

@@ -11,16 +11,6 @@ use vapo_affordance::inference::DetectedCentre;
 
 use crate::approach::most_robust;
 
-/// How R_aff grows as the TCP nears the centre.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AffordanceShaping {
-    /// 1 - d / r: the paper's normalised distance.
-    Linear,
-    /// sqrt(1 - d / r), as the authors' code computes it: steeper near the edge.
-    Sqrt,
-}
-
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
@@ -32,9 +22,8 @@ pub struct RewardConfig {
     pub lambda_success: f64,
     pub lambda_affordance: f64,
     pub lambda_outside: f64,
-    pub shaping: AffordanceShaping,
-    /// Pays R_aff as the change of its potential, gamma Phi(s') - Phi(s) with Phi the
-    /// shaping above, gamma the learner's discount and Phi = 0 after a terminal step (Ng,
+    /// Pays R_aff as the change of its potential, gamma Phi(s') - Phi(s) with Phi = R_aff,
+    /// gamma the learner's discount and Phi = 0 after a terminal step (Ng,
     /// Harada and Russell, 1999): nearing the centre pays, staying near it does not, and the
     /// optimal policy is that of R_succ and R_out alone. Not the paper's (false): an option.
     pub potential: bool,
@@ -48,7 +37,6 @@ impl Default for RewardConfig {
             lambda_success: 1.0,
             lambda_affordance: 1.0,
             lambda_outside: 1.0,
-            shaping: AffordanceShaping::Linear,
             potential: false,
         }
     }
@@ -83,13 +71,10 @@ impl RewardConfig {
         Ok(())
     }
 
-    /// R_aff at distance `distance` from the centre in a neighbourhood of `radius`.
+    /// R_aff at distance `distance` from the centre in a neighbourhood of `radius`: 1 - d / r,
+    /// the paper's normalised distance.
     pub fn affordance(&self, distance: f64, radius: f64) -> f64 {
-        let closeness = 1.0 - (distance / radius).clamp(0.0, 1.0);
-        match self.shaping {
-            AffordanceShaping::Linear => closeness,
-            AffordanceShaping::Sqrt => closeness.sqrt(),
-        }
+        1.0 - (distance / radius).clamp(0.0, 1.0)
     }
 
     /// The step reward. `shaping` is None for local-SAC, whose reward is the paper's without
@@ -147,11 +132,6 @@ mod tests {
         assert_eq!(config.affordance(0.2, 0.1), 0.0);
         assert_eq!(config.affordance(0.0, 0.1), 1.0);
         assert!((config.affordance(0.05, 0.1) - 0.5).abs() < 1e-12);
-        let sqrt = RewardConfig {
-            shaping: AffordanceShaping::Sqrt,
-            ..config
-        };
-        assert!((sqrt.affordance(0.075, 0.1) - 0.5).abs() < 1e-12);
     }
 
     fn shaping(before: f64, after: f64, terminal: bool) -> Option<Shaping> {

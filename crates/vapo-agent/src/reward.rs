@@ -3,7 +3,8 @@
 //! r = lambda1 R_succ + lambda2 R_aff + lambda3 R_out (the paper's equation): R_succ on the
 //! simulator's success test, R_aff rising from 0 at the neighbourhood's edge to 1 at the
 //! detected affordance centre, R_out when the TCP leaves the neighbourhood (which also ends
-//! the episode). local-SAC keeps R_succ only.
+//! the episode). The config holds each sparse term as the one number it pays (lambda1 R_succ,
+//! lambda3 R_out) and R_aff's weight. local-SAC keeps R_succ and R_out.
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -14,18 +15,17 @@ use crate::approach::most_robust;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
-    /// R_succ, paid on success (the paper's 200).
+    /// lambda1 R_succ, paid on success (the paper's 1 x 200).
     pub success: f64,
-    /// R_out, paid when the TCP leaves the neighbourhood (the paper's -1; the authors' code
-    /// pays nothing there).
+    /// lambda3 R_out, paid when the TCP leaves the neighbourhood (the paper's 1 x -1; the
+    /// authors' code pays nothing there).
     pub outside: f64,
-    pub lambda_success: f64,
+    /// lambda2, the weight of R_aff.
     pub lambda_affordance: f64,
-    pub lambda_outside: f64,
     /// Pays R_aff as the change of its potential, gamma Phi(s') - Phi(s) with Phi = R_aff,
-    /// gamma the learner's discount and Phi = 0 after a terminal step (Ng,
-    /// Harada and Russell, 1999): nearing the centre pays, staying near it does not, and the
-    /// optimal policy is that of R_succ and R_out alone. Not the paper's (false): an option.
+    /// gamma the learner's discount and Phi = 0 after a terminal step (Ng, Harada and Russell,
+    /// 1999): nearing the centre pays, staying near it does not, and the optimal policy is that
+    /// of R_succ and R_out alone. Not the paper's (false): an option.
     pub potential: bool,
 }
 
@@ -34,9 +34,7 @@ impl Default for RewardConfig {
         Self {
             success: 200.0,
             outside: -1.0,
-            lambda_success: 1.0,
             lambda_affordance: 1.0,
-            lambda_outside: 1.0,
             potential: false,
         }
     }
@@ -60,9 +58,7 @@ impl RewardConfig {
         for (field, value) in [
             ("success", self.success),
             ("outside", self.outside),
-            ("lambda_success", self.lambda_success),
             ("lambda_affordance", self.lambda_affordance),
-            ("lambda_outside", self.lambda_outside),
         ] {
             if !value.is_finite() {
                 return Err(format!("reward.{field} must be finite, got {value}"));
@@ -82,7 +78,7 @@ impl RewardConfig {
     pub fn step(&self, success: bool, left: bool, shaping: Option<Shaping>) -> f64 {
         let succ = if success { self.success } else { 0.0 };
         let out = if left { self.outside } else { 0.0 };
-        let sparse = self.lambda_success * succ + self.lambda_outside * out;
+        let sparse = succ + out;
         let Some(shaping) = shaping else {
             return sparse;
         };

@@ -106,7 +106,7 @@ fn evaluation_episode(
 }
 
 /// The scene seed of evaluation episode `index` (a stream apart from training's
-/// [`crate::run::episode_seed`]).
+/// [`crate::run::reset_seed`]).
 fn scene_seed(seed: u64, index: usize) -> u64 {
     seed.wrapping_mul(1_000_003).wrapping_add(index as u64)
 }

@@ -56,7 +56,7 @@ pub struct Trainer {
 }
 
 /// The seed of reset number `index` of the stream `stream` of a run seeded `seed`.
-pub fn episode_seed(seed: u64, stream: u64, index: u64) -> u64 {
+pub fn reset_seed(seed: u64, stream: u64, index: u64) -> u64 {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(stream);
     rng.set_word_pos(u128::from(index) * 2);
@@ -80,7 +80,7 @@ impl Trainer {
             action_spec,
             config.buffer_size,
             config.shift_px,
-            episode_seed(seed, REPLAY, 0),
+            reset_seed(seed, REPLAY, 0),
         )?;
         Ok(Self {
             sac: Sac::new(config, obs_spec, action_spec, seed)?,
@@ -109,7 +109,7 @@ impl Trainer {
     ) -> Result<EpisodeRecord, AgentError> {
         let config = self.sac.config().clone();
         let index = self.episodes.len() as u64;
-        let mut obs = env.reset(episode_seed(self.seed, TRAIN_RESETS, index))?;
+        let mut obs = env.reset(reset_seed(self.seed, TRAIN_RESETS, index))?;
         let (mut length, mut episode_return, mut losses) = (0u32, 0.0, None);
         let mut success = false;
         let terminated = loop {
@@ -251,7 +251,7 @@ pub fn mean_return<E: Environment>(
 ) -> Result<(f64, Vec<f64>), AgentError> {
     let mut returns = Vec::with_capacity(episodes);
     for index in 0..episodes as u64 {
-        let mut obs = env.reset(episode_seed(seed, EVAL_RESETS, index))?;
+        let mut obs = env.reset(reset_seed(seed, EVAL_RESETS, index))?;
         let mut total = 0.0;
         loop {
             let out = env.step(&sac.act(&obs, true)?)?;

@@ -351,13 +351,20 @@ impl LocalTask {
         self.episode.as_ref().map(|e| e.target)
     }
 
-    /// Length of the state vector the policy sees.
+    /// Length of the state vector the policy sees: the TCP position, its orientation, the
+    /// gripper width and last gripper action, and for VAPO the distance to the target.
     pub fn state_dim(&self) -> usize {
-        let proprioception = match self.kind {
-            TaskKind::Drawer => 8,
-            _ => 6,
+        self.gripper_width_index() + 2 + usize::from(self.method == Method::Vapo)
+    }
+
+    /// Where the gripper width stands in the state vector: after the TCP position and its
+    /// orientation (the yaw for the lift, the rotation since the hand-over for the drawer).
+    pub fn gripper_width_index(&self) -> usize {
+        let orientation = match self.kind {
+            TaskKind::Drawer => 3,
+            _ => 1,
         };
-        proprioception + usize::from(self.method == Method::Vapo)
+        3 + orientation
     }
 
     /// Image channels the policy sees: RGB and depth, plus the mask for VAPO.

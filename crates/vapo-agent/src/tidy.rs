@@ -33,17 +33,18 @@ use vapo_sim::world::World;
 use crate::approach::{move_through, ApproachConfig, Moved, TargetChoice};
 use crate::eval::LocalPolicy;
 use crate::policy_run::{build_env, task_name, Models, PolicyConfig};
-use crate::run::episode_seed;
+use crate::run::reset_seed;
 use crate::task::{LocalObs, LocalTask, Method, Start, TargetSource};
 use crate::AgentError;
 
+/// The default of [`TidyConfig::held_min_width`]: the labeller's closed width (fingers that met
+/// hold nothing), where an episode's own test ([`crate::task`]'s 5 mm) adds a stall check.
+const HELD_MIN_WIDTH: f64 = 0.004;
 /// The seed stream of the tidy-up scenes.
 const TIDY_STREAM: u64 = 11;
 /// The video keeps every third control step (30 Hz control) and plays in real time.
 const FRAME_EVERY: usize = 3;
 const VIDEO_FPS: f64 = 10.0;
-/// Index of the gripper width in the local policy's state vector.
-const GRIPPER_WIDTH: usize = 4;
 
 /// Settings of the protocol.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -81,7 +82,7 @@ impl Default for TidyConfig {
             carry_height: 0.35,
             release_height: 0.10,
             release_steps: 15,
-            held_min_width: 0.004,
+            held_min_width: HELD_MIN_WIDTH,
         }
     }
 }
@@ -298,7 +299,7 @@ pub fn tidy_up(
     }
     let mut reports = Vec::with_capacity(scenes);
     for scene in 0..scenes {
-        let scene_seed = episode_seed(seed, TIDY_STREAM, scene as u64);
+        let scene_seed = reset_seed(seed, TIDY_STREAM, scene as u64);
         let video = video_dir.map(|dir| dir.join(format!("scene_{scene:02}.gif")));
         let mut recorder = video
             .as_deref()
@@ -487,7 +488,7 @@ fn run_policy(
         flush(recorder, target)?;
         let lifted = step.terminated && !step.left_neighbourhood;
         if step.terminated || step.truncated || steps >= budget {
-            let width = f64::from(step.obs.state[GRIPPER_WIDTH]);
+            let width = f64::from(step.obs.state[task.gripper_width_index()]);
             return Ok(Episode {
                 steps,
                 success: step.success,

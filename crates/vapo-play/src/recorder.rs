@@ -141,7 +141,7 @@ pub struct CollectSummary {
 
 /// The seed of episode `episode` in a collection seeded with `seed`: a function of the two
 /// only, so episodes can be produced in any order.
-pub fn episode_seed(seed: u64, episode: usize) -> u64 {
+pub fn collection_episode_seed(seed: u64, episode: usize) -> u64 {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(episode as u64);
     rng.next_u64()
@@ -646,7 +646,7 @@ pub fn collect(
     let (mut collected_episodes, mut collected_frames, mut recollected_episodes) = (0, 0, 0);
     let mut busy_seconds = 0.0;
     for index in 0..episodes {
-        let seed_e = episode_seed(seed, index);
+        let seed_e = collection_episode_seed(seed, index);
         let (complete, recollected) =
             match episode_on_disk(out, index, recorded.get(index), &manifest.cameras) {
                 OnDisk::Complete(entry, info) => (Some((entry, info)), None),

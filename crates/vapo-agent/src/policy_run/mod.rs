@@ -34,7 +34,7 @@ use vapo_sim::scene::SceneKind;
 
 use crate::env::Environment;
 use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
-use crate::run::{episode_seed, Trainer};
+use crate::run::{reset_seed, Trainer};
 use crate::sac::{Sac, SacConfig};
 use crate::task::{LocalTask, Method, TargetSource, TaskConfig, TrainingTarget, TrainingTask};
 use crate::AgentError;
@@ -349,7 +349,7 @@ impl PolicyRun {
 
     fn evaluate_now(&mut self) -> Result<(), AgentError> {
         let index = self.evals.len() as u64;
-        let seed = episode_seed(self.file.config.seed, EVAL_STREAM, index);
+        let seed = reset_seed(self.file.config.seed, EVAL_STREAM, index);
         let episodes = self.file.config.eval_episodes_per_object;
         let report = match self.file.config.env.task {
             TaskKind::Drawer => self.evaluate_drawer(episodes, seed, &mut |_, _| {})?,

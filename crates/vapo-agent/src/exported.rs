@@ -19,8 +19,7 @@ use vapo_affordance::model::DeviceChoice;
 use crate::env::Environment;
 use crate::eval::{EvalReport, SacPolicy};
 use crate::policy_run::{
-    evaluate_drawer_with, evaluate_lift_with, model_checksums, run_error, write, Models,
-    PolicyConfig,
+    changed_model, evaluate_in, run_error, write, EvalScenes, Models, PolicyConfig,
 };
 use crate::sac::Sac;
 use crate::task::TrainingTask;
@@ -160,19 +159,16 @@ impl ExportedPolicy {
             serde_json::from_slice(&text).map_err(|e| run_error(&record_path, e.to_string()))?;
         record.config.validate()?;
         record.config.sac.device = device;
-        let given = model_checksums(record.config.method, models)?;
-        for (field, trained) in &record.model_sha256 {
-            let now = given.get(field).map_or("none", String::as_str);
-            if now != trained {
-                return Err(run_error(
-                    &record_path,
-                    format!(
-                        "the policy was trained with a {field} whose weights have SHA-256 \
-                         {trained}; the one given has {now}: give the affordance models it was \
-                         trained with"
-                    ),
-                ));
-            }
+        if let Some((field, trained, now)) =
+            changed_model(&record.model_sha256, record.config.method, models)?
+        {
+            return Err(run_error(
+                &record_path,
+                format!(
+                    "the policy was trained with a {field} whose weights have SHA-256 {trained}; \
+                     the one given has {now}: give the affordance models it was trained with"
+                ),
+            ));
         }
         let weights = dir.join(WEIGHTS_FILE);
         let bytes = std::fs::read(&weights).map_err(|e| run_error(&weights, e.to_string()))?;
@@ -217,32 +213,20 @@ impl ExportedPolicy {
         self.record.step
     }
 
-    /// The deterministic policy on the lift of every object of `selection`.
-    pub fn evaluate_objects(
+    /// The deterministic policy on `scenes`.
+    pub fn evaluate(
         &mut self,
-        selection: &str,
-        episodes_per_object: usize,
+        scenes: EvalScenes<'_>,
         seed: u64,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<EvalReport, AgentError> {
-        evaluate_lift_with(
+        evaluate_in(
             &mut self.env,
-            &mut self.sac,
-            selection,
-            episodes_per_object,
+            scenes,
             seed,
+            &mut SacPolicy(&mut self.sac),
             progress,
         )
-    }
-
-    /// The deterministic policy on `episodes` drawer scenes.
-    pub fn evaluate_drawer(
-        &mut self,
-        episodes: usize,
-        seed: u64,
-        progress: &mut dyn FnMut(usize, usize),
-    ) -> Result<EvalReport, AgentError> {
-        evaluate_drawer_with(&mut self.env, &mut self.sac, episodes, seed, progress)
     }
 }
 

@@ -10,9 +10,7 @@ use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
 use vapo_agent::eval::EvalReport;
 use vapo_agent::exported::ExportedPolicy;
-use vapo_agent::policy_run::{
-    evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
-};
+use vapo_agent::policy_run::{evaluate_scripted, EvalScenes, Models, PolicyConfig, PolicyRun};
 use vapo_agent::task::Method;
 use vapo_agent::tidy::{TidyProgress, TidyReport, TidyUp};
 use vapo_sim::env::TaskKind;
@@ -263,16 +261,11 @@ impl Trained {
         seed: u64,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<EvalReport> {
-        let drawer = self.config().env.task == TaskKind::Drawer;
-        Ok(match (self, drawer) {
-            (Self::Run(run), true) => run.evaluate_drawer(episodes, seed, progress)?,
-            (Self::Run(run), false) => {
-                run.evaluate_objects(objects, episodes_per_object, seed, progress)?
-            }
-            (Self::Exported(policy), true) => policy.evaluate_drawer(episodes, seed, progress)?,
-            (Self::Exported(policy), false) => {
-                policy.evaluate_objects(objects, episodes_per_object, seed, progress)?
-            }
+        let task = self.config().env.task;
+        let scenes = EvalScenes::of_task(task, objects, episodes_per_object, episodes);
+        Ok(match self {
+            Self::Run(run) => run.evaluate(scenes, seed, progress)?,
+            Self::Exported(policy) => policy.evaluate(scenes, seed, progress)?,
         })
     }
 
@@ -334,19 +327,8 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         let task = config.env.task;
         let bar = progress(check("the scripted row", task)?, "eval");
         let mut advance = |done: usize, _| bar.set_position(done as u64);
-        let report_value = match task {
-            TaskKind::Drawer => {
-                evaluate_scripted_drawer(&config, &models, episodes, args.seed, &mut advance)?
-            }
-            _ => evaluate_scripted(
-                &config,
-                &models,
-                objects,
-                episodes_per_object,
-                args.seed,
-                &mut advance,
-            )?,
-        };
+        let scenes = EvalScenes::of_task(task, objects, episodes_per_object, episodes);
+        let report_value = evaluate_scripted(&config, &models, scenes, args.seed, &mut advance)?;
         bar.finish_and_clear();
         (task, None, report_value)
     } else {

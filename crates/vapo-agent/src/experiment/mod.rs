@@ -54,7 +54,7 @@ pub use stages::{Action, Refusal, Reruns, StageRecord};
 use crate::curve_stats::{mean_curve, standing, Standing};
 use crate::eval::EvalReport;
 use crate::policy_run::{
-    read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models,
+    read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, EvalScenes, Models,
     PolicyConfig, PolicyRun,
 };
 use crate::task::Method;
@@ -500,11 +500,16 @@ fn evaluation_stage<'s>(progress: &'s Progress, evaluation: &'s Evaluation) -> S
             )
         };
         let (episodes, seed) = (evaluation.episodes_per_object, evaluation.seed);
-        let report = match &evaluation.selection {
-            Some(selection) => policy.evaluate_objects(selection, episodes, seed, &mut on_progress),
-            None => policy.evaluate_drawer(episodes, seed, &mut on_progress),
-        }
-        .map_err(&fail)?;
+        let scenes = match &evaluation.selection {
+            Some(selection) => EvalScenes::Lift {
+                selection,
+                episodes_per_object: episodes,
+            },
+            None => EvalScenes::Drawer { episodes },
+        };
+        let report = policy
+            .evaluate(scenes, seed, &mut on_progress)
+            .map_err(&fail)?;
         write_json(file, &evaluation.settings(report))
     };
     Stage {

@@ -1,84 +1,94 @@
 //! Deterministic evaluations of a trained policy and the scripted rows on the same scenes.
 
 use super::*;
+use crate::eval::LocalPolicy;
 
-/// `sac`'s deterministic policy on the lift of every object of `selection` in `env`.
-pub(crate) fn evaluate_lift_with(
+/// What an evaluation runs: the lift of every object of `selection`, each
+/// `episodes_per_object` times, or `episodes` drawer scenes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EvalScenes<'a> {
+    Lift {
+        selection: &'a str,
+        episodes_per_object: usize,
+    },
+    Drawer {
+        episodes: usize,
+    },
+}
+
+impl<'a> EvalScenes<'a> {
+    /// The scenes of `task`: the lift's of `selection`, or `episodes` drawer scenes.
+    pub fn of_task(
+        task: TaskKind,
+        selection: &'a str,
+        episodes_per_object: usize,
+        episodes: usize,
+    ) -> Self {
+        match task {
+            TaskKind::Drawer => Self::Drawer { episodes },
+            _ => Self::Lift {
+                selection,
+                episodes_per_object,
+            },
+        }
+    }
+
+    fn task(self) -> TaskKind {
+        match self {
+            Self::Lift { .. } => TaskKind::Lift,
+            Self::Drawer { .. } => TaskKind::Drawer,
+        }
+    }
+}
+
+/// `policy` on `scenes` of `env`.
+pub(crate) fn evaluate_in(
     env: &mut TrainingTask,
-    sac: &mut Sac,
-    selection: &str,
-    episodes_per_object: usize,
+    scenes: EvalScenes<'_>,
     seed: u64,
+    policy: &mut dyn LocalPolicy,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, AgentError> {
-    let pool = objects::select(selection).map_err(AgentError::env)?;
-    evaluate(
-        &mut env.task,
-        &pool,
-        episodes_per_object,
-        seed,
-        &mut SacPolicy(sac),
-        progress,
-    )
+    match scenes {
+        EvalScenes::Lift {
+            selection,
+            episodes_per_object,
+        } => {
+            let pool = objects::select(selection).map_err(AgentError::env)?;
+            evaluate(
+                &mut env.task,
+                &pool,
+                episodes_per_object,
+                seed,
+                policy,
+                progress,
+            )
+        }
+        EvalScenes::Drawer { episodes } => {
+            evaluate_drawer(&mut env.task, episodes, seed, policy, progress)
+        }
+    }
     .map_err(AgentError::env)
 }
 
-/// `sac`'s deterministic policy on `episodes` drawer scenes of `env`.
-pub(crate) fn evaluate_drawer_with(
-    env: &mut TrainingTask,
-    sac: &mut Sac,
-    episodes: usize,
-    seed: u64,
-    progress: &mut dyn FnMut(usize, usize),
-) -> Result<EvalReport, AgentError> {
-    evaluate_drawer(&mut env.task, episodes, seed, &mut SacPolicy(sac), progress)
-        .map_err(AgentError::env)
-}
-
-/// The scripted row of the lift task: no learning, the affordance alone. The episodes of
-/// [`evaluate`] with [`ScriptedGrasp`] acting after the approach: VAPO's gripper-camera
-/// refinement of the target when `config.method` is VAPO, the static camera's target alone
-/// for local-SAC.
+/// A scripted row: no learning, the affordance alone. The episodes of [`evaluate`] (the
+/// lift, [`ScriptedGrasp`] acting after the approach) or [`evaluate_drawer`] ([`ScriptedPull`]),
+/// with VAPO's gripper-camera refinement of the target when `config.method` is VAPO, the
+/// static camera's target alone for local-SAC.
 pub fn evaluate_scripted(
     config: &PolicyConfig,
     models: &Models,
-    selection: &str,
-    episodes_per_object: usize,
+    scenes: EvalScenes<'_>,
     seed: u64,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, AgentError> {
-    let mut env = scripted_env(config, models, TaskKind::Lift)?;
-    let pool = objects::select(selection).map_err(AgentError::env)?;
-    evaluate(
-        &mut env.task,
-        &pool,
-        episodes_per_object,
-        seed,
-        &mut ScriptedGrasp::default(),
-        progress,
-    )
-    .map_err(AgentError::env)
-}
-
-/// The scripted row of the drawer task: the episodes of [`evaluate_drawer`] with
-/// [`ScriptedPull`] acting after the approach, the target refined as for
-/// [`evaluate_scripted`].
-pub fn evaluate_scripted_drawer(
-    config: &PolicyConfig,
-    models: &Models,
-    episodes: usize,
-    seed: u64,
-    progress: &mut dyn FnMut(usize, usize),
-) -> Result<EvalReport, AgentError> {
-    let mut env = scripted_env(config, models, TaskKind::Drawer)?;
-    evaluate_drawer(
-        &mut env.task,
-        episodes,
-        seed,
-        &mut ScriptedPull::default(),
-        progress,
-    )
-    .map_err(AgentError::env)
+    let mut env = scripted_env(config, models, scenes.task())?;
+    let (mut grasp, mut pull) = (ScriptedGrasp::default(), ScriptedPull::default());
+    let script: &mut dyn LocalPolicy = match scenes {
+        EvalScenes::Lift { .. } => &mut grasp,
+        EvalScenes::Drawer { .. } => &mut pull,
+    };
+    evaluate_in(&mut env, scenes, seed, script, progress)
 }
 
 /// The env of a scripted row, whose script is `task`'s.

@@ -35,7 +35,7 @@ use vapo_sim::scene::SceneKind;
 use crate::env::Environment;
 use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
 use crate::run::{reset_seed, Trainer};
-use crate::sac::{Sac, SacConfig};
+use crate::sac::SacConfig;
 use crate::task::{LocalTask, Method, TargetSource, TaskConfig, TrainingTarget, TrainingTask};
 use crate::AgentError;
 
@@ -56,10 +56,10 @@ mod training_env;
 
 pub use config::{task_name, Models, PolicyConfig};
 pub use curves::write_success_curves;
-pub(crate) use evaluation::{evaluate_drawer_with, evaluate_lift_with};
-pub use evaluation::{evaluate_scripted, evaluate_scripted_drawer};
-pub(crate) use records::model_checksums;
+pub(crate) use evaluation::evaluate_in;
+pub use evaluation::{evaluate_scripted, EvalScenes};
 use records::*;
+pub(crate) use records::{changed_model, model_checksums};
 pub use records::{read_curve, record_files, recorded_setup, EvalPoint, RunCurve};
 pub use training_env::{build_env, build_task};
 
@@ -155,18 +155,14 @@ impl PolicyRun {
         let lock = lock(dir).map_err(|e| run_error(dir, e.to_string()))?;
         let file = RunFile::read(dir)?;
         file.config.validate()?;
-        let current = model_checksums(file.config.method, &file.models)?;
-        if let Some((field, recorded)) = file
-            .model_sha256
-            .iter()
-            .find(|(field, digest)| current.get(*field) != Some(*digest))
+        if let Some((field, recorded, now)) =
+            changed_model(&file.model_sha256, file.config.method, &file.models)?
         {
             return Err(run_error(
                 &path,
                 format!(
-                    "{field}'s weights had SHA-256 {recorded} when this run began, now {}: the \
-                     affordance run was trained further or replaced; train a new policy run",
-                    current.get(field).map_or("none", String::as_str)
+                    "{field}'s weights had SHA-256 {recorded} when this run began, now {now}: the \
+                     affordance run was trained further or replaced; train a new policy run"
                 ),
             ));
         }
@@ -294,38 +290,15 @@ impl PolicyRun {
         }
     }
 
-    /// Evaluates the deterministic policy on the lift of every object of `selection`.
-    pub fn evaluate_objects(
+    /// Evaluates the deterministic policy on `scenes`.
+    pub fn evaluate(
         &mut self,
-        selection: &str,
-        episodes_per_object: usize,
+        scenes: EvalScenes<'_>,
         seed: u64,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<EvalReport, AgentError> {
-        evaluate_lift_with(
-            &mut self.env,
-            &mut self.trainer.sac,
-            selection,
-            episodes_per_object,
-            seed,
-            progress,
-        )
-    }
-
-    /// Evaluates the deterministic policy on `episodes` drawer scenes.
-    pub fn evaluate_drawer(
-        &mut self,
-        episodes: usize,
-        seed: u64,
-        progress: &mut dyn FnMut(usize, usize),
-    ) -> Result<EvalReport, AgentError> {
-        evaluate_drawer_with(
-            &mut self.env,
-            &mut self.trainer.sac,
-            episodes,
-            seed,
-            progress,
-        )
+        let policy = &mut SacPolicy(&mut self.trainer.sac);
+        evaluate_in(&mut self.env, scenes, seed, policy, progress)
     }
 
     /// Writes the policy of the last checkpoint, without what only training reads, into `dir`
@@ -351,13 +324,9 @@ impl PolicyRun {
         let index = self.evals.len() as u64;
         let seed = reset_seed(self.file.config.seed, EVAL_STREAM, index);
         let episodes = self.file.config.eval_episodes_per_object;
-        let report = match self.file.config.env.task {
-            TaskKind::Drawer => self.evaluate_drawer(episodes, seed, &mut |_, _| {})?,
-            _ => {
-                let selection = self.file.config.lift_objects().to_string();
-                self.evaluate_objects(&selection, episodes, seed, &mut |_, _| {})?
-            }
-        };
+        let selection = self.file.config.lift_objects().to_string();
+        let scenes = EvalScenes::of_task(self.file.config.env.task, &selection, episodes, episodes);
+        let report = self.evaluate(scenes, seed, &mut |_, _| {})?;
         self.evals.push(EvalPoint {
             step: self.trainer.step(),
             episode: self.trainer.episodes().len() as u64,
@@ -516,9 +485,13 @@ mod tests {
             static_model: PathBuf::from("/nonexistent/static_model"),
             gripper_model: None,
         };
-        let lift = evaluate_scripted(&drawer(), &models, "seen", 1, 0, &mut |_, _| {});
-        let pull =
-            evaluate_scripted_drawer(&PolicyConfig::default(), &models, 1, 0, &mut |_, _| {});
+        let lift = EvalScenes::Lift {
+            selection: "seen",
+            episodes_per_object: 1,
+        };
+        let pull = EvalScenes::Drawer { episodes: 1 };
+        let lift = evaluate_scripted(&drawer(), &models, lift, 0, &mut |_, _| {});
+        let pull = evaluate_scripted(&PolicyConfig::default(), &models, pull, 0, &mut |_, _| {});
         for (result, task) in [(lift, "drawer"), (pull, "lift")] {
             match result {
                 Err(AgentError::Config { field, reason }) => {

@@ -347,6 +347,20 @@ pub(crate) fn model_checksums(
         .collect()
 }
 
+/// The first model of `recorded` (SHA-256 by `Models` field) whose weights in `models` are
+/// others: its field, the recorded digest and the current one ("none" for a model not given).
+pub(crate) fn changed_model(
+    recorded: &BTreeMap<String, String>,
+    method: Method,
+    models: &Models,
+) -> Result<Option<(String, String, String)>, AgentError> {
+    let current = model_checksums(method, models)?;
+    Ok(recorded.iter().find_map(|(field, digest)| {
+        let now = current.get(field).map_or("none", String::as_str);
+        (now != digest).then(|| (field.clone(), digest.clone(), now.to_string()))
+    }))
+}
+
 /// The records that identify what a run in `dir` has trained: its settings, its evaluations
 /// and its metrics (a run trained further, or otherwise, differs in them).
 pub fn record_files(dir: &Path) -> Vec<PathBuf> {

@@ -6,6 +6,10 @@ mod common;
 use std::collections::{BTreeMap, BTreeSet};
 
 use common::vapo;
+use vapo_agent::experiment::{ExperimentConfig, GivenModels};
+use vapo_agent::policy_run::PolicyConfig;
+use vapo_sim::control::ActionMode;
+use vapo_sim::tidy::BinConfig;
 
 /// `vapo ARGS --help`.
 fn help(args: &[&str]) -> String {
@@ -142,4 +146,96 @@ fn docs_cli_md_lists_every_command_with_exactly_its_flags() {
              lists that `vapo {command} --help` does not {stale:?}"
         );
     }
+}
+
+/// The dotted keys of `table` under `prefix`, an array counting as one value.
+fn dotted_keys(prefix: &str, table: &toml::Table, keys: &mut BTreeSet<String>) {
+    for (key, value) in table {
+        let key = match prefix {
+            "" => key.clone(),
+            _ => format!("{prefix}.{key}"),
+        };
+        match value {
+            toml::Value::Table(inner) => dotted_keys(&key, inner, keys),
+            _ => {
+                keys.insert(key);
+            }
+        }
+    }
+}
+
+/// The keys in the first column of the table of `heading`'s section of `doc`.
+fn table_keys(doc: &str, heading: &str) -> BTreeSet<String> {
+    doc.lines()
+        .skip_while(|line| *line != heading)
+        .skip(1)
+        .take_while(|line| !line.starts_with("## "))
+        .filter_map(|line| Some(line.strip_prefix("| `")?.split_once('`')?.0.to_string()))
+        .collect()
+}
+
+#[test]
+fn docs_agent_md_lists_every_policy_setting_and_no_other() {
+    // The settings unset by default, set so that their keys are written.
+    let mut config = PolicyConfig {
+        objects: Some("seen".into()),
+        ..PolicyConfig::default()
+    };
+    config.env.action_mode = Some(ActionMode::Pickup);
+    config.env.scene.bin = Some(BinConfig::default());
+    config.sac.target_entropy = Some(-5.0);
+    let mut keys = BTreeSet::new();
+    dotted_keys("", &toml::Table::try_from(&config).unwrap(), &mut keys);
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/agent.md"))
+        .unwrap();
+    let documented = table_keys(&doc, "## Every setting of a policy run");
+    let missing: Vec<_> = keys.difference(&documented).collect();
+    let unknown: Vec<_> = documented.difference(&keys).collect();
+    assert!(
+        missing.is_empty() && unknown.is_empty(),
+        "docs/agent.md's table misses {missing:?} and lists {unknown:?}, which no policy run has"
+    );
+}
+
+#[test]
+fn docs_experiment_md_lists_every_experiment_setting_and_no_other() {
+    // Unset by default: set, so that its keys are written.
+    let config = ExperimentConfig {
+        lift_models: Some(GivenModels {
+            static_model: "static".into(),
+            gripper_model: "gripper".into(),
+        }),
+        ..ExperimentConfig::default()
+    };
+    let mut keys = BTreeSet::new();
+    dotted_keys("", &toml::Table::try_from(&config).unwrap(), &mut keys);
+    let doc = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/experiment.md"
+    ))
+    .unwrap();
+    let documented = table_keys(&doc, "## Every setting");
+    // `KEY.*` stands for every key below KEY, of which there must be one.
+    let (stages, exact): (BTreeSet<_>, BTreeSet<_>) =
+        documented.iter().partition(|key| key.ends_with(".*"));
+    let prefixes: Vec<String> = stages
+        .iter()
+        .map(|k| k.trim_end_matches('*').to_string())
+        .collect();
+    let missing: Vec<_> = keys
+        .iter()
+        .filter(|key| !exact.contains(key) && !prefixes.iter().any(|p| key.starts_with(p)))
+        .collect();
+    let unknown: Vec<_> = exact
+        .iter()
+        .filter(|key| !keys.contains(**key))
+        .chain(stages.iter().filter(|stage| {
+            let prefix = stage.trim_end_matches('*');
+            !keys.iter().any(|key| key.starts_with(prefix))
+        }))
+        .collect();
+    assert!(
+        missing.is_empty() && unknown.is_empty(),
+        "docs/experiment.md's table misses {missing:?} and lists {unknown:?}, which no experiment has"
+    );
 }

@@ -3,7 +3,8 @@
 //! r = lambda1 R_succ + lambda2 R_aff + lambda3 R_out (the paper's equation): R_succ on the
 //! simulator's success test, R_aff rising from 0 at the neighbourhood's edge to 1 at the
 //! detected affordance centre, R_out when the TCP leaves the neighbourhood (which also ends
-//! the episode). local-SAC keeps R_succ only.
+//! the episode). The config holds each sparse term as the one number it pays (lambda1 R_succ,
+//! lambda3 R_out) and R_aff's weight. local-SAC keeps R_succ and R_out.
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -11,32 +12,20 @@ use vapo_affordance::inference::DetectedCentre;
 
 use crate::approach::most_robust;
 
-/// How R_aff grows as the TCP nears the centre.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AffordanceShaping {
-    /// 1 - d / r: the paper's normalised distance.
-    Linear,
-    /// sqrt(1 - d / r), as the authors' code computes it: steeper near the edge.
-    Sqrt,
-}
-
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
-    /// R_succ, paid on success (the paper's 200).
+    /// lambda1 R_succ, paid on success (the paper's 1 x 200).
     pub success: f64,
-    /// R_out, paid when the TCP leaves the neighbourhood (the paper's -1; the authors' code
-    /// pays nothing there).
+    /// lambda3 R_out, paid when the TCP leaves the neighbourhood (the paper's 1 x -1; the
+    /// authors' code pays nothing there).
     pub outside: f64,
-    pub lambda_success: f64,
+    /// lambda2, the weight of R_aff.
     pub lambda_affordance: f64,
-    pub lambda_outside: f64,
-    pub shaping: AffordanceShaping,
-    /// Pays R_aff as the change of its potential, gamma Phi(s') - Phi(s) with Phi the
-    /// shaping above, gamma the learner's discount and Phi = 0 after a terminal step (Ng,
-    /// Harada and Russell, 1999): nearing the centre pays, staying near it does not, and the
-    /// optimal policy is that of R_succ and R_out alone. Not the paper's (false): an option.
+    /// Pays R_aff as the change of its potential, gamma Phi(s') - Phi(s) with Phi = R_aff,
+    /// gamma the learner's discount and Phi = 0 after a terminal step (Ng, Harada and Russell,
+    /// 1999): nearing the centre pays, staying near it does not, and the optimal policy is that
+    /// of R_succ and R_out alone. Not the paper's (false): an option.
     pub potential: bool,
 }
 
@@ -45,10 +34,7 @@ impl Default for RewardConfig {
         Self {
             success: 200.0,
             outside: -1.0,
-            lambda_success: 1.0,
             lambda_affordance: 1.0,
-            lambda_outside: 1.0,
-            shaping: AffordanceShaping::Linear,
             potential: false,
         }
     }
@@ -72,9 +58,7 @@ impl RewardConfig {
         for (field, value) in [
             ("success", self.success),
             ("outside", self.outside),
-            ("lambda_success", self.lambda_success),
             ("lambda_affordance", self.lambda_affordance),
-            ("lambda_outside", self.lambda_outside),
         ] {
             if !value.is_finite() {
                 return Err(format!("reward.{field} must be finite, got {value}"));
@@ -83,13 +67,10 @@ impl RewardConfig {
         Ok(())
     }
 
-    /// R_aff at distance `distance` from the centre in a neighbourhood of `radius`.
+    /// R_aff at distance `distance` from the centre in a neighbourhood of `radius`: 1 - d / r,
+    /// the paper's normalised distance.
     pub fn affordance(&self, distance: f64, radius: f64) -> f64 {
-        let closeness = 1.0 - (distance / radius).clamp(0.0, 1.0);
-        match self.shaping {
-            AffordanceShaping::Linear => closeness,
-            AffordanceShaping::Sqrt => closeness.sqrt(),
-        }
+        1.0 - (distance / radius).clamp(0.0, 1.0)
     }
 
     /// The step reward. `shaping` is None for local-SAC, whose reward is the paper's without
@@ -97,7 +78,7 @@ impl RewardConfig {
     pub fn step(&self, success: bool, left: bool, shaping: Option<Shaping>) -> f64 {
         let succ = if success { self.success } else { 0.0 };
         let out = if left { self.outside } else { 0.0 };
-        let sparse = self.lambda_success * succ + self.lambda_outside * out;
+        let sparse = succ + out;
         let Some(shaping) = shaping else {
             return sparse;
         };
@@ -147,11 +128,6 @@ mod tests {
         assert_eq!(config.affordance(0.2, 0.1), 0.0);
         assert_eq!(config.affordance(0.0, 0.1), 1.0);
         assert!((config.affordance(0.05, 0.1) - 0.5).abs() < 1e-12);
-        let sqrt = RewardConfig {
-            shaping: AffordanceShaping::Sqrt,
-            ..config
-        };
-        assert!((sqrt.affordance(0.075, 0.1) - 0.5).abs() < 1e-12);
     }
 
     fn shaping(before: f64, after: f64, terminal: bool) -> Option<Shaping> {

@@ -61,7 +61,7 @@ use crate::curve_stats::{
 };
 use crate::eval::EvalReport;
 use crate::policy_run::{
-    read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, Models,
+    read_curve, record_files, recorded_setup, write_success_curves, EvalPoint, EvalScenes, Models,
     PolicyConfig, PolicyRun,
 };
 use crate::task::Method;
@@ -122,13 +122,7 @@ pub enum Claim {
 
 impl Claim {
     pub fn name(self) -> &'static str {
-        match self {
-            Claim::LiftSeen => "lift-seen",
-            Claim::LiftUnseen => "lift-unseen",
-            Claim::ZeroShot => "zero-shot",
-            Claim::Drawer => "drawer",
-            Claim::All => "all",
-        }
+        vapo_io::config::serde_name(&self)
     }
 
     fn includes(self, claim: Claim) -> bool {
@@ -141,25 +135,7 @@ impl Claim {
     }
 }
 
-impl std::str::FromStr for Claim {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        [
-            Claim::LiftSeen,
-            Claim::LiftUnseen,
-            Claim::ZeroShot,
-            Claim::Drawer,
-            Claim::All,
-        ]
-        .into_iter()
-        .find(|c| c.name() == s)
-        .ok_or_else(|| {
-            format!(
-                "unknown claim '{s}' (expected lift-seen, lift-unseen, zero-shot, drawer or all)"
-            )
-        })
-    }
-}
+vapo_io::named_by_serde!(Claim, "claim");
 
 /// What the experiment reports as it goes.
 #[derive(Clone, Debug, PartialEq)]
@@ -579,11 +555,16 @@ fn evaluation_stage<'s>(progress: &'s Progress, evaluation: &'s Evaluation) -> S
             )
         };
         let (episodes, seed) = (evaluation.episodes_per_object, evaluation.seed);
-        let report = match &evaluation.selection {
-            Some(selection) => policy.evaluate_objects(selection, episodes, seed, &mut on_progress),
-            None => policy.evaluate_drawer(episodes, seed, &mut on_progress),
-        }
-        .map_err(&fail)?;
+        let scenes = match &evaluation.selection {
+            Some(selection) => EvalScenes::Lift {
+                selection,
+                episodes_per_object: episodes,
+            },
+            None => EvalScenes::Drawer { episodes },
+        };
+        let report = policy
+            .evaluate(scenes, seed, &mut on_progress)
+            .map_err(&fail)?;
         evaluation.settings(report).write(file)
     };
     Stage {

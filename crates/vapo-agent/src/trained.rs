@@ -10,9 +10,7 @@ use vapo_sim::env::TaskKind;
 
 use crate::eval::EvalReport;
 use crate::exported::ExportedPolicy;
-use crate::policy_run::{
-    evaluate_scripted, evaluate_scripted_drawer, Models, PolicyConfig, PolicyRun,
-};
+use crate::policy_run::{evaluate_scripted, EvalScenes, Models, PolicyConfig, PolicyRun};
 use crate::tidy::{TidyProgress, TidyReport, TidyUp};
 use crate::AgentError;
 
@@ -57,6 +55,17 @@ impl EvalSettings {
             },
         }
     }
+
+    /// The scenes of an evaluation on `task`, checked as [`Self::episodes_on`] checks them.
+    pub fn scenes_on(&self, task: TaskKind) -> Result<EvalScenes<'_>, AgentError> {
+        self.episodes_on(task)?;
+        Ok(EvalScenes::of_task(
+            task,
+            &self.objects,
+            self.episodes_per_object,
+            self.episodes,
+        ))
+    }
 }
 
 /// What an evaluation scored.
@@ -89,20 +98,13 @@ pub fn evaluate_scripted_row(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Evaluated, AgentError> {
     let task = config.env.task;
-    let episodes = settings.episodes_on(task)?;
-    let report = match task {
-        TaskKind::Drawer => {
-            evaluate_scripted_drawer(config, models, episodes, settings.seed, progress)?
-        }
-        _ => evaluate_scripted(
-            config,
-            models,
-            &settings.objects,
-            settings.episodes_per_object,
-            settings.seed,
-            progress,
-        )?,
-    };
+    let report = evaluate_scripted(
+        config,
+        models,
+        settings.scenes_on(task)?,
+        settings.seed,
+        progress,
+    )?;
     Ok(Evaluated {
         policy: Evaluee::Scripted,
         task,
@@ -172,18 +174,10 @@ impl Trained {
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<Evaluated, AgentError> {
         let task = self.config().env.task;
-        let episodes = settings.episodes_on(task)?;
-        let (objects, seed) = (settings.objects.as_str(), settings.seed);
-        let per_object = settings.episodes_per_object;
-        let report = match (&mut *self, task) {
-            (Self::Run(run), TaskKind::Drawer) => run.evaluate_drawer(episodes, seed, progress)?,
-            (Self::Run(run), _) => run.evaluate_objects(objects, per_object, seed, progress)?,
-            (Self::Exported(policy), TaskKind::Drawer) => {
-                policy.evaluate_drawer(episodes, seed, progress)?
-            }
-            (Self::Exported(policy), _) => {
-                policy.evaluate_objects(objects, per_object, seed, progress)?
-            }
+        let (scenes, seed) = (settings.scenes_on(task)?, settings.seed);
+        let report = match self {
+            Self::Run(run) => run.evaluate(scenes, seed, progress)?,
+            Self::Exported(policy) => policy.evaluate(scenes, seed, progress)?,
         };
         Ok(Evaluated {
             policy: Evaluee::Trained,

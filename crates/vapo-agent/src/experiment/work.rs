@@ -13,7 +13,7 @@ use vapo_play::recorder::{collect, CollectSummary};
 use super::config::{ModelStage, PlayStage};
 use super::{stage_error, ExperimentError};
 use crate::eval::EvalReport;
-use crate::policy_run::{Models, PolicyConfig, PolicyRun, Summary};
+use crate::policy_run::{EvalScenes, Models, PolicyConfig, PolicyRun, Summary};
 
 /// Progress of a stage: (done, total) in its own unit (episodes, frames, batches, steps).
 pub type StageProgress<'a> = &'a mut dyn FnMut(u64, u64);
@@ -128,9 +128,12 @@ pub fn evaluation(
     let fail = |e| stage_error(name, e);
     let mut run = PolicyRun::open_to_read(dir).map_err(fail)?;
     let mut on_progress = |done: usize, total: usize| progress(done as u64, total as u64);
-    match selection {
-        Some(selection) => run.evaluate_objects(selection, episodes, seed, &mut on_progress),
-        None => run.evaluate_drawer(episodes, seed, &mut on_progress),
-    }
-    .map_err(fail)
+    let scenes = match selection {
+        Some(selection) => EvalScenes::Lift {
+            selection,
+            episodes_per_object: episodes,
+        },
+        None => EvalScenes::Drawer { episodes },
+    };
+    run.evaluate(scenes, seed, &mut on_progress).map_err(fail)
 }

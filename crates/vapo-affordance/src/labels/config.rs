@@ -1,6 +1,6 @@
 //! Labelling parameters, with the paper's and the authors' values as defaults.
 
-use super::LabelError;
+use super::error::LabelError;
 use serde::{Deserialize, Serialize};
 
 /// All knobs of the self-supervised labeller. Frame counts are at the recording rate (30 Hz,

@@ -4,7 +4,7 @@
 //! is the one place that does, after the labels are made.
 
 use super::labeller::CameraLabels;
-use super::LabelError;
+use super::error::LabelError;
 use vapo_sim::world::seg;
 
 /// A graspable part is in view in a frame from this many pixels of it on.

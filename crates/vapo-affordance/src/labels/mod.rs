@@ -14,6 +14,7 @@
 //! least one episode.
 
 pub mod config;
+mod error;
 pub mod evaluation;
 pub mod events;
 pub mod labeller;
@@ -26,6 +27,7 @@ pub mod viz;
 mod tests;
 
 pub use config::{DepthCheck, GraspCheck, LabelConfig, Visibility};
+pub use error::LabelError;
 pub use events::{detect_events, Close, Events, Interaction, Release, Verdict};
 pub use labeller::{label_episode, CameraLabels, DroppedPoints, EpisodeLabels};
 pub use recording::Recording;
@@ -40,57 +42,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use thiserror::Error;
 use vapo_play::episode::Episode;
 use vapo_play::format::FormatError;
 use vapo_play::reader::Dataset;
-
-/// Everything that can go wrong while labelling or reading labels.
-#[derive(Debug, Error)]
-pub enum LabelError {
-    #[error("invalid label config {field}: {reason}")]
-    InvalidConfig { field: String, reason: String },
-    #[error("episode {episode}, {field}: {reason}")]
-    Episode {
-        episode: usize,
-        field: String,
-        reason: String,
-    },
-    #[error("reading play data: {0}")]
-    PlayData(Box<dyn std::error::Error + Send + Sync>),
-    #[error("splitting by episode needs at least 2 episodes, got {found}")]
-    TooFewEpisodes { found: usize },
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{}: {source}", path.display())]
-    Json {
-        path: PathBuf,
-        source: serde_json::Error,
-    },
-    #[error("{}, {field}: {reason}", path.display())]
-    Npz {
-        path: PathBuf,
-        field: String,
-        reason: String,
-    },
-    #[error("{}, {field}: {reason}", path.display())]
-    Format {
-        path: PathBuf,
-        field: String,
-        reason: String,
-    },
-    #[error(transparent)]
-    Field(#[from] crate::field::FieldError),
-    #[error(transparent)]
-    Render(#[from] vapo_sim::render::RenderError),
-    #[error(transparent)]
-    Lock(#[from] vapo_io::lock::LockError),
-    #[error("{}: {reason}", path.display())]
-    Output { path: PathBuf, reason: String },
-}
 
 /// Figures of one labelling run (`vapo label --json`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -1,7 +1,7 @@
 //! What the labeller may see of an episode: the robot's own measurements and camera images,
 //! never the simulator's ground truth.
 
-use super::LabelError;
+use super::error::LabelError;
 use crate::camera::Camera;
 use nalgebra::Quaternion;
 use vapo_play::episode::{Calibration, CameraFrames, Episode, FrameState};

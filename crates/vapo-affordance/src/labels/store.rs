@@ -4,7 +4,7 @@
 
 use super::config::LabelConfig;
 use super::labeller::CameraLabels;
-use super::LabelError;
+use super::error::LabelError;
 use crate::camera::Camera;
 use crate::sample::LabelledFrame;
 use ndarray::{Array1, Array2, Array3, Axis};

@@ -2,7 +2,7 @@
 //! direction field in colour-wheel colours, and the wheel itself as a legend.
 
 use super::store::{read_episode, read_manifest};
-use super::LabelError;
+use super::error::LabelError;
 use crate::camera::Camera;
 use crate::field::directions_from_centres;
 use crate::sample::LabelledFrame;

@@ -3,8 +3,8 @@
 //! segmentation. The labeller never reads ground truth; this module
 //! is the one place that does, after the labels are made.
 
-use super::labeller::CameraLabels;
 use super::error::LabelError;
+use super::labeller::CameraLabels;
 use vapo_sim::world::seg;
 
 /// A graspable part is in view in a frame from this many pixels of it on.

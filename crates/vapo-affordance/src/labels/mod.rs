@@ -40,7 +40,7 @@ use crate::camera::Camera;
 use evaluation::{count_against_truth, GroundTruthCount};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 use vapo_play::episode::Episode;
 use vapo_play::format::FormatError;

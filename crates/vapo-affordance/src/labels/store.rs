@@ -3,8 +3,8 @@
 //! manifest is written last and removed first, so a dataset with a manifest is complete.
 
 use super::config::LabelConfig;
-use super::labeller::CameraLabels;
 use super::error::LabelError;
+use super::labeller::CameraLabels;
 use crate::camera::Camera;
 use crate::sample::LabelledFrame;
 use ndarray::{Array1, Array2, Array3, Axis};

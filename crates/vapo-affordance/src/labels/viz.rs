@@ -1,8 +1,8 @@
 //! Pictures like the paper's Figure 2: the frame with its centres, the label mask, the
 //! direction field in colour-wheel colours, and the wheel itself as a legend.
 
-use super::store::{read_episode, read_manifest};
 use super::error::LabelError;
+use super::store::{read_episode, read_manifest};
 use crate::camera::Camera;
 use crate::field::directions_from_centres;
 use crate::sample::LabelledFrame;

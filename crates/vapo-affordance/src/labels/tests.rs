@@ -4,6 +4,7 @@
 use super::*;
 use crate::field::directions_from_centres;
 use nalgebra::Quaternion;
+use std::path::PathBuf;
 use vapo_play::episode::{Calibration, CameraFrames, FrameState, GroundTruth};
 use vapo_sim::env::RobotState;
 use vapo_sim::math::{Iso, Point3, UnitQuaternion, Vector3};

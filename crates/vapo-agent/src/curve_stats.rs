@@ -78,6 +78,19 @@ pub fn bootstrap_mean(values: &[f64], seed: u64) -> Option<Interval> {
     })
 }
 
+/// `a`'s figure less `b`'s for every seed both have, in seed order: the pairs a paired
+/// bootstrap resamples.
+pub fn paired_differences(
+    a: impl IntoIterator<Item = (u64, f64)>,
+    b: impl IntoIterator<Item = (u64, f64)>,
+) -> Vec<f64> {
+    let b: std::collections::BTreeMap<u64, f64> = b.into_iter().collect();
+    let a: std::collections::BTreeMap<u64, f64> = a.into_iter().collect();
+    a.iter()
+        .filter_map(|(seed, v)| b.get(seed).map(|l| v - l))
+        .collect()
+}
+
 /// The area under a learning curve to `budget` env steps, as a share of the area of a curve
 /// at 1 throughout: the trapezoids between evaluation points, the last point held to the
 /// budget. A run that learns sooner has the larger area at the same final success.

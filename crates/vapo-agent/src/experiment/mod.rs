@@ -58,7 +58,8 @@ use stages::{
 pub use stages::{Action, Refusal, Reruns, StageRecord};
 
 use crate::curve_stats::{
-    bootstrap_mean, mean_curve, standing, Interval, SpeedUp, Standing, BOOTSTRAP_SEED,
+    bootstrap_mean, mean_curve, paired_differences, standing, Interval, SpeedUp, Standing,
+    BOOTSTRAP_SEED,
 };
 use crate::eval::EvalReport;
 use crate::policy_run::{
@@ -1119,16 +1120,14 @@ impl<'a, 'p> Runner<'a, 'p> {
                 .map_err(|e| stage_error("zero-shot", e))?
                 .len();
             let mut reports: [Vec<EvalReport>; 2] = [Vec::new(), Vec::new()];
-            let mut lifted: [BTreeMap<u64, f64>; 2] = [BTreeMap::new(), BTreeMap::new()];
+            let mut lifted: [Vec<(u64, f64)>; 2] = [Vec::new(), Vec::new()];
             for (run, report) in seen_runs.iter().zip(self.evaluations(&evaluations)?) {
                 let side = usize::from(run.method == Method::LocalSac);
-                lifted[side].insert(run.seed, report.objects_lifted as f64);
+                lifted[side].push((run.seed, report.objects_lifted as f64));
                 reports[side].push(report);
             }
-            let differences: Vec<f64> = lifted[0]
-                .iter()
-                .filter_map(|(seed, v)| lifted[1].get(seed).map(|l| v - l))
-                .collect();
+            let [vapo_lifted, local_lifted] = lifted;
+            let differences = paired_differences(vapo_lifted, local_lifted);
             let method = |reports: &[EvalReport]| ZeroShotMethod {
                 objects_lifted: Spread::of(
                     &reports

@@ -7,8 +7,8 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use crate::curve_stats::{
-    area_under_curve, bootstrap_mean, sooner_tests, wilson, Interval, StepsToThreshold,
-    ThresholdTest, BOOTSTRAP_SEED, THRESHOLDS,
+    area_under_curve, bootstrap_mean, paired_differences, sooner_tests, wilson, Interval,
+    StepsToThreshold, ThresholdTest, BOOTSTRAP_SEED, THRESHOLDS,
 };
 use crate::eval::EvalReport;
 use crate::policy_run::EvalPoint;
@@ -144,18 +144,14 @@ pub struct Comparison {
 impl Comparison {
     pub fn new(vapo: &MethodResult, local_sac: &MethodResult) -> Self {
         let sooner = sooner_tests(&vapo.steps_to, &local_sac.steps_to);
-        let by_seed = |m: &MethodResult| -> std::collections::BTreeMap<u64, f64> {
+        let by_seed = |m: &MethodResult| {
             m.seeds
                 .iter()
                 .copied()
                 .zip(m.area_per_seed.iter().copied())
-                .collect()
+                .collect::<Vec<_>>()
         };
-        let local = by_seed(local_sac);
-        let differences: Vec<f64> = by_seed(vapo)
-            .iter()
-            .filter_map(|(seed, v)| local.get(seed).map(|l| v - l))
-            .collect();
+        let differences = paired_differences(by_seed(vapo), by_seed(local_sac));
         Self {
             sooner,
             area_difference: bootstrap_mean(&differences, BOOTSTRAP_SEED),

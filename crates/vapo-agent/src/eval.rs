@@ -52,11 +52,10 @@ impl ObjectResult {
         }
     }
 
-    /// Counts an episode's outcome: Some(success), or None for a failed approach.
-    fn count(&mut self, outcome: Option<bool>) {
-        match outcome {
-            None => self.approach_failures += 1,
-            Some(success) => self.successes += usize::from(success),
+    fn count(&mut self, episode: &EvalEpisode) {
+        match episode.end {
+            EpisodeEnd::NoApproach => self.approach_failures += 1,
+            end => self.successes += usize::from(end == EpisodeEnd::Success),
         }
     }
 }
@@ -82,24 +81,112 @@ pub trait LocalPolicy {
     fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<Action, AgentError>;
 }
 
+/// How an evaluation episode ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EpisodeEnd {
+    /// The task's success test passed.
+    Success,
+    /// The TCP left the target's neighbourhood.
+    LeftNeighbourhood,
+    /// The env ended it without success (a lift whose close did not hold the object).
+    Failed,
+    /// Out of local-policy steps.
+    StepLimit,
+    /// No local policy: the static camera found no centre, or the approach failed.
+    NoApproach,
+}
+
+/// One finished evaluation episode, as the evaluation's callback receives it: where it ended
+/// and what the hand did on the way. `max_opening` reads the simulator's drawer (ground truth,
+/// for the evaluation's record only; the policy never sees it).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EvalEpisode {
+    /// Episodes finished so far, this one included.
+    pub done: usize,
+    /// Episodes of the evaluation.
+    pub total: usize,
+    /// The object to lift, or the drawer.
+    pub target: String,
+    pub scene_seed: u64,
+    pub end: EpisodeEnd,
+    /// Local-policy steps.
+    pub steps: usize,
+    /// The task's reward summed over them.
+    pub reward: f64,
+    /// Steps that commanded the gripper closed.
+    pub closed_steps: usize,
+    /// Steps after which the gripper was closed on something.
+    pub holding_steps: usize,
+    /// The TCP's distance to the target at the end, metres (none without an approach).
+    pub final_distance: Option<f64>,
+    /// The drawer's largest opening during the episode, metres (the drawer task).
+    pub max_opening: Option<f64>,
+}
+
+impl EvalEpisode {
+    pub fn success(&self) -> bool {
+        self.end == EpisodeEnd::Success
+    }
+}
+
 /// One evaluation episode from an observation of a freshly reset env: the approach, then
-/// `policy` until the episode ends. Some(success), or None when the approach failed.
+/// `policy` until the episode ends. Its `done` and `total` are the caller's to set.
 fn evaluation_episode(
     task: &mut LocalTask,
     obs: Obs,
+    (target, scene_seed): (&str, u64),
     choice: TargetChoice,
     rng: &mut ChaCha8Rng,
     policy: &mut dyn LocalPolicy,
-) -> Result<Option<bool>, EvalError> {
+) -> Result<EvalEpisode, EvalError> {
+    let drawer = task.kind() == TaskKind::Drawer;
+    let opening = |task: &LocalTask| {
+        drawer.then(|| {
+            task.env()
+                .world()
+                .map_or(0.0, |world| world.drawer_opening())
+        })
+    };
+    let mut episode = EvalEpisode {
+        done: 0,
+        total: 0,
+        target: target.to_string(),
+        scene_seed,
+        end: EpisodeEnd::NoApproach,
+        steps: 0,
+        reward: 0.0,
+        closed_steps: 0,
+        holding_steps: 0,
+        final_distance: None,
+        max_opening: opening(task),
+    };
     let Start::Ready { mut obs, .. } = task.start(obs, choice, rng)? else {
-        return Ok(None);
+        return Ok(episode);
     };
     policy.begin_episode();
     loop {
         let action = policy.act(task, &obs).map_err(EvalError::Policy)?;
         let step = task.step(&action)?;
+        episode.steps += 1;
+        episode.reward += step.reward;
+        episode.closed_steps += usize::from(action.close_gripper());
+        episode.holding_steps += usize::from(step.holding);
+        episode.final_distance = Some(step.distance);
+        if let (Some(max), Some(now)) = (&mut episode.max_opening, opening(task)) {
+            *max = max.max(now);
+        }
         if step.terminated || step.truncated {
-            return Ok(Some(step.success));
+            episode.end = if step.success {
+                EpisodeEnd::Success
+            } else if step.left_neighbourhood {
+                EpisodeEnd::LeftNeighbourhood
+            } else if step.terminated {
+                EpisodeEnd::Failed
+            } else {
+                EpisodeEnd::StepLimit
+            };
+            return Ok(episode);
         }
         obs = step.obs;
     }
@@ -135,15 +222,15 @@ fn report(per_object: Vec<ObjectResult>) -> EvalReport {
     }
 }
 
-/// Evaluates `policy` on the lift of every object of `objects`. `progress` is called after
-/// each episode with (done, total).
+/// Evaluates `policy` on the lift of every object of `objects`. `on_episode` is called after
+/// each episode.
 pub fn evaluate(
     task: &mut LocalTask,
     objects: &[ObjectSpec],
     episodes_per_object: usize,
     seed: u64,
     policy: &mut dyn LocalPolicy,
-    progress: &mut dyn FnMut(usize, usize),
+    on_episode: &mut dyn FnMut(&EvalEpisode),
 ) -> Result<EvalReport, EvalError> {
     require(task, TaskKind::Lift)?;
     let n_objects = task.env().config().scene.n_objects;
@@ -165,9 +252,18 @@ pub fn evaluate(
             let world = env.world().expect("the env was just reset");
             let object_position = Point3::from(world.object_pose(0).translation.vector);
             let choice = TargetChoice::NearestTo(object_position);
-            result.count(evaluation_episode(task, obs, choice, &mut rng, policy)?);
+            let mut episode = evaluation_episode(
+                task,
+                obs,
+                (&target.name, episode_seed),
+                choice,
+                &mut rng,
+                policy,
+            )?;
+            result.count(&episode);
             done += 1;
-            progress(done, total);
+            (episode.done, episode.total) = (done, total);
+            on_episode(&episode);
         }
         per_object.push(result);
     }
@@ -176,30 +272,34 @@ pub fn evaluate(
 }
 
 /// Evaluates `policy` on `episodes` drawer scenes, each approaching the static camera's most
-/// robust centre. `progress` is called after each episode with (done, total).
+/// robust centre. `on_episode` is called after each episode.
 pub fn evaluate_drawer(
     task: &mut LocalTask,
     episodes: usize,
     seed: u64,
     policy: &mut dyn LocalPolicy,
-    progress: &mut dyn FnMut(usize, usize),
+    on_episode: &mut dyn FnMut(&EvalEpisode),
 ) -> Result<EvalReport, EvalError> {
     require(task, TaskKind::Drawer)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut result = ObjectResult::new(vapo_play::teleop::DRAWER_TARGET, episodes);
     for k in 0..episodes {
+        let episode_seed = scene_seed(seed, k);
         let obs = task
             .env_mut()
-            .reset(scene_seed(seed, k))
+            .reset(episode_seed)
             .map_err(TaskError::from)?;
-        result.count(evaluation_episode(
+        let mut episode = evaluation_episode(
             task,
             obs,
+            (vapo_play::teleop::DRAWER_TARGET, episode_seed),
             TargetChoice::MostRobust,
             &mut rng,
             policy,
-        )?);
-        progress(k + 1, episodes);
+        )?;
+        result.count(&episode);
+        (episode.done, episode.total) = (k + 1, episodes);
+        on_episode(&episode);
     }
     Ok(report(vec![result]))
 }
@@ -352,23 +452,44 @@ mod tests {
         let pool = objects::select("seen").unwrap();
         let run = || {
             let mut task = local_task(Method::Vapo, FAST);
-            evaluate(
+            let mut episodes = Vec::new();
+            let report = evaluate(
                 &mut task,
                 &pool[..2],
                 1,
                 5,
                 &mut ScriptedGrasp::default(),
-                &mut |_, _| {},
+                &mut |episode| episodes.push(episode.clone()),
             )
-            .unwrap()
+            .unwrap();
+            (report, episodes)
         };
-        let report = run();
+        let (report, episodes) = run();
         assert_eq!(report.episodes, 2);
+        // The records agree with the report, and the scripted grasp ends by closing.
+        let ends = |end| episodes.iter().filter(|e| e.end == end).count();
+        assert_eq!(ends(EpisodeEnd::Success), report.successes);
+        assert_eq!(ends(EpisodeEnd::NoApproach), report.approach_failures);
+        for (k, episode) in episodes.iter().enumerate() {
+            assert_eq!((episode.done, episode.total), (k + 1, 2));
+            assert_eq!(episode.target, pool[k].name);
+            assert!(episode.max_opening.is_none());
+            if episode.end != EpisodeEnd::NoApproach {
+                assert!(matches!(
+                    episode.end,
+                    EpisodeEnd::Success | EpisodeEnd::Failed
+                ));
+                assert!(
+                    episode.steps > 0 && episode.closed_steps == 1,
+                    "{episode:?}"
+                );
+            }
+        }
         let names: Vec<_> = report.per_object.iter().map(|r| r.name.as_str()).collect();
         assert_eq!(names, [pool[0].name.as_str(), pool[1].name.as_str()]);
         assert!(report.successes + report.approach_failures <= 2);
         assert_eq!(report.success_rate, report.successes as f64 / 2.0);
-        assert_eq!(report, run());
+        assert_eq!((report, episodes), run());
     }
 
     #[test]
@@ -386,30 +507,36 @@ mod tests {
                 1,
                 5,
                 &mut ScriptedPull::default(),
-                &mut |_, _| {},
+                &mut |_| {},
             );
             assert!(matches!(lift, Err(EvalError::WrongTask { .. })));
-            let mut calls = 0;
+            let mut episodes = Vec::new();
             let report = evaluate_drawer(
                 &mut task,
                 2,
                 5,
                 &mut ScriptedPull::default(),
-                &mut |done, total| {
-                    calls += 1;
-                    assert_eq!((done, total), (calls, 2));
-                },
+                &mut |episode| episodes.push(episode.clone()),
             )
             .unwrap();
-            assert_eq!(calls, 2);
-            report
+            (report, episodes)
         };
-        let report = run();
+        let (report, episodes) = run();
+        // Each record: the pull held the handle closed and carried the drawer past 15 cm.
+        assert_eq!(episodes.len(), 2);
+        for (k, episode) in episodes.iter().enumerate() {
+            assert_eq!((episode.done, episode.total), (k + 1, 2));
+            assert_eq!(episode.end, EpisodeEnd::Success, "{episode:?}");
+            assert!(episode.closed_steps >= 12, "{episode:?}");
+            assert!(episode.holding_steps > 0, "{episode:?}");
+            assert!(episode.max_opening.unwrap() >= 0.15, "{episode:?}");
+        }
+        assert_ne!(episodes[0].scene_seed, episodes[1].scene_seed);
         assert_eq!(report.episodes, 2);
         assert_eq!(report.per_object.len(), 1);
         assert_eq!(report.per_object[0].name, "drawer");
         // The handle's true centre as the target: the scripted pull opens every drawer.
         assert_eq!((report.successes, report.success_rate), (2, 1.0));
-        assert_eq!(report, run());
+        assert_eq!((report, episodes), run());
     }
 }

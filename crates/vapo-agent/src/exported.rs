@@ -17,7 +17,7 @@ use tch::Tensor;
 use vapo_affordance::model::DeviceChoice;
 
 use crate::env::Environment;
-use crate::eval::{EvalReport, SacPolicy};
+use crate::eval::{EvalEpisode, EvalReport, SacPolicy};
 use crate::policy_run::{
     changed_model, evaluate_in, run_error, write, EvalScenes, Models, PolicyConfig,
 };
@@ -218,14 +218,14 @@ impl ExportedPolicy {
         &mut self,
         scenes: EvalScenes<'_>,
         seed: u64,
-        progress: &mut dyn FnMut(usize, usize),
+        on_episode: &mut dyn FnMut(&EvalEpisode),
     ) -> Result<EvalReport, AgentError> {
         evaluate_in(
             &mut self.env,
             scenes,
             seed,
             &mut SacPolicy(&mut self.sac),
-            progress,
+            on_episode,
         )
     }
 }

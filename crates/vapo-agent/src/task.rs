@@ -183,6 +183,11 @@ pub struct TaskStep {
     pub truncated: bool,
     pub success: bool,
     pub left_neighbourhood: bool,
+    /// The gripper is closed on something (proprioception: commanded closed, fingers stopped
+    /// apart).
+    pub holding: bool,
+    /// The TCP's distance to the target after the step, metres.
+    pub distance: f64,
 }
 
 /// How an episode started.
@@ -454,9 +459,9 @@ impl LocalTask {
         episode.steps += 1;
         episode.last_gripper = if action.close_gripper() { -1.0 } else { 1.0 };
         let tcp = tcp_position(&step.obs);
+        let holding = holds_something(&step.obs.robot, episode.gripper_width);
         // What the hand holds moves with it: the pulled handle carries the target along.
-        if self.kind == TaskKind::Drawer && holds_something(&step.obs.robot, episode.gripper_width)
-        {
+        if self.kind == TaskKind::Drawer && holding {
             episode.target += tcp - episode.tcp;
         }
         episode.tcp = tcp;
@@ -488,6 +493,8 @@ impl LocalTask {
             truncated,
             success,
             left_neighbourhood: left,
+            holding,
+            distance,
         })
     }
 

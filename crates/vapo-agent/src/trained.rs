@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use vapo_affordance::model::DeviceChoice;
 use vapo_sim::env::TaskKind;
 
-use crate::eval::EvalReport;
+use crate::eval::{EvalEpisode, EvalReport};
 use crate::exported::ExportedPolicy;
 use crate::policy_run::{evaluate_scripted, EvalScenes, Models, PolicyConfig, PolicyRun};
 use crate::tidy::{TidyProgress, TidyReport, TidyUp};
@@ -95,7 +95,7 @@ pub fn evaluate_scripted_row(
     config: &PolicyConfig,
     models: &Models,
     settings: &EvalSettings,
-    progress: &mut dyn FnMut(usize, usize),
+    on_episode: &mut dyn FnMut(&EvalEpisode),
 ) -> Result<Evaluated, AgentError> {
     let task = config.env.task;
     let report = evaluate_scripted(
@@ -103,7 +103,7 @@ pub fn evaluate_scripted_row(
         models,
         settings.scenes_on(task)?,
         settings.seed,
-        progress,
+        on_episode,
     )?;
     Ok(Evaluated {
         policy: Evaluee::Scripted,
@@ -171,13 +171,13 @@ impl Trained {
     pub fn evaluate(
         &mut self,
         settings: &EvalSettings,
-        progress: &mut dyn FnMut(usize, usize),
+        on_episode: &mut dyn FnMut(&EvalEpisode),
     ) -> Result<Evaluated, AgentError> {
         let task = self.config().env.task;
         let (scenes, seed) = (settings.scenes_on(task)?, settings.seed);
         let report = match self {
-            Self::Run(run) => run.evaluate(scenes, seed, progress)?,
-            Self::Exported(policy) => policy.evaluate(scenes, seed, progress)?,
+            Self::Run(run) => run.evaluate(scenes, seed, on_episode)?,
+            Self::Exported(policy) => policy.evaluate(scenes, seed, on_episode)?,
         };
         Ok(Evaluated {
             policy: Evaluee::Trained,

@@ -8,6 +8,7 @@ use clap::Args;
 use serde_json::json;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::compare::compare_runs;
+use vapo_agent::eval::EvalEpisode;
 use vapo_agent::experiment::EvalFile;
 use vapo_agent::policy_run::{Models, PolicyConfig, PolicyRun};
 use vapo_agent::task::Method;
@@ -172,6 +173,13 @@ pub struct EvalArgs {
     /// record `vapo experiment` keeps of a final evaluation (`DIR/CLAIM/eval/RUN.json`).
     #[arg(long, requires = "run")]
     record: Option<PathBuf>,
+    /// Also writes one CSV row per episode to this file: the target and scene seed, how the
+    /// episode ended (success, left-neighbourhood, failed, step-limit, no-approach), its
+    /// steps and summed reward, the steps that commanded the gripper closed and those that
+    /// held something, the TCP's final distance to the target, and the drawer's largest
+    /// opening (read from the simulator, for the record only).
+    #[arg(long)]
+    episodes_csv: Option<PathBuf>,
     /// Scripted row or exported policy: where the networks run (cpu, cuda, or auto).
     #[arg(long, default_value = "auto", conflicts_with = "run")]
     device: DeviceChoice,
@@ -244,6 +252,11 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         }
         Ok(settings.episodes_on(task)? as u64)
     };
+    if let Some(file) = &args.episodes_csv {
+        output_extension(file, &["csv"])?;
+        check_outside_data(file)?;
+    }
+    let mut episodes = Vec::new();
     let evaluated = if args.scripted {
         let mut config = args.config.load_onto(task_preset(args.task))?;
         if let Some(agent) = args.agent {
@@ -270,8 +283,9 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             gripper_model,
         };
         let bar = progress(check("the scripted row", config.env.task)?, "eval");
-        let evaluated = evaluate_scripted_row(&config, &models, &settings, &mut |done, _| {
-            bar.set_position(done as u64)
+        let evaluated = evaluate_scripted_row(&config, &models, &settings, &mut |episode| {
+            bar.set_position(episode.done as u64);
+            episodes.push(episode.clone());
         })?;
         bar.finish_and_clear();
         evaluated
@@ -293,8 +307,10 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             .display()
             .to_string();
         let bar = progress(check(&what, trained.config().env.task)?, "eval");
-        let evaluated =
-            trained.evaluate(&settings, &mut |done, _| bar.set_position(done as u64))?;
+        let evaluated = trained.evaluate(&settings, &mut |episode| {
+            bar.set_position(episode.done as u64);
+            episodes.push(episode.clone());
+        })?;
         bar.finish_and_clear();
         if let Some(file) = &args.record {
             let lift = evaluated.task != TaskKind::Drawer;
@@ -312,8 +328,22 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         }
         evaluated
     };
+    if let Some(file) = &args.episodes_csv {
+        write_episodes_csv(file, &episodes)?;
+    }
     report(args.json, &serde_json::to_value(&evaluated)?);
     Ok(())
+}
+
+/// One CSV row per episode (the fields of [`EvalEpisode`], empty where absent), written
+/// atomically.
+fn write_episodes_csv(file: &Path, episodes: &[EvalEpisode]) -> Result<()> {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    for episode in episodes {
+        writer.serialize(episode)?;
+    }
+    let bytes = writer.into_inner().context("finishing the episodes' CSV")?;
+    vapo_io::io::write_atomic(file, &bytes).with_context(|| format!("writing {}", file.display()))
 }
 
 #[derive(Args, Debug)]

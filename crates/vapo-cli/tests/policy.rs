@@ -761,3 +761,79 @@ fn exported_policy_on(dir: &Path, run_dir: &Path, run_eval: &serde_json::Value) 
     common::flip_64_bytes(&exported.join("policy.safetensors"));
     refused(eval(&static_model), &["policy.safetensors", "SHA-256"]);
 }
+
+/// `vapo eval --episodes-csv`: one row per episode of the shipped lift policy, agreeing with
+/// the report; a file that is not .csv is refused before anything runs.
+#[test]
+fn an_evaluation_writes_one_csv_row_per_episode_that_agrees_with_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/pretrained");
+    let csv = dir.path().join("episodes.csv");
+    let eval = |file: &Path| {
+        run(&[
+            "eval",
+            "--policy",
+            path(&shipped.join("lift_policy")),
+            "--static-model",
+            path(&shipped.join("static_model")),
+            "--gripper-model",
+            path(&shipped.join("gripper_model")),
+            "--objects",
+            "hammer_1,marker",
+            "--episodes-per-object",
+            "2",
+            "--device",
+            "cpu",
+            "--episodes-csv",
+            path(file),
+            "--json",
+        ])
+    };
+    let out = eval(&csv);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    let mut reader = csv::Reader::from_path(&csv).unwrap();
+    let header: Vec<String> = reader.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(
+        header,
+        [
+            "done",
+            "total",
+            "target",
+            "scene_seed",
+            "end",
+            "steps",
+            "reward",
+            "closed_steps",
+            "holding_steps",
+            "final_distance",
+            "max_opening"
+        ]
+    );
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 4);
+    let ends = |end: &str| rows.iter().filter(|r| &r[4] == end).count() as u64;
+    assert_eq!(ends("success"), report["successes"].as_u64().unwrap());
+    assert_eq!(
+        ends("no-approach"),
+        report["approach_failures"].as_u64().unwrap()
+    );
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(&row[0], (k + 1).to_string());
+        assert_eq!(&row[2], ["hammer_1", "hammer_1", "marker", "marker"][k]);
+        // The lift's policy closes once: the pickup action then lifts and ends the episode.
+        if &row[4] != "no-approach" {
+            assert_eq!(&row[7], "1", "{row:?}");
+        }
+        assert_eq!(&row[10], "", "the lift has no drawer: {row:?}");
+    }
+    let refused = eval(&dir.path().join("episodes.txt"));
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains(".csv"));
+    assert!(!dir.path().join("episodes.txt").exists());
+}

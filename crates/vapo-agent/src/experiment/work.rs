@@ -12,7 +12,7 @@ use vapo_play::recorder::{collect, CollectSummary};
 
 use super::config::{ModelStage, PlayStage};
 use super::{stage_error, ExperimentError};
-use crate::eval::EvalReport;
+use crate::eval::{EvalEpisode, EvalReport};
 use crate::policy_run::{EvalScenes, Models, PolicyConfig, PolicyRun, Summary};
 
 /// Progress of a stage: (done, total) in its own unit (episodes, frames, batches, steps).
@@ -127,7 +127,7 @@ pub fn evaluation(
 ) -> Result<EvalReport, ExperimentError> {
     let fail = |e| stage_error(name, e);
     let mut run = PolicyRun::open_to_read(dir).map_err(fail)?;
-    let mut on_progress = |done: usize, total: usize| progress(done as u64, total as u64);
+    let mut on_episode = |e: &EvalEpisode| progress(e.done as u64, e.total as u64);
     let scenes = match selection {
         Some(selection) => EvalScenes::Lift {
             selection,
@@ -135,5 +135,5 @@ pub fn evaluation(
         },
         None => EvalScenes::Drawer { episodes },
     };
-    run.evaluate(scenes, seed, &mut on_progress).map_err(fail)
+    run.evaluate(scenes, seed, &mut on_episode).map_err(fail)
 }

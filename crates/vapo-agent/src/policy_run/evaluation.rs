@@ -47,7 +47,7 @@ pub(crate) fn evaluate_in(
     scenes: EvalScenes<'_>,
     seed: u64,
     policy: &mut dyn LocalPolicy,
-    progress: &mut dyn FnMut(usize, usize),
+    on_episode: &mut dyn FnMut(&EvalEpisode),
 ) -> Result<EvalReport, AgentError> {
     match scenes {
         EvalScenes::Lift {
@@ -61,11 +61,11 @@ pub(crate) fn evaluate_in(
                 episodes_per_object,
                 seed,
                 policy,
-                progress,
+                on_episode,
             )
         }
         EvalScenes::Drawer { episodes } => {
-            evaluate_drawer(&mut env.task, episodes, seed, policy, progress)
+            evaluate_drawer(&mut env.task, episodes, seed, policy, on_episode)
         }
     }
     .map_err(AgentError::env)
@@ -80,7 +80,7 @@ pub fn evaluate_scripted(
     models: &Models,
     scenes: EvalScenes<'_>,
     seed: u64,
-    progress: &mut dyn FnMut(usize, usize),
+    on_episode: &mut dyn FnMut(&EvalEpisode),
 ) -> Result<EvalReport, AgentError> {
     let mut env = scripted_env(config, models, scenes.task())?;
     let (mut grasp, mut pull) = (ScriptedGrasp::default(), ScriptedPull::default());
@@ -88,7 +88,7 @@ pub fn evaluate_scripted(
         EvalScenes::Lift { .. } => &mut grasp,
         EvalScenes::Drawer { .. } => &mut pull,
     };
-    evaluate_in(&mut env, scenes, seed, script, progress)
+    evaluate_in(&mut env, scenes, seed, script, on_episode)
 }
 
 /// The env of a scripted row, whose script is `task`'s.

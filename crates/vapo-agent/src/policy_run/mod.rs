@@ -33,7 +33,9 @@ use vapo_sim::objects;
 use vapo_sim::scene::SceneKind;
 
 use crate::env::Environment;
-use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
+use crate::eval::{
+    evaluate, evaluate_drawer, EvalEpisode, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull,
+};
 use crate::run::{reset_seed, Trainer};
 use crate::sac::SacConfig;
 use crate::task::{LocalTask, Method, TargetSource, TaskConfig, TrainingTarget, TrainingTask};
@@ -295,10 +297,10 @@ impl PolicyRun {
         &mut self,
         scenes: EvalScenes<'_>,
         seed: u64,
-        progress: &mut dyn FnMut(usize, usize),
+        on_episode: &mut dyn FnMut(&EvalEpisode),
     ) -> Result<EvalReport, AgentError> {
         let policy = &mut SacPolicy(&mut self.trainer.sac);
-        evaluate_in(&mut self.env, scenes, seed, policy, progress)
+        evaluate_in(&mut self.env, scenes, seed, policy, on_episode)
     }
 
     /// Writes the policy of the last checkpoint, without what only training reads, into `dir`
@@ -326,7 +328,7 @@ impl PolicyRun {
         let episodes = self.file.config.eval_episodes_per_object;
         let selection = self.file.config.lift_objects().to_string();
         let scenes = EvalScenes::of_task(self.file.config.env.task, &selection, episodes, episodes);
-        let report = self.evaluate(scenes, seed, &mut |_, _| {})?;
+        let report = self.evaluate(scenes, seed, &mut |_| {})?;
         self.evals.push(EvalPoint {
             step: self.trainer.step(),
             episode: self.trainer.episodes().len() as u64,
@@ -490,8 +492,8 @@ mod tests {
             episodes_per_object: 1,
         };
         let pull = EvalScenes::Drawer { episodes: 1 };
-        let lift = evaluate_scripted(&drawer(), &models, lift, 0, &mut |_, _| {});
-        let pull = evaluate_scripted(&PolicyConfig::default(), &models, pull, 0, &mut |_, _| {});
+        let lift = evaluate_scripted(&drawer(), &models, lift, 0, &mut |_| {});
+        let pull = evaluate_scripted(&PolicyConfig::default(), &models, pull, 0, &mut |_| {});
         for (result, task) in [(lift, "drawer"), (pull, "lift")] {
             match result {
                 Err(AgentError::Config { field, reason }) => {

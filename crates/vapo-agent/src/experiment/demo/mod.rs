@@ -35,6 +35,7 @@ use super::config::{
 };
 use super::stages::{write_file, write_json};
 use super::{stage_error, work, Action, Event, ExperimentError};
+use crate::eval::EvalEpisode;
 use crate::policy_run::{Models, PolicyConfig};
 use crate::task::Method;
 use crate::tidy::{TidyConfig, TidyProgress, TidyUp};
@@ -359,9 +360,9 @@ pub fn run(
     Ok(summary)
 }
 
-/// An evaluation of a row on the settings given, reporting (done, total).
+/// An evaluation of a row on the settings given, reporting each episode.
 type Evaluate<'a> =
-    dyn FnMut(&EvalSettings, &mut dyn FnMut(usize, usize)) -> Result<Evaluated, AgentError> + 'a;
+    dyn FnMut(&EvalSettings, &mut dyn FnMut(&EvalEpisode)) -> Result<Evaluated, AgentError> + 'a;
 
 /// Both columns of the row `row`: `evaluate` on the seen and on the unseen objects.
 fn columns(
@@ -379,7 +380,7 @@ fn columns(
             ..EvalSettings::default()
         };
         let mut p = tell.begin(&stage);
-        evaluate(&settings, &mut |done, total| p(done as u64, total as u64))
+        evaluate(&settings, &mut |e| p(e.done as u64, e.total as u64))
             .map_err(|e| stage_error(&stage, e))
     };
     Ok(Columns {
@@ -417,8 +418,8 @@ fn policy_rows(
             false,
             &mut tell.begin("policy"),
         )?;
-        let columns = columns(tell, "brief", experiment, &mut |settings, progress| {
-            Trained::run(&run)?.evaluate(settings, progress)
+        let columns = columns(tell, "brief", experiment, &mut |settings, on_episode| {
+            Trained::run(&run)?.evaluate(settings, on_episode)
         })?;
         Some(BriefRow {
             columns,
@@ -433,8 +434,8 @@ fn policy_rows(
         None => None,
         Some(policy_dir) => {
             let open = || Trained::exported(policy_dir, &models, experiment.device);
-            let columns = columns(tell, "shipped", experiment, &mut |settings, progress| {
-                open()?.evaluate(settings, progress)
+            let columns = columns(tell, "shipped", experiment, &mut |settings, on_episode| {
+                open()?.evaluate(settings, on_episode)
             })?;
             let (mut tidy_up, mut video) = (None, None);
             if config.video_scenes > 0 {

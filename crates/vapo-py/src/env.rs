@@ -122,37 +122,51 @@ pub fn env_config(
     toml::to_string(&cfg).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-/// An env with Gymnasium's seeding: `reset(Some(s))` builds the scene of seed `s` (the scene
-/// `vapo` commands build with `--seed s`) and restarts the stream of later episode seeds from
-/// `s`; `reset(None)` takes the stream's next seed, of 63 bits (numpy's and Gymnasium's int64
-/// infos hold it).
+/// Gymnasium's seeding of episodes: `next(Some(s))` is `s` (the scene `vapo` commands build
+/// with `--seed s`) and restarts the stream of later episode seeds from `s`; `next(None)` takes
+/// the stream's next seed, of 63 bits (numpy's and Gymnasium's int64 infos hold it). The
+/// stream of a never-seeded env comes from the operating system.
+pub struct SeedStream(ChaCha8Rng);
+
+impl Default for SeedStream {
+    fn default() -> Self {
+        Self(ChaCha8Rng::from_os_rng())
+    }
+}
+
+impl SeedStream {
+    pub fn next(&mut self, seed: Option<u64>) -> u64 {
+        match seed {
+            Some(s) => {
+                self.0 = ChaCha8Rng::seed_from_u64(s);
+                s
+            }
+            None => self.0.next_u64() >> 1,
+        }
+    }
+}
+
+/// An env with Gymnasium's seeding ([`SeedStream`]).
 pub struct SeededEnv {
     pub env: Env,
-    seeds: ChaCha8Rng,
+    seeds: SeedStream,
     /// The episode ended; the vector env resets it at its next step.
     pub done: bool,
     pub episode_seed: u64,
 }
 
 impl SeededEnv {
-    /// Episode seeds of a never-seeded env come from the operating system.
     pub fn new(cfg: EnvConfig) -> Result<Self, EnvError> {
         Ok(Self {
             env: Env::new(cfg)?,
-            seeds: ChaCha8Rng::from_os_rng(),
+            seeds: SeedStream::default(),
             done: true,
             episode_seed: 0,
         })
     }
 
     pub fn reset(&mut self, seed: Option<u64>) -> Result<Obs, EnvError> {
-        self.episode_seed = match seed {
-            Some(s) => {
-                self.seeds = ChaCha8Rng::seed_from_u64(s);
-                s
-            }
-            None => self.seeds.next_u64() >> 1,
-        };
+        self.episode_seed = self.seeds.next(seed);
         let obs = self.env.reset(self.episode_seed)?;
         self.done = false;
         Ok(obs)

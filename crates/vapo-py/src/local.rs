@@ -1,14 +1,15 @@
-//! The local task VAPO and local-SAC learn, as one env: each reset detects a target with the
-//! static affordance model and runs the model-based approach to it; each step is one
-//! local-policy step with the observation vapo's own learner sees (gripper RGB, depth and, for
-//! VAPO, the gripper model's mask as 64 x 64 channels; the robot state) and the configured
-//! reward. It is `vapo_agent::policy_run::build_env`'s env, so its settings are those of
-//! `vapo train-policy --set`.
+//! The local task VAPO and local-SAC learn, as one env and as n envs in threads: each reset
+//! detects a target with the static affordance model and runs the model-based approach to it;
+//! each step is one local-policy step with the observation vapo's own learner sees (gripper
+//! RGB, depth and, for VAPO, the gripper model's mask as 64 x 64 channels; the robot state)
+//! and the configured reward. It is `vapo_agent::policy_run::build_env`'s env, so its
+//! settings are those of `vapo train-policy --set`.
 
 use crate::arrays::numpy_array;
-use crate::env::{action_values, load_with_kwargs, Exclusive};
+use crate::env::{action_values, load_with_kwargs, Exclusive, SeedStream};
 use crate::errors::IntoPyResult;
-use numpy::PyReadonlyArrayDyn;
+use crate::vector::{InfoEntries, Member, Members, VecResetTuple, VecStepTuple};
+use numpy::{PyReadonlyArray2, PyReadonlyArrayDyn};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -16,33 +17,91 @@ use std::path::PathBuf;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::policy_run::{build_env, Models, PolicyConfig};
 use vapo_agent::task::{Method, TrainingTask};
-use vapo_agent::{ActionSpec, Environment, Gripper, HybridAction, ObsSpec, Observation};
+use vapo_agent::{ActionSpec, EnvStep, Environment, Gripper, HybridAction, ObsSpec, Observation};
 use vapo_io::io::Sha256;
 use vapo_sim::env::TaskKind;
 
-/// The task, whether an episode is running, and its specs.
+/// The settings and models of `LocalEnv`'s arguments: `method` vapo or local-sac; `task` lift
+/// or drawer; the models are `vapo train-affordance` runs (the gripper model for VAPO only);
+/// `objects` the lift's object selection; then a TOML file and the overrides (keys of `vapo
+/// train-policy --set`).
+fn local_config(
+    method: &str,
+    task: &str,
+    static_model: PathBuf,
+    gripper_model: Option<PathBuf>,
+    objects: Option<String>,
+    config_file: Option<PathBuf>,
+    overrides: Option<&Bound<'_, PyDict>>,
+) -> PyResult<(PolicyConfig, Models)> {
+    let method: Method = method.parse().py()?;
+    let kind: TaskKind = task.parse().py()?;
+    if kind == TaskKind::Play {
+        return Err(PyValueError::new_err(
+            "the local task is the lift or the drawer, not play",
+        ));
+    }
+    let mut config = load_with_kwargs(
+        PolicyConfig::default().on_task(kind),
+        config_file.as_deref(),
+        overrides,
+    )?;
+    config.method = method;
+    config.sac.device = DeviceChoice::Cpu;
+    if let Some(objects) = objects {
+        if kind == TaskKind::Drawer {
+            return Err(PyValueError::new_err(
+                "objects: the drawer task's target is the handle, so no object selection \
+                 applies",
+            ));
+        }
+        config.objects = Some(objects);
+    }
+    config.validate().py()?;
+    let models = Models {
+        static_model,
+        gripper_model: match method {
+            Method::Vapo => Some(gripper_model.ok_or_else(|| {
+                PyValueError::new_err("VAPO needs gripper_model (a gripper-camera run)")
+            })?),
+            Method::LocalSac => None,
+        },
+    };
+    Ok((config, models))
+}
+
+/// The task with its own models, its seed stream ([`SeedStream`]), whether an episode is
+/// running, and its specs. Its models are libtorch modules, `Send` but not `Sync`: each
+/// `Local` runs its own on whichever thread steps it.
 pub struct Local {
     task: TrainingTask,
     obs_spec: ObsSpec,
     action_spec: ActionSpec,
     in_episode: bool,
     config: PolicyConfig,
+    seeds: SeedStream,
+    episode_seed: u64,
+    /// The scenes whose approach failed before the last reset's episode started.
+    failed_starts: u32,
 }
 
 impl Local {
-    fn reset(&mut self, seed: u64) -> PyResult<Observation> {
-        let obs = self.task.reset(seed).py()?;
-        self.in_episode = true;
-        Ok(obs)
+    fn new(config: PolicyConfig, models: &Models) -> PyResult<Self> {
+        let task = build_env(&config, models).py()?;
+        Ok(Self {
+            obs_spec: task.obs_spec(),
+            action_spec: task.action_spec(),
+            task,
+            in_episode: false,
+            config,
+            seeds: SeedStream::default(),
+            episode_seed: 0,
+            failed_starts: 0,
+        })
     }
 
     /// `values`: the continuous components in [-1, 1], then the gripper (> 0 open).
-    fn step(&mut self, values: &[f64]) -> PyResult<(Observation, f64, bool, bool, bool)> {
-        if !self.in_episode {
-            return Err(PyRuntimeError::new_err(
-                "step() before reset() or after the episode ended: call reset()",
-            ));
-        }
+    fn action(&self, values: &[f64]) -> PyResult<HybridAction> {
         let n = self.action_spec.continuous + 1;
         if values.len() != n {
             return Err(PyValueError::new_err(format!(
@@ -63,35 +122,122 @@ impl Local {
         action
             .check(&self.action_spec)
             .map_err(|e| PyValueError::new_err(format!("bad action: {e}")))?;
-        let step = self.task.step(&action).py()?;
+        Ok(action)
+    }
+
+    /// An episode as vapo's training loop starts one from the episode seed (`seed`, else the
+    /// stream's next).
+    fn reset(&mut self, seed: Option<u64>) -> PyResult<Observation> {
+        self.episode_seed = self.seeds.next(seed);
+        let obs = self.task.reset(self.episode_seed).py()?;
+        self.failed_starts = self.task.take_failed_starts();
+        self.in_episode = true;
+        Ok(obs)
+    }
+
+    fn step(&mut self, action: &HybridAction) -> PyResult<EnvStep> {
+        if !self.in_episode {
+            return Err(PyRuntimeError::new_err(
+                "step() before reset() or after the episode ended: call reset()",
+            ));
+        }
+        let step = self.task.step(action).py()?;
         self.in_episode = !(step.terminated || step.truncated);
-        Ok((
-            step.obs,
-            f64::from(step.reward),
-            step.terminated,
-            step.truncated,
-            step.success,
-        ))
+        Ok(step)
     }
 }
 
+impl Member for Local {
+    type Action = HybridAction;
+    type Obs = Observation;
+    type Step = EnvStep;
+    const STEP_FLAGS: InfoEntries<EnvStep, bool> =
+        &[("success", |s| s.success), ("is_success", |s| s.success)];
+    const RESET_INFO: InfoEntries<Self, i64> = &[
+        ("episode_seed", |e| e.episode_seed as i64),
+        ("failed_starts", |e| i64::from(e.failed_starts)),
+    ];
+
+    /// One libtorch thread per env thread, so n envs keep to n cores. libtorch's count is
+    /// process-wide; a thread keeps the count it first ran with.
+    fn thread_start() {
+        tch::set_num_threads(1);
+    }
+
+    fn action(&self, values: &[f64]) -> PyResult<HybridAction> {
+        Local::action(self, values)
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> PyResult<Observation> {
+        Local::reset(self, seed)
+    }
+
+    fn step(&mut self, action: &HybridAction) -> PyResult<EnvStep> {
+        Local::step(self, action)
+    }
+
+    fn done(&self) -> bool {
+        !self.in_episode
+    }
+
+    fn summary(step: &EnvStep) -> (&Observation, f64, bool, bool) {
+        (
+            &step.obs,
+            f64::from(step.reward),
+            step.terminated,
+            step.truncated,
+        )
+    }
+
+    fn batch_obs<'py>(
+        &self,
+        py: Python<'py>,
+        obs: &[&Observation],
+    ) -> PyResult<Bound<'py, PyDict>> {
+        obs_dict(py, &self.obs_spec, obs, true)
+    }
+}
+
+/// `{"image": (C, 64, 64) uint8, "state": (D,) float32}` of `obs[0]`, or of every one of
+/// `obs` stacked along a first axis (`stacked`).
 fn obs_dict<'py>(
     py: Python<'py>,
     spec: &ObsSpec,
-    obs: &Observation,
+    obs: &[&Observation],
+    stacked: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
     let side = vapo_agent::obs::IMAGE_SIZE;
+    let batch: &[usize] = if stacked { &[obs.len()] } else { &[] };
+    let images: Vec<u8> = obs.iter().flat_map(|o| o.images.iter().copied()).collect();
+    let state: Vec<f32> = obs.iter().flat_map(|o| o.state.iter().copied()).collect();
     out.set_item(
         "image",
-        numpy_array(py, &obs.images, &[spec.image_channels, side, side])?,
+        numpy_array(
+            py,
+            &images,
+            &[batch, &[spec.image_channels, side, side]].concat(),
+        )?,
     )?;
-    out.set_item("state", numpy_array(py, &obs.state, &[spec.state_dim])?)?;
+    out.set_item(
+        "state",
+        numpy_array(py, &state, &[batch, &[spec.state_dim]].concat())?,
+    )?;
     Ok(out)
 }
 
-/// One local task; the GIL is held throughout (its models run libtorch on this thread).
-#[pyclass(module = "vapo._core", name = "LocalEnv", unsendable)]
+/// Image channels, state and action sizes of `local`.
+fn local_spaces<'py>(py: Python<'py>, local: &Local) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("image_channels", local.obs_spec.image_channels)?;
+    out.set_item("image_size", vapo_agent::obs::IMAGE_SIZE)?;
+    out.set_item("state_dim", local.obs_spec.state_dim)?;
+    out.set_item("action_dim", local.action_spec.continuous + 1)?;
+    Ok(out)
+}
+
+/// One local task; its resets and steps release the GIL.
+#[pyclass(module = "vapo._core", name = "LocalEnv")]
 pub struct PyLocalEnv {
     inner: Exclusive<Local>,
 }
@@ -105,7 +251,9 @@ impl PyLocalEnv {
     /// selection; then a TOML file and the overrides (keys of `vapo train-policy --set`).
     #[new]
     #[pyo3(signature = (method, task, static_model, gripper_model=None, objects=None, config_file=None, overrides=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
+        py: Python<'_>,
         method: &str,
         task: &str,
         static_model: PathBuf,
@@ -114,60 +262,24 @@ impl PyLocalEnv {
         config_file: Option<PathBuf>,
         overrides: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let method: Method = method.parse().py()?;
-        let kind: TaskKind = task.parse().py()?;
-        if kind == TaskKind::Play {
-            return Err(PyValueError::new_err(
-                "the local task is the lift or the drawer, not play",
-            ));
-        }
-        let mut config = load_with_kwargs(
-            PolicyConfig::default().on_task(kind),
-            config_file.as_deref(),
+        let (config, models) = local_config(
+            method,
+            task,
+            static_model,
+            gripper_model,
+            objects,
+            config_file,
             overrides,
         )?;
-        config.method = method;
-        config.sac.device = DeviceChoice::Cpu;
-        if let Some(objects) = objects {
-            if kind == TaskKind::Drawer {
-                return Err(PyValueError::new_err(
-                    "objects: the drawer task's target is the handle, so no object selection \
-                     applies",
-                ));
-            }
-            config.objects = Some(objects);
-        }
-        config.validate().py()?;
-        let models = Models {
-            static_model,
-            gripper_model: match method {
-                Method::Vapo => Some(gripper_model.ok_or_else(|| {
-                    PyValueError::new_err("VAPO needs gripper_model (a gripper-camera run)")
-                })?),
-                Method::LocalSac => None,
-            },
-        };
-        let task = build_env(&config, &models).py()?;
+        let local = py.detach(|| Local::new(config, &models))?;
         Ok(Self {
-            inner: Exclusive::new(Local {
-                obs_spec: task.obs_spec(),
-                action_spec: task.action_spec(),
-                task,
-                in_episode: false,
-                config,
-            }),
+            inner: Exclusive::new(local),
         })
     }
 
     /// Image channels, state and action sizes.
     fn spaces<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let local = self.inner.get();
-        let out = PyDict::new(py);
-        out.set_item("image_channels", local.obs_spec.image_channels)?;
-        out.set_item("image_size", vapo_agent::obs::IMAGE_SIZE)?;
-        out.set_item("state_dim", local.obs_spec.state_dim)?;
-        out.set_item("action_dim", local.action_spec.continuous + 1)?;
-        Ok(out)
+        local_spaces(py, self.inner.get())
     }
 
     /// The resolved settings as TOML (what `vapo train-policy --config` reads).
@@ -175,18 +287,21 @@ impl PyLocalEnv {
         toml::to_string(&self.inner.get().config).map_err(|e| PyValueError::new_err(e.to_string()))
     }
 
-    /// An episode from `seed` as vapo's training loop starts one: scenes drawn from it until
-    /// an approach succeeds; `info["failed_starts"]` counts the failed ones.
+    /// An episode from `seed` (else the seed stream's next) as vapo's training loop starts
+    /// one: scenes drawn from it until an approach succeeds; `info["failed_starts"]` counts
+    /// the failed ones, `info["episode_seed"]` is the seed.
+    #[pyo3(signature = (seed=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seed: u64,
+        seed: Option<u64>,
     ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
         let local = self.inner.get();
-        let obs = local.reset(seed)?;
+        let obs = py.detach(|| local.reset(seed))?;
         let info = PyDict::new(py);
-        info.set_item("failed_starts", local.task.take_failed_starts())?;
-        Ok((obs_dict(py, &local.obs_spec, &obs)?, info))
+        info.set_item("episode_seed", local.episode_seed)?;
+        info.set_item("failed_starts", local.failed_starts)?;
+        Ok((obs_dict(py, &local.obs_spec, &[&obs], false)?, info))
     }
 
     fn step<'py>(
@@ -194,17 +309,17 @@ impl PyLocalEnv {
         py: Python<'py>,
         action: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<LocalStep<'py>> {
-        let values = action_values(&action)?;
         let local = self.inner.get();
-        let (obs, reward, terminated, truncated, success) = local.step(&values)?;
+        let action = local.action(&action_values(&action)?)?;
+        let step = py.detach(|| local.step(&action))?;
         let info = PyDict::new(py);
-        info.set_item("success", success)?;
-        info.set_item("is_success", success)?;
+        info.set_item("success", step.success)?;
+        info.set_item("is_success", step.success)?;
         Ok((
-            obs_dict(py, &local.obs_spec, &obs)?,
-            reward,
-            terminated,
-            truncated,
+            obs_dict(py, &local.obs_spec, &[&step.obs], false)?,
+            f64::from(step.reward),
+            step.terminated,
+            step.truncated,
             info,
         ))
     }
@@ -229,18 +344,100 @@ impl PyLocalEnv {
                 .iter()
                 .for_each(|v| hasher.update(&v.to_le_bytes()));
         };
-        hash_obs(&mut hasher, &local.reset(seed)?);
+        hash_obs(&mut hasher, &local.reset(Some(seed))?);
         let mut steps = 0;
         for row in rows.outer_iter() {
             let values: Vec<f64> = row.iter().copied().collect();
-            let (obs, reward, terminated, truncated, _) = local.step(&values)?;
-            hash_obs(&mut hasher, &obs);
-            hasher.update(&reward.to_le_bytes());
+            let step = local.step(&local.action(&values)?)?;
+            hash_obs(&mut hasher, &step.obs);
+            hasher.update(&f64::from(step.reward).to_le_bytes());
             steps += 1;
-            if terminated || truncated {
+            if step.terminated || step.truncated {
                 break;
             }
         }
         Ok((hasher.finish(), steps))
+    }
+}
+
+/// n local tasks, each with its own models, stepped in parallel threads with the GIL released
+/// (`vector::Members`).
+#[pyclass(module = "vapo._core", name = "LocalVecEnv")]
+pub struct PyLocalVecEnv {
+    members: Members<Local>,
+}
+
+#[pymethods]
+impl PyLocalVecEnv {
+    /// `n` envs of `LocalEnv`'s arguments; `threads`: worker threads (default: one per env, at
+    /// most the machine's cores), each running libtorch on one thread.
+    #[new]
+    #[pyo3(signature = (n, method, task, static_model, gripper_model=None, objects=None, config_file=None, overrides=None, threads=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        n: usize,
+        method: &str,
+        task: &str,
+        static_model: PathBuf,
+        gripper_model: Option<PathBuf>,
+        objects: Option<String>,
+        config_file: Option<PathBuf>,
+        overrides: Option<&Bound<'_, PyDict>>,
+        threads: Option<usize>,
+    ) -> PyResult<Self> {
+        let (config, models) = local_config(
+            method,
+            task,
+            static_model,
+            gripper_model,
+            objects,
+            config_file,
+            overrides,
+        )?;
+        let members = Members::new(py, n, threads, || Local::new(config.clone(), &models))?;
+        Ok(Self { members })
+    }
+
+    /// Image channels, state and action sizes of one env.
+    fn spaces<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        local_spaces(py, &self.members.envs()[0])
+    }
+
+    /// The resolved settings as TOML (every env's).
+    fn config_toml(&mut self) -> PyResult<String> {
+        toml::to_string(&self.members.envs()[0].config)
+            .map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    #[getter]
+    fn num_envs(&mut self) -> usize {
+        self.members.envs().len()
+    }
+
+    #[getter]
+    fn threads(&self) -> usize {
+        self.members.threads()
+    }
+
+    /// Resets every env (`seeds[i]` as in `LocalEnv.reset`); `(obs, info)`, info holding
+    /// `episode_seed` and `failed_starts`, (n,) int64.
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: Vec<Option<u64>>,
+    ) -> PyResult<VecResetTuple<'py>> {
+        self.members.reset(py, seeds)
+    }
+
+    /// `(obs, rewards, terminated, truncated, info)` of float64 actions (n, action_dim). Info
+    /// holds `success`, `is_success` of the envs that stepped and `episode_seed`,
+    /// `failed_starts` of those that reset, each with its `_key` mask.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<VecStepTuple<'py>> {
+        self.members.step(py, actions)
     }
 }

@@ -4,6 +4,7 @@ and the affordance detector of a training run.
     import vapo
     env = vapo.make("lift", cameras=("gripper",), seed=0)
     envs = vapo.make_vec(8, "lift")
+    local = vapo.make_vec(2, "vapo/VapoLift-v0", static_model=RUN, gripper_model=RUN)
     episode = vapo.read_episode("out/play/episodes/episode_000000.npz")
 
 The environments are registered with Gymnasium as ``vapo/Lift-v0``, ``vapo/Drawer-v0`` and
@@ -18,7 +19,7 @@ import gymnasium as _gym
 from . import _core
 from .data import AffordanceDetector, read_episode, read_labels
 from .env import VapoEnv, env_config, make, rollout_digest
-from .local import VapoLocalEnv, local_rollout_digest
+from .local import VapoLocalEnv, VapoLocalVectorEnv, local_rollout_digest
 from .vector import VapoVectorEnv, make_vec
 
 __version__ = _core.__version__
@@ -27,6 +28,7 @@ __all__ = [
     "AffordanceDetector",
     "VapoEnv",
     "VapoLocalEnv",
+    "VapoLocalVectorEnv",
     "VapoVectorEnv",
     "env_config",
     "make",
@@ -55,4 +57,5 @@ for _method, _name in (("vapo", "Vapo"), ("local-sac", "LocalSac")):
                 _id,
                 entry_point="vapo.local:VapoLocalEnv",
                 kwargs={"method": _method, "task": _task},
+                vector_entry_point="vapo.local:VapoLocalVectorEnv",
             )

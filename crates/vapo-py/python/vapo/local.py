@@ -1,6 +1,6 @@
 """The local task VAPO and local-SAC learn, as a ``gymnasium.Env`` over ``vapo._core.LocalEnv``:
 a reset detects a target with the static affordance model and runs the model-based approach;
-a step is one local-policy step."""
+a step is one local-policy step. ``VapoLocalVectorEnv`` steps n of them in Rust threads."""
 
 from __future__ import annotations
 
@@ -9,9 +9,34 @@ from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 from . import _core
 from .env import checked_seed, real_actions
+from .vector import ThreadedVectorEnv, checked_num_envs
+
+
+def checked_model(static_model: str | None) -> str:
+    """The static model's run folder, which every local task needs."""
+    if static_model is None:
+        raise ValueError("static_model is required: a vapo train-affordance run folder")
+    return static_model
+
+
+def local_spaces(core: Any) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
+    """The observation and action spaces of one local task as the Rust env describes them."""
+    spaces = core.spaces()
+    side = spaces["image_size"]
+    observation = gym.spaces.Dict(
+        {
+            "image": gym.spaces.Box(
+                0, 255, (spaces["image_channels"], side, side), dtype=np.uint8
+            ),
+            "state": gym.spaces.Box(-np.inf, np.inf, (spaces["state_dim"],), dtype=np.float32),
+        }
+    )
+    action = gym.spaces.Box(-1.0, 1.0, (spaces["action_dim"],), dtype=np.float32)
+    return observation, action
 
 
 class VapoLocalEnv(gym.Env):
@@ -29,7 +54,8 @@ class VapoLocalEnv(gym.Env):
     whose approach failed before this one started.
 
     ``reset(seed=s)`` starts the episode vapo's training loop starts from the same episode
-    seed; later unseeded resets draw their seeds from ``s``.
+    seed; later unseeded resets draw their seeds from ``s`` as :class:`vapo.VapoEnv`'s do.
+    Resets and steps release the GIL; the models run on the CPU.
     """
 
     metadata = {"render_modes": []}
@@ -45,26 +71,10 @@ class VapoLocalEnv(gym.Env):
         config_file: str | None = None,
         **config: Any,
     ) -> None:
-        if static_model is None:
-            raise ValueError("static_model is required: a vapo train-affordance run folder")
         self._core = _core.LocalEnv(
-            method, task, static_model, gripper_model, objects, config_file, config
+            method, task, checked_model(static_model), gripper_model, objects, config_file, config
         )
-        spaces = self._core.spaces()
-        side = spaces["image_size"]
-        self.observation_space = gym.spaces.Dict(
-            {
-                "image": gym.spaces.Box(
-                    0, 255, (spaces["image_channels"], side, side), dtype=np.uint8
-                ),
-                "state": gym.spaces.Box(
-                    -np.inf, np.inf, (spaces["state_dim"],), dtype=np.float32
-                ),
-            }
-        )
-        self.action_space = gym.spaces.Box(
-            -1.0, 1.0, (spaces["action_dim"],), dtype=np.float32
-        )
+        self.observation_space, self.action_space = local_spaces(self._core)
         self.method, self.task = method, task
         self._first_seed = checked_seed(seed)
 
@@ -79,14 +89,13 @@ class VapoLocalEnv(gym.Env):
         """Starts an episode from episode seed ``seed`` (None: the constructor's ``seed`` at
         the first reset, else one drawn from the last seed given): detects a target with the
         static model and runs the approach to it; returns the observation and an info dict
-        (``failed_starts``: the scenes whose approach failed before this one). ``options``
-        is accepted and unused."""
+        (``episode_seed``; ``failed_starts``: the scenes whose approach failed before this
+        one). ``options`` is accepted and unused."""
         seed = checked_seed(seed)
         if seed is None:
             seed, self._first_seed = self._first_seed, None
         super().reset(seed=seed)
-        episode_seed = seed if seed is not None else int(self.np_random.integers(0, 2**63))
-        return self._core.reset(episode_seed)
+        return self._core.reset(seed)
 
     def step(
         self, action: Sequence[float] | np.ndarray
@@ -94,6 +103,58 @@ class VapoLocalEnv(gym.Env):
         """One local-policy step of ``action`` in [-1, 1]: ``(obs, reward, terminated,
         truncated, info)``."""
         return self._core.step(real_actions(action))
+
+
+class VapoLocalVectorEnv(ThreadedVectorEnv):
+    """``num_envs`` local tasks of one config (the arguments of :class:`VapoLocalEnv`), each
+    with its own models, stepped in parallel by ``threads`` Rust threads (default: one per
+    env, at most the machine's cores) with the GIL released. Each thread runs its env's
+    models on one libtorch thread: building the vector env sets libtorch's intra-op thread
+    count, which is process-wide, to 1 (``torch.set_num_threads`` afterwards changes it for
+    the calling thread's torch work, not for the env threads).
+
+    Env i steps exactly as a :class:`VapoLocalEnv` of the same arguments would:
+    ``reset(seed=s)`` starts env i from episode seed ``s + i``, and an env whose episode
+    ended is reset by the next ``step`` from the next seed of its stream, the step's action
+    for it ignored (``AutoresetMode.NEXT_STEP``). Infos hold ``success`` and ``is_success``
+    of the envs that stepped and ``episode_seed`` and ``failed_starts`` of those that reset,
+    each with its ``_key`` mask.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int,
+        method: str = "vapo",
+        task: str = "lift",
+        static_model: str | None = None,
+        gripper_model: str | None = None,
+        objects: str | None = None,
+        seed: int | None = None,
+        threads: int | None = None,
+        config_file: str | None = None,
+        **config: Any,
+    ) -> None:
+        core = _core.LocalVecEnv(
+            checked_num_envs(num_envs),
+            method,
+            task,
+            checked_model(static_model),
+            gripper_model,
+            objects,
+            config_file,
+            config,
+            threads,
+        )
+        super().__init__(core, *local_spaces(core), seed)
+        self.method, self.task = method, task
+
+    @property
+    def config_toml(self) -> str:
+        """The resolved settings of every env as TOML (what ``vapo train-policy --config``
+        reads)."""
+        return self._core.config_toml()
 
 
 def local_rollout_digest(env: VapoLocalEnv, seed: int, actions: Any) -> dict:

@@ -19,6 +19,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::PyEnv>()?;
     m.add_class::<vector::PyVecEnv>()?;
     m.add_class::<detector::PyAffordanceDetector>()?;
+    m.add_class::<local::PyLocalSettings>()?;
     m.add_class::<local::PyLocalEnv>()?;
     m.add_class::<local::PyLocalVecEnv>()?;
     m.add_function(wrap_pyfunction!(env::env_config, m)?)?;

@@ -8,8 +8,8 @@
 use crate::arrays::numpy_array;
 use crate::env::{action_values, load_with_kwargs, Exclusive, SeedStream};
 use crate::errors::IntoPyResult;
-use crate::vector::{InfoEntries, Member, Members, VecResetTuple, VecStepTuple};
-use numpy::{PyReadonlyArray2, PyReadonlyArrayDyn};
+use crate::vector::{vector_pymethods, InfoEntries, Member, Members};
+use numpy::PyReadonlyArrayDyn;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -21,53 +21,69 @@ use vapo_agent::{ActionSpec, EnvStep, Environment, Gripper, HybridAction, ObsSpe
 use vapo_io::io::Sha256;
 use vapo_sim::env::TaskKind;
 
-/// The settings and models of `LocalEnv`'s arguments: `method` vapo or local-sac; `task` lift
-/// or drawer; the models are `vapo train-affordance` runs (the gripper model for VAPO only);
-/// `objects` the lift's object selection; then a TOML file and the overrides (keys of `vapo
-/// train-policy --set`).
-fn local_config(
-    method: &str,
-    task: &str,
-    static_model: PathBuf,
-    gripper_model: Option<PathBuf>,
-    objects: Option<String>,
-    config_file: Option<PathBuf>,
-    overrides: Option<&Bound<'_, PyDict>>,
-) -> PyResult<(PolicyConfig, Models)> {
-    let method: Method = method.parse().py()?;
-    let kind: TaskKind = task.parse().py()?;
-    if kind == TaskKind::Play {
-        return Err(PyValueError::new_err(
-            "the local task is the lift or the drawer, not play",
-        ));
-    }
-    let mut config = load_with_kwargs(
-        PolicyConfig::default().on_task(kind),
-        config_file.as_deref(),
-        overrides,
-    )?;
-    config.method = method;
-    config.sac.device = DeviceChoice::Cpu;
-    if let Some(objects) = objects {
-        if kind == TaskKind::Drawer {
+/// The settings and models of a local task, resolved once for every env built from them.
+#[pyclass(module = "vapo._core", name = "LocalSettings", frozen)]
+pub struct PyLocalSettings {
+    config: PolicyConfig,
+    models: Models,
+}
+
+#[pymethods]
+impl PyLocalSettings {
+    /// `method` vapo or local-sac; `task` lift or drawer; the models are `vapo
+    /// train-affordance` runs (the gripper model for VAPO only); `objects` the lift's object
+    /// selection; then a TOML file and the overrides (keys of `vapo train-policy --set`).
+    #[new]
+    #[pyo3(signature = (method, task, static_model, gripper_model=None, objects=None, config_file=None, overrides=None))]
+    fn new(
+        method: &str,
+        task: &str,
+        static_model: PathBuf,
+        gripper_model: Option<PathBuf>,
+        objects: Option<String>,
+        config_file: Option<PathBuf>,
+        overrides: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let method: Method = method.parse().py()?;
+        let kind: TaskKind = task.parse().py()?;
+        if kind == TaskKind::Play {
             return Err(PyValueError::new_err(
-                "objects: the drawer task's target is the handle, so no object selection \
-                 applies",
+                "the local task is the lift or the drawer, not play",
             ));
         }
-        config.objects = Some(objects);
+        let mut config = load_with_kwargs(
+            PolicyConfig::default().on_task(kind),
+            config_file.as_deref(),
+            overrides,
+        )?;
+        config.method = method;
+        config.sac.device = DeviceChoice::Cpu;
+        if let Some(objects) = objects {
+            if kind == TaskKind::Drawer {
+                return Err(PyValueError::new_err(
+                    "objects: the drawer task's target is the handle, so no object selection \
+                     applies",
+                ));
+            }
+            config.objects = Some(objects);
+        }
+        config.validate().py()?;
+        let models = Models {
+            static_model,
+            gripper_model: match method {
+                Method::Vapo => Some(gripper_model.ok_or_else(|| {
+                    PyValueError::new_err("VAPO needs gripper_model (a gripper-camera run)")
+                })?),
+                Method::LocalSac => None,
+            },
+        };
+        Ok(Self { config, models })
     }
-    config.validate().py()?;
-    let models = Models {
-        static_model,
-        gripper_model: match method {
-            Method::Vapo => Some(gripper_model.ok_or_else(|| {
-                PyValueError::new_err("VAPO needs gripper_model (a gripper-camera run)")
-            })?),
-            Method::LocalSac => None,
-        },
-    };
-    Ok((config, models))
+
+    /// The resolved settings as TOML (what `vapo train-policy --config` reads).
+    fn config_toml(&self) -> PyResult<String> {
+        toml::to_string(&self.config).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
 }
 
 /// The task with its own models, its seed stream ([`SeedStream`]), whether an episode is
@@ -78,7 +94,6 @@ pub struct Local {
     obs_spec: ObsSpec,
     action_spec: ActionSpec,
     in_episode: bool,
-    config: PolicyConfig,
     seeds: SeedStream,
     episode_seed: u64,
     /// The scenes whose approach failed before the last reset's episode started.
@@ -86,14 +101,13 @@ pub struct Local {
 }
 
 impl Local {
-    fn new(config: PolicyConfig, models: &Models) -> PyResult<Self> {
-        let task = build_env(&config, models).py()?;
+    fn new(settings: &PyLocalSettings) -> PyResult<Self> {
+        let task = build_env(&settings.config, &settings.models).py()?;
         Ok(Self {
             obs_spec: task.obs_spec(),
             action_spec: task.action_spec(),
             task,
             in_episode: false,
-            config,
             seeds: SeedStream::default(),
             episode_seed: 0,
             failed_starts: 0,
@@ -158,8 +172,9 @@ impl Member for Local {
         ("failed_starts", |e| i64::from(e.failed_starts)),
     ];
 
-    /// One libtorch thread per env thread, so n envs keep to n cores. libtorch's count is
-    /// process-wide; a thread keeps the count it first ran with.
+    /// One libtorch thread per env thread, so n envs keep to n cores. The count is
+    /// libtorch's process-wide default: threads that first run torch later start with it,
+    /// threads that already ran torch keep theirs.
     fn thread_start() {
         tch::set_num_threads(1);
     }
@@ -246,32 +261,11 @@ type LocalStep<'py> = (Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>);
 
 #[pymethods]
 impl PyLocalEnv {
-    /// `method` vapo or local-sac; `task` lift or drawer; the models are `vapo
-    /// train-affordance` runs (the gripper model for VAPO only); `objects` the lift's object
-    /// selection; then a TOML file and the overrides (keys of `vapo train-policy --set`).
+    /// One env of `settings`, with its own models.
     #[new]
-    #[pyo3(signature = (method, task, static_model, gripper_model=None, objects=None, config_file=None, overrides=None))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        method: &str,
-        task: &str,
-        static_model: PathBuf,
-        gripper_model: Option<PathBuf>,
-        objects: Option<String>,
-        config_file: Option<PathBuf>,
-        overrides: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let (config, models) = local_config(
-            method,
-            task,
-            static_model,
-            gripper_model,
-            objects,
-            config_file,
-            overrides,
-        )?;
-        let local = py.detach(|| Local::new(config, &models))?;
+    fn new(py: Python<'_>, settings: &Bound<'_, PyLocalSettings>) -> PyResult<Self> {
+        let settings = settings.get();
+        let local = py.detach(|| Local::new(settings))?;
         Ok(Self {
             inner: Exclusive::new(local),
         })
@@ -280,11 +274,6 @@ impl PyLocalEnv {
     /// Image channels, state and action sizes.
     fn spaces<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         local_spaces(py, self.inner.get())
-    }
-
-    /// The resolved settings as TOML (what `vapo train-policy --config` reads).
-    fn config_toml(&mut self) -> PyResult<String> {
-        toml::to_string(&self.inner.get().config).map_err(|e| PyValueError::new_err(e.to_string()))
     }
 
     /// An episode from `seed` (else the seed stream's next) as vapo's training loop starts
@@ -367,35 +356,20 @@ pub struct PyLocalVecEnv {
     members: Members<Local>,
 }
 
-#[pymethods]
+vector_pymethods! {
 impl PyLocalVecEnv {
-    /// `n` envs of `LocalEnv`'s arguments; `threads`: worker threads (default: one per env, at
-    /// most the machine's cores), each running libtorch on one thread.
+    /// `n` envs of `settings`, each with its own models; `threads`: worker threads (default:
+    /// one per env, at most the machine's cores), each running libtorch on one thread.
     #[new]
-    #[pyo3(signature = (n, method, task, static_model, gripper_model=None, objects=None, config_file=None, overrides=None, threads=None))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (n, settings, threads=None))]
     fn new(
         py: Python<'_>,
         n: usize,
-        method: &str,
-        task: &str,
-        static_model: PathBuf,
-        gripper_model: Option<PathBuf>,
-        objects: Option<String>,
-        config_file: Option<PathBuf>,
-        overrides: Option<&Bound<'_, PyDict>>,
+        settings: &Bound<'_, PyLocalSettings>,
         threads: Option<usize>,
     ) -> PyResult<Self> {
-        let (config, models) = local_config(
-            method,
-            task,
-            static_model,
-            gripper_model,
-            objects,
-            config_file,
-            overrides,
-        )?;
-        let members = Members::new(py, n, threads, || Local::new(config.clone(), &models))?;
+        let settings = settings.get();
+        let members = Members::new(py, n, threads, || Local::new(settings))?;
         Ok(Self { members })
     }
 
@@ -403,41 +377,5 @@ impl PyLocalVecEnv {
     fn spaces<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         local_spaces(py, &self.members.envs()[0])
     }
-
-    /// The resolved settings as TOML (every env's).
-    fn config_toml(&mut self) -> PyResult<String> {
-        toml::to_string(&self.members.envs()[0].config)
-            .map_err(|e| PyValueError::new_err(e.to_string()))
-    }
-
-    #[getter]
-    fn num_envs(&mut self) -> usize {
-        self.members.envs().len()
-    }
-
-    #[getter]
-    fn threads(&self) -> usize {
-        self.members.threads()
-    }
-
-    /// Resets every env (`seeds[i]` as in `LocalEnv.reset`); `(obs, info)`, info holding
-    /// `episode_seed` and `failed_starts`, (n,) int64.
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seeds: Vec<Option<u64>>,
-    ) -> PyResult<VecResetTuple<'py>> {
-        self.members.reset(py, seeds)
-    }
-
-    /// `(obs, rewards, terminated, truncated, info)` of float64 actions (n, action_dim). Info
-    /// holds `success`, `is_success` of the envs that stepped and `episode_seed`,
-    /// `failed_starts` of those that reset, each with its `_key` mask.
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        actions: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<VecStepTuple<'py>> {
-        self.members.step(py, actions)
-    }
+}
 }

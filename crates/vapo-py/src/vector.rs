@@ -239,6 +239,48 @@ impl<M: Member> Members<M> {
     }
 }
 
+/// The `#[pymethods]` block of a vector env class over `members: Members<_>`: the class's own
+/// methods as given, then `num_envs`, `threads`, `reset` and `step`, which every one shares.
+macro_rules! vector_pymethods {
+    (impl $class:ty { $($own:tt)* }) => {
+        #[pymethods]
+        impl $class {
+            $($own)*
+
+            #[getter]
+            fn num_envs(&mut self) -> usize {
+                self.members.envs().len()
+            }
+
+            #[getter]
+            fn threads(&self) -> usize {
+                self.members.threads()
+            }
+
+            /// Resets every env (`seeds[i]` as in the single env's `reset`): `(obs, info)`,
+            /// info holding the envs' `Member::RESET_INFO`, (n,) int64.
+            fn reset<'py>(
+                &mut self,
+                py: Python<'py>,
+                seeds: Vec<Option<u64>>,
+            ) -> PyResult<$crate::vector::VecResetTuple<'py>> {
+                self.members.reset(py, seeds)
+            }
+
+            /// `(obs, rewards, terminated, truncated, info)` of float64 actions (n,
+            /// action_dim), see `Members::step`.
+            fn step<'py>(
+                &mut self,
+                py: Python<'py>,
+                actions: numpy::PyReadonlyArray2<'py, f64>,
+            ) -> PyResult<$crate::vector::VecStepTuple<'py>> {
+                self.members.step(py, actions)
+            }
+        }
+    };
+}
+pub(crate) use vector_pymethods;
+
 impl Member for SeededEnv {
     type Action = Action;
     type Obs = Obs;
@@ -283,7 +325,7 @@ pub struct PyVecEnv {
     members: Members<SeededEnv>,
 }
 
-#[pymethods]
+vector_pymethods! {
 impl PyVecEnv {
     /// `threads`: worker threads (default: one per env, at most the machine's cores).
     #[new]
@@ -310,36 +352,6 @@ impl PyVecEnv {
         spaces(py, &self.members.envs()[0].env)
     }
 
-    #[getter]
-    fn num_envs(&mut self) -> usize {
-        self.members.envs().len()
-    }
-
-    #[getter]
-    fn threads(&self) -> usize {
-        self.members.threads()
-    }
-
-    /// Resets every env (`seeds[i]` as in `Env.reset`); `(obs, {"episode_seed": (n,) int64})`.
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seeds: Vec<Option<u64>>,
-    ) -> PyResult<VecResetTuple<'py>> {
-        self.members.reset(py, seeds)
-    }
-
-    /// `(obs, rewards, terminated, truncated, info)` of float64 actions (n, action_dim). Info
-    /// holds `success`, `is_success`, `clipped`, `unreachable`, `blocked` of the envs that
-    /// stepped and `episode_seed` of those that reset, each with its `_key` mask.
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        actions: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<VecStepTuple<'py>> {
-        self.members.step(py, actions)
-    }
-
     /// The static camera's RGB image of every env, (n, H, W, 3) uint8.
     fn render_static<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let envs = self.members.envs();
@@ -354,4 +366,5 @@ impl PyVecEnv {
         }
         numpy_array(py, &data, &shape)
     }
+}
 }

@@ -16,11 +16,22 @@ from .env import checked_seed, real_actions
 from .vector import ThreadedVectorEnv, checked_num_envs
 
 
-def checked_model(static_model: str | None) -> str:
-    """The static model's run folder, which every local task needs."""
+def local_settings(
+    method: str,
+    task: str,
+    static_model: str | None,
+    gripper_model: str | None,
+    objects: str | None,
+    config_file: str | None,
+    config: dict[str, Any],
+) -> Any:
+    """The resolved settings of :class:`VapoLocalEnv`'s arguments, which every env built from
+    them shares (``vapo._core.LocalSettings``); a local task needs ``static_model``."""
     if static_model is None:
         raise ValueError("static_model is required: a vapo train-affordance run folder")
-    return static_model
+    return _core.LocalSettings(
+        method, task, static_model, gripper_model, objects, config_file, config
+    )
 
 
 def local_spaces(core: Any) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
@@ -71,9 +82,10 @@ class VapoLocalEnv(gym.Env):
         config_file: str | None = None,
         **config: Any,
     ) -> None:
-        self._core = _core.LocalEnv(
-            method, task, checked_model(static_model), gripper_model, objects, config_file, config
+        self._settings = local_settings(
+            method, task, static_model, gripper_model, objects, config_file, config
         )
+        self._core = _core.LocalEnv(self._settings)
         self.observation_space, self.action_space = local_spaces(self._core)
         self.method, self.task = method, task
         self._first_seed = checked_seed(seed)
@@ -81,7 +93,7 @@ class VapoLocalEnv(gym.Env):
     @property
     def config_toml(self) -> str:
         """The resolved settings as TOML (what ``vapo train-policy --config`` reads)."""
-        return self._core.config_toml()
+        return self._settings.config_toml()
 
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
@@ -109,9 +121,9 @@ class VapoLocalVectorEnv(ThreadedVectorEnv):
     """``num_envs`` local tasks of one config (the arguments of :class:`VapoLocalEnv`), each
     with its own models, stepped in parallel by ``threads`` Rust threads (default: one per
     env, at most the machine's cores) with the GIL released. Each thread runs its env's
-    models on one libtorch thread: building the vector env sets libtorch's intra-op thread
-    count, which is process-wide, to 1 (``torch.set_num_threads`` afterwards changes it for
-    the calling thread's torch work, not for the env threads).
+    models on one libtorch thread: building the vector env sets libtorch's default intra-op
+    thread count, which is process-wide, to 1, so threads that first run torch afterwards
+    start with 1 too (the calling thread keeps its count).
 
     Env i steps exactly as a :class:`VapoLocalEnv` of the same arguments would:
     ``reset(seed=s)`` starts env i from episode seed ``s + i``, and an env whose episode
@@ -136,17 +148,10 @@ class VapoLocalVectorEnv(ThreadedVectorEnv):
         config_file: str | None = None,
         **config: Any,
     ) -> None:
-        core = _core.LocalVecEnv(
-            checked_num_envs(num_envs),
-            method,
-            task,
-            checked_model(static_model),
-            gripper_model,
-            objects,
-            config_file,
-            config,
-            threads,
+        self._settings = local_settings(
+            method, task, static_model, gripper_model, objects, config_file, config
         )
+        core = _core.LocalVecEnv(checked_num_envs(num_envs), self._settings, threads)
         super().__init__(core, *local_spaces(core), seed)
         self.method, self.task = method, task
 
@@ -154,7 +159,7 @@ class VapoLocalVectorEnv(ThreadedVectorEnv):
     def config_toml(self) -> str:
         """The resolved settings of every env as TOML (what ``vapo train-policy --config``
         reads)."""
-        return self._core.config_toml()
+        return self._settings.config_toml()
 
 
 def local_rollout_digest(env: VapoLocalEnv, seed: int, actions: Any) -> dict:

@@ -100,6 +100,8 @@ def test_gymnasium_make_vec_uses_the_threaded_vector_env():
     assert isinstance(envs.unwrapped, vapo.VapoVectorEnv)
     obs, _ = envs.reset(seed=0)
     assert obs["rgb_gripper"].shape == (2, 64, 64, 3)
+    drawer = vapo.make_vec(2, "vapo/Drawer-v0")
+    assert isinstance(drawer, vapo.VapoVectorEnv) and drawer.task == "drawer"
 
 
 def test_a_step_before_reset_is_a_runtime_error_and_bad_seeds_value_errors():

@@ -1,13 +1,14 @@
-//! The local task VAPO and local-SAC learn, as one env: each reset detects a target with the
-//! static affordance model and runs the model-based approach to it; each step is one
-//! local-policy step with the observation vapo's own learner sees (gripper RGB, depth and, for
-//! VAPO, the gripper model's mask as 64 x 64 channels; the robot state) and the configured
-//! reward. It is `vapo_agent::policy_run::build_env`'s env, so its settings are those of
-//! `vapo train-policy --set`.
+//! The local task VAPO and local-SAC learn, as one env and as n envs in threads: each reset
+//! detects a target with the static affordance model and runs the model-based approach to it;
+//! each step is one local-policy step with the observation vapo's own learner sees (gripper
+//! RGB, depth and, for VAPO, the gripper model's mask as 64 x 64 channels; the robot state)
+//! and the configured reward. It is `vapo_agent::policy_run::build_env`'s env, so its
+//! settings are those of `vapo train-policy --set`.
 
 use crate::arrays::numpy_array;
-use crate::env::{action_values, load_with_kwargs, Exclusive};
+use crate::env::{action_values, load_with_kwargs, Exclusive, SeedStream};
 use crate::errors::IntoPyResult;
+use crate::vector::{vector_pymethods, InfoEntries, Member, Members};
 use numpy::PyReadonlyArrayDyn;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -16,90 +17,19 @@ use std::path::PathBuf;
 use vapo_affordance::model::DeviceChoice;
 use vapo_agent::policy_run::{build_env, Models, PolicyConfig};
 use vapo_agent::task::{Method, TrainingTask};
-use vapo_agent::{ActionSpec, Environment, Gripper, HybridAction, ObsSpec, Observation};
+use vapo_agent::{ActionSpec, EnvStep, Environment, Gripper, HybridAction, ObsSpec, Observation};
 use vapo_io::io::Sha256;
 use vapo_sim::env::TaskKind;
 
-/// The task, whether an episode is running, and its specs.
-pub struct Local {
-    task: TrainingTask,
-    obs_spec: ObsSpec,
-    action_spec: ActionSpec,
-    in_episode: bool,
+/// The settings and models of a local task, resolved once for every env built from them.
+#[pyclass(module = "vapo._core", name = "LocalSettings", frozen)]
+pub struct PyLocalSettings {
     config: PolicyConfig,
+    models: Models,
 }
-
-impl Local {
-    fn reset(&mut self, seed: u64) -> PyResult<Observation> {
-        let obs = self.task.reset(seed).py()?;
-        self.in_episode = true;
-        Ok(obs)
-    }
-
-    /// `values`: the continuous components in [-1, 1], then the gripper (> 0 open).
-    fn step(&mut self, values: &[f64]) -> PyResult<(Observation, f64, bool, bool, bool)> {
-        if !self.in_episode {
-            return Err(PyRuntimeError::new_err(
-                "step() before reset() or after the episode ended: call reset()",
-            ));
-        }
-        let n = self.action_spec.continuous + 1;
-        if values.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "bad action: expected {n} components ({} continuous, then the gripper), got {}",
-                self.action_spec.continuous,
-                values.len()
-            )));
-        }
-        let (continuous, gripper) = values.split_at(n - 1);
-        let action = HybridAction {
-            continuous: continuous.iter().map(|&v| v as f32).collect(),
-            gripper: Some(if gripper[0] > 0.0 {
-                Gripper::Open
-            } else {
-                Gripper::Close
-            }),
-        };
-        action
-            .check(&self.action_spec)
-            .map_err(|e| PyValueError::new_err(format!("bad action: {e}")))?;
-        let step = self.task.step(&action).py()?;
-        self.in_episode = !(step.terminated || step.truncated);
-        Ok((
-            step.obs,
-            f64::from(step.reward),
-            step.terminated,
-            step.truncated,
-            step.success,
-        ))
-    }
-}
-
-fn obs_dict<'py>(
-    py: Python<'py>,
-    spec: &ObsSpec,
-    obs: &Observation,
-) -> PyResult<Bound<'py, PyDict>> {
-    let out = PyDict::new(py);
-    let side = vapo_agent::obs::IMAGE_SIZE;
-    out.set_item(
-        "image",
-        numpy_array(py, &obs.images, &[spec.image_channels, side, side])?,
-    )?;
-    out.set_item("state", numpy_array(py, &obs.state, &[spec.state_dim])?)?;
-    Ok(out)
-}
-
-/// One local task; the GIL is held throughout (its models run libtorch on this thread).
-#[pyclass(module = "vapo._core", name = "LocalEnv", unsendable)]
-pub struct PyLocalEnv {
-    inner: Exclusive<Local>,
-}
-
-type LocalStep<'py> = (Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>);
 
 #[pymethods]
-impl PyLocalEnv {
+impl PyLocalSettings {
     /// `method` vapo or local-sac; `task` lift or drawer; the models are `vapo
     /// train-affordance` runs (the gripper model for VAPO only); `objects` the lift's object
     /// selection; then a TOML file and the overrides (keys of `vapo train-policy --set`).
@@ -147,46 +77,220 @@ impl PyLocalEnv {
                 Method::LocalSac => None,
             },
         };
-        let task = build_env(&config, &models).py()?;
+        Ok(Self { config, models })
+    }
+
+    /// The resolved settings as TOML (what `vapo train-policy --config` reads).
+    fn config_toml(&self) -> PyResult<String> {
+        toml::to_string(&self.config).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+}
+
+/// The task with its own models, its seed stream ([`SeedStream`]), whether an episode is
+/// running, and its specs. Its models are libtorch modules, `Send` but not `Sync`: each
+/// `Local` runs its own on whichever thread steps it.
+pub struct Local {
+    task: TrainingTask,
+    obs_spec: ObsSpec,
+    action_spec: ActionSpec,
+    in_episode: bool,
+    seeds: SeedStream,
+    episode_seed: u64,
+    /// The scenes whose approach failed before the last reset's episode started.
+    failed_starts: u32,
+}
+
+impl Local {
+    fn new(settings: &PyLocalSettings) -> PyResult<Self> {
+        let task = build_env(&settings.config, &settings.models).py()?;
         Ok(Self {
-            inner: Exclusive::new(Local {
-                obs_spec: task.obs_spec(),
-                action_spec: task.action_spec(),
-                task,
-                in_episode: false,
-                config,
+            obs_spec: task.obs_spec(),
+            action_spec: task.action_spec(),
+            task,
+            in_episode: false,
+            seeds: SeedStream::default(),
+            episode_seed: 0,
+            failed_starts: 0,
+        })
+    }
+
+    /// `values`: the continuous components in [-1, 1], then the gripper (> 0 open).
+    fn action(&self, values: &[f64]) -> PyResult<HybridAction> {
+        let n = self.action_spec.continuous + 1;
+        if values.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "bad action: expected {n} components ({} continuous, then the gripper), got {}",
+                self.action_spec.continuous,
+                values.len()
+            )));
+        }
+        let (continuous, gripper) = values.split_at(n - 1);
+        let action = HybridAction {
+            continuous: continuous.iter().map(|&v| v as f32).collect(),
+            gripper: Some(if gripper[0] > 0.0 {
+                Gripper::Open
+            } else {
+                Gripper::Close
             }),
+        };
+        action
+            .check(&self.action_spec)
+            .map_err(|e| PyValueError::new_err(format!("bad action: {e}")))?;
+        Ok(action)
+    }
+
+    /// An episode as vapo's training loop starts one from the episode seed (`seed`, else the
+    /// stream's next).
+    fn reset(&mut self, seed: Option<u64>) -> PyResult<Observation> {
+        self.episode_seed = self.seeds.next(seed);
+        let obs = self.task.reset(self.episode_seed).py()?;
+        self.failed_starts = self.task.take_failed_starts();
+        self.in_episode = true;
+        Ok(obs)
+    }
+
+    fn step(&mut self, action: &HybridAction) -> PyResult<EnvStep> {
+        if !self.in_episode {
+            return Err(PyRuntimeError::new_err(
+                "step() before reset() or after the episode ended: call reset()",
+            ));
+        }
+        let step = self.task.step(action).py()?;
+        self.in_episode = !(step.terminated || step.truncated);
+        Ok(step)
+    }
+}
+
+impl Member for Local {
+    type Action = HybridAction;
+    type Obs = Observation;
+    type Step = EnvStep;
+    const STEP_FLAGS: InfoEntries<EnvStep, bool> =
+        &[("success", |s| s.success), ("is_success", |s| s.success)];
+    const RESET_INFO: InfoEntries<Self, i64> = &[
+        ("episode_seed", |e| e.episode_seed as i64),
+        ("failed_starts", |e| i64::from(e.failed_starts)),
+    ];
+
+    /// One libtorch thread per env thread, so n envs keep to n cores. The count is
+    /// libtorch's process-wide default: threads that first run torch later start with it,
+    /// threads that already ran torch keep theirs.
+    fn thread_start() {
+        tch::set_num_threads(1);
+    }
+
+    fn action(&self, values: &[f64]) -> PyResult<HybridAction> {
+        Local::action(self, values)
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> PyResult<Observation> {
+        Local::reset(self, seed)
+    }
+
+    fn step(&mut self, action: &HybridAction) -> PyResult<EnvStep> {
+        Local::step(self, action)
+    }
+
+    fn done(&self) -> bool {
+        !self.in_episode
+    }
+
+    fn summary(step: &EnvStep) -> (&Observation, f64, bool, bool) {
+        (
+            &step.obs,
+            f64::from(step.reward),
+            step.terminated,
+            step.truncated,
+        )
+    }
+
+    fn batch_obs<'py>(
+        &self,
+        py: Python<'py>,
+        obs: &[&Observation],
+    ) -> PyResult<Bound<'py, PyDict>> {
+        obs_dict(py, &self.obs_spec, obs, true)
+    }
+}
+
+/// `{"image": (C, 64, 64) uint8, "state": (D,) float32}` of `obs[0]`, or of every one of
+/// `obs` stacked along a first axis (`stacked`).
+fn obs_dict<'py>(
+    py: Python<'py>,
+    spec: &ObsSpec,
+    obs: &[&Observation],
+    stacked: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let side = vapo_agent::obs::IMAGE_SIZE;
+    let batch: &[usize] = if stacked { &[obs.len()] } else { &[] };
+    let images: Vec<u8> = obs.iter().flat_map(|o| o.images.iter().copied()).collect();
+    let state: Vec<f32> = obs.iter().flat_map(|o| o.state.iter().copied()).collect();
+    out.set_item(
+        "image",
+        numpy_array(
+            py,
+            &images,
+            &[batch, &[spec.image_channels, side, side]].concat(),
+        )?,
+    )?;
+    out.set_item(
+        "state",
+        numpy_array(py, &state, &[batch, &[spec.state_dim]].concat())?,
+    )?;
+    Ok(out)
+}
+
+/// Image channels, state and action sizes of `local`.
+fn local_spaces<'py>(py: Python<'py>, local: &Local) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("image_channels", local.obs_spec.image_channels)?;
+    out.set_item("image_size", vapo_agent::obs::IMAGE_SIZE)?;
+    out.set_item("state_dim", local.obs_spec.state_dim)?;
+    out.set_item("action_dim", local.action_spec.continuous + 1)?;
+    Ok(out)
+}
+
+/// One local task; its resets and steps release the GIL.
+#[pyclass(module = "vapo._core", name = "LocalEnv")]
+pub struct PyLocalEnv {
+    inner: Exclusive<Local>,
+}
+
+type LocalStep<'py> = (Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>);
+
+#[pymethods]
+impl PyLocalEnv {
+    /// One env of `settings`, with its own models.
+    #[new]
+    fn new(py: Python<'_>, settings: &Bound<'_, PyLocalSettings>) -> PyResult<Self> {
+        let settings = settings.get();
+        let local = py.detach(|| Local::new(settings))?;
+        Ok(Self {
+            inner: Exclusive::new(local),
         })
     }
 
     /// Image channels, state and action sizes.
     fn spaces<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let local = self.inner.get();
-        let out = PyDict::new(py);
-        out.set_item("image_channels", local.obs_spec.image_channels)?;
-        out.set_item("image_size", vapo_agent::obs::IMAGE_SIZE)?;
-        out.set_item("state_dim", local.obs_spec.state_dim)?;
-        out.set_item("action_dim", local.action_spec.continuous + 1)?;
-        Ok(out)
+        local_spaces(py, self.inner.get())
     }
 
-    /// The resolved settings as TOML (what `vapo train-policy --config` reads).
-    fn config_toml(&mut self) -> PyResult<String> {
-        toml::to_string(&self.inner.get().config).map_err(|e| PyValueError::new_err(e.to_string()))
-    }
-
-    /// An episode from `seed` as vapo's training loop starts one: scenes drawn from it until
-    /// an approach succeeds; `info["failed_starts"]` counts the failed ones.
+    /// An episode from `seed` (else the seed stream's next) as vapo's training loop starts
+    /// one: scenes drawn from it until an approach succeeds; `info["failed_starts"]` counts
+    /// the failed ones, `info["episode_seed"]` is the seed.
+    #[pyo3(signature = (seed=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seed: u64,
+        seed: Option<u64>,
     ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
         let local = self.inner.get();
-        let obs = local.reset(seed)?;
+        let obs = py.detach(|| local.reset(seed))?;
         let info = PyDict::new(py);
-        info.set_item("failed_starts", local.task.take_failed_starts())?;
-        Ok((obs_dict(py, &local.obs_spec, &obs)?, info))
+        info.set_item("episode_seed", local.episode_seed)?;
+        info.set_item("failed_starts", local.failed_starts)?;
+        Ok((obs_dict(py, &local.obs_spec, &[&obs], false)?, info))
     }
 
     fn step<'py>(
@@ -194,17 +298,17 @@ impl PyLocalEnv {
         py: Python<'py>,
         action: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<LocalStep<'py>> {
-        let values = action_values(&action)?;
         let local = self.inner.get();
-        let (obs, reward, terminated, truncated, success) = local.step(&values)?;
+        let action = local.action(&action_values(&action)?)?;
+        let step = py.detach(|| local.step(&action))?;
         let info = PyDict::new(py);
-        info.set_item("success", success)?;
-        info.set_item("is_success", success)?;
+        info.set_item("success", step.success)?;
+        info.set_item("is_success", step.success)?;
         Ok((
-            obs_dict(py, &local.obs_spec, &obs)?,
-            reward,
-            terminated,
-            truncated,
+            obs_dict(py, &local.obs_spec, &[&step.obs], false)?,
+            f64::from(step.reward),
+            step.terminated,
+            step.truncated,
             info,
         ))
     }
@@ -229,18 +333,49 @@ impl PyLocalEnv {
                 .iter()
                 .for_each(|v| hasher.update(&v.to_le_bytes()));
         };
-        hash_obs(&mut hasher, &local.reset(seed)?);
+        hash_obs(&mut hasher, &local.reset(Some(seed))?);
         let mut steps = 0;
         for row in rows.outer_iter() {
             let values: Vec<f64> = row.iter().copied().collect();
-            let (obs, reward, terminated, truncated, _) = local.step(&values)?;
-            hash_obs(&mut hasher, &obs);
-            hasher.update(&reward.to_le_bytes());
+            let step = local.step(&local.action(&values)?)?;
+            hash_obs(&mut hasher, &step.obs);
+            hasher.update(&f64::from(step.reward).to_le_bytes());
             steps += 1;
-            if terminated || truncated {
+            if step.terminated || step.truncated {
                 break;
             }
         }
         Ok((hasher.finish(), steps))
     }
+}
+
+/// n local tasks, each with its own models, stepped in parallel threads with the GIL released
+/// (`vector::Members`).
+#[pyclass(module = "vapo._core", name = "LocalVecEnv")]
+pub struct PyLocalVecEnv {
+    members: Members<Local>,
+}
+
+vector_pymethods! {
+impl PyLocalVecEnv {
+    /// `n` envs of `settings`, each with its own models; `threads`: worker threads (default:
+    /// one per env, at most the machine's cores), each running libtorch on one thread.
+    #[new]
+    #[pyo3(signature = (n, settings, threads=None))]
+    fn new(
+        py: Python<'_>,
+        n: usize,
+        settings: &Bound<'_, PyLocalSettings>,
+        threads: Option<usize>,
+    ) -> PyResult<Self> {
+        let settings = settings.get();
+        let members = Members::new(py, n, threads, || Local::new(settings))?;
+        Ok(Self { members })
+    }
+
+    /// Image channels, state and action sizes of one env.
+    fn spaces<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        local_spaces(py, &self.members.envs()[0])
+    }
+}
 }

@@ -3,7 +3,7 @@
 vapo's learner on its real task.
 
     python crates/vapo-py/examples/sb3_vapo.py --env vapo/VapoLift-v0 --steps 12000 --seed 0 \\
-        --out runs/sb3-vapo-s0.csv
+        --out runs/sb3-vapo-s0
 
 The features extractor is vapo's CPU encoder (conv 8x8/4 16, 4x4/2 32, 3x3/1 64, spatial
 softmax, linear to 16) over the image channels, concatenated with the state. What differs from
@@ -12,8 +12,11 @@ gripper as a fifth continuous component (> 0 open) instead of a two-way head, se
 encoders for actor and critic (SB3's default ``share_features_extractor=False`` for SAC), no
 random shift. Kept: batch 64, buffer 1e5, Adam 3e-4, gamma 0.99, tau 0.005, 1000 random
 steps, an update every second step, initial temperature 0.01, target entropy -5, the preset's
-reward. Writes one CSV row per training episode (env step at its end, success) and the wall
-time per step, which vapo's ``metrics.csv`` (``step``, ``success``) can be set beside.
+reward. Evaluates as vapo's run of the same seed does (``eval_every_steps`` 2 000, the env's
+periodic evaluation: 2 episodes per seen object, on that run's scenes through
+``vapo.periodic_eval_seed``), so its ``evals.csv`` pairs with a vapo run's ``evals.json``;
+writes the training episodes (``episodes.csv``: env step at each end, success) and the wall
+time per training step, evaluations excluded (``summary.json``).
 """
 
 from __future__ import annotations
@@ -66,16 +69,39 @@ class VapoEncoder(BaseFeaturesExtractor):
 
 
 class Episodes(BaseCallback):
-    """Each finished training episode's end step and success."""
+    """Each finished training episode's end step and success, and vapo's periodic evaluation:
+    at step 0 and after the first episode to end at or past each multiple of ``every`` steps,
+    the deterministic policy on ``eval_env`` (a second env: SB3's own has its next episode
+    running) on the scenes of vapo's evaluation ``index`` of a run seeded ``seed``."""
 
-    def __init__(self):
+    def __init__(self, eval_env: gym.Env, seed: int, every: int):
         super().__init__()
+        self.eval_env, self.seed, self.every = eval_env, seed, every
         self.rows: list[tuple[int, int]] = []
+        self.evals: list[dict] = []
+        self.eval_s = 0.0
+
+    def evaluate(self) -> None:
+        start = time.perf_counter()
+        index = len(self.evals)
+        report = self.eval_env.unwrapped.evaluate(
+            lambda obs: self.model.predict(obs, deterministic=True)[0],
+            seed=vapo.periodic_eval_seed(self.seed, index),
+        )
+        self.evals.append({"step": self.num_timesteps, "episodes": report["episodes"],
+                           "successes": report["successes"],
+                           "success_rate": report["success_rate"]})
+        self.eval_s += time.perf_counter() - start
+
+    def _on_training_start(self) -> None:
+        self.evaluate()
 
     def _on_step(self) -> bool:
         for done, info in zip(self.locals["dones"], self.locals["infos"]):
             if done:
                 self.rows.append((self.num_timesteps, int(bool(info.get("is_success", False)))))
+                if self.num_timesteps >= self.every * len(self.evals):
+                    self.evaluate()
         return True
 
 
@@ -84,10 +110,15 @@ def main():
     parser.add_argument("--env", default="vapo/VapoLift-v0")
     parser.add_argument("--steps", type=int, default=12_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-every", type=int, default=2_000,
+                        help="env steps between periodic evaluations (vapo's eval_every_steps)")
     parser.add_argument("--static-model", default=str(PRETRAINED / "static_model"))
     parser.add_argument("--gripper-model", default=str(PRETRAINED / "gripper_model"))
-    parser.add_argument("--out", required=True, help="CSV of (step, success) per training episode")
+    parser.add_argument("--out", required=True,
+                        help="a new folder: episodes.csv, evals.csv, summary.json")
     args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=False)
     torch.set_num_threads(1)
     kwargs = {"static_model": args.static_model}
     if "Vapo" in args.env:
@@ -113,20 +144,27 @@ def main():
         seed=args.seed,
         device="cpu",
     )
-    episodes = Episodes()
+    episodes = Episodes(gym.make(args.env, **kwargs), args.seed, args.eval_every)
     start = time.perf_counter()
     model.learn(total_timesteps=args.steps, callback=episodes)
-    wall = time.perf_counter() - start
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as f:
+    # SB3 stops at the budget mid-episode; vapo's run evaluates once more at its end.
+    if episodes.evals[-1]["step"] < args.steps:
+        episodes.evaluate()
+    wall = time.perf_counter() - start - episodes.eval_s
+    with (out / "episodes.csv").open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["step", "success"])
         writer.writerows(episodes.rows)
-    print(json.dumps({"env": args.env, "seed": args.seed, "steps": args.steps,
-                      "episodes": len(episodes.rows), "wall_s": wall,
-                      "ms_per_step": 1000 * wall / args.steps,
-                      "successes": sum(s for _, s in episodes.rows), "out": str(out)}))
+    with (out / "evals.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, ["step", "episodes", "successes", "success_rate"])
+        writer.writeheader()
+        writer.writerows(episodes.evals)
+    summary = {"env": args.env, "seed": args.seed, "steps": args.steps,
+               "episodes": len(episodes.rows), "train_wall_s": wall, "eval_wall_s": episodes.eval_s,
+               "ms_per_step": 1000 * wall / args.steps,
+               "final_success_rate": episodes.evals[-1]["success_rate"]}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary))
 
 
 if __name__ == "__main__":

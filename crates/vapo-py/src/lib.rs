@@ -24,6 +24,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<local::PyLocalVecEnv>()?;
     m.add_function(wrap_pyfunction!(env::env_config, m)?)?;
     m.add_function(wrap_pyfunction!(env::bench_rust, m)?)?;
+    m.add_function(wrap_pyfunction!(local::periodic_eval_seed, m)?)?;
     m.add_function(wrap_pyfunction!(data::read_episode, m)?)?;
     m.add_function(wrap_pyfunction!(data::read_labels, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

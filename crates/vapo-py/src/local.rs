@@ -15,10 +15,14 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use vapo_affordance::model::DeviceChoice;
-use vapo_agent::policy_run::{build_env, Models, PolicyConfig};
-use vapo_agent::task::{Method, TrainingTask};
-use vapo_agent::{ActionSpec, EnvStep, Environment, Gripper, HybridAction, ObsSpec, Observation};
+use vapo_agent::eval::LocalPolicy;
+use vapo_agent::policy_run::{build_env, evaluate_in, EvalScenes, Models, PolicyConfig};
+use vapo_agent::task::{env_action, LocalObs, LocalTask, Method, TrainingTask};
+use vapo_agent::{
+    ActionSpec, AgentError, EnvStep, Environment, Gripper, HybridAction, ObsSpec, Observation,
+};
 use vapo_io::io::Sha256;
+use vapo_sim::control::Action;
 use vapo_sim::env::TaskKind;
 
 /// The settings and models of a local task, resolved once for every env built from them.
@@ -98,6 +102,10 @@ pub struct Local {
     episode_seed: u64,
     /// The scenes whose approach failed before the last reset's episode started.
     failed_starts: u32,
+    /// The lift's object selection and the periodic evaluation's episodes (per object for the
+    /// lift), the defaults of [`PyLocalEnv::evaluate`].
+    objects: String,
+    eval_episodes: usize,
 }
 
 impl Local {
@@ -111,32 +119,13 @@ impl Local {
             seeds: SeedStream::default(),
             episode_seed: 0,
             failed_starts: 0,
+            objects: settings.config.lift_objects().to_string(),
+            eval_episodes: settings.config.eval_episodes_per_object,
         })
     }
 
-    /// `values`: the continuous components in [-1, 1], then the gripper (> 0 open).
     fn action(&self, values: &[f64]) -> PyResult<HybridAction> {
-        let n = self.action_spec.continuous + 1;
-        if values.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "bad action: expected {n} components ({} continuous, then the gripper), got {}",
-                self.action_spec.continuous,
-                values.len()
-            )));
-        }
-        let (continuous, gripper) = values.split_at(n - 1);
-        let action = HybridAction {
-            continuous: continuous.iter().map(|&v| v as f32).collect(),
-            gripper: Some(if gripper[0] > 0.0 {
-                Gripper::Open
-            } else {
-                Gripper::Close
-            }),
-        };
-        action
-            .check(&self.action_spec)
-            .map_err(|e| PyValueError::new_err(format!("bad action: {e}")))?;
-        Ok(action)
+        checked_action(&self.action_spec, values)
     }
 
     /// An episode as vapo's training loop starts one from the episode seed (`seed`, else the
@@ -159,6 +148,32 @@ impl Local {
         self.in_episode = !(step.terminated || step.truncated);
         Ok(step)
     }
+}
+
+/// The hybrid action of `values`: the continuous components in [-1, 1], then the gripper
+/// (> 0 open).
+fn checked_action(action_spec: &ActionSpec, values: &[f64]) -> PyResult<HybridAction> {
+    let n = action_spec.continuous + 1;
+    if values.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "bad action: expected {n} components ({} continuous, then the gripper), got {}",
+            action_spec.continuous,
+            values.len()
+        )));
+    }
+    let (continuous, gripper) = values.split_at(n - 1);
+    let action = HybridAction {
+        continuous: continuous.iter().map(|&v| v as f32).collect(),
+        gripper: Some(if gripper[0] > 0.0 {
+            Gripper::Open
+        } else {
+            Gripper::Close
+        }),
+    };
+    action
+        .check(&action_spec)
+        .map_err(|e| PyValueError::new_err(format!("bad action: {e}")))?;
+    Ok(action)
 }
 
 impl Member for Local {
@@ -210,6 +225,48 @@ impl Member for Local {
         obs: &[&Observation],
     ) -> PyResult<Bound<'py, PyDict>> {
         obs_dict(py, &self.obs_spec, obs, true)
+    }
+}
+
+/// The scene seed of periodic evaluation `index` (0, 1, ...) of a vapo run seeded `run_seed`:
+/// another learner evaluated with it sees that run's evaluation scenes.
+#[pyfunction]
+pub fn periodic_eval_seed(run_seed: u64, index: u64) -> u64 {
+    vapo_agent::policy_run::periodic_eval_seed(run_seed, index)
+}
+
+/// A Python callable as the policy of vapo's evaluation: the observation dict in, the action
+/// array (continuous components, then the gripper) out. The first error it raises stops the
+/// evaluation and is re-raised as it was.
+struct CallablePolicy<'a, 'py> {
+    py: Python<'py>,
+    predict: &'a Bound<'py, PyAny>,
+    local_spec: (ObsSpec, ActionSpec),
+    raised: Option<PyErr>,
+}
+
+impl CallablePolicy<'_, '_> {
+    fn action(&self, obs: &LocalObs) -> PyResult<HybridAction> {
+        let (obs_spec, action_spec) = &self.local_spec;
+        let observation = obs.to_observation().py()?;
+        let dict = obs_dict(self.py, obs_spec, &[&observation], false)?;
+        let out = self.predict.call1((dict,))?;
+        let values: PyReadonlyArrayDyn<'_, f64> = out.extract().map_err(|_| {
+            PyValueError::new_err("the policy must return a float64 array (the action)")
+        })?;
+        checked_action(action_spec, &action_values(&values)?)
+    }
+}
+
+impl LocalPolicy for CallablePolicy<'_, '_> {
+    fn act(&mut self, task: &LocalTask, obs: &LocalObs) -> Result<Action, AgentError> {
+        match self.action(obs) {
+            Ok(action) => env_action(&action, task.action_mode()),
+            Err(error) => {
+                self.raised = Some(error);
+                Err(AgentError::Shape("the Python policy raised".into()))
+            }
+        }
     }
 }
 
@@ -310,6 +367,46 @@ impl PyLocalEnv {
             step.terminated,
             step.truncated,
             info,
+        ))
+    }
+
+    /// vapo's deterministic evaluation protocol on this env's task with `predict` (the
+    /// observation dict in, a float64 action array out) as the policy: the lift of every object
+    /// of `objects` (default: the env's selection) `episodes` times each, or `episodes` drawer
+    /// scenes (default: the periodic evaluation's count), from `seed`. Returns the report and
+    /// one record per episode as JSON text (the fields of `vapo eval --json` and
+    /// `--episodes-csv`). Ends the running episode, if any.
+    #[pyo3(signature = (predict, seed, objects=None, episodes=None))]
+    fn evaluate(
+        &mut self,
+        py: Python<'_>,
+        predict: &Bound<'_, PyAny>,
+        seed: u64,
+        objects: Option<String>,
+        episodes: Option<usize>,
+    ) -> PyResult<(String, String)> {
+        let local = self.inner.get();
+        local.in_episode = false;
+        let objects = objects.unwrap_or_else(|| local.objects.clone());
+        let episodes = episodes.unwrap_or(local.eval_episodes);
+        let scenes = EvalScenes::of_task(local.task.task.kind(), &objects, episodes, episodes);
+        let mut policy = CallablePolicy {
+            py,
+            predict,
+            local_spec: (local.obs_spec, local.action_spec),
+            raised: None,
+        };
+        let mut records = Vec::new();
+        let report = evaluate_in(&mut local.task, scenes, seed, &mut policy, &mut |e| {
+            records.push(e.clone())
+        });
+        if let Some(error) = policy.raised {
+            return Err(error);
+        }
+        let json = |e: serde_json::Error| PyRuntimeError::new_err(e.to_string());
+        Ok((
+            serde_json::to_string(&report.py()?).map_err(json)?,
+            serde_json::to_string(&records).map_err(json)?,
         ))
     }
 

@@ -78,3 +78,62 @@ def test_bad_use_is_refused():
         env.step(np.zeros(5, dtype=complex))
     with pytest.raises(ValueError, match="seed must be"):
         env.reset(seed=-1)
+
+
+def test_evaluate_runs_vapo_s_protocol_with_a_python_policy_repeatably():
+    env = gym.make(
+        "vapo/VapoLift-v0", **MODELS, **{"task.max_policy_steps": 6}
+    ).unwrapped
+    seen = []
+
+    def policy(obs):
+        assert obs["image"].shape == (5, 64, 64) and obs["image"].dtype == np.uint8
+        assert obs["state"].shape == (7,) and obs["state"].dtype == np.float32
+        seen.append(obs["state"].copy())
+        # Down for three steps, then close (the pickup action lifts and ends the episode).
+        return [0.0, 0.0, -1.0, 0.0, 1.0 if len(seen) % 4 else -1.0]
+
+    run = lambda seed: env.evaluate(policy, seed=seed, objects="hammer_1,marker", episodes=2)
+    report = run(5)
+    assert report["episodes"] == 4
+    assert [r["name"] for r in report["per_object"]] == ["hammer_1", "marker"]
+    records = report["episode_records"]
+    assert [r["target"] for r in records] == ["hammer_1"] * 2 + ["marker"] * 2
+    assert [r["done"] for r in records] == [1, 2, 3, 4]
+    ends = [r["end"] for r in records]
+    assert ends.count("success") == report["successes"]
+    assert ends.count("no-approach") == report["approach_failures"]
+    # The policy acted once a step of every episode that had a policy.
+    assert len(seen) == sum(r["steps"] for r in records)
+    assert run(5) == report
+    other = run(6)
+    assert [r["scene_seed"] for r in other["episode_records"]] != [
+        r["scene_seed"] for r in records
+    ]
+    # By default each object gets the periodic evaluation's count (the preset's 2).
+    default = env.evaluate(policy, seed=5, objects="marker")
+    assert default["episodes"] == 2
+    assert vapo.periodic_eval_seed(0, 0) != vapo.periodic_eval_seed(0, 1)
+    assert vapo.periodic_eval_seed(3, 2) == vapo.periodic_eval_seed(3, 2)
+
+
+def test_evaluate_refuses_a_bad_action_and_passes_on_what_the_policy_raises():
+    env = vapo.VapoLocalEnv("local-sac", "lift", objects="marker", **MODELS)
+    with pytest.raises(ValueError, match="expected 5 components"):
+        env.evaluate(lambda obs: [0.0, 1.0], seed=0, episodes=1)
+
+    class Stop(Exception):
+        pass
+
+    def raising(obs):
+        raise Stop("from the policy")
+
+    with pytest.raises(Stop, match="from the policy"):
+        env.evaluate(raising, seed=0, episodes=1)
+    with pytest.raises(ValueError, match="seed"):
+        env.evaluate(lambda obs: [0.0] * 5, seed=None, episodes=1)
+    with pytest.raises(ValueError, match="episodes"):
+        env.evaluate(lambda obs: [0.0] * 5, seed=0, episodes=0)
+    # The env steps on afterwards.
+    env.reset(seed=1)
+    env.step(np.zeros(5))

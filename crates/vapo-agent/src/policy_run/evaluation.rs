@@ -41,8 +41,9 @@ impl<'a> EvalScenes<'a> {
     }
 }
 
-/// `policy` on `scenes` of `env`.
-pub(crate) fn evaluate_in(
+/// `policy` on `scenes` of `env` (its deterministic evaluation protocol: [`evaluate`] or
+/// [`evaluate_drawer`]); `on_episode` is called after each episode.
+pub fn evaluate_in(
     env: &mut TrainingTask,
     scenes: EvalScenes<'_>,
     seed: u64,

@@ -43,6 +43,13 @@ use crate::AgentError;
 
 /// The seed stream of the periodic evaluations.
 const EVAL_STREAM: u64 = 5;
+
+/// The scene seed of periodic evaluation `index` (0, 1, ...) of a run seeded `run_seed`, on a
+/// stream its training resets never draw from; another learner evaluated with it sees the
+/// run's evaluation scenes.
+pub fn periodic_eval_seed(run_seed: u64, index: u64) -> u64 {
+    reset_seed(run_seed, EVAL_STREAM, index)
+}
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 const RUN_FILE: &str = "run.json";
 const EVALS_FILE: &str = "evals.json";
@@ -58,8 +65,7 @@ mod training_env;
 
 pub use config::{task_name, Models, PolicyConfig};
 pub use curves::write_success_curves;
-pub(crate) use evaluation::evaluate_in;
-pub use evaluation::{evaluate_scripted, EvalScenes};
+pub use evaluation::{evaluate_in, evaluate_scripted, EvalScenes};
 use records::*;
 pub(crate) use records::{changed_model, model_checksums};
 pub use records::{read_curve, record_files, recorded_setup, EvalPoint, RunCurve};
@@ -324,7 +330,7 @@ impl PolicyRun {
 
     fn evaluate_now(&mut self) -> Result<(), AgentError> {
         let index = self.evals.len() as u64;
-        let seed = reset_seed(self.file.config.seed, EVAL_STREAM, index);
+        let seed = periodic_eval_seed(self.file.config.seed, index);
         let episodes = self.file.config.eval_episodes_per_object;
         let selection = self.file.config.lift_objects().to_string();
         let scenes = EvalScenes::of_task(self.file.config.env.task, &selection, episodes, episodes);

@@ -19,7 +19,7 @@ import gymnasium as _gym
 from . import _core
 from .data import AffordanceDetector, read_episode, read_labels
 from .env import VapoEnv, env_config, make, rollout_digest
-from .local import VapoLocalEnv, VapoLocalVectorEnv, local_rollout_digest
+from .local import VapoLocalEnv, VapoLocalVectorEnv, local_rollout_digest, periodic_eval_seed
 from .vector import VapoVectorEnv, make_vec
 
 __version__ = _core.__version__
@@ -33,6 +33,7 @@ __all__ = [
     "env_config",
     "make",
     "make_vec",
+    "periodic_eval_seed",
     "read_episode",
     "local_rollout_digest",
     "read_labels",

@@ -5,7 +5,8 @@ a step is one local-policy step. ``VapoLocalVectorEnv`` steps n of them in Rust 
 from __future__ import annotations
 
 import hashlib
-from typing import Any, Sequence
+import json
+from typing import Any, Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -115,6 +116,48 @@ class VapoLocalEnv(gym.Env):
         """One local-policy step of ``action`` in [-1, 1]: ``(obs, reward, terminated,
         truncated, info)``."""
         return self._core.step(real_actions(action))
+
+    def evaluate(
+        self,
+        policy: Callable[[dict[str, np.ndarray]], Any],
+        *,
+        seed: int,
+        objects: str | None = None,
+        episodes: int | None = None,
+    ) -> dict[str, Any]:
+        """vapo's deterministic evaluation protocol with ``policy`` acting: a callable from one
+        observation dict to one action, e.g. ``lambda obs: model.predict(obs,
+        deterministic=True)[0]`` for Stable-Baselines3. The lift: every object of
+        ``objects`` (default: this env's selection) is the target in turn, ``episodes`` times
+        each in a scene of its own, approaching the static camera's centre nearest to it; the
+        drawer: ``episodes`` scenes, approaching the most robust centre (default: the periodic
+        evaluation's count, ``eval_episodes_per_object``). The scenes come from ``seed``
+        alone, so two learners evaluated with one seed see the same scenes;
+        :func:`periodic_eval_seed` gives those of a vapo run's periodic evaluations.
+
+        Returns ``vapo eval --json``'s report (``episodes``, ``successes``,
+        ``success_rate``, ``approach_failures``, ``objects_lifted``, ``per_object``) with
+        ``"episode_records"``: one dict per episode (the columns of ``vapo eval
+        --episodes-csv``). Ends the running episode, if any; an exception ``policy`` raises
+        stops the evaluation and propagates."""
+
+        def predict(obs: dict[str, np.ndarray]) -> np.ndarray:
+            return np.asarray(policy(obs), dtype=np.float64).reshape(-1)
+
+        if episodes is not None and (not isinstance(episodes, int) or episodes < 1):
+            raise ValueError(f"episodes must be a positive int, got {episodes!r}")
+        scene_seed = checked_seed(seed)
+        if scene_seed is None:
+            raise ValueError("seed is required: the evaluation's scenes come from it")
+        report, records = self._core.evaluate(predict, scene_seed, objects, episodes)
+        return {**json.loads(report), "episode_records": json.loads(records)}
+
+
+def periodic_eval_seed(run_seed: int, index: int) -> int:
+    """The scene seed of periodic evaluation ``index`` (0, 1, ...) of a vapo run seeded
+    ``run_seed`` (``vapo train-policy --seed``), for :meth:`VapoLocalEnv.evaluate`: another
+    learner evaluated with it sees that run's evaluation scenes."""
+    return _core.periodic_eval_seed(checked_seed(run_seed), int(index))
 
 
 class VapoLocalVectorEnv(ThreadedVectorEnv):

@@ -171,7 +171,7 @@ fn checked_action(action_spec: &ActionSpec, values: &[f64]) -> PyResult<HybridAc
         }),
     };
     action
-        .check(&action_spec)
+        .check(action_spec)
         .map_err(|e| PyValueError::new_err(format!("bad action: {e}")))?;
     Ok(action)
 }

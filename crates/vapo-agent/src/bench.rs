@@ -19,7 +19,8 @@ use crate::obs::{ActionSpec, Gripper, HybridAction, ObsSpec, Observation};
 use crate::policy_run::{build_task, PolicyConfig};
 use crate::run::Trainer;
 use crate::sac::{Sac, SacConfig, UpdatePart};
-use crate::task::{Method, TargetSource};
+use crate::targets::GroundTruthTargets;
+use crate::task::Method;
 use crate::AgentError;
 use vapo_sim::control::Action;
 use vapo_sim::env::{Cameras, Env};
@@ -156,30 +157,32 @@ pub struct AgentStepTiming {
 }
 
 /// Times `steps` steps of `method`'s training loop under `config` (its batch, layout and
-/// gradient steps) on the default lift scenes, with untrained affordance models of the
-/// default architecture: their cost is a trained model's, but their centres are noise, so
-/// episodes start from the objects' true grasp regions (the ground-truth ablation; the
-/// timing does not depend on where the target is).
+/// gradient steps) on the default lift scenes, VAPO's with an untrained gripper-camera
+/// affordance model of the default architecture (its cost is a trained model's). Episodes
+/// start from the objects' true grasp regions ([`GroundTruthTargets`]): an untrained static
+/// model's centres are noise, and a step's timing does not depend on where the target is.
 pub fn bench_agent_step(
     config: &SacConfig,
     method: Method,
     steps: u64,
 ) -> Result<AgentStepTiming, AgentError> {
-    let detector = |camera: Camera| -> Result<AffordanceDetector, AgentError> {
-        let model = AffordanceModel::new(ModelConfig::for_camera(camera), Device::Cpu, 0)
-            .map_err(AgentError::env)?;
-        AffordanceDetector::new(model, HoughConfig::for_camera(camera)).map_err(AgentError::env)
-    };
-    let mut policy = PolicyConfig {
+    let policy = PolicyConfig {
         method,
         ..PolicyConfig::default()
     };
-    policy.task.target_source = TargetSource::GroundTruthAblation;
     let gripper = match method {
-        Method::Vapo => Some(detector(Camera::Gripper)?),
+        Method::Vapo => {
+            let camera = Camera::Gripper;
+            let model = AffordanceModel::new(ModelConfig::for_camera(camera), Device::Cpu, 0)
+                .map_err(AgentError::env)?;
+            Some(
+                AffordanceDetector::new(model, HoughConfig::for_camera(camera))
+                    .map_err(AgentError::env)?,
+            )
+        }
         Method::LocalSac => None,
     };
-    let task = build_task(&policy, detector(Camera::Static)?, gripper)?;
+    let task = build_task(&policy, Box::new(GroundTruthTargets), gripper)?;
     let mut env = TimedResets {
         inner: task,
         resets: 0,

@@ -139,7 +139,6 @@ fn check_comparable(curves: &[(PathBuf, RunCurve)]) -> Result<(), AgentError> {
                 "{} evaluation episodes per object",
                 c.eval_episodes_per_object
             ),
-            format!("target source {:?}", c.target_source),
         ]
     };
     let expected = describe(first);
@@ -266,7 +265,6 @@ fn plot_curves(path: &Path, task: TaskKind, groups: &[Group<'_>]) -> Result<(), 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::task::TargetSource;
 
     fn run(method: Method, seed: u64, rates: &[f64]) -> (PathBuf, RunCurve) {
         let evals: Vec<EvalPoint> = rates
@@ -286,7 +284,6 @@ mod tests {
             eval_every_steps: 1000,
             objects: Some("seen".into()),
             eval_episodes_per_object: 1,
-            target_source: TargetSource::Affordance,
             settings: [("method".to_string(), format!("{method:?}"))].into(),
             steps: 1000 * rates.len() as u64,
             evals,
@@ -404,21 +401,18 @@ mod tests {
     }
 
     #[test]
-    fn runs_of_other_objects_episodes_or_target_source_or_untrained_are_not_pooled() {
+    fn runs_of_other_objects_or_episodes_or_untrained_are_not_pooled() {
         let base = || run(Method::Vapo, 0, &[0.0, 0.5]);
         assert!(check_comparable(&[base(), run(Method::LocalSac, 1, &[0.5])]).is_ok());
         let mut unseen = run(Method::LocalSac, 1, &[0.5]);
         unseen.1.objects = Some("unseen".into());
         let mut episodes = run(Method::Vapo, 1, &[0.5]);
         episodes.1.eval_episodes_per_object = 3;
-        let mut ablation = run(Method::Vapo, 2, &[0.5]);
-        ablation.1.target_source = TargetSource::GroundTruthAblation;
         let mut untrained = run(Method::Vapo, 3, &[]);
         untrained.1.steps = 0;
         for (other, named) in [
             (unseen, "objects unseen"),
             (episodes, "3 evaluation episodes per object"),
-            (ablation, "GroundTruthAblation"),
             (untrained, "no checkpoint yet"),
         ] {
             let error = check_comparable(&[base(), other]).unwrap_err().to_string();

@@ -343,8 +343,9 @@ impl LocalPolicy for SacPolicy<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::targets::GroundTruthTargets;
     use crate::task::tests::{local_task, task_of, FAST};
-    use crate::task::{Method, TargetSource};
+    use crate::task::Method;
     use vapo_sim::objects;
 
     #[test]
@@ -378,7 +379,7 @@ mod tests {
                 TaskKind::Drawer,
                 Method::LocalSac,
                 100,
-                TargetSource::GroundTruthAblation,
+                Box::new(GroundTruthTargets),
             );
             let lift = evaluate(
                 &mut task,

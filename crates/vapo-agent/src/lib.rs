@@ -5,8 +5,9 @@
 //! Pendulum-v1 ([`pendulum`]) and a 64 x 64 image reaching task ([`reach`]).
 //!
 //! On the simulator: [`approach`] (static-camera centres to a target point and the scripted
-//! motion above it), [`reward`] (the local policy's reward and the gripper camera's target
-//! refinement), [`task`] (one episode of the local task: approach, hand-over, neighbourhood,
+//! motion above it), [`targets`] (where the approach's candidates come from: the static
+//! camera's affordance detector, or ground truth for tests and the bench), [`reward`] (the
+//! local policy's reward and the gripper camera's target refinement), [`task`] (one episode of the local task: approach, hand-over, neighbourhood,
 //! for VAPO and local-SAC alike), [`eval`] (every object of a set as the target in turn),
 //! [`tidy`] (the paper's tidy-up protocol: a table cleared into a bin), [`experiment`] (the
 //! paper's claims end to end, with the report), [`policy_run`] (a training run's directory)
@@ -30,6 +31,7 @@ pub mod reward;
 mod rng;
 pub mod run;
 pub mod sac;
+pub mod targets;
 pub mod task;
 pub mod tidy;
 pub mod trained;

@@ -12,14 +12,15 @@
 //! VAPO and local-SAC are the same loop with a [`Method`] switch: VAPO adds the gripper
 //! camera's affordance mask as an image channel, the distance to the target as a state input,
 //! the shaping reward, and refines the target from the gripper camera every step. The policy
-//! never reads ground truth: targets come from the affordance models, success from the
-//! simulator's own test.
+//! never reads ground truth: targets come from the affordance models (the task's
+//! [`TargetDetector`], which only tests and the bench replace with the simulator's ground
+//! truth), success from the simulator's own test.
 
 use nalgebra::Point3;
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use vapo_affordance::inference::{AffordanceDetector, DetectedCentre, InferenceError};
+use vapo_affordance::inference::{AffordanceDetector, InferenceError};
 use vapo_sim::control::{tcp_yaw, Action, ActionMode};
 use vapo_sim::env::{Cameras, Env, EnvError, Obs, RobotState, TaskKind};
 use vapo_sim::math::UnitQuaternion;
@@ -28,6 +29,7 @@ use crate::approach::{approach, choose_target, ApproachConfig, ApproachFailure, 
 use crate::env::{EnvStep, Environment};
 use crate::obs::{quantise_depth, ActionSpec, HybridAction, ObsSpec, Observation, IMAGE_SIZE};
 use crate::reward::{refine_target, RewardConfig, Shaping};
+use crate::targets::TargetDetector;
 use crate::AgentError;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -50,18 +52,6 @@ impl Method {
 }
 
 vapo_io::named_by_serde!(Method, "agent");
-
-/// Where the approach's target comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TargetSource {
-    /// The static camera's affordance centres: the method.
-    Affordance,
-    /// Ablation only, reading ground truth: the first grasp region of a placed object, or the
-    /// drawer handle's centre (the authors' released default). No reported VAPO figure uses
-    /// it.
-    GroundTruthAblation,
-}
 
 /// Which of the static camera's centres a training episode approaches (evaluation always
 /// takes the most robust, or the one nearest the named object).
@@ -91,7 +81,6 @@ impl TrainingTarget {
 pub struct TaskConfig {
     pub approach: ApproachConfig,
     pub reward: RewardConfig,
-    pub target_source: TargetSource,
     pub training_target: TrainingTarget,
     /// Radius of the sphere around the target the local policy acts in (the authors' 0.10 m).
     pub neighbourhood_radius: f64,
@@ -104,7 +93,6 @@ impl Default for TaskConfig {
         Self {
             approach: ApproachConfig::default(),
             reward: RewardConfig::default(),
-            target_source: TargetSource::Affordance,
             training_target: TrainingTarget::Random,
             neighbourhood_radius: 0.1,
             max_policy_steps: 100,
@@ -207,7 +195,8 @@ pub struct LocalTask {
     config: TaskConfig,
     /// The learner's discount (a potential-based R_aff uses it).
     discount: f64,
-    static_detector: AffordanceDetector,
+    /// The static camera's target candidates.
+    targets: Box<dyn TargetDetector>,
     /// VAPO only.
     gripper_detector: Option<AffordanceDetector>,
     episode: Option<Episode>,
@@ -255,14 +244,15 @@ fn holds_something(robot: &RobotState, previous_width: f64) -> bool {
 }
 
 impl LocalTask {
-    /// `gripper_detector` is required for VAPO and ignored by local-SAC; `discount` is the
-    /// learner's (SAC's gamma).
+    /// `targets` gives the approach's candidates (the static camera's affordance detector for
+    /// the method); `gripper_detector` is required for VAPO and ignored by local-SAC;
+    /// `discount` is the learner's (SAC's gamma).
     pub fn new(
         env: Env,
         method: Method,
         config: TaskConfig,
         discount: f64,
-        static_detector: AffordanceDetector,
+        targets: Box<dyn TargetDetector>,
         gripper_detector: Option<AffordanceDetector>,
     ) -> Result<Self, TaskError> {
         config.validate().map_err(TaskError::Config)?;
@@ -313,7 +303,7 @@ impl LocalTask {
             method,
             config,
             discount,
-            static_detector,
+            targets,
             gripper_detector,
             episode: None,
         })
@@ -402,13 +392,7 @@ impl LocalTask {
             .static_cam
             .as_ref()
             .ok_or(TaskError::MissingCamera("static"))?;
-        let centres = match self.config.target_source {
-            TargetSource::Affordance => {
-                let camera = &self.env.camera_rig().static_camera;
-                self.static_detector.detect_frame(frame, camera)?.centres
-            }
-            TargetSource::GroundTruthAblation => ground_truth_centres(&self.env, self.kind),
-        };
+        let centres = self.targets.centres(&self.env, frame)?;
         let Some(target) = choose_target(&centres, choice, rng) else {
             return Ok(Start::Failed(ApproachFailure::NoCentre));
         };
@@ -672,32 +656,6 @@ impl Environment for TrainingTask {
     }
 }
 
-/// Ablation only, as if detected: the drawer handle's centre (drawer task), or each placed
-/// object's first grasp region (of those that have one).
-fn ground_truth_centres(env: &Env, kind: TaskKind) -> Vec<DetectedCentre> {
-    let world = env.world().expect("the env was just reset");
-    let points: Vec<Point3<f64>> = match (kind, world.drawer(), world.drawer_pose()) {
-        (TaskKind::Drawer, Some(drawer), Some(pose)) => vec![pose * drawer.handle_centre],
-        _ => world
-            .objects()
-            .iter()
-            .enumerate()
-            .filter(|(_, object)| !object.spec.grasp_regions.is_empty())
-            .map(|(i, object)| object.spec.grasp_pose_topdown(0, &world.object_pose(i)).0)
-            .collect(),
-    };
-    points
-        .into_iter()
-        .map(|point| DetectedCentre {
-            pixel: [0.0, 0.0],
-            score: 1.0,
-            robustness: 1.0,
-            n_pixels: 0,
-            world: Some(point),
-        })
-        .collect()
-}
-
 fn tcp_position(obs: &Obs) -> Point3<f64> {
     let p = obs.robot.tcp_pos;
     Point3::new(p[0], p[1], p[2])
@@ -707,6 +665,7 @@ fn tcp_position(obs: &Obs) -> Point3<f64> {
 pub(crate) mod tests {
     use super::*;
     use crate::eval::{LocalPolicy, ScriptedPull};
+    use crate::targets::GroundTruthTargets;
     use tch::Device;
     use vapo_affordance::camera::Camera;
     use vapo_affordance::hough::HoughConfig;
@@ -746,12 +705,17 @@ pub(crate) mod tests {
     /// The learner's discount the test tasks are built with.
     pub(crate) const DISCOUNT: f64 = 0.99;
 
+    /// The untrained static detector's targets.
+    pub(crate) fn untrained_targets() -> Box<dyn TargetDetector> {
+        Box::new(detector(Camera::Static, 1))
+    }
+
     pub(crate) fn local_task(method: Method, max_policy_steps: usize) -> LocalTask {
         task_of(
             TaskKind::Lift,
             method,
             max_policy_steps,
-            TargetSource::Affordance,
+            untrained_targets(),
         )
     }
 
@@ -759,23 +723,31 @@ pub(crate) mod tests {
         kind: TaskKind,
         method: Method,
         max_policy_steps: usize,
-        target_source: TargetSource,
+        targets: Box<dyn TargetDetector>,
     ) -> LocalTask {
         let config = TaskConfig {
             max_policy_steps,
-            target_source,
             ..TaskConfig::default()
         };
-        task_with(kind, method, config)
+        task_targeting(kind, method, config, targets)
     }
 
     fn task_with(kind: TaskKind, method: Method, config: TaskConfig) -> LocalTask {
+        task_targeting(kind, method, config, untrained_targets())
+    }
+
+    fn task_targeting(
+        kind: TaskKind,
+        method: Method,
+        config: TaskConfig,
+        targets: Box<dyn TargetDetector>,
+    ) -> LocalTask {
         LocalTask::new(
             Env::new(env_config(&config, kind)).unwrap(),
             method,
             config,
             DISCOUNT,
-            detector(Camera::Static, 1),
+            targets,
             Some(detector(Camera::Gripper, 2)),
         )
         .unwrap()
@@ -794,7 +766,7 @@ pub(crate) mod tests {
             .into_iter()
             .flat_map(|kind| [(kind, Method::Vapo), (kind, Method::LocalSac)]);
         for (kind, method) in cases {
-            let mut task = task_of(kind, method, FAST, TargetSource::Affordance);
+            let mut task = task_of(kind, method, FAST, untrained_targets());
             let moving = match kind {
                 TaskKind::Drawer => Action::Relative([0.3, -0.2, 0.0, 0.1, -0.1, 0.1, 1.0]),
                 _ => Action::Pickup([0.3, -0.2, 0.0, 0.1, 1.0]),
@@ -938,13 +910,13 @@ pub(crate) mod tests {
 
     #[test]
     fn the_approach_reaches_the_handle_and_a_pull_within_the_neighbourhood_opens_the_drawer() {
-        // The ablation's target is the handle's centre: this checks the approach and the
+        // Ground truth's target is the handle's centre: this checks the approach and the
         // hand-over, not the affordance model.
         let mut task = task_of(
             TaskKind::Drawer,
             Method::LocalSac,
             100,
-            TargetSource::GroundTruthAblation,
+            Box::new(GroundTruthTargets),
         );
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let Start::Ready { obs, .. } = task.reset(3, TargetChoice::MostRobust, &mut rng).unwrap()
@@ -996,7 +968,7 @@ pub(crate) mod tests {
                 Method::LocalSac,
                 config.clone(),
                 DISCOUNT,
-                detector(Camera::Static, 1),
+                untrained_targets(),
                 None,
             )
             .err()
@@ -1019,7 +991,7 @@ pub(crate) mod tests {
             Method::Vapo,
             config.clone(),
             DISCOUNT,
-            detector(Camera::Static, 1),
+            untrained_targets(),
             None,
         )
         .err()
@@ -1038,7 +1010,7 @@ pub(crate) mod tests {
             Method::LocalSac,
             config,
             DISCOUNT,
-            detector(Camera::Static, 1),
+            untrained_targets(),
             None,
         )
         .err()

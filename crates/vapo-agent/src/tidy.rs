@@ -34,7 +34,7 @@ use crate::approach::{move_through, ApproachConfig, Moved, TargetChoice};
 use crate::eval::LocalPolicy;
 use crate::policy_run::{build_env, task_name, Models, PolicyConfig};
 use crate::run::reset_seed;
-use crate::task::{LocalObs, LocalTask, Method, Start, TargetSource};
+use crate::task::{LocalObs, LocalTask, Method, Start};
 use crate::AgentError;
 
 /// The default of [`TidyConfig::held_min_width`]: the labeller's closed width (fingers that met
@@ -208,8 +208,8 @@ pub struct TidyProgress {
 
 /// The protocol with a trained policy on `scenes` tables drawn from `objects` (`seen`,
 /// `unseen`, names), `config.objects_per_scene` objects each and the bin: the policy's own env,
-/// task and affordance models, targets from the static camera's affordance whatever target
-/// source it trained with. With `video_dir`, a GIF per scene there.
+/// task and affordance models, targets from the static camera's affordance. With
+/// `video_dir`, a GIF per scene there.
 pub struct TidyUp<'a> {
     pub objects: &'a str,
     pub scenes: usize,
@@ -234,7 +234,6 @@ impl TidyUp<'_> {
         policy_config.objects = Some(self.objects.to_string());
         policy_config.env.scene.n_objects = self.config.objects_per_scene;
         policy_config.env.scene.bin = Some(self.config.bin);
-        policy_config.task.target_source = TargetSource::Affordance;
         let mut task = build_env(&policy_config, models)?.task;
         tidy_up(
             &mut task,
@@ -668,7 +667,8 @@ fn panels(still: Frame, gripper: Frame) -> Panels {
 mod tests {
     use super::*;
     use crate::eval::ScriptedGrasp;
-    use crate::task::tests::{detector, DISCOUNT};
+    use crate::targets::{GroundTruthTargets, TargetDetector};
+    use crate::task::tests::{detector, untrained_targets, DISCOUNT};
     use crate::task::TaskConfig;
     use vapo_affordance::camera::Camera as ModelCamera;
     use vapo_sim::env::EnvConfig;
@@ -682,9 +682,13 @@ mod tests {
         assert!(error.contains("is a drawer run"), "{error}");
     }
 
-    /// A local task on a bin scene of two objects, untrained detectors (their centres are
-    /// arbitrary, which is all the rules need) and `max_policy_steps` steps per episode.
-    fn tidy_task(method: Method, task_config: TaskConfig) -> LocalTask {
+    /// A local task on a bin scene of two objects, `targets` for the approach, an untrained
+    /// gripper detector and `task_config`'s steps per episode.
+    fn tidy_task(
+        method: Method,
+        task_config: TaskConfig,
+        targets: Box<dyn TargetDetector>,
+    ) -> LocalTask {
         let mut env_config = EnvConfig {
             max_steps: task_config.env_max_steps(),
             ..EnvConfig::default()
@@ -698,7 +702,7 @@ mod tests {
             method,
             task_config,
             DISCOUNT,
-            detector(ModelCamera::Static, 1),
+            targets,
             Some(detector(ModelCamera::Gripper, 2)),
         )
         .unwrap()
@@ -715,15 +719,15 @@ mod tests {
 
     #[test]
     fn a_policy_that_never_grasps_stops_at_the_step_cap_exactly() {
-        // Targets from the ground-truth ablation: the untrained detector's centres may all be
-        // out of reach, and the cap does not care where targets come from.
+        // Targets from ground truth: the untrained detector's centres may all be out of
+        // reach, and the cap does not care where targets come from.
         let mut task = tidy_task(
             Method::LocalSac,
             TaskConfig {
                 max_policy_steps: 3,
-                target_source: TargetSource::GroundTruthAblation,
                 ..TaskConfig::default()
             },
+            Box::new(GroundTruthTargets),
         );
         let config = TidyConfig {
             policy_steps_per_object: 4,
@@ -757,6 +761,7 @@ mod tests {
                 max_policy_steps: 3,
                 ..TaskConfig::default()
             },
+            untrained_targets(),
         );
         let dir = tempfile::tempdir().unwrap();
         let still = task.env().camera_rig().static_camera.clone();

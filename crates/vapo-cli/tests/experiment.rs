@@ -9,18 +9,19 @@
 //! seeds, the lift claims skip play, labels and models and train exactly those seeds, and the
 //! report tests the methods against each other.
 //!
-//! As in tests/policy.rs, the tiny static model finds no reliable centres, so the policies take
-//! their targets from the ground-truth ablation.
+//! The tiny stages' static models find centres that are mostly noise, but centres the approach
+//! reaches, which is all the bookkeeping checked here needs; the shipped models' are real
+//! detections.
 
 mod common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{collect_small, last_json, path, run};
+use common::{collect_small, last_json, path, run, shipped};
 use serde_json::Value;
 
-const TINY: [&str; 28] = [
+const TINY: [&str; 27] = [
     "play.episodes=2",
     "play.seed=5",
     "play.collect.frames_per_episode=160",
@@ -40,7 +41,6 @@ const TINY: [&str; 28] = [
     "policy.run.eval_every_steps=20",
     "policy.run.checkpoint_every_steps=10",
     "policy.run.task.max_policy_steps=8",
-    "policy.run.task.target_source=ground-truth-ablation",
     "evaluation.episodes_per_object=1",
     "zero_shot.attempts=1",
     "device=cpu",
@@ -411,9 +411,7 @@ fn copy_tree(from: &Path, to: &Path) {
 fn given_models_and_a_seed_list_train_those_seeds_on_those_models_and_the_report_tests_them() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("exp");
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/pretrained");
-    let (static_model, gripper_model) =
-        (shipped.join("static_model"), shipped.join("gripper_model"));
+    let (static_model, gripper_model) = (shipped("static_model"), shipped("gripper_model"));
     let mut args = vec![
         "experiment",
         "lift-seen",

@@ -1,39 +1,45 @@
-//! `vapo train-policy`, `vapo eval` and `vapo tidy-up` on tiny affordance models: run files,
-//! the summary, an interrupted run resumed to the same metrics byte for byte (lift and drawer),
-//! evaluation, the scripted row, the tidy-up report and its videos, refusals.
+//! `vapo train-policy`, `vapo eval` and `vapo tidy-up`: run files, the summary, an
+//! interrupted run resumed to the same metrics byte for byte (lift and drawer), evaluation,
+//! the scripted row, the tidy-up report and its videos, refusals.
 //!
-//! The tiny static model finds no reliable centres, so these runs take their targets from
-//! the ground-truth ablation; the affordance path is covered by vapo-agent's task tests.
+//! The runs use the shipped affordance models, whose centres are real detections (no drawer
+//! model is shipped: the drawer runs use them too, which is all their files and resume need);
+//! a one-epoch static model trained on a small play set is the model trained further under a
+//! run. That the approach and the pull open the drawer from the handle's true centre is
+//! vapo-agent's test of the scripted drawer row.
 
 mod common;
 
 use std::path::Path;
 
-use common::{collect_and_label, last_json, path, run, vapo};
+use common::{collect_and_label, copy_shipped_models, last_json, path, run, vapo};
 
-/// Labels and one-epoch static and gripper models in `dir`.
-fn tiny_models(dir: &Path) {
+/// Where [`models`] puts the one-epoch static model.
+const TINY_STATIC: &str = "tiny-static";
+
+/// The shipped models in `dir/static` and `dir/gripper`, labels in `dir/labels` and a
+/// one-epoch static model trained on them in `dir/TINY_STATIC`.
+fn models(dir: &Path) {
+    copy_shipped_models(dir);
     let (_, labels) = collect_and_label(dir);
-    for camera in ["static", "gripper"] {
-        vapo(&[
-            "train-affordance",
-            "--data",
-            path(&labels),
-            "--camera",
-            camera,
-            "--out",
-            path(&dir.join(camera)),
-            "--epochs",
-            "1",
-            "--set",
-            "max_validation_frames=8",
-            "--device",
-            "cpu",
-        ]);
-    }
+    vapo(&[
+        "train-affordance",
+        "--data",
+        path(&labels),
+        "--camera",
+        "static",
+        "--out",
+        path(&dir.join(TINY_STATIC)),
+        "--epochs",
+        "1",
+        "--set",
+        "max_validation_frames=8",
+        "--device",
+        "cpu",
+    ]);
 }
 
-const SMALL: [&str; 10] = [
+const SMALL: [&str; 8] = [
     "--set",
     "sac.learning_starts=30",
     "--set",
@@ -42,8 +48,6 @@ const SMALL: [&str; 10] = [
     "eval_every_steps=60",
     "--set",
     "checkpoint_every_steps=25",
-    "--set",
-    "task.target_source=ground-truth-ablation",
 ];
 const LIFT: [&str; 2] = ["--objects", "hammer_1,marker"];
 const DRAWER: [&str; 2] = ["--task", "drawer"];
@@ -155,7 +159,7 @@ fn fails_naming(args: &[&str], needles: &[&str]) {
 #[test]
 fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
-    tiny_models(dir.path());
+    models(dir.path());
 
     // The half run as it stood before the resume, for the interrupted-checkpoint checks.
     let behind = dir.path().join("lift-behind");
@@ -270,8 +274,6 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
             "hammer_1,marker",
             "--episodes-per-object",
             "1",
-            "--set",
-            "task.target_source=ground-truth-ablation",
             "--device",
             "cpu",
             "--json",
@@ -339,7 +341,7 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         &["eval", "--run", path(&run_dir), "--episodes", "2"],
         &["lift task", "--objects"],
     );
-    // The drawer's scripted row: on the handle's true centre the pull opens every drawer.
+    // The drawer's scripted row.
     let static_model = dir.path().join("static");
     let scripted_drawer = [
         "eval",
@@ -350,8 +352,6 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "local-sac",
         "--static-model",
         path(&static_model),
-        "--set",
-        "task.target_source=ground-truth-ablation",
         "--device",
         "cpu",
     ];
@@ -361,7 +361,8 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert_eq!(pulled["policy"], "scripted");
     assert_eq!(pulled["task"], "drawer");
     assert_eq!(pulled["episodes"], 2);
-    assert_eq!(pulled["success_rate"], 1.0, "{pulled}");
+    let successes = pulled["successes"].as_u64().unwrap();
+    assert_eq!(pulled["success_rate"], successes as f64 / 2.0, "{pulled}");
     fails_naming(
         &[&scripted_drawer[..], &["--objects", "marker"]].concat(),
         &["scripted row", "drawer task", "--episodes"],
@@ -446,8 +447,8 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("run.json"));
 
-    // A damaged trainer file, a lost checkpoint.json and affordance models trained further
-    // are refused by name; none of them restarts the run.
+    // A damaged trainer file and a lost checkpoint.json are refused by name; neither restarts
+    // the run.
     let resume = || {
         run(&[
             "train-policy",
@@ -558,6 +559,18 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
     assert!(!unchecked_eval.status.success());
     assert!(message.contains("records_sha256"), "{message}");
     std::fs::write(&record, &saved).unwrap();
+    // A run's affordance model trained further is refused by name.
+    let tiny_static = dir.path().join(TINY_STATIC);
+    let on_tiny = dir.path().join("on-tiny");
+    vapo(
+        &[
+            &["train-policy", "--agent", "local-sac", "--static-model"][..],
+            &[path(&tiny_static), "--steps", "30", "--out", path(&on_tiny)],
+            &["--device", "cpu"],
+            &SMALL,
+        ]
+        .concat(),
+    );
     vapo(&[
         "train-affordance",
         "--data",
@@ -565,17 +578,20 @@ fn a_resumed_policy_run_writes_the_uninterrupted_runs_metrics_byte_for_byte() {
         "--camera",
         "static",
         "--resume",
-        path(&dir.path().join("static")),
+        path(&tiny_static),
         "--epochs",
         "2",
         "--device",
         "cpu",
     ]);
-    refused(&["static_model", "trained further"]);
+    fails_naming(
+        &["train-policy", "--resume", path(&on_tiny), "--steps", "60"],
+        &["static_model", "trained further"],
+    );
 }
 
-/// `vapo tidy-up` with the tiny run: one table of two objects and its GIF, capped small (the
-/// tiny static model's centres are arbitrary); a missing run and bad arguments are refused.
+/// `vapo tidy-up` with the lift run: one table of two objects and its GIF, capped small; a
+/// missing run and bad arguments are refused.
 fn tidy_up_on(dir: &Path, run_dir: &Path) {
     let videos = dir.join("tidy-videos");
     let tidy = |extra: &[&str]| {
@@ -652,7 +668,7 @@ fn tidy_up_on(dir: &Path, run_dir: &Path) {
     );
 }
 
-/// `vapo export-policy` of the tiny run: the exported policy scores as the run does in `vapo
+/// `vapo export-policy` of the lift run: the exported policy scores as the run does in `vapo
 /// eval` (`run_eval`, its summary on hammer_1 and marker) and in `vapo tidy-up`, on the run's
 /// models only, and a damaged weights file or a second export into the same folder is refused.
 fn exported_policy_on(dir: &Path, run_dir: &Path, run_eval: &serde_json::Value) {

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{collect_and_label, last_json, path, run, vapo};
+use common::{collect_and_label, copy_shipped_models, last_json, path, run};
 
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
@@ -117,7 +117,8 @@ fn values_out_of_range_are_refused_by_key_before_anything_is_written() {
     assert!(!out.exists());
 }
 
-/// `vapo train-policy` of a tiny VAPO run into `out` with `extra` arguments.
+/// `vapo train-policy` of a short VAPO run on the models in `dir` into `out` with `extra`
+/// arguments.
 fn train_policy(dir: &Path, out: &Path, steps: &str, extra: &[&str]) -> Output {
     let (static_model, gripper_model) = (dir.join("static"), dir.join("gripper"));
     let mut args = vec![
@@ -141,7 +142,6 @@ fn train_policy(dir: &Path, out: &Path, steps: &str, extra: &[&str]) -> Output {
         "sac.batch_size=16",
         "eval_every_steps=60",
         "checkpoint_every_steps=25",
-        "task.target_source=ground-truth-ablation",
     ] {
         args.extend_from_slice(&["--set", setting]);
     }
@@ -157,23 +157,7 @@ fn read(path: &Path) -> Vec<u8> {
 fn outputs_of_another_kind_are_refused_and_a_policy_run_is_written_only_when_it_can_run() {
     let dir = tempfile::tempdir().unwrap();
     let (play, labels) = collect_and_label(dir.path());
-    for camera in ["static", "gripper"] {
-        vapo(&[
-            "train-affordance",
-            "--data",
-            path(&labels),
-            "--camera",
-            camera,
-            "--out",
-            path(&dir.path().join(camera)),
-            "--epochs",
-            "1",
-            "--set",
-            "max_validation_frames=8",
-            "--device",
-            "cpu",
-        ]);
-    }
+    copy_shipped_models(dir.path());
     let static_model = dir.path().join("static");
     let label = |play: &Path, out: &Path| run(&["label", "--play", path(play), "--out", path(out)]);
 

@@ -28,9 +28,6 @@ TINY = [
     "policy.run.eval_every_steps=20",
     "policy.run.checkpoint_every_steps=10",
     "policy.run.task.max_policy_steps=8",
-    # The shipped static model's detections are not what is tested: the target comes from
-    # the ground-truth ablation, as in the Rust experiment tests.
-    "policy.run.task.target_source=ground-truth-ablation",
     "evaluation.episodes_per_object=1",
     "device=cpu",
 ]

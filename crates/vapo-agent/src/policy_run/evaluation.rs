@@ -83,12 +83,23 @@ pub fn evaluate_scripted(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, AgentError> {
     let mut env = scripted_env(config, models, scenes.task())?;
+    script_in(&mut env, scenes, seed, progress)
+}
+
+/// The script of `scenes` on them in `env`: the episodes of [`evaluate_scripted`] once its
+/// env is built.
+pub(crate) fn script_in(
+    env: &mut TrainingTask,
+    scenes: EvalScenes<'_>,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, AgentError> {
     let (mut grasp, mut pull) = (ScriptedGrasp::default(), ScriptedPull::default());
     let script: &mut dyn LocalPolicy = match scenes {
         EvalScenes::Lift { .. } => &mut grasp,
         EvalScenes::Drawer { .. } => &mut pull,
     };
-    evaluate_in(&mut env, scenes, seed, script, progress)
+    evaluate_in(env, scenes, seed, script, progress)
 }
 
 /// The env of a scripted row, whose script is `task`'s.

@@ -36,7 +36,8 @@ use crate::env::Environment;
 use crate::eval::{evaluate, evaluate_drawer, EvalReport, SacPolicy, ScriptedGrasp, ScriptedPull};
 use crate::run::{reset_seed, Trainer};
 use crate::sac::SacConfig;
-use crate::task::{LocalTask, Method, TargetSource, TaskConfig, TrainingTarget, TrainingTask};
+use crate::targets::TargetDetector;
+use crate::task::{LocalTask, Method, TaskConfig, TrainingTarget, TrainingTask};
 use crate::AgentError;
 
 /// The seed stream of the periodic evaluations.
@@ -501,6 +502,28 @@ mod tests {
                 other => panic!("not refused by env.task: {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn on_the_handles_true_centre_the_scripted_pull_opens_every_drawer() {
+        // `vapo eval --scripted --task drawer --agent local-sac --episodes 2` (seed 0), with
+        // ground truth in place of the static model: this checks the approach, the hand-over
+        // and the pull, not a model.
+        let config = PolicyConfig {
+            method: Method::LocalSac,
+            ..PolicyConfig::default()
+        }
+        .on_task(TaskKind::Drawer);
+        let mut env =
+            build_task(&config, Box::new(crate::targets::GroundTruthTargets), None).unwrap();
+        let scenes = EvalScenes::Drawer { episodes: 2 };
+        let report = evaluation::script_in(&mut env, scenes, 0, &mut |_, _| {}).unwrap();
+        assert_eq!(report.episodes, 2);
+        assert_eq!(
+            (report.successes, report.success_rate),
+            (2, 1.0),
+            "{report:?}"
+        );
     }
 
     #[test]

@@ -133,7 +133,6 @@ pub struct RunCurve {
     /// The lift's objects (none for the drawer).
     pub objects: Option<String>,
     pub eval_episodes_per_object: usize,
-    pub target_source: TargetSource,
     /// The run's configuration but its seed, flattened to dotted keys and their JSON values
     /// (`sac.hidden_dim` = `128`): runs with equal settings are seeds of one configuration.
     pub settings: BTreeMap<String, String>,
@@ -199,7 +198,6 @@ pub fn read_curve(dir: &Path) -> Result<RunCurve, AgentError> {
         eval_every_steps: config.eval_every_steps,
         objects: (config.env.task == TaskKind::Lift).then(|| config.lift_objects().to_string()),
         eval_episodes_per_object: config.eval_episodes_per_object,
-        target_source: config.task.target_source,
         settings: settings(config),
         steps,
         evals,

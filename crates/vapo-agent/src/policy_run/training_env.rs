@@ -37,13 +37,16 @@ pub fn build_env(config: &PolicyConfig, models: &Models) -> Result<TrainingTask,
         }
         (Method::LocalSac, _) => None,
     };
-    build_task(config, static_detector, gripper_detector)
+    build_task(config, Box::new(static_detector), gripper_detector)
 }
 
-/// The training env of `config` around loaded detectors (`gripper_detector` for VAPO).
+/// The training env of `config` around loaded detectors: `targets` for the approach (a run's
+/// is its static model's affordance detector, as [`build_env`] makes it; library callers that
+/// test apart from a model give [`GroundTruthTargets`](crate::targets::GroundTruthTargets)),
+/// `gripper_detector` for VAPO.
 pub fn build_task(
     config: &PolicyConfig,
-    static_detector: AffordanceDetector,
+    targets: Box<dyn TargetDetector>,
     gripper_detector: Option<AffordanceDetector>,
 ) -> Result<TrainingTask, AgentError> {
     let mut env_config = config.env.clone();
@@ -56,7 +59,7 @@ pub fn build_task(
         config.method,
         config.task.clone(),
         config.sac.gamma,
-        static_detector,
+        targets,
         gripper_detector,
     )
     .map_err(AgentError::env)?;

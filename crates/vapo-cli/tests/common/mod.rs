@@ -1,5 +1,5 @@
-//! Helpers shared by the binary's integration tests: run `vapo`, read its JSON summary, and
-//! collect the small play dataset several tests start from.
+//! Helpers shared by the binary's integration tests: run `vapo`, read its JSON summary,
+//! collect the small play dataset several tests start from, and find the shipped models.
 #![allow(dead_code)] // each test file uses its own subset
 
 use std::path::{Path, PathBuf};
@@ -33,6 +33,27 @@ pub fn last_json(out: &Output) -> serde_json::Value {
 
 pub fn path(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// The shipped artefact `name` of assets/pretrained (`static_model`, `gripper_model`,
+/// `lift_policy`).
+pub fn shipped(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/pretrained")
+        .join(name)
+}
+
+/// The shipped static and gripper affordance models, trained ones whose centres are real
+/// detections, copied into `dir/static` and `dir/gripper` (each run's files lie at its top).
+pub fn copy_shipped_models(dir: &Path) {
+    for (name, camera) in [("static_model", "static"), ("gripper_model", "gripper")] {
+        let to = dir.join(camera);
+        std::fs::create_dir_all(&to).unwrap();
+        for entry in std::fs::read_dir(shipped(name)).unwrap() {
+            let entry = entry.unwrap();
+            std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    }
 }
 
 /// Two tabletop episodes of 160 frames with the seen objects (seed 5) into `play`.

@@ -84,12 +84,23 @@ pub fn evaluate_scripted(
     on_episode: &mut dyn FnMut(&EvalEpisode),
 ) -> Result<EvalReport, AgentError> {
     let mut env = scripted_env(config, models, scenes.task())?;
+    script_in(&mut env, scenes, seed, on_episode)
+}
+
+/// The script of `scenes` on them in `env`: the episodes of [`evaluate_scripted`] once its
+/// env is built.
+pub(crate) fn script_in(
+    env: &mut TrainingTask,
+    scenes: EvalScenes<'_>,
+    seed: u64,
+    on_episode: &mut dyn FnMut(&EvalEpisode),
+) -> Result<EvalReport, AgentError> {
     let (mut grasp, mut pull) = (ScriptedGrasp::default(), ScriptedPull::default());
     let script: &mut dyn LocalPolicy = match scenes {
         EvalScenes::Lift { .. } => &mut grasp,
         EvalScenes::Drawer { .. } => &mut pull,
     };
-    evaluate_in(&mut env, scenes, seed, script, on_episode)
+    evaluate_in(env, scenes, seed, script, on_episode)
 }
 
 /// The env of a scripted row, whose script is `task`'s.

@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use vapo_affordance::inference::{AffordanceDetector, InferenceError};
 use vapo_sim::control::{tcp_yaw, Action, ActionMode};
-use vapo_sim::env::{Cameras, Env, EnvError, Obs, RobotState, TaskKind};
+use vapo_sim::env::{Cameras, Env, EnvError, Obs, RobotState, Step, TaskKind};
 use vapo_sim::math::UnitQuaternion;
 
 use crate::approach::{approach, choose_target, ApproachConfig, ApproachFailure, TargetChoice};
@@ -86,6 +86,12 @@ pub struct TaskConfig {
     pub neighbourhood_radius: f64,
     /// Local-policy steps per episode (the paper's 100).
     pub max_policy_steps: usize,
+    /// Relative action (the drawer): a step whose gripper command differs from the last one
+    /// holds the hand still until the fingers stop (at most [`SETTLE_STEPS`] control steps),
+    /// so that one policy step opens or closes the hand, as the authors' simulated gripper
+    /// (fingers at 1 m/s) does within about a control step; vapo's fingers move at
+    /// `physics.finger_speed` and take about 9 steps to shut on the handle.
+    pub gripper_settles: bool,
 }
 
 impl Default for TaskConfig {
@@ -96,6 +102,7 @@ impl Default for TaskConfig {
             training_target: TrainingTarget::Random,
             neighbourhood_radius: 0.1,
             max_policy_steps: 100,
+            gripper_settles: false,
         }
     }
 }
@@ -116,7 +123,12 @@ impl TaskConfig {
 
     /// The env step limit that leaves room for the approach and the local episode.
     pub fn env_max_steps(&self) -> usize {
-        self.approach.max_steps() + self.max_policy_steps
+        let per_policy_step = if self.gripper_settles {
+            1 + SETTLE_STEPS
+        } else {
+            1
+        };
+        self.approach.max_steps() + self.max_policy_steps * per_policy_step
     }
 }
 
@@ -239,6 +251,13 @@ fn with_cameras<T>(
     env.set_rendered(configured)?;
     result
 }
+
+/// Control steps a settling gripper change may hold the hand still for (fully open to shut
+/// takes 12 at the default finger speed).
+pub const SETTLE_STEPS: usize = 15;
+
+/// Finger travel per control step below which a settling gripper counts as stopped, metres.
+const SETTLED_WIDTH: f64 = 0.0005;
 
 /// Whether the gripper is closed on something, from proprioception alone: commanded closed,
 /// its fingers stopped apart.
@@ -439,7 +458,15 @@ impl LocalTask {
     pub fn step(&mut self, action: &Action) -> Result<TaskStep, TaskError> {
         let mut episode = self.episode.take().ok_or(TaskError::NotInEpisode)?;
         let before = (episode.tcp - episode.target).norm();
-        let step = with_cameras(&mut self.env, Cameras::GRIPPER, |env| Ok(env.step(action)?))?;
+        let changes_gripper = action.close_gripper() != (episode.last_gripper < 0.0);
+        let step = match action {
+            Action::Relative(values) if self.config.gripper_settles && changes_gripper => {
+                let mut still = [0.0; 7];
+                still[6] = values[6];
+                self.settled_step(action, &Action::Relative(still))?
+            }
+            _ => with_cameras(&mut self.env, Cameras::GRIPPER, |env| Ok(env.step(action)?))?,
+        };
         episode.steps += 1;
         episode.last_gripper = if action.close_gripper() { -1.0 } else { 1.0 };
         let tcp = tcp_position(&step.obs);
@@ -479,6 +506,33 @@ impl LocalTask {
             left_neighbourhood: left,
             holding,
             distance,
+        })
+    }
+
+    /// `action`, then `still` (no motion, the same gripper command) until the fingers stop or
+    /// the episode ends, at most [`SETTLE_STEPS`] times; the gripper camera renders the last.
+    fn settled_step(&mut self, action: &Action, still: &Action) -> Result<Step, TaskError> {
+        with_cameras(&mut self.env, Cameras::NONE, |env| {
+            let mut step = env.step(action)?;
+            for _ in 0..SETTLE_STEPS {
+                if step.terminated || step.truncated {
+                    break;
+                }
+                let width = step.obs.robot.gripper_width;
+                step = env.step(still)?;
+                if (step.obs.robot.gripper_width - width).abs() < SETTLED_WIDTH {
+                    break;
+                }
+            }
+            Ok(step)
+        })
+        .and_then(|mut step| {
+            step.obs = with_cameras(
+                &mut self.env,
+                Cameras::GRIPPER,
+                |env| Ok(env.observation()?),
+            )?;
+            Ok(step)
         })
     }
 
@@ -964,6 +1018,53 @@ pub(crate) mod tests {
         let moved = task.env().world().unwrap();
         let handle_now = moved.drawer_pose().unwrap() * moved.drawer().unwrap().handle_centre;
         assert!((handle_now - handle).norm() > 0.1);
+    }
+
+    #[test]
+    fn a_settling_gripper_shuts_on_the_handle_in_one_policy_step_and_the_pull_then_opens() {
+        // Ground truth's handle as the target, so the descent ends at the handle.
+        let run = |gripper_settles: bool| {
+            let config = TaskConfig {
+                gripper_settles,
+                ..TaskConfig::default()
+            };
+            let mut task = task_targeting(
+                TaskKind::Drawer,
+                Method::LocalSac,
+                config,
+                Box::new(GroundTruthTargets),
+            );
+            let mut rng = ChaCha8Rng::seed_from_u64(0);
+            let Start::Ready { obs, .. } =
+                task.reset(3, TargetChoice::MostRobust, &mut rng).unwrap()
+            else {
+                panic!("the approach to the handle failed");
+            };
+            // One closing step after the descent, then the pull with the gripper closed.
+            let mut pull = ScriptedPull::new(0.015, 1);
+            pull.begin_episode();
+            let (mut obs, mut widths, mut end) = (obs, Vec::new(), None);
+            for _ in 0..60 {
+                let action = pull.act(&task, &obs).unwrap();
+                let step = task.step(&action).unwrap();
+                if action.close_gripper() {
+                    widths.push(step.obs.state[6]);
+                }
+                if step.terminated || step.truncated {
+                    end = Some(step.success);
+                    break;
+                }
+                obs = step.obs;
+            }
+            (widths[0], end, task.env().world().unwrap().drawer_opening())
+        };
+        let (settled_width, settled_end, settled_opening) = run(true);
+        // Shut on the 2 cm bar after one step, and the pull opens the drawer.
+        assert!((0.01..0.03).contains(&settled_width), "{settled_width}");
+        assert_eq!(settled_end, Some(true), "opened {settled_opening}");
+        // Without it one step moves each finger a few millimetres.
+        let (width, _, _) = run(false);
+        assert!(width > 0.06, "{width}");
     }
 
     #[test]

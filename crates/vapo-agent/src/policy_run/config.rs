@@ -112,6 +112,16 @@ impl PolicyConfig {
                 )
             }
         };
+        if self.task.gripper_settles && mode != ActionMode::Relative {
+            return bad(
+                "task.gripper_settles",
+                format!(
+                    "applies to the relative action (the drawer); the {} policy's {mode} action \
+                     closes and lifts in one step",
+                    task_name(self.env.task)
+                ),
+            );
+        }
         if self.env.action_mode() != mode {
             return bad(
                 "env.action_mode",

@@ -33,6 +33,7 @@ use crate::augment::Augmentation;
 use crate::camera::Camera;
 use crate::hough::{HoughConfig, HoughVoter};
 use crate::inference::{AffordanceDetector, InferenceError};
+use crate::labels::{read_split, Split};
 use crate::model::{AffordanceModel, ModelConfig};
 use crate::plot::{write_training_curves, Curve};
 use crate::sample::LabelledFrame;
@@ -796,6 +797,91 @@ pub fn run_record(dir: &Path) -> Result<RunRecord, TrainError> {
         config: run.config,
         data: run.data,
         epochs_done,
+    })
+}
+
+/// The frames of `splits` of the labelled dataset `data` for `camera`, every
+/// `frame_stride`-th of each episode.
+pub fn read_frames(
+    data: &Path,
+    camera: Camera,
+    splits: &[Split],
+    frame_stride: usize,
+) -> Result<Vec<LabelledFrame>, TrainError> {
+    let mut frames = Vec::new();
+    for &split in splits {
+        frames.extend(
+            read_split(data, camera, split, frame_stride).map_err(|source| TrainError::Labels {
+                path: data.to_path_buf(),
+                camera,
+                source: Box::new(source),
+            })?,
+        );
+    }
+    Ok(frames)
+}
+
+/// Which frames of a labelled dataset an evaluation scores.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SplitSelection {
+    /// Both splits: for a dataset the model never trained on.
+    All,
+    Training,
+    Validation,
+}
+
+vapo_io::named_by_serde!(SplitSelection, "split");
+
+impl SplitSelection {
+    pub fn splits(self) -> &'static [Split] {
+        match self {
+            Self::All => &[Split::Training, Split::Validation],
+            Self::Training => &[Split::Training],
+            Self::Validation => &[Split::Validation],
+        }
+    }
+}
+
+/// A trained run scored on a labelled dataset: what it was, on what, and the figures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunEvaluation {
+    pub model: PathBuf,
+    pub data: PathBuf,
+    pub camera: Camera,
+    pub split: SplitSelection,
+    pub label_radius_px: f32,
+    pub centre_tolerance_px: f32,
+    pub seconds: f64,
+    #[serde(flatten)]
+    pub figures: EvaluationFigures,
+}
+
+/// The run in `model` (its latest checkpoint, on `device`) scored on `split` of the labelled
+/// dataset `data`, on at most `max_frames` frames evenly spaced over it (0: all).
+pub fn evaluate_run(
+    model: &Path,
+    data: &Path,
+    split: SplitSelection,
+    max_frames: usize,
+    device: Device,
+) -> Result<RunEvaluation, TrainError> {
+    let (config, trained) = load_trained(model, device)?;
+    let camera = config.model.camera;
+    let frames = read_frames(data, camera, split.splits(), 1)?;
+    let voter = HoughVoter::new(config.hough.clone())?;
+    let refs = evenly_spaced(&frames, max_frames);
+    let started = Instant::now();
+    let evaluation = evaluate(&trained, &refs, &evaluation_settings(&config, &voter))?;
+    Ok(RunEvaluation {
+        model: model.to_path_buf(),
+        data: data.to_path_buf(),
+        camera,
+        split,
+        label_radius_px: config.label_radius_px,
+        centre_tolerance_px: config.centre_tolerance_px,
+        seconds: started.elapsed().as_secs_f64(),
+        figures: EvaluationFigures::from(&evaluation),
     })
 }
 

@@ -68,6 +68,12 @@ pub enum TrainError {
     Optimizer(#[from] OptimError),
     #[error("{path}: {reason}")]
     Run { path: PathBuf, reason: String },
+    #[error("reading the {camera} labels of {}: {source}", path.display())]
+    Labels {
+        path: PathBuf,
+        camera: crate::camera::Camera,
+        source: Box<crate::labels::LabelError>,
+    },
     #[error("{path}: {source}")]
     Checksum {
         path: PathBuf,

@@ -4,23 +4,19 @@
 
 use crate::config;
 use crate::output::{progress, report};
-use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
-use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use anyhow::{bail, Result};
+use clap::Args;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vapo_affordance::camera::Camera;
-use vapo_affordance::hough::HoughVoter;
 use vapo_affordance::inference::AffordanceDetector;
-use vapo_affordance::labels::{read_split, Split};
+use vapo_affordance::labels::Split;
 use vapo_affordance::model::DeviceChoice;
 use vapo_affordance::run::{
-    evaluation_settings, evenly_spaced, load_trained, run_config, DataInfo, EpochOutcome,
-    RunConfig, StepReport, TrainingRun, METRICS_PLOT,
+    evaluate_run, read_frames, run_config, DataInfo, EpochOutcome, RunConfig, SplitSelection,
+    StepReport, TrainingRun, METRICS_PLOT,
 };
-use vapo_affordance::sample::LabelledFrame;
 use vapo_affordance::scenes::draw_detections;
-use vapo_affordance::train::{evaluate, EvaluationFigures};
 use vapo_sim::env::EnvConfig;
 use vapo_sim::scene::SceneKind;
 
@@ -71,13 +67,6 @@ pub struct TrainArgs {
     json: bool,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum SplitChoice {
-    All,
-    Training,
-    Validation,
-}
-
 #[derive(Args)]
 pub struct EvalArgs {
     /// A training run directory.
@@ -87,8 +76,8 @@ pub struct EvalArgs {
     #[arg(long)]
     data: PathBuf,
     /// Which frames of the dataset: all (for data never trained on), training or validation.
-    #[arg(long, value_enum, default_value = "all")]
-    split: SplitChoice,
+    #[arg(long, default_value = "all")]
+    split: SplitSelection,
     /// Score at most this many frames, evenly spaced over the split (0: all).
     #[arg(long, default_value_t = 0)]
     max_frames: usize,
@@ -124,31 +113,6 @@ pub struct PredictArgs {
     torch: TorchArgs,
     #[arg(long)]
     json: bool,
-}
-
-/// The frames of `splits`, every `frame_stride`-th of each episode.
-fn read_frames(
-    data: &Path,
-    camera: Camera,
-    splits: &[Split],
-    frame_stride: usize,
-) -> Result<Vec<LabelledFrame>> {
-    let mut frames = Vec::new();
-    for &split in splits {
-        frames.extend(
-            read_split(data, camera, split, frame_stride)
-                .with_context(|| format!("reading the {camera} labels of {}", data.display()))?,
-        );
-    }
-    Ok(frames)
-}
-
-/// `extra`'s fields after `base`'s.
-fn merge(mut base: Value, extra: Value) -> Value {
-    if let (Value::Object(base), Value::Object(extra)) = (&mut base, extra) {
-        base.extend(extra);
-    }
-    base
 }
 
 fn ratio(value: Option<f64>) -> String {
@@ -252,31 +216,8 @@ pub fn train(args: TrainArgs) -> Result<()> {
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     let device = args.torch.device()?;
-    let (config, model) = load_trained(&args.model, device)?;
-    let camera = config.model.camera;
-    let (split_name, splits): (&str, &[Split]) = match args.split {
-        SplitChoice::All => ("all", &[Split::Training, Split::Validation]),
-        SplitChoice::Training => ("training", &[Split::Training]),
-        SplitChoice::Validation => ("validation", &[Split::Validation]),
-    };
-    let frames = read_frames(&args.data, camera, splits, 1)?;
-    let voter = HoughVoter::new(config.hough.clone())?;
-    let refs = evenly_spaced(&frames, args.max_frames);
-    let started = Instant::now();
-    let evaluation = evaluate(&model, &refs, &evaluation_settings(&config, &voter))?;
-    let summary = merge(
-        json!({
-            "model": args.model.display().to_string(),
-            "data": args.data.display().to_string(),
-            "camera": camera.to_string(),
-            "split": split_name,
-            "label_radius_px": config.label_radius_px,
-            "centre_tolerance_px": config.centre_tolerance_px,
-            "seconds": started.elapsed().as_secs_f64(),
-        }),
-        serde_json::to_value(EvaluationFigures::from(&evaluation))?,
-    );
-    report(args.json, &summary);
+    let evaluation = evaluate_run(&args.model, &args.data, args.split, args.max_frames, device)?;
+    report(args.json, &serde_json::to_value(&evaluation)?);
     Ok(())
 }
 

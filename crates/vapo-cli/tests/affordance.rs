@@ -105,6 +105,34 @@ fn trains_resumes_evaluates_and_predicts_a_gripper_model() {
         first["training_frames"].as_u64().unwrap() + first["validation_frames"].as_u64().unwrap();
     assert_eq!(eval["val_frames"].as_u64().unwrap(), frames);
     assert_eq!(eval["split"], "all");
+    let mut keys: Vec<&str> = eval
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "camera",
+            "centre_precision",
+            "centre_recall",
+            "centre_tolerance_px",
+            "data",
+            "label_centres",
+            "label_radius_px",
+            "model",
+            "predicted_centres",
+            "seconds",
+            "split",
+            "val_dice",
+            "val_frames",
+            "val_iou",
+            "val_loss"
+        ]
+    );
+    assert_eq!(eval["model"], path(&model));
     let sampled = last_json(&vapo(&[
         "eval-affordance",
         "--model",

@@ -1,5 +1,6 @@
 //! docs/cli.md against the binary: a section per command, and in it a table of exactly the
-//! flags that the command's `--help` lists.
+//! flags that the command's `--help` lists; the settings tables against the configs; the
+//! confirmation's committed runs (docs/results) as the binary reads them.
 
 mod common;
 
@@ -238,4 +239,44 @@ fn docs_experiment_md_lists_every_experiment_setting_and_no_other() {
         missing.is_empty() && unknown.is_empty(),
         "docs/experiment.md's table misses {missing:?} and lists {unknown:?}, which no experiment has"
     );
+}
+
+/// Each confirmation batch's committed runs are read by `vapo compare`, which finds in them the
+/// steps to each threshold that the batch's report recorded: the records stay readable, and
+/// their checksums hold, whatever the configs have become since.
+#[test]
+fn the_confirmation_runs_in_docs_results_read_back_as_their_report_recorded() {
+    let results = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/results");
+    for batch in ["confirm-lift-seen", "confirm-lift-unseen"] {
+        let dir = results.join(batch);
+        let mut runs: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.join("run.json").is_file())
+            .map(|p| p.display().to_string())
+            .collect();
+        runs.sort();
+        assert_eq!(runs.len(), 10, "{batch}: {runs:?}");
+        let args: Vec<&str> = ["compare"]
+            .into_iter()
+            .chain(runs.iter().map(String::as_str))
+            .chain(["--json"])
+            .collect();
+        let compared = common::last_json(&vapo(&args));
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        let claim = &summary["lift"][0];
+        for (method, key) in [("vapo", "vapo"), ("local-sac", "local_sac")] {
+            let group = compared["methods"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|g| g["method"] == method)
+                .unwrap_or_else(|| panic!("{batch}: no {method} group"));
+            assert_eq!(
+                group["steps_to"], claim[key]["steps_to"],
+                "{batch} {method}"
+            );
+        }
+    }
 }

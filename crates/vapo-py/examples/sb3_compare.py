@@ -70,7 +70,7 @@ def main():
     groups = [group(runs, sb3_curve, args.steps) for runs in args.sb3]
     groups += [group(runs, vapo_curve, args.steps) for runs in args.vapo]
     print("| learner, task | seeds | " + " | ".join(
-        f"{step:.0f}" for step, _ in groups[0]["mean"]) + " |")
+        f"~{round(step, -3):.0f}" for step, _ in groups[0]["mean"]) + " |")
     print("|---|---|" + "---|" * len(groups[0]["mean"]))
     for g in groups:
         cells = " | ".join(f"{rate:.2f}" for _, rate in g["mean"])

@@ -124,12 +124,6 @@ pub struct EvalEpisode {
     pub max_opening: Option<f64>,
 }
 
-impl EvalEpisode {
-    pub fn success(&self) -> bool {
-        self.end == EpisodeEnd::Success
-    }
-}
-
 /// One evaluation episode from an observation of a freshly reset env: the approach, then
 /// `policy` until the episode ends. Its `done` and `total` are the caller's to set.
 fn evaluation_episode(

@@ -233,8 +233,8 @@ struct Episode {
 /// A closed gripper whose fingers have stopped at least this far apart holds something
 /// (metres)...
 const HELD_WIDTH: f64 = 0.005;
-/// ...stopped meaning they closed less than this in the last step (free fingers close about
-/// 6.7 mm a step).
+/// ...stopped meaning their width changed less than this in the last control step (free
+/// fingers close or open about 6.7 mm a step).
 const STALLED_CLOSING: f64 = 0.001;
 
 /// Runs `f` with `env` rendering only those of `cameras` that it is configured to render,
@@ -255,9 +255,6 @@ fn with_cameras<T>(
 /// Control steps a settling gripper change may hold the hand still for (fully open to shut
 /// takes 12 at the default finger speed).
 pub const SETTLE_STEPS: usize = 15;
-
-/// Finger travel per control step below which a settling gripper counts as stopped, metres.
-const SETTLED_WIDTH: f64 = 0.0005;
 
 /// Whether the gripper is closed on something, from proprioception alone: commanded closed,
 /// its fingers stopped apart.
@@ -520,7 +517,7 @@ impl LocalTask {
                 }
                 let width = step.obs.robot.gripper_width;
                 step = env.step(still)?;
-                if (step.obs.robot.gripper_width - width).abs() < SETTLED_WIDTH {
+                if (step.obs.robot.gripper_width - width).abs() < STALLED_CLOSING {
                     break;
                 }
             }
@@ -1041,6 +1038,7 @@ pub(crate) mod tests {
                 panic!("the approach to the handle failed");
             };
             // One closing step after the descent, then the pull with the gripper closed.
+            let width_at = task.gripper_width_index();
             let mut pull = ScriptedPull::new(0.015, 1);
             pull.begin_episode();
             let (mut obs, mut widths, mut end) = (obs, Vec::new(), None);
@@ -1048,7 +1046,7 @@ pub(crate) mod tests {
                 let action = pull.act(&task, &obs).unwrap();
                 let step = task.step(&action).unwrap();
                 if action.close_gripper() {
-                    widths.push(step.obs.state[6]);
+                    widths.push(step.obs.state[width_at]);
                 }
                 if step.terminated || step.truncated {
                     end = Some(step.success);

@@ -51,6 +51,7 @@ const EVAL_STREAM: u64 = 5;
 pub fn periodic_eval_seed(run_seed: u64, index: u64) -> u64 {
     reset_seed(run_seed, EVAL_STREAM, index)
 }
+
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 const RUN_FILE: &str = "run.json";
 const EVALS_FILE: &str = "evals.json";

@@ -3,17 +3,12 @@
 
 use crate::arrays::numpy_array;
 use crate::errors::IntoPyResult;
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use vapo_affordance::camera::Camera;
 use vapo_affordance::labels::store;
 use vapo_play::reader::Dataset;
-
-fn json<T: serde::Serialize>(value: &T) -> PyResult<String> {
-    serde_json::to_string(value).map_err(|e| PyValueError::new_err(e.to_string()))
-}
 
 /// Episode `episode` of the play-data folder `dataset`: the documented keys of its npz (depth
 /// converted to float32 metres as `depth_static` / `depth_gripper`), the calibrations as JSON
@@ -76,8 +71,14 @@ pub fn read_episode<'py>(
             numpy_array(py, &cam.depth, &[t, h, w])?,
         )?;
     }
-    out.set_item("static_calibration_json", json(&data.static_calibration)?)?;
-    out.set_item("gripper_calibration_json", json(&data.gripper_calibration)?)?;
+    out.set_item(
+        "static_calibration_json",
+        serde_json::to_string(&data.static_calibration).py()?,
+    )?;
+    out.set_item(
+        "gripper_calibration_json",
+        serde_json::to_string(&data.gripper_calibration).py()?,
+    )?;
     if let Some(truth) = truth {
         let shape = |cam: &vapo_play::episode::CameraFrames| [t, cam.height, cam.width];
         out.set_item(

@@ -341,7 +341,7 @@ impl PyEnv {
                 rig.gripper_camera(&world.tcp_pose())
             }
         };
-        serde_json::to_string(&cam.calibration()).map_err(|e| PyValueError::new_err(e.to_string()))
+        serde_json::to_string(&cam.calibration()).py()
     }
 }
 

@@ -124,10 +124,6 @@ impl Local {
         })
     }
 
-    fn action(&self, values: &[f64]) -> PyResult<HybridAction> {
-        checked_action(&self.action_spec, values)
-    }
-
     /// An episode as vapo's training loop starts one from the episode seed (`seed`, else the
     /// stream's next).
     fn reset(&mut self, seed: Option<u64>) -> PyResult<Observation> {
@@ -195,7 +191,7 @@ impl Member for Local {
     }
 
     fn action(&self, values: &[f64]) -> PyResult<HybridAction> {
-        Local::action(self, values)
+        checked_action(&self.action_spec, values)
     }
 
     fn reset(&mut self, seed: Option<u64>) -> PyResult<Observation> {
@@ -241,20 +237,20 @@ pub fn periodic_eval_seed(run_seed: u64, index: u64) -> u64 {
 struct CallablePolicy<'a, 'py> {
     py: Python<'py>,
     predict: &'a Bound<'py, PyAny>,
-    local_spec: (ObsSpec, ActionSpec),
+    obs_spec: ObsSpec,
+    action_spec: ActionSpec,
     raised: Option<PyErr>,
 }
 
 impl CallablePolicy<'_, '_> {
     fn action(&self, obs: &LocalObs) -> PyResult<HybridAction> {
-        let (obs_spec, action_spec) = &self.local_spec;
         let observation = obs.to_observation().py()?;
-        let dict = obs_dict(self.py, obs_spec, &[&observation], false)?;
+        let dict = obs_dict(self.py, &self.obs_spec, &[&observation], false)?;
         let out = self.predict.call1((dict,))?;
         let values: PyReadonlyArrayDyn<'_, f64> = out.extract().map_err(|_| {
             PyValueError::new_err("the policy must return a float64 array (the action)")
         })?;
-        checked_action(action_spec, &action_values(&values)?)
+        checked_action(&self.action_spec, &action_values(&values)?)
     }
 }
 
@@ -356,7 +352,7 @@ impl PyLocalEnv {
         action: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<LocalStep<'py>> {
         let local = self.inner.get();
-        let action = local.action(&action_values(&action)?)?;
+        let action = checked_action(&local.action_spec, &action_values(&action)?)?;
         let step = py.detach(|| local.step(&action))?;
         let info = PyDict::new(py);
         info.set_item("success", step.success)?;
@@ -393,7 +389,8 @@ impl PyLocalEnv {
         let mut policy = CallablePolicy {
             py,
             predict,
-            local_spec: (local.obs_spec, local.action_spec),
+            obs_spec: local.obs_spec,
+            action_spec: local.action_spec,
             raised: None,
         };
         let mut records = Vec::new();
@@ -403,10 +400,9 @@ impl PyLocalEnv {
         if let Some(error) = policy.raised {
             return Err(error);
         }
-        let json = |e: serde_json::Error| PyRuntimeError::new_err(e.to_string());
         Ok((
-            serde_json::to_string(&report.py()?).map_err(json)?,
-            serde_json::to_string(&records).map_err(json)?,
+            serde_json::to_string(&report.py()?).py()?,
+            serde_json::to_string(&records).py()?,
         ))
     }
 
@@ -434,7 +430,7 @@ impl PyLocalEnv {
         let mut steps = 0;
         for row in rows.outer_iter() {
             let values: Vec<f64> = row.iter().copied().collect();
-            let step = local.step(&local.action(&values)?)?;
+            let step = local.step(&checked_action(&local.action_spec, &values)?)?;
             hash_obs(&mut hasher, &step.obs);
             hasher.update(&f64::from(step.reward).to_le_bytes());
             steps += 1;

@@ -262,42 +262,46 @@ pub struct AffordancePrediction {
 
 impl AffordancePrediction {
     /// One prediction per image of a network output (on any device): softmax and argmax of
-    /// the class logits, directions normalised per pixel.
+    /// the class logits, directions normalised per pixel. The argmax and the norm are taken
+    /// per pixel on the host: libtorch's reductions over the channel dimension of an image
+    /// cost 0.5 ms (64 px) to 5 ms (200 px) each, more than the network's forward pass, and
+    /// the per-pixel arithmetic below gives their exact values (`norm`'s sum of squares in
+    /// f32, its square root correctly rounded).
     pub fn from_output(output: &UNetOutput) -> Vec<Self> {
         let size = output.mask_logits.size();
         let (images, height, width) = (size[0] as usize, size[2] as usize, size[3] as usize);
-        let to_cpu_vec = |tensor: Tensor| -> Vec<f32> {
+        let to_cpu_vec = |tensor: &Tensor| -> Vec<f32> {
             let flat = tensor.to_device(Device::Cpu).contiguous().view(-1);
             Vec::<f32>::try_from(&flat).expect("model outputs are float tensors")
         };
-        let probability = to_cpu_vec(output.mask_logits.softmax(1, Kind::Float).select(1, 1));
-        let classes = output
-            .mask_logits
-            .argmax(1, false)
-            .to_device(Device::Cpu)
-            .view(-1);
-        let foreground: Vec<bool> = Vec::<i64>::try_from(&classes)
-            .expect("argmax yields int64")
-            .into_iter()
-            .map(|class| class == 1)
-            .collect();
-        let norm = output
-            .directions
-            .norm_scalaropt_dim(2, [1], true)
-            .clamp_min(1e-12);
-        let directions = to_cpu_vec((&output.directions / norm).permute([0, 2, 3, 1]));
+        let probability = to_cpu_vec(&output.mask_logits.softmax(1, Kind::Float).select(1, 1));
+        let logits = to_cpu_vec(&output.mask_logits);
+        let raw_directions = to_cpu_vec(&output.directions);
         let pixels = height * width;
         (0..images)
             .map(|index| {
                 let range = index * pixels..(index + 1) * pixels;
+                // Both outputs are [N, 2, H, W]: channel 0 and channel 1 of this image.
+                let channels = |values: &[f32]| -> Vec<(f32, f32)> {
+                    let (first, second) = values[2 * range.start..2 * range.end].split_at(pixels);
+                    first.iter().copied().zip(second.iter().copied()).collect()
+                };
                 AffordancePrediction {
                     height,
                     width,
-                    foreground: foreground[range.clone()].to_vec(),
+                    // argmax of two picks the first on a tie.
+                    foreground: channels(&logits)
+                        .into_iter()
+                        .map(|(back, fore)| fore > back)
+                        .collect(),
                     foreground_probability: probability[range.clone()].to_vec(),
-                    directions: directions[2 * range.start..2 * range.end]
-                        .chunks_exact(2)
-                        .map(|d| [d[0], d[1]])
+                    directions: channels(&raw_directions)
+                        .into_iter()
+                        .map(|(row, col)| {
+                            let norm = f64::from(row * row + col * col).sqrt() as f32;
+                            let norm = norm.max(1e-12);
+                            [row / norm, col / norm]
+                        })
                         .collect(),
                 }
             })
@@ -622,6 +626,53 @@ mod tests {
                 "{direction:?}"
             );
         }
+    }
+
+    #[test]
+    fn predictions_equal_libtorchs_argmax_and_norm_bit_for_bit() {
+        tch::manual_seed(3);
+        let (images, height, width) = (3, 40, 56);
+        let mask_logits = Tensor::randn([images, 2, height, width], (Kind::Float, Device::Cpu));
+        // A tie (argmax picks the background) and a zero direction (the clamp) among them.
+        let _ = mask_logits.get(1).get(1).get(0).get(0).fill_(0.0);
+        let _ = mask_logits.get(1).get(0).get(0).get(0).fill_(0.0);
+        let directions = Tensor::randn([images, 2, height, width], (Kind::Float, Device::Cpu))
+            * Tensor::rand([images, 1, height, width], (Kind::Float, Device::Cpu))
+            * 5.0;
+        let _ = directions.get(2).get(0).get(3).get(4).fill_(0.0);
+        let _ = directions.get(2).get(1).get(3).get(4).fill_(0.0);
+        let output = UNetOutput {
+            mask_logits: mask_logits.shallow_clone(),
+            directions: directions.shallow_clone(),
+        };
+        let predictions = AffordancePrediction::from_output(&output);
+
+        let classes = Vec::<i64>::try_from(&mask_logits.argmax(1, false).view(-1)).unwrap();
+        let norm = directions.norm_scalaropt_dim(2, [1], true).clamp_min(1e-12);
+        let unit = (&directions / norm).permute([0, 2, 3, 1]).contiguous();
+        let unit = Vec::<f32>::try_from(&unit.view(-1)).unwrap();
+        let pixels = (height * width) as usize;
+        for (index, prediction) in predictions.iter().enumerate() {
+            let range = index * pixels..(index + 1) * pixels;
+            let expected: Vec<bool> = classes[range.clone()].iter().map(|&c| c == 1).collect();
+            assert_eq!(prediction.foreground, expected, "image {index}");
+            let directions: Vec<f32> = prediction.directions.iter().flatten().copied().collect();
+            let expected = &unit[2 * range.start..2 * range.end];
+            let differing = directions
+                .iter()
+                .zip(expected)
+                .filter(|(a, b)| a.to_bits() != b.to_bits())
+                .count();
+            assert_eq!(
+                differing, 0,
+                "image {index}: directions differ from libtorch's"
+            );
+        }
+        assert!(!predictions[1].foreground[0], "a tie is the background");
+        assert_eq!(
+            predictions[2].directions[3 * width as usize + 4],
+            [0.0, 0.0]
+        );
     }
 
     #[test]

@@ -91,13 +91,15 @@ impl ObsTensors {
         device: Device,
     ) -> Self {
         let side = IMAGE_SIZE as i64;
+        // In place on the one float copy: the same values as `x / 127.5 - 1.0` without two
+        // more batch-sized allocations.
         let images = spec.has_images().then(|| {
-            Tensor::from_slice(images)
+            let mut images = Tensor::from_slice(images)
                 .to_device(device)
                 .view([batch as i64, spec.image_channels as i64, side, side])
-                .to_kind(Kind::Float)
-                / 127.5
-                - 1.0
+                .to_kind(Kind::Float);
+            let _ = images.divide_scalar_(127.5).subtract_scalar_(1.0);
+            images
         });
         let state = Tensor::from_slice(state)
             .to_device(device)

@@ -684,6 +684,23 @@ impl World {
         })
     }
 
+    /// Whether the sweep lets the hand move into `collider`: an object the fingers touch (it
+    /// is carried or pushed along), but of the cabinet and the drawer only the handle held in
+    /// both fingers. A kinematic hand driven into the drawer box squeezes it against the
+    /// cabinet, and the solver shoots it out along its slide.
+    fn may_move_into(&self, handle: ColliderHandle, collider: &Collider) -> bool {
+        match &self.drawer {
+            Some(d)
+                if collider
+                    .parent()
+                    .is_some_and(|b| b == d.cabinet || b == d.drawer) =>
+            {
+                handle == d.handle_collider && self.handle_in_grip()
+            }
+            _ => self.touching_fingers(handle),
+        }
+    }
+
     fn touching_fingers(&self, collider: ColliderHandle) -> bool {
         self.arm.finger_colliders.iter().any(|&f| {
             self.physics
@@ -693,20 +710,20 @@ impl World {
     }
 
     /// Shortens a joint-space motion `q_from -> q_to` so that the hand and the finger pads stop
-    /// at their first contact with the table, the drawer or an object they do not already
-    /// touch. Returns the allowed fraction of the motion in [0, 1].
+    /// at their first contact with the table, the cabinet, the drawer (but a handle they hold)
+    /// or an object they do not already touch. Returns the allowed fraction of the motion in [0, 1].
     pub fn limit_motion(&self, q_from: &[f64; 7], q_to: &[f64; 7]) -> f64 {
         let hand_from = kinematics::forward(q_from).hand;
         let hand_to = kinematics::forward(q_to).hand;
         let hand_now = from_pose(self.physics.bodies[self.arm.hand].position());
-        let exclude = |handle: ColliderHandle, collider: &Collider| {
+        let blocks = |handle: ColliderHandle, collider: &Collider| {
             collider
                 .collision_groups()
                 .memberships
                 .contains(SCENE_GROUP)
-                && !self.touching_fingers(handle)
+                && !self.may_move_into(handle, collider)
         };
-        let filter = QueryFilter::default().predicate(&exclude);
+        let filter = QueryFilter::default().predicate(&blocks);
         let options = rapier3d::parry::query::ShapeCastOptions {
             max_time_of_impact: 1.0,
             target_distance: 0.0,

@@ -510,3 +510,43 @@ fn continuing_a_scene_after_a_lift_keeps_the_world_and_allows_new_steps() {
     let step = env.step(&open).unwrap();
     assert!(!step.terminated && !step.obs.robot.gripper_closed);
 }
+
+/// A closed hand driven down and into the closed drawer's front, above the handle (the way a
+/// learnt policy found to "open" it): the drawer stays shut. A kinematic hand let into the
+/// drawer box would squeeze it against the cabinet, and the solver would shoot it out along
+/// its slide to the stop.
+#[test]
+fn a_hand_pushed_into_the_drawer_front_does_not_open_it() {
+    let mut cfg = config(SceneKind::Drawer, TaskKind::Drawer);
+    cfg.action_mode = Some(ActionMode::Absolute);
+    cfg.max_steps = 200;
+    for seed in 0..3 {
+        let mut env = Env::new(cfg.clone()).unwrap();
+        let obs = env.reset(seed).unwrap();
+        let world = env.world().unwrap();
+        let handle = world.drawer_pose().unwrap() * world.drawer().unwrap().handle_centre;
+        let mut tcp = obs.robot.tcp_pose();
+        tcp.translation.vector = handle.coords + vapo_sim::math::Vector3::new(0.0, 0.0, 0.06);
+        let mut opening: f64 = 0.0;
+        for step in 0..40 {
+            if step >= 10 {
+                // 2 cm a step towards the cabinet and 2 cm down, as a relative action's most.
+                tcp.translation.vector += vapo_sim::math::Vector3::new(0.02, 0.0, -0.02);
+            }
+            let done = env
+                .step(&Action::Absolute {
+                    tcp,
+                    close_gripper: true,
+                })
+                .unwrap();
+            opening = opening.max(env.world().unwrap().drawer_opening());
+            if done.terminated || done.truncated {
+                break;
+            }
+        }
+        assert!(
+            opening < 0.02,
+            "seed {seed}: the drawer opened {opening:.3} m"
+        );
+    }
+}

@@ -76,7 +76,9 @@ impl PolicyConfig {
     /// the tabletop scene with the pickup action; the drawer in the drawer scene with the
     /// relative action, no object selection and no scripted lift, training from the most
     /// robust centre (its scenes hold objects the static model also finds, and a random pick
-    /// among the centres is the handle 29 % of the time, docs/ablations.md).
+    /// among the centres is the handle 29 % of the time, docs/ablations.md), and with a
+    /// gripper that settles (one policy step shuts the hand, as the authors' fast fingers do;
+    /// the drawer rows of docs/ablations.md), the env's step budget widened to fit it.
     pub fn on_task(mut self, task: TaskKind) -> Self {
         self.env.task = task;
         self.env.action_mode = None;
@@ -86,6 +88,8 @@ impl PolicyConfig {
                 self.env.lift = LiftConfig::default();
                 self.objects = None;
                 self.task.training_target = TrainingTarget::MostRobust;
+                self.task.gripper_settles = true;
+                self.env.max_steps = self.env.max_steps.max(self.task.env_max_steps());
             }
             TaskKind::Lift | TaskKind::Play => self.env.scene.kind = SceneKind::Tabletop,
         }

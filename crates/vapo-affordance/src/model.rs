@@ -281,22 +281,15 @@ impl AffordancePrediction {
         (0..images)
             .map(|index| {
                 let range = index * pixels..(index + 1) * pixels;
-                // Both outputs are [N, 2, H, W]: channel 0 and channel 1 of this image.
-                let channels = |values: &[f32]| -> Vec<(f32, f32)> {
-                    let (first, second) = values[2 * range.start..2 * range.end].split_at(pixels);
-                    first.iter().copied().zip(second.iter().copied()).collect()
-                };
                 AffordancePrediction {
                     height,
                     width,
                     // argmax of two picks the first on a tie.
-                    foreground: channels(&logits)
-                        .into_iter()
+                    foreground: channel_pairs(&logits, index, pixels)
                         .map(|(back, fore)| fore > back)
                         .collect(),
-                    foreground_probability: probability[range.clone()].to_vec(),
-                    directions: channels(&raw_directions)
-                        .into_iter()
+                    foreground_probability: probability[range].to_vec(),
+                    directions: channel_pairs(&raw_directions, index, pixels)
                         .map(|(row, col)| {
                             let norm = f64::from(row * row + col * col).sqrt() as f32;
                             let norm = norm.max(1e-12);
@@ -307,6 +300,17 @@ impl AffordancePrediction {
             })
             .collect()
     }
+}
+
+/// Channel 0 and channel 1 of image `index` of a flattened `[N, 2, H, W]` output, pixel by
+/// pixel (`pixels` = H x W).
+fn channel_pairs(
+    values: &[f32],
+    index: usize,
+    pixels: usize,
+) -> impl Iterator<Item = (f32, f32)> + '_ {
+    let (first, second) = values[2 * index * pixels..2 * (index + 1) * pixels].split_at(pixels);
+    first.iter().copied().zip(second.iter().copied())
 }
 
 /// A U-Net with its variables and the config that built it.

@@ -4,7 +4,7 @@
 use vapo_sim::check::check_env;
 use vapo_sim::control::{Action, ActionMode};
 use vapo_sim::env::{layout_seed, Env, EnvConfig, EnvError, TaskKind};
-use vapo_sim::math::Iso;
+use vapo_sim::math::{Iso, Vector3};
 use vapo_sim::objects;
 use vapo_sim::oracle;
 use vapo_sim::scene::SceneKind;
@@ -526,12 +526,12 @@ fn a_hand_pushed_into_the_drawer_front_does_not_open_it() {
         let world = env.world().unwrap();
         let handle = world.drawer_pose().unwrap() * world.drawer().unwrap().handle_centre;
         let mut tcp = obs.robot.tcp_pose();
-        tcp.translation.vector = handle.coords + vapo_sim::math::Vector3::new(0.0, 0.0, 0.06);
+        tcp.translation.vector = handle.coords + Vector3::new(0.0, 0.0, 0.06);
         let mut opening: f64 = 0.0;
         for step in 0..40 {
             if step >= 10 {
                 // 2 cm a step towards the cabinet and 2 cm down, as a relative action's most.
-                tcp.translation.vector += vapo_sim::math::Vector3::new(0.02, 0.0, -0.02);
+                tcp.translation.vector += Vector3::new(0.02, 0.0, -0.02);
             }
             let done = env
                 .step(&Action::Absolute {

@@ -209,6 +209,13 @@ pub struct ControlConfig {
     /// Speed limits of absolute-pose commands, per control step.
     pub max_abs_pos: f64,
     pub max_abs_rot: f64,
+    /// A motion the sweep stops short slides: what is left of it is retried along each world
+    /// axis in turn and then as the turn alone, each as far as the sweep lets it, so that a
+    /// surface the hand presses against stops only the part of the motion into it, as it does
+    /// under a real arm's compliant control. Off, a blocked motion stops whole at the first
+    /// contact. The drawer's pull needs it: a pull with the slightest downward or turning
+    /// component stops dead against the drawer front otherwise.
+    pub slide: bool,
     #[serde(skip)]
     pub ik: IkConfig,
 }
@@ -221,6 +228,7 @@ impl Default for ControlConfig {
             max_rel_rot: 0.05,
             max_abs_pos: 0.03,
             max_abs_rot: 0.1,
+            slide: false,
             ik: IkConfig::default(),
         }
     }
@@ -320,9 +328,14 @@ pub fn apply(world: &mut World, action: &Action, cfg: &ControlConfig) -> MotionR
     };
     let q_target = match kinematics::inverse(&target, &q_now, &cfg.ik) {
         Ok(solution) => {
-            let fraction = world.limit_motion(&q_now, &solution.q);
+            let fraction = world.limit_motion(&q_now, &solution.q, cfg.slide);
             report.blocked = fraction < 1.0;
-            std::array::from_fn(|i| q_now[i] + fraction * (solution.q[i] - q_now[i]))
+            let reached = interpolate(&q_now, &solution.q, fraction);
+            if report.blocked && cfg.slide {
+                slide(world, reached, &target, cfg)
+            } else {
+                reached
+            }
         }
         Err(_) => {
             report.unreachable = true;
@@ -331,4 +344,29 @@ pub fn apply(world: &mut World, action: &Action, cfg: &ControlConfig) -> MotionR
     };
     world.step_control(&q_target, action.close_gripper());
     report
+}
+
+fn interpolate(from: &[f64; 7], to: &[f64; 7], fraction: f64) -> [f64; 7] {
+    std::array::from_fn(|i| from[i] + fraction * (to[i] - from[i]))
+}
+
+/// The rest of a motion to `target` from the joints `q` the sweep stopped it at: x, y and z,
+/// then the turn, each from where the last left the hand and as far as the sweep allows
+/// ([`ControlConfig::slide`]). A part the IK cannot reach is skipped.
+fn slide(world: &World, mut q: [f64; 7], target: &Iso, cfg: &ControlConfig) -> [f64; 7] {
+    for part in 0..4 {
+        let mut pose = kinematics::forward(&q).tcp;
+        if part < 3 {
+            let mut position = pose.translation.vector;
+            position[part] = target.translation.vector[part];
+            pose.translation = Translation3::from(position);
+        } else {
+            pose.rotation = target.rotation;
+        }
+        if let Ok(solution) = kinematics::inverse(&pose, &q, &cfg.ik) {
+            let fraction = world.limit_motion(&q, &solution.q, true);
+            q = interpolate(&q, &solution.q, fraction);
+        }
+    }
+    q
 }

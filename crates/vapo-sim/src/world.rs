@@ -56,6 +56,9 @@ pub struct PhysicsConfig {
     /// contact plane. Off by default: with it, thin objects resting on several parts
     /// (screwdrivers, spatulas) jitter at up to 6 rad/s, never sleep and creep 1-5 mm in 2 s.
     pub contact_clustering: bool,
+    /// The drawer's top speed along its slide, m/s: a little above the hand's (2 cm a
+    /// control step at 30 Hz, 0.6 m/s), so a pull is never slowed ([`World::step_physics`]).
+    pub drawer_max_speed: f64,
 }
 
 impl Default for PhysicsConfig {
@@ -71,6 +74,7 @@ impl Default for PhysicsConfig {
             finger_friction: 1.0,
             finger_speed: 0.1,
             contact_clustering: false,
+            drawer_max_speed: 0.75,
         }
     }
 }
@@ -94,6 +98,12 @@ impl PhysicsConfig {
             MAX_SUBSTEPS,
         )?;
         count("physics.solver_iterations", self.solver_iterations, 1, 100)?;
+        above(
+            "physics.drawer_max_speed",
+            self.drawer_max_speed,
+            0.0,
+            100.0,
+        )?;
         above(
             "physics.contact_natural_frequency",
             self.contact_natural_frequency,
@@ -711,24 +721,18 @@ impl World {
 
     /// Shortens a joint-space motion `q_from -> q_to` so that the hand and the finger pads stop
     /// at their first contact with the table, the cabinet, the drawer (but a handle they hold)
-    /// or an object they do not already touch. Returns the allowed fraction of the motion in [0, 1].
-    pub fn limit_motion(&self, q_from: &[f64; 7], q_to: &[f64; 7]) -> f64 {
+    /// or an object they do not already touch. With `slide`, a collider the hand starts in
+    /// contact with stops only a motion into it, not one along it or away from it. Returns the
+    /// allowed fraction of the motion in [0, 1].
+    pub fn limit_motion(&self, q_from: &[f64; 7], q_to: &[f64; 7], slide: bool) -> f64 {
         let hand_from = kinematics::forward(q_from).hand;
         let hand_to = kinematics::forward(q_to).hand;
         let hand_now = from_pose(self.physics.bodies[self.arm.hand].position());
-        let blocks = |handle: ColliderHandle, collider: &Collider| {
-            collider
-                .collision_groups()
-                .memberships
-                .contains(SCENE_GROUP)
-                && !self.may_move_into(handle, collider)
-        };
-        let filter = QueryFilter::default().predicate(&blocks);
         let options = rapier3d::parry::query::ShapeCastOptions {
             max_time_of_impact: 1.0,
             target_distance: 0.0,
             stop_at_penetration: false,
-            compute_impact_geometry_on_penetration: false,
+            compute_impact_geometry_on_penetration: slide,
         };
         let mut fraction: f64 = 1.0;
         for &handle in &self.arm.sweep_colliders {
@@ -738,14 +742,40 @@ impl World {
             let start = hand_from * hand_t_collider;
             let end = hand_to * hand_t_collider;
             let motion = end.translation.vector - start.translation.vector;
-            if let Some((_, hit)) = self.physics.cast_shape(
-                &to_pose(&start),
-                vec3(motion),
-                collider.shape(),
-                options,
-                filter,
-            ) {
+            // Colliders the hand starts against and moves along or away from (`slide`).
+            let mut passed = Vec::new();
+            loop {
+                let blocks = |other: ColliderHandle, c: &Collider| {
+                    c.collision_groups().memberships.contains(SCENE_GROUP)
+                        && !self.may_move_into(other, c)
+                        && !passed.contains(&other)
+                };
+                let Some((other, hit)) = self.physics.cast_shape(
+                    &to_pose(&start),
+                    vec3(motion),
+                    collider.shape(),
+                    options,
+                    QueryFilter::default().predicate(&blocks),
+                ) else {
+                    break;
+                };
+                let in_contact = hit.status
+                    == rapier3d::parry::query::ShapeCastStatus::PenetratingOrWithinTargetDist;
+                let towards = Vector3::new(
+                    f64::from(hit.normal1.x),
+                    f64::from(hit.normal1.y),
+                    f64::from(hit.normal1.z),
+                );
+                if slide
+                    && in_contact
+                    && motion.dot(&towards) <= 0.0
+                    && !self.deepens(collider.shape(), &start, &end, other)
+                {
+                    passed.push(other);
+                    continue;
+                }
                 fraction = fraction.min(hit.time_of_impact as f64);
+                break;
             }
         }
         // Back off a little so the next sweep does not start in contact.
@@ -753,6 +783,26 @@ impl World {
             fraction = (fraction - 0.05).max(0.0);
         }
         fraction
+    }
+
+    /// Whether `shape` moved from `start` to `end` ends deeper in the collider `other` than it
+    /// began (by more than a tenth of a millimetre): a slide along a surface may leave a contact
+    /// as it is, never press further in, a turn of the hand included.
+    fn deepens(&self, shape: &dyn Shape, start: &Iso, end: &Iso, other: ColliderHandle) -> bool {
+        let other = &self.physics.colliders[other];
+        let depth = |pose: &Iso| {
+            rapier3d::parry::query::contact(
+                &to_pose(pose),
+                shape,
+                other.position(),
+                other.shape(),
+                0.0,
+            )
+            .ok()
+            .flatten()
+            .map_or(0.0, |c| f64::from(-c.dist).max(0.0))
+        };
+        depth(end) > depth(start) + 1e-4
     }
 
     /// One control step: moves the arm from its joints to `q_target` (linearly in joint space,
@@ -810,8 +860,38 @@ impl World {
     /// One physics step; the arm holds its last kinematic target.
     pub fn step_physics(&mut self) {
         self.drive_fingers();
+        let drawer_before = self
+            .drawer
+            .as_ref()
+            .map(|d| self.physics.bodies[d.drawer].translation());
         self.physics.step();
+        if let Some(before) = drawer_before {
+            self.cap_drawer_speed(before);
+        }
         self.steps += 1;
+    }
+
+    /// Caps the drawer's motion along its slide over the last physics step, and its speed, at
+    /// `physics.drawer_max_speed`. The sweep casts the hand's translation only, so a turning
+    /// hand or a finger can still end inside the drawer, and the solver would push the drawer
+    /// out along its one free axis at any speed (random actions at full scale opened it 7 cm
+    /// in one control step).
+    fn cap_drawer_speed(&mut self, before: Vector) {
+        let Some(d) = &self.drawer else { return };
+        let max = self.config.drawer_max_speed as f32;
+        let step = max / self.config.physics_hz as f32;
+        let body = &mut self.physics.bodies[d.drawer];
+        let axis = body.rotation() * Vector::X;
+        let moved = (body.translation() - before).dot(axis);
+        if moved.abs() > step {
+            let excess = axis * (moved - moved.signum() * step);
+            body.set_translation(body.translation() - excess, true);
+        }
+        let velocity = body.linvel();
+        let along = velocity.dot(axis);
+        if along.abs() > max {
+            body.set_linvel(velocity - axis * (along - along.signum() * max), true);
+        }
     }
 
     /// Steps physics (arm still) until every object sleeps or `max_steps` pass; returns the

@@ -2,9 +2,9 @@
 //! objects at rest, bad input.
 
 use vapo_sim::check::check_env;
-use vapo_sim::control::{Action, ActionMode};
+use vapo_sim::control::{tcp_yaw, top_down, Action, ActionMode};
 use vapo_sim::env::{layout_seed, Env, EnvConfig, EnvError, TaskKind};
-use vapo_sim::math::{Iso, Vector3};
+use vapo_sim::math::{Iso, UnitQuaternion, Vector3};
 use vapo_sim::objects;
 use vapo_sim::oracle;
 use vapo_sim::scene::SceneKind;
@@ -514,13 +514,14 @@ fn continuing_a_scene_after_a_lift_keeps_the_world_and_allows_new_steps() {
 /// A closed hand driven down and into the closed drawer's front, above the handle (the way a
 /// learnt policy found to "open" it): the drawer stays shut. A kinematic hand let into the
 /// drawer box would squeeze it against the cabinet, and the solver would shoot it out along
-/// its slide to the stop.
+/// its slide to the stop. A sliding hand (`control.slide`) is stopped the same way.
 #[test]
 fn a_hand_pushed_into_the_drawer_front_does_not_open_it() {
     let mut cfg = config(SceneKind::Drawer, TaskKind::Drawer);
     cfg.action_mode = Some(ActionMode::Absolute);
     cfg.max_steps = 200;
-    for seed in 0..3 {
+    for (seed, slide) in (0..3).flat_map(|seed| [(seed, false), (seed, true)]) {
+        cfg.control.slide = slide;
         let mut env = Env::new(cfg.clone()).unwrap();
         let obs = env.reset(seed).unwrap();
         let world = env.world().unwrap();
@@ -546,7 +547,124 @@ fn a_hand_pushed_into_the_drawer_front_does_not_open_it() {
         }
         assert!(
             opening < 0.02,
-            "seed {seed}: the drawer opened {opening:.3} m"
+            "seed {seed}, slide {slide}: the drawer opened {opening:.3} m"
         );
+    }
+}
+
+/// A pull that also presses down and pitches a little, as a learnt policy's pull does: with
+/// `control.slide` the drawer stops only the part of the motion into it and opens to its
+/// success; without, the hand stops dead once it presses on the drawer.
+#[test]
+fn a_pull_that_presses_down_opens_the_drawer_only_when_the_hand_slides() {
+    let mut openings = Vec::new();
+    for slide in [false, true] {
+        let mut cfg = config(SceneKind::Drawer, TaskKind::Drawer);
+        cfg.action_mode = Some(ActionMode::Absolute);
+        cfg.max_steps = 200;
+        cfg.control.slide = slide;
+        let mut env = Env::new(cfg).unwrap();
+        let obs = env.reset(0).unwrap();
+        let world = env.world().unwrap();
+        let drawer_pose = world.drawer_pose().unwrap();
+        let handle = drawer_pose * world.drawer().unwrap().handle_centre;
+        let pull_dir = drawer_pose.rotation * -Vector3::x();
+        let yaw = oracle::closest_symmetric_yaw(
+            pull_dir.y.atan2(pull_dir.x),
+            tcp_yaw(&obs.robot.tcp_pose().rotation),
+        );
+        let grasp = handle.coords - Vector3::new(0.0, 0.0, 0.01);
+        let at =
+            |offset: f64| Iso::from_parts((grasp + Vector3::z() * offset).into(), top_down(yaw));
+        for (tcp, close_gripper, steps) in [
+            (at(0.08), false, 30),
+            (at(0.0), false, 20),
+            (at(0.0), true, 12),
+        ] {
+            for _ in 0..steps {
+                env.step(&Action::Absolute { tcp, close_gripper }).unwrap();
+            }
+        }
+        assert!(
+            env.world().unwrap().handle_in_grip(),
+            "slide {slide}: the handle is not held"
+        );
+        for _ in 0..20 {
+            let mut tcp = env.world().unwrap().tcp_pose();
+            tcp.translation.vector += pull_dir * 0.02 - Vector3::z() * 0.004;
+            tcp.rotation = UnitQuaternion::from_euler_angles(0.0, 0.005, 0.0) * tcp.rotation;
+            let step = env
+                .step(&Action::Absolute {
+                    tcp,
+                    close_gripper: true,
+                })
+                .unwrap();
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+        openings.push(env.world().unwrap().drawer_opening());
+    }
+    assert!(
+        openings[0] < 0.08,
+        "without sliding the drawer opened {:.3} m",
+        openings[0]
+    );
+    assert!(
+        openings[1] >= 0.15,
+        "sliding, the drawer opened only {:.3} m",
+        openings[1]
+    );
+}
+
+/// Whatever the hand does at the drawer (from just above the handle, seeded random relative
+/// actions at full scale, each held for a few steps, the gripper shutting and opening at
+/// random), the drawer opens no faster than the hand moves, with or without sliding: a
+/// kinematic hand let into the drawer box would have the solver shoot it out along its slide
+/// (a learnt policy found such a way in 6 steps, opening it 16 cm in one).
+#[test]
+fn the_drawer_never_opens_faster_than_the_hand_moves() {
+    use rand::{Rng, SeedableRng};
+    for slide in [false, true] {
+        let mut cfg = config(SceneKind::Drawer, TaskKind::Drawer);
+        cfg.max_steps = 400;
+        cfg.control.slide = slide;
+        let max_rel_pos = cfg.control.max_rel_pos;
+        let mut env = Env::new(cfg).unwrap();
+        for seed in 0..6 {
+            let obs = env.reset(seed).unwrap();
+            let world = env.world().unwrap();
+            let handle = world.drawer_pose().unwrap() * world.drawer().unwrap().handle_centre;
+            let above = Iso::from_parts(
+                (handle.coords + Vector3::new(0.0, 0.0, 0.03)).into(),
+                obs.robot.tcp_pose().rotation,
+            );
+            for _ in 0..30 {
+                let go = Action::Absolute {
+                    tcp: above,
+                    close_gripper: false,
+                };
+                env.step_scripted(&go).unwrap();
+            }
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut action = [0.0; 7];
+            let mut opening = env.world().unwrap().drawer_opening();
+            for step in 0..300 {
+                if step % 4 == 0 {
+                    action = std::array::from_fn(|_| if rng.random_bool(0.5) { 1.0 } else { -1.0 });
+                }
+                let done = env.step(&Action::Relative(action)).unwrap();
+                let now = env.world().unwrap().drawer_opening();
+                assert!(
+                    now - opening <= 1.5 * max_rel_pos,
+                    "slide {slide}, seed {seed}, step {step}: the drawer opened {:.3} m in one step",
+                    now - opening
+                );
+                opening = now;
+                if done.terminated || done.truncated {
+                    break;
+                }
+            }
+        }
     }
 }

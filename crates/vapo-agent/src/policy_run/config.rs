@@ -89,6 +89,7 @@ impl PolicyConfig {
                 self.objects = None;
                 self.task.training_target = TrainingTarget::MostRobust;
                 self.task.gripper_settles = true;
+                self.env.control.slide = true;
                 self.env.max_steps = self.env.max_steps.max(self.task.env_max_steps());
             }
             TaskKind::Lift | TaskKind::Play => self.env.scene.kind = SceneKind::Tabletop,

@@ -8,6 +8,7 @@ use crate::math::{Iso, Translation3, Vector3};
 use crate::objects::{self, ObjectSpec};
 use crate::robot::geometry::{GRASP_DEPTH, LOWEST_FINGERTIP};
 use crate::scene::SceneKind;
+use crate::world::World;
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -233,23 +234,25 @@ pub fn open_every_drawer(
     Ok(report)
 }
 
+/// Where the drawer oracle closes on the handle: the grasp point (1 cm below the handle's
+/// centre), the top-down yaw that closes the fingers across the pull axis (the one nearest
+/// `tcp_yaw`), and the pull direction (the drawer's opening direction, world frame).
+pub fn drawer_grasp(world: &World, tcp_yaw: f64) -> Option<(Vector3<f64>, f64, Vector3<f64>)> {
+    let drawer_pose = world.drawer_pose()?;
+    let handle = drawer_pose * world.drawer()?.handle_centre;
+    let pull_dir = drawer_pose.rotation * -Vector3::x();
+    // Fingers close along the handle's cross-section: TCP y perpendicular to the pull axis.
+    let yaw = closest_symmetric_yaw(pull_dir.y.atan2(pull_dir.x), tcp_yaw);
+    Some((handle.coords - Vector3::new(0.0, 0.0, 0.01), yaw, pull_dir))
+}
+
 /// Opens the drawer by its handle: top-down pinch across the vertical bar, then pull.
 /// The env's scene must be `drawer` and its task `drawer`.
 pub fn open_drawer(env: &mut Env, seed: u64) -> Result<OracleOutcome, EnvError> {
     let obs = env.reset(seed)?;
     let world = env.world().expect("reset");
-    let drawer = world
-        .drawer()
+    let (grasp, yaw, pull_dir) = drawer_grasp(world, tcp_yaw(&obs.robot.tcp_pose().rotation))
         .ok_or_else(|| EnvError::Config("scene has no drawer".into()))?;
-    let drawer_pose = world.drawer_pose().expect("drawer");
-    let handle = drawer_pose * drawer.handle_centre;
-    let pull_dir = drawer_pose.rotation * -Vector3::x();
-    // Fingers close along the handle's cross-section: TCP y perpendicular to the pull axis.
-    let yaw = closest_symmetric_yaw(
-        pull_dir.y.atan2(pull_dir.x),
-        tcp_yaw(&obs.robot.tcp_pose().rotation),
-    );
-    let grasp = handle.coords - Vector3::new(0.0, 0.0, 0.01);
     go_to(
         env,
         &pose(grasp + Vector3::new(0.0, 0.0, APPROACH_HEIGHT), yaw),

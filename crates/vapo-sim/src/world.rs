@@ -863,24 +863,23 @@ impl World {
         let drawer_before = self
             .drawer
             .as_ref()
-            .map(|d| self.physics.bodies[d.drawer].translation());
+            .map(|d| (d.drawer, self.physics.bodies[d.drawer].translation()));
         self.physics.step();
-        if let Some(before) = drawer_before {
-            self.cap_drawer_speed(before);
+        if let Some((drawer, before)) = drawer_before {
+            self.cap_drawer_speed(drawer, before);
         }
         self.steps += 1;
     }
 
-    /// Caps the drawer's motion along its slide over the last physics step, and its speed, at
-    /// `physics.drawer_max_speed`. The sweep casts the hand's translation only, so a turning
-    /// hand or a finger can still end inside the drawer, and the solver would push the drawer
-    /// out along its one free axis at any speed (random actions at full scale opened it 7 cm
-    /// in one control step).
-    fn cap_drawer_speed(&mut self, before: Vector) {
-        let Some(d) = &self.drawer else { return };
+    /// Caps the motion of the drawer's body along its slide over the last physics step (from
+    /// `before`), and its speed, at `physics.drawer_max_speed`. The sweep casts the hand's
+    /// translation only, so a turning hand or a finger can still end inside the drawer, and
+    /// the solver would push the drawer out along its one free axis at any speed (random
+    /// actions at full scale opened it 7 cm in one control step).
+    fn cap_drawer_speed(&mut self, drawer: RigidBodyHandle, before: Vector) {
         let max = self.config.drawer_max_speed as f32;
         let step = max / self.config.physics_hz as f32;
-        let body = &mut self.physics.bodies[d.drawer];
+        let body = &mut self.physics.bodies[drawer];
         let axis = body.rotation() * Vector::X;
         let moved = (body.translation() - before).dot(axis);
         if moved.abs() > step {

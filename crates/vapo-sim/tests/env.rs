@@ -565,15 +565,11 @@ fn a_pull_that_presses_down_opens_the_drawer_only_when_the_hand_slides() {
         cfg.control.slide = slide;
         let mut env = Env::new(cfg).unwrap();
         let obs = env.reset(0).unwrap();
-        let world = env.world().unwrap();
-        let drawer_pose = world.drawer_pose().unwrap();
-        let handle = drawer_pose * world.drawer().unwrap().handle_centre;
-        let pull_dir = drawer_pose.rotation * -Vector3::x();
-        let yaw = oracle::closest_symmetric_yaw(
-            pull_dir.y.atan2(pull_dir.x),
+        let (grasp, yaw, pull_dir) = oracle::drawer_grasp(
+            env.world().unwrap(),
             tcp_yaw(&obs.robot.tcp_pose().rotation),
-        );
-        let grasp = handle.coords - Vector3::new(0.0, 0.0, 0.01);
+        )
+        .unwrap();
         let at =
             |offset: f64| Iso::from_parts((grasp + Vector3::z() * offset).into(), top_down(yaw));
         for (tcp, close_gripper, steps) in [
